@@ -1,0 +1,1 @@
+//! Shared helpers for the rotorhil integration tests.
