@@ -1,1 +1,20 @@
-pub fn placeholder() {}
+//! rotorhil-plant: the plant model of the rotorhil HIL simulator, a pure library.
+//!
+//! From the rig data (`config/`) to models: the rotor file ([`rotor_file`]), Timoshenko beam
+//! elements ([`beam`]) assembled into the free-free rotor ([`rotor`]), its modes ([`modal`]),
+//! the mechanical model with supports, full-order or reduced, and the three-mass model
+//! ([`mechanical`]), state-space assembly in open and closed loop ([`lti`]), and the analyses
+//! built on it ([`modes`], [`campbell`]). Nothing here reads a clock or does I/O beyond loading
+//! the files it is asked to load.
+
+pub mod balance;
+pub mod beam;
+pub mod campbell;
+pub mod controller_spec;
+pub mod lti;
+pub mod mechanical;
+pub mod modal;
+pub mod modes;
+pub mod rig;
+pub mod rotor;
+pub mod rotor_file;

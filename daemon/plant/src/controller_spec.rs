@@ -1,0 +1,280 @@
+//! Controller files (`config/controller-*.toml`, Table VII) and their continuous-time
+//! state-space form, `G = G_N · G_L · (K_P + K_D s + K_I / s)`.
+//!
+//! Gains are written as the thesis quotes them, before its "total gain" `K_t`: the effective
+//! proportional gain is `kp · K_t` A/µm, i.e. `kp · K_t · 10⁶` A/m (70 → 7000 A/m).
+
+use std::f64::consts::TAU;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{DMatrix, DVector, RowDVector};
+use serde::Deserialize;
+
+/// The built-in controller A (designed on the three-mass model).
+pub const BUILTIN_CONTROLLER_A: &str = include_str!("../../../config/controller-a.toml");
+/// The built-in controller B (designed on the FE model).
+pub const BUILTIN_CONTROLLER_B: &str = include_str!("../../../config/controller-b.toml");
+
+/// Errors of loading a controller file.
+#[derive(Debug, thiserror::Error)]
+pub enum ControllerError {
+    #[error("cannot read controller file {}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{source_name}: {message}")]
+    Toml {
+        source_name: String,
+        message: String,
+    },
+    #[error("{source_name}: `{key}` = {value}: {expected}")]
+    Invalid {
+        source_name: String,
+        key: String,
+        value: f64,
+        expected: &'static str,
+    },
+}
+
+/// One axis's gains and filters, as in Table VII.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisController {
+    pub kp_a_per_um: f64,
+    pub kd_a_s_per_um: f64,
+    pub ki_a_per_um_s: f64,
+    pub lowpass_hz: f64,
+    pub lowpass_damping_ratio: f64,
+    pub notch_hz: f64,
+    pub notch_damping_ratio: f64,
+}
+
+/// A controller file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    pub name: String,
+    pub total_gain: f64,
+    pub x: AxisController,
+    pub y: AxisController,
+}
+
+/// Effective SI gains of one axis (after the total gain).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SiGains {
+    pub kp_a_per_m: f64,
+    pub kd_a_s_per_m: f64,
+    pub ki_a_per_m_s: f64,
+}
+
+/// A single-input single-output continuous state-space system.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SisoStateSpace {
+    pub a: DMatrix<f64>,
+    pub b: DVector<f64>,
+    pub c: RowDVector<f64>,
+    pub d: f64,
+}
+
+const MICROMETRES_PER_METRE: f64 = 1.0e6;
+
+impl AxisController {
+    /// The gains in A/m, A·s/m and A/(m·s).
+    pub fn si_gains(&self, total_gain: f64) -> SiGains {
+        let k = total_gain * MICROMETRES_PER_METRE;
+        SiGains {
+            kp_a_per_m: self.kp_a_per_um * k,
+            kd_a_s_per_m: self.kd_a_s_per_um * k,
+            ki_a_per_m_s: self.ki_a_per_um_s * k,
+        }
+    }
+
+    /// State-space form of `G(s)`, input the sensor displacement (m), output the current
+    /// (A) that the controller asks to *subtract* (the command is `−G x`).
+    ///
+    /// States: the low-pass output `z₁` and its rate `z₂` (so `K_D s G_L x = K_D z₂` needs no
+    /// differentiator), the integral of `z₁` when `K_I ≠ 0`, then the notch's two states:
+    /// `G_N = 1 − 2ζₙωₙ s / (s² + 2ζₙωₙ s + ωₙ²)`.
+    pub fn state_space(&self, total_gain: f64) -> SisoStateSpace {
+        let g = self.si_gains(total_gain);
+        let wl = TAU * self.lowpass_hz;
+        let zl = self.lowpass_damping_ratio;
+        let wn = TAU * self.notch_hz;
+        let zn = self.notch_damping_ratio;
+        let integral = g.ki_a_per_m_s != 0.0;
+        let n = if integral { 5 } else { 4 };
+        let (z1, z2) = (0, 1);
+        let (n1, n2) = (n - 2, n - 1);
+        let mut a = DMatrix::zeros(n, n);
+        let mut b = DVector::zeros(n);
+        a[(z1, z2)] = 1.0;
+        a[(z2, z1)] = -wl * wl;
+        a[(z2, z2)] = -2.0 * zl * wl;
+        b[z2] = wl * wl;
+        // v = K_P z₁ + K_D z₂ + K_I ∫z₁, the PID output that drives the notch.
+        let mut v = RowDVector::zeros(n);
+        v[z1] = g.kp_a_per_m;
+        v[z2] = g.kd_a_s_per_m;
+        if integral {
+            a[(2, z1)] = 1.0;
+            v[2] = g.ki_a_per_m_s;
+        }
+        a[(n1, n2)] = 1.0;
+        let mut row = v.clone();
+        row[n1] -= wn * wn;
+        row[n2] -= 2.0 * zn * wn;
+        a.set_row(n2, &row);
+        let mut c = v;
+        c[n2] -= 2.0 * zn * wn;
+        SisoStateSpace { a, b, c, d: 0.0 }
+    }
+}
+
+impl ControllerSpec {
+    /// Parses and checks a controller file.
+    pub fn parse(text: &str, source_name: &str) -> Result<Self, ControllerError> {
+        let spec: ControllerSpec = toml::from_str(text).map_err(|e| ControllerError::Toml {
+            source_name: source_name.to_owned(),
+            message: e.to_string(),
+        })?;
+        spec.validate(source_name)?;
+        Ok(spec)
+    }
+
+    /// Loads a controller file from disk.
+    pub fn load(path: &Path) -> Result<Self, ControllerError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ControllerError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// `A` or `B` name the built-in controllers of Table VII; anything else is a path.
+    pub fn resolve(name_or_path: &str) -> Result<Self, ControllerError> {
+        match name_or_path {
+            "A" | "a" => Self::parse(BUILTIN_CONTROLLER_A, "<built-in config/controller-a.toml>"),
+            "B" | "b" => Self::parse(BUILTIN_CONTROLLER_B, "<built-in config/controller-b.toml>"),
+            path => Self::load(Path::new(path)),
+        }
+    }
+
+    /// The axis's controller.
+    pub fn axis(&self, axis: crate::mechanical::Axis) -> &AxisController {
+        match axis {
+            crate::mechanical::Axis::X => &self.x,
+            crate::mechanical::Axis::Y => &self.y,
+        }
+    }
+
+    fn validate(&self, source_name: &str) -> Result<(), ControllerError> {
+        let bad = |key: String, value: f64, expected| ControllerError::Invalid {
+            source_name: source_name.to_owned(),
+            key,
+            value,
+            expected,
+        };
+        if !(self.total_gain.is_finite() && self.total_gain > 0.0) {
+            return Err(bad(
+                "total_gain".into(),
+                self.total_gain,
+                "expected a finite number > 0",
+            ));
+        }
+        for (axis, c) in [("x", &self.x), ("y", &self.y)] {
+            let checks = [
+                ("kp_a_per_um", c.kp_a_per_um, false),
+                ("kd_a_s_per_um", c.kd_a_s_per_um, false),
+                ("ki_a_per_um_s", c.ki_a_per_um_s, false),
+                ("lowpass_hz", c.lowpass_hz, true),
+                ("lowpass_damping_ratio", c.lowpass_damping_ratio, true),
+                ("notch_hz", c.notch_hz, true),
+                ("notch_damping_ratio", c.notch_damping_ratio, true),
+            ];
+            for (key, value, strictly_positive) in checks {
+                let ok = value.is_finite()
+                    && if strictly_positive {
+                        value > 0.0
+                    } else {
+                        value >= 0.0
+                    };
+                if !ok {
+                    let expected = if strictly_positive {
+                        "expected a finite number > 0"
+                    } else {
+                        "expected a finite number >= 0"
+                    };
+                    return Err(bad(format!("{axis}.{key}"), value, expected));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Complex;
+
+    /// Evaluates `c (sI − A)⁻¹ b + d` at `s`.
+    fn eval(ss: &SisoStateSpace, s: Complex<f64>) -> Complex<f64> {
+        let n = ss.a.nrows();
+        let m = DMatrix::<Complex<f64>>::identity(n, n) * s - ss.a.map(|v| Complex::new(v, 0.0));
+        let x = m
+            .lu()
+            .solve(&ss.b.map(|v| Complex::new(v, 0.0)))
+            .expect("regular");
+        (ss.c.map(|v| Complex::new(v, 0.0)) * x)[0] + ss.d
+    }
+
+    #[test]
+    fn state_space_matches_the_transfer_function_of_table_vii() {
+        let spec = ControllerSpec::resolve("B").expect("built-in");
+        for axis in [&spec.x, &spec.y] {
+            let ss = axis.state_space(spec.total_gain);
+            let g = axis.si_gains(spec.total_gain);
+            for f in [1.0, 30.0, 200.0, 514.0, 1500.0, 5000.0] {
+                let s = Complex::new(0.0, TAU * f);
+                let wl = TAU * axis.lowpass_hz;
+                let wn = TAU * axis.notch_hz;
+                let gl = wl * wl / (s * s + 2.0 * axis.lowpass_damping_ratio * wl * s + wl * wl);
+                let gn =
+                    (s * s + wn * wn) / (s * s + 2.0 * axis.notch_damping_ratio * wn * s + wn * wn);
+                let pid = g.kp_a_per_m + g.kd_a_s_per_m * s + g.ki_a_per_m_s / s;
+                let expected = gn * gl * pid;
+                let got = eval(&ss, s);
+                assert!(
+                    (got - expected).norm() <= 1e-9 * expected.norm().max(1e-9),
+                    "f={f}: {got} vs {expected}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn gains_carry_the_total_gain() {
+        let a = ControllerSpec::resolve("A").expect("built-in");
+        let g = a.x.si_gains(a.total_gain);
+        assert!((g.kp_a_per_m - 7000.0).abs() < 1e-9);
+        assert!((g.kd_a_s_per_m - 20.0).abs() < 1e-12);
+        assert_eq!(a.x.ki_a_per_um_s, 0.0);
+        assert!((a.y.si_gains(a.total_gain).ki_a_per_m_s - 1000.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn bad_controller_files_name_the_key() {
+        let text = BUILTIN_CONTROLLER_A.replace("notch_hz = 514.0", "notch_hz = -514.0");
+        let err = ControllerSpec::parse(&text, "bad.toml").expect_err("negative notch");
+        assert!(
+            err.to_string().contains("bad.toml: `x.notch_hz` = -514"),
+            "{err}"
+        );
+        let text = BUILTIN_CONTROLLER_A.replace("total_gain", "totl_gain");
+        let err = ControllerSpec::parse(&text, "bad.toml").expect_err("unknown key");
+        assert!(err.to_string().contains("totl_gain"), "{err}");
+        let err = ControllerSpec::resolve("/nonexistent/c.toml").expect_err("missing file");
+        assert!(err.to_string().contains("/nonexistent/c.toml"), "{err}");
+    }
+}

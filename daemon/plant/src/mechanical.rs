@@ -1,0 +1,318 @@
+//! A linear mechanical model in generalised coordinates, common to the FE rotor (full-order or
+//! modally reduced) and the three-mass model:
+//!
+//! `M q̈ + (C + Ω G) q̇ + K q = Bᵀ f`, with physical translations `u = T q` at named points.
+//!
+//! Speed enters only through `Ω G`. Everything the state-space assembly, the eigen-analysis and
+//! the plant step need is here: the matrices, the rows of `T` for the signals, the rigid-body
+//! subspace for classifying modes, and the point pairs for classifying whirl.
+
+use nalgebra::{DMatrix, DVector, RowDVector};
+
+use crate::modal::{ModalError, PlaneModes};
+use crate::rig::Rig;
+use crate::rotor::{block_diagonal, Dof, FreeFreeRotor};
+
+/// A lateral direction. `y` is vertical (gravity acts along −y), `x` horizontal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Axis {
+    X,
+    Y,
+}
+
+/// A point of the rig that a signal or force refers to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Location {
+    /// Where the bushing acts (station 2 / the left mass).
+    Bushing,
+    /// Where the unbalance acts (the disk, station 14 / the middle mass).
+    Unbalance,
+    /// The disk probes (station 14 / the middle mass).
+    DiskProbe,
+    /// The AMB sensor (station 26 / the right mass: collocated in the three-mass model).
+    AmbSensor,
+    /// The AMB force centre (station 28 / the right mass).
+    AmbForce,
+    /// The touchdown bearing (station 28 / the right mass).
+    Touchdown,
+}
+
+/// Which supports act on the rotor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Supports {
+    /// No supports at all.
+    FreeFree,
+    /// The bushing and the AMB's negative position stiffness `K_x` (open loop).
+    Supported,
+}
+
+/// One point where translations are known, by index into the translation rows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Point {
+    pub name: String,
+    /// 1-based station of the rotor file, or the mass number (1 left, 2 middle, 3 right).
+    pub station: usize,
+}
+
+/// A linear mechanical model (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MechanicalModel {
+    pub mass: DMatrix<f64>,
+    pub damping: DMatrix<f64>,
+    pub stiffness: DMatrix<f64>,
+    pub gyroscopic: DMatrix<f64>,
+    /// `2p × m`: rows `0..p` are the x translations of the points, rows `p..2p` the y ones.
+    pub translation: DMatrix<f64>,
+    pub points: Vec<Point>,
+    /// Point index of each [`Location`].
+    location_points: Vec<(Location, usize)>,
+    /// M-orthonormal basis of the free-free rigid-body motions, in generalised coordinates
+    /// (`m × r`, possibly `r = 0`).
+    pub rigid_modes: DMatrix<f64>,
+    /// A short description for reports ("FE, 14 modes below 1500 Hz", …).
+    pub description: String,
+}
+
+/// Why a model could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ModelError {
+    #[error(transparent)]
+    Modal(#[from] ModalError),
+    #[error("the model has no point for {0:?}")]
+    NoSuchLocation(Location),
+}
+
+impl MechanicalModel {
+    /// Number of generalised coordinates.
+    pub fn dof_count(&self) -> usize {
+        self.mass.nrows()
+    }
+
+    /// Point index of a location.
+    pub fn point_of(&self, location: Location) -> Result<usize, ModelError> {
+        self.location_points
+            .iter()
+            .find(|(l, _)| *l == location)
+            .map(|&(_, p)| p)
+            .ok_or(ModelError::NoSuchLocation(location))
+    }
+
+    /// The row of `T` giving the translation at `location` along `axis`.
+    pub fn translation_row(
+        &self,
+        location: Location,
+        axis: Axis,
+    ) -> Result<RowDVector<f64>, ModelError> {
+        let p = self.point_of(location)?;
+        let row = match axis {
+            Axis::X => p,
+            Axis::Y => self.points.len() + p,
+        };
+        Ok(self.translation.row(row).into_owned())
+    }
+
+    /// Adds a spring and damper to ground at `location` along `axis`.
+    pub fn add_spring(
+        &mut self,
+        location: Location,
+        axis: Axis,
+        stiffness_n_per_m: f64,
+        damping_n_s_per_m: f64,
+    ) -> Result<(), ModelError> {
+        let t = self.translation_row(location, axis)?;
+        let tt = t.transpose() * &t;
+        self.stiffness += &tt * stiffness_n_per_m;
+        self.damping += &tt * damping_n_s_per_m;
+        Ok(())
+    }
+
+    /// The finite-element rotor of a rig, full-order or reduced to the free-free modes below
+    /// the rig's cutoff, with the chosen supports.
+    pub fn finite_element(
+        rig: &Rig,
+        supports: Supports,
+        full_order: bool,
+    ) -> Result<Self, ModelError> {
+        let spec = &rig.spec;
+        let rotor = FreeFreeRotor::assemble(&rig.rotor, spec.rig.poisson_ratio);
+        let modes = PlaneModes::solve(&rotor.plane_mass, &rotor.plane_stiffness)?;
+        let n = rotor.station_count();
+        let zeta = spec.shaft_damping.modal_damping_ratio;
+        let plane_dofs = 2 * n;
+
+        // x translations of every station in one plane's coordinates.
+        let mut select = DMatrix::zeros(n, plane_dofs);
+        for i in 0..n {
+            select[(i, 2 * i)] = 1.0;
+        }
+        let mut model = if full_order {
+            let phi = &modes.shapes;
+            let m = &rotor.plane_mass;
+            let modal_c =
+                DMatrix::from_diagonal(&modes.frequencies_rad_per_s.map(|w| 2.0 * zeta * w));
+            let plane_c = m * phi * modal_c * phi.transpose() * m;
+            let rigid_plane = phi.columns(0, modes.rigid_count).into_owned();
+            MechanicalModel {
+                mass: rotor.mass(),
+                damping: block_diagonal(&plane_c),
+                stiffness: rotor.stiffness(),
+                gyroscopic: rotor.gyroscopic(),
+                translation: block_diagonal_rect(&select),
+                points: Vec::new(),
+                location_points: Vec::new(),
+                rigid_modes: block_diagonal_rect(&rigid_plane),
+                description: format!("FE full order, {} DOF", rotor.dof_count()),
+            }
+        } else {
+            let k = modes.count_below(spec.reduction.mode_cutoff_hz);
+            let phi = modes.shapes.columns(0, k).into_owned();
+            let w = modes.frequencies_rad_per_s.rows(0, k).into_owned();
+            let plane_polar = phi.transpose() * &rotor.plane_polar * &phi;
+            let h = k;
+            let mut g = DMatrix::zeros(2 * h, 2 * h);
+            g.view_mut((0, h), (h, h)).copy_from(&plane_polar);
+            g.view_mut((h, 0), (h, h)).copy_from(&(-&plane_polar));
+            let mut rigid = DMatrix::zeros(2 * h, 2 * modes.rigid_count);
+            for r in 0..modes.rigid_count {
+                rigid[(r, r)] = 1.0;
+                rigid[(h + r, modes.rigid_count + r)] = 1.0;
+            }
+            MechanicalModel {
+                mass: DMatrix::identity(2 * h, 2 * h),
+                damping: block_diagonal(&DMatrix::from_diagonal(&w.map(|w| 2.0 * zeta * w))),
+                stiffness: block_diagonal(&DMatrix::from_diagonal(&w.map(|w| w * w))),
+                gyroscopic: g,
+                translation: block_diagonal_rect(&(&select * &phi)),
+                points: Vec::new(),
+                location_points: Vec::new(),
+                rigid_modes: rigid,
+                description: format!(
+                    "FE reduced: {} free-free modes per plane below {} Hz ({} rigid), {} DOF",
+                    k,
+                    spec.reduction.mode_cutoff_hz,
+                    modes.rigid_count,
+                    2 * k
+                ),
+            }
+        };
+        model.points = rig
+            .rotor
+            .stations
+            .iter()
+            .map(|s| Point {
+                name: s.label.clone().unwrap_or_default(),
+                station: s.number,
+            })
+            .collect();
+        model.location_points = vec![
+            (Location::Bushing, spec.bushing.station - 1),
+            (Location::Unbalance, spec.unbalance.station - 1),
+            (Location::DiskProbe, spec.sensors.disk.station - 1),
+            (Location::AmbSensor, spec.sensors.amb.station - 1),
+            (Location::AmbForce, spec.amb.force_station - 1),
+            (Location::Touchdown, spec.touchdown.station - 1),
+        ];
+        debug_assert_eq!(rotor.dof(0, Dof::Y), plane_dofs);
+        if supports == Supports::Supported {
+            let b = &spec.bushing;
+            model.add_spring(
+                Location::Bushing,
+                Axis::X,
+                b.stiffness_x_n_per_m,
+                b.damping_x_n_s_per_m,
+            )?;
+            model.add_spring(
+                Location::Bushing,
+                Axis::Y,
+                b.stiffness_y_n_per_m,
+                b.damping_y_n_s_per_m,
+            )?;
+            for axis in [Axis::X, Axis::Y] {
+                model.add_spring(
+                    Location::AmbForce,
+                    axis,
+                    spec.amb.position_stiffness_n_per_m,
+                    0.0,
+                )?;
+            }
+        }
+        Ok(model)
+    }
+
+    /// The approximate three-mass model of section 3.2 (Table III), eq. 3.4–3.6, both planes.
+    /// Coordinates `[x_l, x_m, x_r, y_l, y_m, y_r]`; the AMB sensor is collocated with the force.
+    pub fn three_mass(rig: &Rig, supports: Supports) -> Result<Self, ModelError> {
+        let t = &rig.spec.three_mass;
+        let plane_m = DMatrix::from_diagonal(&DVector::from_vec(vec![
+            t.left_mass_kg,
+            t.middle_mass_kg,
+            t.right_mass_kg,
+        ]));
+        let chain = |k1: f64, k2: f64| {
+            DMatrix::from_row_slice(3, 3, &[k1, -k1, 0.0, -k1, k1 + k2, -k2, 0.0, -k2, k2])
+        };
+        let plane_k = chain(
+            t.left_shaft_stiffness_n_per_m,
+            t.right_shaft_stiffness_n_per_m,
+        );
+        let plane_c = chain(
+            t.left_shaft_damping_n_s_per_m,
+            t.right_shaft_damping_n_s_per_m,
+        );
+        let total: f64 = t.left_mass_kg + t.middle_mass_kg + t.right_mass_kg;
+        let rigid_plane = DMatrix::from_element(3, 1, 1.0 / total.sqrt());
+        let names = ["left mass", "middle mass", "right mass"];
+        let mut model = MechanicalModel {
+            mass: block_diagonal(&plane_m),
+            damping: block_diagonal(&plane_c),
+            stiffness: block_diagonal(&plane_k),
+            gyroscopic: DMatrix::zeros(6, 6),
+            translation: DMatrix::identity(6, 6),
+            points: names
+                .iter()
+                .enumerate()
+                .map(|(i, n)| Point {
+                    name: (*n).to_owned(),
+                    station: i + 1,
+                })
+                .collect(),
+            location_points: vec![
+                (Location::Bushing, 0),
+                (Location::Unbalance, 1),
+                (Location::DiskProbe, 1),
+                (Location::AmbSensor, 2),
+                (Location::AmbForce, 2),
+                (Location::Touchdown, 2),
+            ],
+            rigid_modes: block_diagonal_rect(&rigid_plane),
+            description: "three-mass model (Table III), 6 DOF".to_owned(),
+        };
+        if supports == Supports::Supported {
+            for axis in [Axis::X, Axis::Y] {
+                // Table III has one bushing value for both axes.
+                model.add_spring(
+                    Location::Bushing,
+                    axis,
+                    t.bushing_stiffness_n_per_m,
+                    t.bushing_damping_n_s_per_m,
+                )?;
+                model.add_spring(
+                    Location::AmbForce,
+                    axis,
+                    rig.spec.amb.position_stiffness_n_per_m,
+                    0.0,
+                )?;
+            }
+        }
+        Ok(model)
+    }
+}
+
+/// `[[a, 0], [0, a]]` for a rectangular `a`.
+fn block_diagonal_rect(a: &DMatrix<f64>) -> DMatrix<f64> {
+    let (r, c) = a.shape();
+    let mut m = DMatrix::zeros(2 * r, 2 * c);
+    m.view_mut((0, 0), (r, c)).copy_from(a);
+    m.view_mut((r, c), (r, c)).copy_from(a);
+    m
+}

@@ -1,0 +1,545 @@
+//! The rig description (`config/rk4-amb.toml`): a serde struct that mirrors the file, checked by
+//! [`RigSpec::validate`] so that every bad value is reported with its key and its source.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::rotor_file::{self, RotorFileError, RotorSpec};
+
+/// The built-in rig file, compiled in so every command works without `--config`.
+pub const BUILTIN_RIG_TOML: &str = include_str!("../../../config/rk4-amb.toml");
+/// The built-in rotor file (the thesis's Appendix A), referenced by the built-in rig.
+pub const BUILTIN_ROTOR_FILE: &str = include_str!("../../../config/rk4-rotor.txt");
+/// The name under which the built-in rig appears in messages.
+pub const BUILTIN_RIG_SOURCE: &str = "<built-in config/rk4-amb.toml>";
+
+/// Errors of loading a rig: I/O, TOML syntax and schema, out-of-range values, the rotor file.
+#[derive(Debug, thiserror::Error)]
+pub enum RigError {
+    #[error("cannot read rig file {}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{source_name}: {message}")]
+    Toml {
+        source_name: String,
+        message: String,
+    },
+    #[error("{source_name}: `{key}` = {value}: {expected}")]
+    Invalid {
+        source_name: String,
+        key: &'static str,
+        value: String,
+        expected: String,
+    },
+    #[error("{source_name}: rotor file: {error}")]
+    Rotor {
+        source_name: String,
+        error: RotorFileError,
+    },
+}
+
+/// Which AMB force model the plant steps with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AmbForceModel {
+    /// `F = -K_x x + K_i I_c` (eq. 2.2).
+    Linear,
+    /// The opposed-pair law of eq. 2.1 with per-coil currents `I_b ± I_c` clamped at zero.
+    ForceLaw,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigSection {
+    pub name: String,
+    pub rotor_file: PathBuf,
+    pub poisson_ratio: f64,
+    pub time_step_ns: u64,
+    pub gravity_m_per_s2: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Reduction {
+    pub mode_cutoff_hz: f64,
+    pub full_order: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShaftDamping {
+    pub modal_damping_ratio: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bushing {
+    pub station: usize,
+    pub stiffness_x_n_per_m: f64,
+    pub stiffness_y_n_per_m: f64,
+    pub damping_x_n_s_per_m: f64,
+    pub damping_y_n_s_per_m: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Amb {
+    pub force_station: usize,
+    pub force_model: AmbForceModel,
+    pub current_stiffness_n_per_a: f64,
+    pub position_stiffness_n_per_m: f64,
+    pub coil_turns: u32,
+    pub pole_area_m2: f64,
+    pub nominal_gap_m: f64,
+    pub pole_angle_deg: f64,
+    pub bias_current_a: f64,
+    pub saturation_current_a: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Amplifier {
+    pub bandwidth_hz: f64,
+    pub coil_resistance_ohm: f64,
+    pub coil_inductance_h: f64,
+    pub supply_voltage_v: f64,
+    pub current_limit_a: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sensor {
+    pub station: usize,
+    pub gain: f64,
+    pub offset_m: f64,
+    pub noise_rms_m: f64,
+    pub adc_bits: u32,
+    pub adc_range_m: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sensors {
+    pub amb: Sensor,
+    pub disk: Sensor,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Touchdown {
+    pub station: usize,
+    pub radial_clearance_m: f64,
+    pub contact_stiffness_n_per_m: f64,
+    pub contact_damping_n_s_per_m: f64,
+    pub friction_coefficient: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Unbalance {
+    pub station: usize,
+    pub magnitude_kg_m: f64,
+    pub phase_deg: f64,
+}
+
+/// Table III of the thesis: the approximate three-mass model.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThreeMass {
+    pub left_mass_kg: f64,
+    pub middle_mass_kg: f64,
+    pub right_mass_kg: f64,
+    pub bushing_stiffness_n_per_m: f64,
+    pub bushing_damping_n_s_per_m: f64,
+    pub left_shaft_stiffness_n_per_m: f64,
+    pub right_shaft_stiffness_n_per_m: f64,
+    pub left_shaft_damping_n_s_per_m: f64,
+    pub right_shaft_damping_n_s_per_m: f64,
+}
+
+/// The whole rig file, as written.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigSpec {
+    pub rig: RigSection,
+    pub reduction: Reduction,
+    pub shaft_damping: ShaftDamping,
+    pub bushing: Bushing,
+    pub amb: Amb,
+    pub amplifier: Amplifier,
+    pub sensors: Sensors,
+    pub touchdown: Touchdown,
+    pub unbalance: Unbalance,
+    pub three_mass: ThreeMass,
+}
+
+/// A validated rig with its rotor file loaded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rig {
+    /// Where the rig came from (a path or [`BUILTIN_RIG_SOURCE`]), for messages.
+    pub source: String,
+    pub spec: RigSpec,
+    pub rotor: RotorSpec,
+}
+
+/// What a valid value of one key looks like.
+#[derive(Clone, Copy)]
+enum Range {
+    Positive,
+    NonNegative,
+    Negative,
+    Finite,
+    Fraction,
+    Open01,
+}
+
+impl Range {
+    fn check(self, v: f64) -> Result<(), &'static str> {
+        let ok = v.is_finite()
+            && match self {
+                Range::Positive => v > 0.0,
+                Range::NonNegative => v >= 0.0,
+                Range::Negative => v < 0.0,
+                Range::Finite => true,
+                Range::Fraction => (0.0..1.0).contains(&v),
+                Range::Open01 => v > 0.0 && v < 0.5,
+            };
+        if ok {
+            return Ok(());
+        }
+        Err(match self {
+            Range::Positive => "expected a finite number > 0",
+            Range::NonNegative => "expected a finite number >= 0",
+            Range::Negative => {
+                "expected a finite number < 0 (an AMB's position stiffness is negative)"
+            }
+            Range::Finite => "expected a finite number",
+            Range::Fraction => "expected a finite number in [0, 1)",
+            Range::Open01 => "expected a finite number in (0, 0.5)",
+        })
+    }
+}
+
+impl RigSpec {
+    /// Parses a rig file's text; `source_name` is used in every error.
+    pub fn parse(text: &str, source_name: &str) -> Result<Self, RigError> {
+        let spec: RigSpec = toml::from_str(text).map_err(|e| RigError::Toml {
+            source_name: source_name.to_owned(),
+            message: e.to_string(),
+        })?;
+        spec.validate(source_name)?;
+        Ok(spec)
+    }
+
+    /// Checks every value's range (station numbers are checked against the rotor in
+    /// [`Rig::from_parts`]).
+    pub fn validate(&self, source_name: &str) -> Result<(), RigError> {
+        use Range::*;
+        let s = self;
+        let numbers: [(&'static str, f64, Range); 37] = [
+            ("rig.poisson_ratio", s.rig.poisson_ratio, Open01),
+            ("rig.gravity_m_per_s2", s.rig.gravity_m_per_s2, NonNegative),
+            (
+                "reduction.mode_cutoff_hz",
+                s.reduction.mode_cutoff_hz,
+                Positive,
+            ),
+            (
+                "shaft_damping.modal_damping_ratio",
+                s.shaft_damping.modal_damping_ratio,
+                Fraction,
+            ),
+            (
+                "bushing.stiffness_x_n_per_m",
+                s.bushing.stiffness_x_n_per_m,
+                NonNegative,
+            ),
+            (
+                "bushing.stiffness_y_n_per_m",
+                s.bushing.stiffness_y_n_per_m,
+                NonNegative,
+            ),
+            (
+                "bushing.damping_x_n_s_per_m",
+                s.bushing.damping_x_n_s_per_m,
+                NonNegative,
+            ),
+            (
+                "bushing.damping_y_n_s_per_m",
+                s.bushing.damping_y_n_s_per_m,
+                NonNegative,
+            ),
+            (
+                "amb.current_stiffness_n_per_a",
+                s.amb.current_stiffness_n_per_a,
+                Positive,
+            ),
+            (
+                "amb.position_stiffness_n_per_m",
+                s.amb.position_stiffness_n_per_m,
+                Negative,
+            ),
+            ("amb.pole_area_m2", s.amb.pole_area_m2, Positive),
+            ("amb.nominal_gap_m", s.amb.nominal_gap_m, Positive),
+            ("amb.pole_angle_deg", s.amb.pole_angle_deg, Finite),
+            ("amb.bias_current_a", s.amb.bias_current_a, Positive),
+            (
+                "amb.saturation_current_a",
+                s.amb.saturation_current_a,
+                Positive,
+            ),
+            ("amplifier.bandwidth_hz", s.amplifier.bandwidth_hz, Positive),
+            (
+                "amplifier.coil_resistance_ohm",
+                s.amplifier.coil_resistance_ohm,
+                Positive,
+            ),
+            (
+                "amplifier.coil_inductance_h",
+                s.amplifier.coil_inductance_h,
+                Positive,
+            ),
+            (
+                "amplifier.supply_voltage_v",
+                s.amplifier.supply_voltage_v,
+                Positive,
+            ),
+            (
+                "amplifier.current_limit_a",
+                s.amplifier.current_limit_a,
+                Positive,
+            ),
+            ("sensors.amb.gain", s.sensors.amb.gain, Finite),
+            ("sensors.amb.offset_m", s.sensors.amb.offset_m, Finite),
+            (
+                "sensors.amb.noise_rms_m",
+                s.sensors.amb.noise_rms_m,
+                NonNegative,
+            ),
+            (
+                "sensors.amb.adc_range_m",
+                s.sensors.amb.adc_range_m,
+                Positive,
+            ),
+            ("sensors.disk.gain", s.sensors.disk.gain, Finite),
+            ("sensors.disk.offset_m", s.sensors.disk.offset_m, Finite),
+            (
+                "sensors.disk.noise_rms_m",
+                s.sensors.disk.noise_rms_m,
+                NonNegative,
+            ),
+            (
+                "sensors.disk.adc_range_m",
+                s.sensors.disk.adc_range_m,
+                Positive,
+            ),
+            (
+                "touchdown.radial_clearance_m",
+                s.touchdown.radial_clearance_m,
+                Positive,
+            ),
+            (
+                "touchdown.contact_stiffness_n_per_m",
+                s.touchdown.contact_stiffness_n_per_m,
+                Positive,
+            ),
+            (
+                "touchdown.contact_damping_n_s_per_m",
+                s.touchdown.contact_damping_n_s_per_m,
+                NonNegative,
+            ),
+            (
+                "touchdown.friction_coefficient",
+                s.touchdown.friction_coefficient,
+                NonNegative,
+            ),
+            (
+                "unbalance.magnitude_kg_m",
+                s.unbalance.magnitude_kg_m,
+                NonNegative,
+            ),
+            ("unbalance.phase_deg", s.unbalance.phase_deg, Finite),
+            (
+                "three_mass.left_mass_kg",
+                s.three_mass.left_mass_kg,
+                Positive,
+            ),
+            (
+                "three_mass.middle_mass_kg",
+                s.three_mass.middle_mass_kg,
+                Positive,
+            ),
+            (
+                "three_mass.right_mass_kg",
+                s.three_mass.right_mass_kg,
+                Positive,
+            ),
+        ];
+        let more: [(&'static str, f64, Range); 6] = [
+            (
+                "three_mass.bushing_stiffness_n_per_m",
+                s.three_mass.bushing_stiffness_n_per_m,
+                NonNegative,
+            ),
+            (
+                "three_mass.bushing_damping_n_s_per_m",
+                s.three_mass.bushing_damping_n_s_per_m,
+                NonNegative,
+            ),
+            (
+                "three_mass.left_shaft_stiffness_n_per_m",
+                s.three_mass.left_shaft_stiffness_n_per_m,
+                Positive,
+            ),
+            (
+                "three_mass.right_shaft_stiffness_n_per_m",
+                s.three_mass.right_shaft_stiffness_n_per_m,
+                Positive,
+            ),
+            (
+                "three_mass.left_shaft_damping_n_s_per_m",
+                s.three_mass.left_shaft_damping_n_s_per_m,
+                NonNegative,
+            ),
+            (
+                "three_mass.right_shaft_damping_n_s_per_m",
+                s.three_mass.right_shaft_damping_n_s_per_m,
+                NonNegative,
+            ),
+        ];
+        for (key, value, range) in numbers.into_iter().chain(more) {
+            range.check(value).map_err(|expected| RigError::Invalid {
+                source_name: source_name.to_owned(),
+                key,
+                value: value.to_string(),
+                expected: expected.to_owned(),
+            })?;
+        }
+        let invalid = |key: &'static str, value: String, expected: &str| RigError::Invalid {
+            source_name: source_name.to_owned(),
+            key,
+            value,
+            expected: expected.to_owned(),
+        };
+        if s.rig.time_step_ns == 0 || s.rig.time_step_ns > 10_000_000 {
+            return Err(invalid(
+                "rig.time_step_ns",
+                s.rig.time_step_ns.to_string(),
+                "expected a step of 1 ns to 10 ms",
+            ));
+        }
+        if s.amb.coil_turns == 0 {
+            return Err(invalid(
+                "amb.coil_turns",
+                "0".into(),
+                "expected at least one turn",
+            ));
+        }
+        for (key, bits) in [
+            ("sensors.amb.adc_bits", s.sensors.amb.adc_bits),
+            ("sensors.disk.adc_bits", s.sensors.disk.adc_bits),
+        ] {
+            if !(1..=32).contains(&bits) {
+                return Err(invalid(key, bits.to_string(), "expected 1 to 32 bits"));
+            }
+        }
+        if s.touchdown.radial_clearance_m >= s.amb.nominal_gap_m {
+            return Err(invalid(
+                "touchdown.radial_clearance_m",
+                s.touchdown.radial_clearance_m.to_string(),
+                &format!("expected less than amb.nominal_gap_m = {} (the backup bearing must catch the rotor before it touches the AMB)", s.amb.nominal_gap_m),
+            ));
+        }
+        if s.amb.bias_current_a > s.amplifier.current_limit_a {
+            return Err(invalid(
+                "amb.bias_current_a",
+                s.amb.bias_current_a.to_string(),
+                &format!(
+                    "expected at most amplifier.current_limit_a = {}",
+                    s.amplifier.current_limit_a
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Every station key with its value, for the range check against the rotor file.
+    fn station_keys(&self) -> [(&'static str, usize); 6] {
+        let s = self;
+        [
+            ("bushing.station", s.bushing.station),
+            ("amb.force_station", s.amb.force_station),
+            ("sensors.amb.station", s.sensors.amb.station),
+            ("sensors.disk.station", s.sensors.disk.station),
+            ("touchdown.station", s.touchdown.station),
+            ("unbalance.station", s.unbalance.station),
+        ]
+    }
+}
+
+impl Rig {
+    /// The rig compiled into the binaries (`config/rk4-amb.toml` with `config/rk4-rotor.txt`).
+    pub fn builtin() -> Result<Self, RigError> {
+        let spec = RigSpec::parse(BUILTIN_RIG_TOML, BUILTIN_RIG_SOURCE)?;
+        let rotor =
+            rotor_file::parse_rotor_file(BUILTIN_ROTOR_FILE, "<built-in config/rk4-rotor.txt>")
+                .map_err(|error| RigError::Rotor {
+                    source_name: BUILTIN_RIG_SOURCE.to_owned(),
+                    error,
+                })?;
+        Self::from_parts(BUILTIN_RIG_SOURCE.to_owned(), spec, rotor)
+    }
+
+    /// Loads a rig file and the rotor file it names (relative to the rig file's folder).
+    pub fn load(path: &Path) -> Result<Self, RigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| RigError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        let source_name = path.display().to_string();
+        let spec = RigSpec::parse(&text, &source_name)?;
+        let rotor_path = path
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(&spec.rig.rotor_file);
+        let rotor = rotor_file::load_rotor_file(&rotor_path).map_err(|error| RigError::Rotor {
+            source_name: source_name.clone(),
+            error,
+        })?;
+        Self::from_parts(source_name, spec, rotor)
+    }
+
+    /// Joins a checked spec with its rotor, checking every station number against the rotor.
+    pub fn from_parts(source: String, spec: RigSpec, rotor: RotorSpec) -> Result<Self, RigError> {
+        let count = rotor.stations.len();
+        for (key, station) in spec.station_keys() {
+            if station == 0 || station > count {
+                return Err(RigError::Invalid {
+                    source_name: source,
+                    key,
+                    value: station.to_string(),
+                    expected: format!(
+                        "expected a station number 1..={count} of the rotor file {}",
+                        rotor.source
+                    ),
+                });
+            }
+        }
+        Ok(Rig {
+            source,
+            spec,
+            rotor,
+        })
+    }
+
+    /// The built-in rig, or the one at `path` when given.
+    pub fn builtin_or_load(path: Option<&Path>) -> Result<Self, RigError> {
+        match path {
+            Some(p) => Self::load(p),
+            None => Self::builtin(),
+        }
+    }
+}
