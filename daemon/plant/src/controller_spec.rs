@@ -245,8 +245,10 @@ mod tests {
                 let pid = g.kp_a_per_m + g.kd_a_s_per_m * s + g.ki_a_per_m_s / s;
                 let expected = gn * gl * pid;
                 let got = eval(&ss, s);
+                // Relative to the gain without the notch, which is exactly 0 at 514 Hz.
+                let scale = (gl * pid).norm();
                 assert!(
-                    (got - expected).norm() <= 1e-9 * expected.norm().max(1e-9),
+                    (got - expected).norm() <= 1e-9 * scale,
                     "f={f}: {got} vs {expected}"
                 );
             }
