@@ -4,7 +4,7 @@
 use serde::Serialize;
 
 use crate::lti::Lti;
-use crate::modes::{modes, ModesError, Whirl};
+use crate::modes::{modes_with_planar_threshold, ModesError, Whirl};
 
 /// Revolutions per minute to rad/s.
 pub const RAD_PER_S_PER_RPM: f64 = std::f64::consts::TAU / 60.0;
@@ -36,7 +36,8 @@ pub struct CampbellOptions {
     pub points: usize,
     /// Modes above this frequency are left out (controller filter poles, truncated modes).
     pub max_frequency_hz: f64,
-    /// Modes damped more than this are left out (overdamped local modes, filter poles).
+    /// Modes with `|ζ|` above this are left out (overdamped local modes, filter poles, and the
+    /// divergent root of the AMB's negative stiffness, which turns complex at speed).
     pub max_damping_ratio: f64,
 }
 
@@ -57,14 +58,14 @@ pub fn campbell(lti: &Lti, options: &CampbellOptions) -> Result<Campbell, ModesE
         } else {
             rpm
         };
-        let ms = modes(lti, eval_rpm * RAD_PER_S_PER_RPM)?;
+        let ms = modes_with_planar_threshold(lti, eval_rpm * RAD_PER_S_PER_RPM, 0.0)?;
         let keep = |w: Whirl| {
             ms.iter()
                 .filter(move |m| {
                     m.whirl == w
                         && m.frequency_hz > 0.0
                         && m.frequency_hz <= options.max_frequency_hz
-                        && m.damping_ratio <= options.max_damping_ratio
+                        && m.damping_ratio.abs() <= options.max_damping_ratio
                 })
                 .map(|m| m.frequency_hz)
                 .collect::<Vec<f64>>()

@@ -51,6 +51,17 @@ const PLANAR_WHIRL_RATIO: f64 = 1e-3;
 /// All modes of `lti` at `speed_rad_per_s`, sorted by frequency then natural frequency; one
 /// entry per complex-conjugate pair, every real root listed (unstable ones included).
 pub fn modes(lti: &Lti, speed_rad_per_s: f64) -> Result<Vec<Mode>, ModesError> {
+    modes_with_planar_threshold(lti, speed_rad_per_s, PLANAR_WHIRL_RATIO)
+}
+
+/// [`modes`] with the whirl ratio `|r|` below which a mode counts as planar: 0 classifies every
+/// oscillating mode at speed as forward or backward by the sign of `r` alone, which a Campbell
+/// diagram needs at low speed, where anisotropic supports make the modes nearly planar.
+pub fn modes_with_planar_threshold(
+    lti: &Lti,
+    speed_rad_per_s: f64,
+    planar_threshold: f64,
+) -> Result<Vec<Mode>, ModesError> {
     let unbalanced = lti.a(speed_rad_per_s);
     let scale = unbalanced.abs().max().max(1.0);
     let (a, d) = balance(&unbalanced);
@@ -74,6 +85,7 @@ pub fn modes(lti: &Lti, speed_rad_per_s: f64) -> Result<Vec<Mode>, ModesError> {
             Complex::new(0.0, 0.0),
             vector.as_ref(),
             speed_rad_per_s,
+            planar_threshold,
         ));
     }
     for &lambda in eigenvalues.iter() {
@@ -81,7 +93,13 @@ pub fn modes(lti: &Lti, speed_rad_per_s: f64) -> Result<Vec<Mode>, ModesError> {
             continue;
         }
         let vector = unbalance(eigenvector(&a, lambda));
-        out.push(describe(lti, lambda, vector.as_ref(), speed_rad_per_s));
+        out.push(describe(
+            lti,
+            lambda,
+            vector.as_ref(),
+            speed_rad_per_s,
+            planar_threshold,
+        ));
     }
     out.sort_by(|p, q| {
         p.frequency_hz
@@ -97,6 +115,7 @@ fn describe(
     lambda: Complex<f64>,
     vector: Option<&DVector<Complex<f64>>>,
     speed: f64,
+    planar: f64,
 ) -> Mode {
     let tau = std::f64::consts::TAU;
     let magnitude = lambda.norm();
@@ -106,7 +125,7 @@ fn describe(
         let m = mech.dof_count();
         let q = v.rows(0, m).into_owned();
         if lambda.im > 0.0 && speed != 0.0 {
-            whirl = whirl_of(mech, &q);
+            whirl = whirl_of(mech, &q, planar);
         }
         rigid = rigid_share(mech, &q) >= RIGID_SHARE;
     }
@@ -127,7 +146,11 @@ fn describe(
 /// Whirl from the translations `X_j`, `Y_j` of every point: with `x = Re(X e^{iωt})`, a forward
 /// (x → y, with the spin) circular orbit has `Y = −iX`, so `r = 2 Σ Im(X̄ Y) / Σ(|X|² + |Y|²)`
 /// is −1 for forward, +1 for backward and 0 for a planar mode.
-fn whirl_of(mech: &crate::mechanical::MechanicalModel, q: &DVector<Complex<f64>>) -> Whirl {
+fn whirl_of(
+    mech: &crate::mechanical::MechanicalModel,
+    q: &DVector<Complex<f64>>,
+    planar: f64,
+) -> Whirl {
     let t = mech.translation.map(|v| Complex::new(v, 0.0));
     let u = t * q;
     let p = mech.points.len();
@@ -141,9 +164,9 @@ fn whirl_of(mech: &crate::mechanical::MechanicalModel, q: &DVector<Complex<f64>>
         return Whirl::None;
     }
     let r = 2.0 * cross / norm;
-    if r < -PLANAR_WHIRL_RATIO {
+    if r < -planar {
         Whirl::Forward
-    } else if r > PLANAR_WHIRL_RATIO {
+    } else if r > planar {
         Whirl::Backward
     } else {
         Whirl::None

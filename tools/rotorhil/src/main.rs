@@ -1,1 +1,53 @@
-fn main() {}
+//! `rotorhil`: analysis commands on the rig's plant model — modes, Campbell diagram, frequency
+//! response — printing tables or JSON and drawing report-quality SVG plots.
+
+mod bode_cmd;
+mod campbell_cmd;
+mod model_args;
+mod modes_cmd;
+mod plot;
+
+use std::io::Write;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "rotorhil",
+    version,
+    about = "Analysis of the rotorhil rig: modes, Campbell diagram, frequency response"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Eigenvalues of the rig model as modes (frequency, damping, whirl).
+    Modes(modes_cmd::ModesArgs),
+    /// Whirl frequencies against speed, the 1× line and the critical speeds.
+    Campbell(campbell_cmd::CampbellArgs),
+    /// Frequency response between two signals (figs. 3.6, 3.12, 3.13 of the thesis).
+    Bode(bode_cmd::BodeArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let mut out = String::new();
+    let result = match cli.command {
+        Command::Modes(args) => modes_cmd::run(&mut out, &args),
+        Command::Campbell(args) => campbell_cmd::run(&mut out, &args),
+        Command::Bode(args) => bode_cmd::run(&mut out, &args),
+    };
+    // Whatever was produced is printed even on error; a closed pipe (`| head`) is not an error.
+    let _ = std::io::stdout().write_all(out.as_bytes());
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("rotorhil: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

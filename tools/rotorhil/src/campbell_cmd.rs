@@ -1,0 +1,164 @@
+//! `rotorhil campbell`: whirl branches against speed, the 1× line, critical speeds.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use clap::Args;
+use rotorhil_plant::campbell::{campbell, CampbellOptions};
+use rotorhil_plant::modes::Whirl;
+
+use crate::model_args::ModelArgs;
+use crate::plot::{write_svg, Axis, Figure, Panel, Series, SeriesStyle};
+
+#[derive(Debug, Clone, Args)]
+pub struct CampbellArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Highest speed (rpm); the rig's motor reaches 15 000 rpm.
+    #[arg(long, default_value_t = 15_000.0)]
+    pub max_rpm: f64,
+    /// Number of speeds from 0 to --max-rpm.
+    #[arg(long, default_value_t = 300)]
+    pub points: usize,
+    /// Highest whirl frequency shown (Hz).
+    #[arg(long, default_value_t = 1000.0)]
+    pub max_hz: f64,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the diagram as SVG.
+    #[arg(long, value_name = "FILE")]
+    pub svg: Option<PathBuf>,
+}
+
+pub fn run(out: &mut String, args: &CampbellArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.max_rpm.is_finite() && args.max_rpm > 0.0,
+        "--max-rpm {} must be a positive number",
+        args.max_rpm
+    );
+    anyhow::ensure!(
+        args.points >= 2,
+        "--points {} must be at least 2",
+        args.points
+    );
+    anyhow::ensure!(
+        args.max_hz.is_finite() && args.max_hz > 0.0,
+        "--max-hz {} must be a positive number",
+        args.max_hz
+    );
+    let built = args.model.build()?;
+    let lti = built.lti_for_modes()?;
+    let options = CampbellOptions {
+        max_speed_rpm: args.max_rpm,
+        points: args.points,
+        max_frequency_hz: args.max_hz,
+        max_damping_ratio: 0.5,
+    };
+    let diagram = campbell(&lti, &options)?;
+    if let Some(path) = &args.svg {
+        write_svg(&figure(&diagram, &built.short), path)?;
+    }
+    if args.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&diagram)?)?;
+        return Ok(());
+    }
+    writeln!(out, "{}", built.description)?;
+    writeln!(
+        out,
+        "{} speeds from 0 to {} rpm; {} forward and {} backward branches below {} Hz",
+        diagram.speeds_rpm.len(),
+        args.max_rpm,
+        diagram.forward_hz.len(),
+        diagram.backward_hz.len(),
+        args.max_hz
+    )?;
+    writeln!(out, "critical speeds (crossings of the 1x line):")?;
+    if diagram.critical_speeds.is_empty() {
+        writeln!(out, "  none below {} rpm", args.max_rpm)?;
+    }
+    for c in &diagram.critical_speeds {
+        let whirl = if c.whirl == Whirl::Forward {
+            "forward"
+        } else {
+            "backward"
+        };
+        writeln!(
+            out,
+            "  {:>10.1} rpm  {:>8.2} Hz  {} branch {}",
+            c.speed_rpm,
+            c.frequency_hz,
+            whirl,
+            c.branch + 1
+        )?;
+    }
+    if let Some(path) = &args.svg {
+        writeln!(out, "wrote {}", path.display())?;
+    }
+    Ok(())
+}
+
+fn figure(d: &rotorhil_plant::campbell::Campbell, description: &str) -> Figure {
+    let mut series = Vec::new();
+    let branch_series = |branches: &[Vec<f64>], label: &str, style| {
+        branches
+            .iter()
+            .enumerate()
+            .map(|(i, f)| Series {
+                label: if i == 0 {
+                    label.to_owned()
+                } else {
+                    String::new()
+                },
+                points: d
+                    .speeds_rpm
+                    .iter()
+                    .copied()
+                    .zip(f.iter().copied())
+                    .collect(),
+                style,
+            })
+            .collect::<Vec<_>>()
+    };
+    series.extend(branch_series(
+        &d.forward_hz,
+        "forward whirl (solid)",
+        SeriesStyle::Line,
+    ));
+    series.extend(branch_series(
+        &d.backward_hz,
+        "backward whirl (dashed)",
+        SeriesStyle::Dashed,
+    ));
+    let max_rpm = d.speeds_rpm.last().copied().unwrap_or(0.0);
+    series.push(Series {
+        label: "1x (synchronous)".to_owned(),
+        points: vec![(0.0, 0.0), (max_rpm, max_rpm / 60.0)],
+        style: SeriesStyle::Dashed,
+    });
+    series.push(Series {
+        label: "critical speeds".to_owned(),
+        points: d
+            .critical_speeds
+            .iter()
+            .map(|c| (c.speed_rpm, c.frequency_hz))
+            .collect(),
+        style: SeriesStyle::Markers,
+    });
+    Figure {
+        title: format!("Campbell diagram: {description}"),
+        x: Axis {
+            label: "Rotor speed (rpm)".to_owned(),
+            log: false,
+            range: Some((0.0, max_rpm)),
+        },
+        panels: vec![Panel {
+            y: Axis {
+                label: "Whirl frequency (Hz)".to_owned(),
+                log: false,
+                range: None,
+            },
+            series,
+        }],
+    }
+}
