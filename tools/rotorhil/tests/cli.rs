@@ -1,0 +1,163 @@
+//! The `rotorhil` command as a user runs it: exit codes, JSON shape, files written.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn rotorhil(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rotorhil"))
+        .args(args)
+        .output()
+        .expect("runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("rotorhil-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+#[test]
+fn modes_json_has_the_documented_fields_sorted_by_frequency() {
+    let out = rotorhil(&["modes", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let modes = v["modes"].as_array().expect("modes array");
+    assert!(!modes.is_empty());
+    let mut last = -1.0;
+    for m in modes {
+        for key in [
+            "frequency_hz",
+            "natural_frequency_hz",
+            "damping_ratio",
+            "growth_rate_per_s",
+        ] {
+            assert!(m[key].is_f64(), "{key} in {m}");
+        }
+        assert!(["forward", "backward", "none"].contains(&m["whirl"].as_str().expect("whirl")));
+        assert!(m["rigid"].is_boolean());
+        let f = m["frequency_hz"].as_f64().expect("f");
+        assert!(f >= last, "not sorted: {f} after {last}");
+        last = f;
+    }
+    // The open loop lists its unstable real root rather than dropping it.
+    assert!(modes
+        .iter()
+        .any(|m| m["growth_rate_per_s"].as_f64() > Some(0.0)));
+}
+
+#[test]
+fn modes_of_both_models_in_every_loop() {
+    for model in ["fe", "three-mass"] {
+        for lp in [
+            &["--free-free"][..],
+            &["--supported"],
+            &["--closed-loop", "A"],
+            &["--closed-loop", "B"],
+        ] {
+            let mut args = vec!["modes", "--model", model, "--speed-rpm", "2000"];
+            args.extend_from_slice(lp);
+            let out = rotorhil(&args);
+            assert!(
+                out.status.success(),
+                "{args:?}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            assert!(String::from_utf8_lossy(&out.stdout).contains("frequency_hz"));
+        }
+    }
+}
+
+#[test]
+fn campbell_writes_json_and_svg() {
+    let dir = scratch("campbell");
+    let svg = dir.join("campbell.svg");
+    let out = rotorhil(&[
+        "campbell",
+        "--points",
+        "40",
+        "--json",
+        "--svg",
+        svg.to_str().expect("utf8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(v["speeds_rpm"].as_array().expect("speeds").len(), 40);
+    assert!(!v["forward_hz"].as_array().expect("forward").is_empty());
+    assert!(!v["critical_speeds"]
+        .as_array()
+        .expect("criticals")
+        .is_empty());
+    let text = std::fs::read_to_string(&svg).expect("svg written");
+    assert!(text.contains("Rotor speed (rpm)") && text.contains("Whirl frequency (Hz)"));
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn bode_writes_csv_and_svg_with_the_resonance() {
+    let dir = scratch("bode");
+    let (csv, svg) = (dir.join("b.csv"), dir.join("b.svg"));
+    let out = rotorhil(&[
+        "bode",
+        "--input",
+        "amb-current-x",
+        "--output",
+        "amb-sensor-x",
+        "--closed-loop",
+        "B",
+        "--csv",
+        csv.to_str().expect("utf8"),
+        "--svg",
+        svg.to_str().expect("utf8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).expect("csv");
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("frequency_hz,magnitude_m_per_A,magnitude_db,phase_deg")
+    );
+    // The peak of the closed-loop response sits near the closed-loop first mode (~29.5 Hz).
+    let (mut best_f, mut best_m) = (0.0, 0.0);
+    for line in lines {
+        let cols: Vec<f64> = line
+            .split(',')
+            .map(|c| c.parse().expect("number"))
+            .collect();
+        if cols[1] > best_m {
+            (best_f, best_m) = (cols[0], cols[1]);
+        }
+    }
+    assert!((27.0..32.0).contains(&best_f), "peak at {best_f} Hz");
+    assert!(std::fs::read_to_string(&svg)
+        .expect("svg")
+        .contains("Phase (deg)"));
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn bad_arguments_fail_with_a_clear_message() {
+    let out = rotorhil(&["bode", "--output", "amb-sensor-z"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown signal `amb-sensor-z`"));
+    let out = rotorhil(&["modes", "--closed-loop", "/nonexistent/ctl.toml"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/ctl.toml"));
+    let out = rotorhil(&["modes", "--config", "/nonexistent/rig.toml"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/rig.toml"));
+    let out = rotorhil(&["campbell", "--max-rpm=-5"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--max-rpm -5"));
+}
