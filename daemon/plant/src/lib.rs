@@ -11,6 +11,7 @@ pub mod balance;
 pub mod beam;
 pub mod campbell;
 pub mod controller_spec;
+pub mod discrete;
 pub mod lti;
 pub mod mechanical;
 pub mod modal;

@@ -339,6 +339,17 @@ impl Lti {
     }
 }
 
+impl Lti {
+    /// Position of `signal` in a list of inputs or outputs (`kind` names which, for the error).
+    pub fn signal_index(
+        list: &[Signal],
+        signal: Signal,
+        kind: &'static str,
+    ) -> Result<usize, LtiError> {
+        index_of(list, signal, kind)
+    }
+}
+
 fn index_of(list: &[Signal], signal: Signal, kind: &'static str) -> Result<usize, LtiError> {
     list.iter()
         .position(|&s| s == signal)
