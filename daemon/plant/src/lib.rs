@@ -19,3 +19,4 @@ pub mod modes;
 pub mod rig;
 pub mod rotor;
 pub mod rotor_file;
+pub mod unbalance;
