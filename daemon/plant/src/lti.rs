@@ -29,11 +29,21 @@ pub enum Signal {
     DiskProbe(Axis),
     /// Output: the coil control current delivered by the amplifier, A.
     CoilCurrent(Axis),
+    /// Input: a force at the touchdown bearing's station, N.
+    TouchdownForce(Axis),
+    /// Input: gravity along −y, m/s² (the rig's `gravity_m_per_s2`).
+    Gravity,
+    /// Output: displacement at the touchdown bearing's station, m.
+    TouchdownPosition(Axis),
+    /// Output: velocity at the touchdown bearing's station, m/s.
+    TouchdownVelocity(Axis),
+    /// Output: displacement at the AMB force centre (the gap the force law sees), m.
+    AmbForcePosition(Axis),
 }
 
 impl Signal {
     /// Every signal, for listing names in messages.
-    pub const ALL: [Signal; 12] = [
+    pub const ALL: [Signal; 21] = [
         Signal::AmbCurrent(Axis::X),
         Signal::AmbCurrent(Axis::Y),
         Signal::DiskForce(Axis::X),
@@ -46,14 +56,28 @@ impl Signal {
         Signal::DiskProbe(Axis::Y),
         Signal::CoilCurrent(Axis::X),
         Signal::CoilCurrent(Axis::Y),
+        Signal::TouchdownForce(Axis::X),
+        Signal::TouchdownForce(Axis::Y),
+        Signal::Gravity,
+        Signal::TouchdownPosition(Axis::X),
+        Signal::TouchdownPosition(Axis::Y),
+        Signal::TouchdownVelocity(Axis::X),
+        Signal::TouchdownVelocity(Axis::Y),
+        Signal::AmbForcePosition(Axis::X),
+        Signal::AmbForcePosition(Axis::Y),
     ];
 
     /// SI unit of the signal.
     pub fn unit(self) -> &'static str {
         match self {
             Signal::AmbCurrent(_) | Signal::CoilCurrent(_) => "A",
-            Signal::DiskForce(_) | Signal::AmbForce(_) => "N",
-            Signal::AmbSensor(_) | Signal::DiskProbe(_) => "m",
+            Signal::DiskForce(_) | Signal::AmbForce(_) | Signal::TouchdownForce(_) => "N",
+            Signal::AmbSensor(_)
+            | Signal::DiskProbe(_)
+            | Signal::TouchdownPosition(_)
+            | Signal::AmbForcePosition(_) => "m",
+            Signal::TouchdownVelocity(_) => "m/s",
+            Signal::Gravity => "m/s^2",
         }
     }
 }
@@ -61,12 +85,17 @@ impl Signal {
 impl fmt::Display for Signal {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let (name, axis) = match self {
+            Signal::Gravity => return write!(f, "gravity"),
             Signal::AmbCurrent(a) => ("amb-current", a),
             Signal::DiskForce(a) => ("disk-force", a),
             Signal::AmbForce(a) => ("amb-force", a),
             Signal::AmbSensor(a) => ("amb-sensor", a),
             Signal::DiskProbe(a) => ("disk-probe", a),
             Signal::CoilCurrent(a) => ("coil-current", a),
+            Signal::TouchdownForce(a) => ("touchdown-force", a),
+            Signal::TouchdownPosition(a) => ("touchdown-position", a),
+            Signal::TouchdownVelocity(a) => ("touchdown-velocity", a),
+            Signal::AmbForcePosition(a) => ("amb-force-position", a),
         };
         let axis = match axis {
             Axis::X => "x",

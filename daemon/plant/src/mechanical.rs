@@ -44,6 +44,8 @@ pub enum Supports {
     FreeFree,
     /// The bushing and the AMB's negative position stiffness `K_x` (open loop).
     Supported,
+    /// The bushing only: the AMB force comes from the force law, outside the linear model.
+    BushingOnly,
 }
 
 /// One point where translations are known, by index into the translation rows.
@@ -69,6 +71,10 @@ pub struct MechanicalModel {
     /// M-orthonormal basis of the free-free rigid-body motions, in generalised coordinates
     /// (`m × r`, possibly `r = 0`).
     pub rigid_modes: DMatrix<f64>,
+    /// Generalised force of a unit gravity (1 m/s²) acting along −y on every mass of the
+    /// rotor: `−Tᵀ`-weighted consistent masses, so the FE shaft's own weight is distributed
+    /// exactly as its mass is.
+    pub gravity_load_per_m_per_s2: DVector<f64>,
     /// A short description for reports ("FE, 14 modes below 1500 Hz", …).
     pub description: String,
 }
@@ -145,6 +151,12 @@ impl MechanicalModel {
         for i in 0..n {
             select[(i, 2 * i)] = 1.0;
         }
+        // −M w, w = unit translation of one plane: the weight of one unit of gravity.
+        let mut unit_translation = DVector::zeros(plane_dofs);
+        for i in 0..n {
+            unit_translation[2 * i] = 1.0;
+        }
+        let plane_gravity = -(&rotor.plane_mass * &unit_translation);
         let mut model = if full_order {
             let phi = &modes.shapes;
             let m = &rotor.plane_mass;
@@ -161,6 +173,11 @@ impl MechanicalModel {
                 points: Vec::new(),
                 location_points: Vec::new(),
                 rigid_modes: block_diagonal_rect(&rigid_plane),
+                gravity_load_per_m_per_s2: {
+                    let mut g = DVector::zeros(2 * plane_dofs);
+                    g.rows_mut(plane_dofs, plane_dofs).copy_from(&plane_gravity);
+                    g
+                },
                 description: format!("FE full order, {} DOF", rotor.dof_count()),
             }
         } else {
@@ -177,7 +194,12 @@ impl MechanicalModel {
                 rigid[(r, r)] = 1.0;
                 rigid[(h + r, modes.rigid_count + r)] = 1.0;
             }
+            let mut gravity = DVector::zeros(2 * h);
+            gravity
+                .rows_mut(h, h)
+                .copy_from(&(phi.transpose() * &plane_gravity));
             MechanicalModel {
+                gravity_load_per_m_per_s2: gravity,
                 mass: DMatrix::identity(2 * h, 2 * h),
                 damping: block_diagonal(&DMatrix::from_diagonal(&w.map(|w| 2.0 * zeta * w))),
                 stiffness: block_diagonal(&DMatrix::from_diagonal(&w.map(|w| w * w))),
@@ -213,7 +235,7 @@ impl MechanicalModel {
             (Location::Touchdown, spec.touchdown.station - 1),
         ];
         debug_assert_eq!(rotor.dof(0, Dof::Y), plane_dofs);
-        if supports == Supports::Supported {
+        if supports != Supports::FreeFree {
             let b = &spec.bushing;
             model.add_spring(
                 Location::Bushing,
@@ -227,6 +249,8 @@ impl MechanicalModel {
                 b.stiffness_y_n_per_m,
                 b.damping_y_n_s_per_m,
             )?;
+        }
+        if supports == Supports::Supported {
             for axis in [Axis::X, Axis::Y] {
                 model.add_spring(
                     Location::AmbForce,
@@ -285,10 +309,18 @@ impl MechanicalModel {
                 (Location::Touchdown, 2),
             ],
             rigid_modes: block_diagonal_rect(&rigid_plane),
+            gravity_load_per_m_per_s2: DVector::from_vec(vec![
+                0.0,
+                0.0,
+                0.0,
+                -t.left_mass_kg,
+                -t.middle_mass_kg,
+                -t.right_mass_kg,
+            ]),
             description: "three-mass model (Table III), 6 DOF".to_owned(),
         };
-        if supports == Supports::Supported {
-            for axis in [Axis::X, Axis::Y] {
+        for axis in [Axis::X, Axis::Y] {
+            if supports != Supports::FreeFree {
                 // Table III has one bushing value for both axes.
                 model.add_spring(
                     Location::Bushing,
@@ -296,6 +328,8 @@ impl MechanicalModel {
                     t.bushing_stiffness_n_per_m,
                     t.bushing_damping_n_s_per_m,
                 )?;
+            }
+            if supports == Supports::Supported {
                 model.add_spring(
                     Location::AmbForce,
                     axis,

@@ -160,6 +160,16 @@ pub struct ThreeMass {
     pub right_shaft_damping_n_s_per_m: f64,
 }
 
+/// How the daemon steps the plant.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantStepping {
+    pub max_speed_rpm: f64,
+    pub speed_grid_step_rpm: f64,
+    pub touchdown_substeps: u32,
+    pub noise_seed: u64,
+}
+
 /// The whole rig file, as written.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -174,6 +184,7 @@ pub struct RigSpec {
     pub touchdown: Touchdown,
     pub unbalance: Unbalance,
     pub three_mass: ThreeMass,
+    pub plant: PlantStepping,
 }
 
 /// A validated rig with its rotor file loaded.
@@ -378,7 +389,13 @@ impl RigSpec {
                 Positive,
             ),
         ];
-        let more: [(&'static str, f64, Range); 6] = [
+        let more: [(&'static str, f64, Range); 8] = [
+            ("plant.max_speed_rpm", s.plant.max_speed_rpm, Positive),
+            (
+                "plant.speed_grid_step_rpm",
+                s.plant.speed_grid_step_rpm,
+                Positive,
+            ),
             (
                 "three_mass.bushing_stiffness_n_per_m",
                 s.three_mass.bushing_stiffness_n_per_m,
@@ -429,6 +446,20 @@ impl RigSpec {
                 "rig.time_step_ns",
                 s.rig.time_step_ns.to_string(),
                 "expected a step of 1 ns to 10 ms",
+            ));
+        }
+        if !(1..=1000).contains(&s.plant.touchdown_substeps) {
+            return Err(invalid(
+                "plant.touchdown_substeps",
+                s.plant.touchdown_substeps.to_string(),
+                "expected 1 to 1000 sub-steps",
+            ));
+        }
+        if s.plant.max_speed_rpm / s.plant.speed_grid_step_rpm > 100_000.0 {
+            return Err(invalid(
+                "plant.speed_grid_step_rpm",
+                s.plant.speed_grid_step_rpm.to_string(),
+                "expected at most 100 000 grid points up to plant.max_speed_rpm",
             ));
         }
         if s.amb.coil_turns == 0 {
