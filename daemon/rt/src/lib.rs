@@ -1,0 +1,12 @@
+//! rotorhil-rt: everything around the plant step that is not physics — which command the step
+//! gets (lockstep with a delay of `d` steps), what a bad command does (counted, last good one
+//! held), what a run measures (statistics, a digest of every sensor frame), and the bridge from
+//! controller files to the reference controller.
+//!
+//! The plant itself stays in `rotorhil-plant`; nothing here reaches inside its step.
+
+pub mod command_check;
+pub mod controller_bridge;
+pub mod digest;
+pub mod lockstep;
+pub mod stats;

@@ -1,0 +1,147 @@
+//! Lockstep pacing: no clock. At step `k` the loop samples the sensors, asks the controller,
+//! and steps the plant with the command that answered step `k − d` (`d` = input delay, like a
+//! digital controller whose output appears one sample later). Until the first answers arrive
+//! the command is zero. As fast as the controller allows, and deterministic.
+
+use rotorhil_plant::plant::{Command, Plant, PlantState, SensorReadings};
+use serde::Serialize;
+
+use crate::command_check::{CommandCheck, Rejections};
+use crate::digest::SensorDigest;
+use crate::stats::RunStats;
+
+/// The longest input delay the loop supports (steps).
+pub const MAX_INPUT_DELAY_STEPS: usize = 64;
+
+/// Anything that answers a sensor frame with a command.
+pub trait CommandSource {
+    fn command(&mut self, readings: &SensorReadings) -> Command;
+}
+
+/// The reference controller run in-process on the AMB sensor readings.
+pub struct InternalController(pub rotorhil_controller::Controller);
+
+impl CommandSource for InternalController {
+    fn command(&mut self, r: &SensorReadings) -> Command {
+        let (x, y) = self.0.step(r.amb_x.value_m, r.amb_y.value_m);
+        Command {
+            current_x_a: x,
+            current_y_a: y,
+        }
+    }
+}
+
+/// A change that takes effect at a step boundary.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    /// Ramp to a speed at an acceleration (0 jumps).
+    SetSpeed {
+        speed_rpm: f64,
+        accel_rpm_per_s: f64,
+    },
+    /// Switch the AMB (bias and control current) on or off.
+    AmbEnabled { enabled: bool },
+    /// Replace the disk unbalance.
+    SetUnbalance { magnitude_kg_m: f64, phase_deg: f64 },
+}
+
+/// An event and the step at whose start it applies.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ScheduledEvent {
+    pub step: u64,
+    #[serde(flatten)]
+    pub event: Event,
+}
+
+/// What a lockstep run produced.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LockstepOutcome {
+    pub steps: u64,
+    pub sensor_digest: String,
+    pub stats: RunStats,
+    pub rejected_commands: Rejections,
+    pub touchdown_contacts: u64,
+    /// Every event with the step it took effect at, for replay.
+    pub applied_events: Vec<ScheduledEvent>,
+}
+
+/// Options of a lockstep run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LockstepOptions {
+    pub steps: u64,
+    pub input_delay_steps: usize,
+    /// Events, in any order; each applies at the start of its step.
+    pub events: Vec<ScheduledEvent>,
+    /// Commands beyond `±max_current_a` are rejected.
+    pub max_current_a: f64,
+}
+
+/// Runs `options.steps` steps; `observe` sees every frame (after the digest has it).
+pub fn run_lockstep(
+    plant: &Plant,
+    state: &mut PlantState,
+    source: &mut dyn CommandSource,
+    options: &LockstepOptions,
+    observe: &mut dyn FnMut(&SensorReadings, &PlantState),
+) -> LockstepOutcome {
+    let d = options.input_delay_steps.min(MAX_INPUT_DELAY_STEPS);
+    let mut events = options.events.clone();
+    events.sort_by_key(|e| e.step);
+    let mut applied_events = Vec::with_capacity(events.len());
+    let mut next_event = 0;
+    let mut pending = [Command::default(); MAX_INPUT_DELAY_STEPS + 1];
+    let ring = pending.len() as u64;
+    let mut check = CommandCheck::new(options.max_current_a);
+    let mut digest = SensorDigest::new();
+    let mut stats = RunStats::default();
+    for _ in 0..options.steps {
+        while next_event < events.len() && events[next_event].step <= state.step {
+            let e = ScheduledEvent {
+                step: state.step,
+                event: events[next_event].event,
+            };
+            apply_event(plant, state, &e.event);
+            applied_events.push(e);
+            next_event += 1;
+        }
+        let k = state.step;
+        let readings = plant.sense(state);
+        digest.update(&readings);
+        stats.update(&readings);
+        observe(&readings, state);
+        let command = check.check(source.command(&readings));
+        pending[((k + d as u64) % ring) as usize] = command;
+        let applied = pending[(k % ring) as usize];
+        plant.step(state, &applied);
+    }
+    LockstepOutcome {
+        steps: options.steps,
+        sensor_digest: digest.hex(),
+        stats: stats.finished(),
+        rejected_commands: check.rejections,
+        touchdown_contacts: state.touchdown_contacts,
+        applied_events,
+    }
+}
+
+/// Applies one event to the plant state.
+pub fn apply_event(plant: &Plant, state: &mut PlantState, event: &Event) {
+    let rpm = rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
+    match *event {
+        Event::SetSpeed {
+            speed_rpm,
+            accel_rpm_per_s,
+        } => plant.set_speed(state, speed_rpm * rpm, accel_rpm_per_s * rpm),
+        Event::AmbEnabled { enabled } => state.amb_enabled = enabled,
+        Event::SetUnbalance {
+            magnitude_kg_m,
+            phase_deg,
+        } => {
+            state.unbalance = rotorhil_plant::unbalance::Unbalance {
+                magnitude_kg_m,
+                phase_rad: phase_deg.to_radians(),
+            }
+        }
+    }
+}

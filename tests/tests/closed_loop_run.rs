@@ -1,0 +1,322 @@
+//! The stepped plant in lockstep with the reference controller, against the frequency domain,
+//! the modes, energy conservation, and the touchdown bearing.
+
+use nalgebra::{Complex, DMatrix, DVector};
+use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
+use rotorhil_plant::controller_spec::ControllerSpec;
+use rotorhil_plant::discrete::DiscretePlant;
+use rotorhil_plant::lti::{Lti, Signal};
+use rotorhil_plant::mechanical::{Axis, Location, MechanicalModel, Supports};
+use rotorhil_plant::modes::modes;
+use rotorhil_plant::plant::{Plant, PlantState, SensorReadings};
+use rotorhil_rt::lockstep::{run_lockstep, Event, LockstepOptions, ScheduledEvent};
+use rotorhil_tests::{ideal_sensor_rig, internal_controller, sine_amplitude};
+
+fn options(steps: u64, events: Vec<ScheduledEvent>) -> LockstepOptions {
+    LockstepOptions {
+        steps,
+        input_delay_steps: 1,
+        events,
+        max_current_a: 2.5,
+    }
+}
+
+fn c(v: f64) -> Complex<f64> {
+    Complex::new(v, 0.0)
+}
+
+/// Steady-state unbalance response of the discrete closed loop (plant ZOH at the speed, the
+/// controller's own discrete G(z), one step of input delay), at the AMB sensor and the disk.
+fn discrete_unbalance_response(
+    rig: &rotorhil_plant::rig::Rig,
+    plant: &Plant,
+    controller: &rotorhil_rt::lockstep::InternalController,
+    rpm: f64,
+) -> [f64; 4] {
+    let mech = MechanicalModel::finite_element(rig, Supports::Supported, false).expect("fe");
+    let lti = Lti::for_step(&mech, rig, true).expect("step lti");
+    let omega = rpm * RAD_PER_S_PER_RPM;
+    let d = DiscretePlant::zoh(&lti, omega, plant.step_s);
+    let f_hz = omega / std::f64::consts::TAU;
+    let n = d.phi.nrows();
+    let z = Complex::from_polar(1.0, omega * plant.step_s);
+    let kx = controller.0.x.frequency_response(f_hz);
+    let ky = controller.0.y.frequency_response(f_hz);
+    // u = −G(z) z⁻¹ y_sensor per axis.
+    let g = [
+        Complex::new(-kx.re, -kx.im) / z,
+        Complex::new(-ky.re, -ky.im) / z,
+    ];
+    let idx = |s| d.input_index(s).expect("input");
+    let out = |s| d.output_index(s).expect("output");
+    let mut m = DMatrix::<Complex<f64>>::identity(n, n) * z - d.phi.map(c);
+    for (k, axis) in [Axis::X, Axis::Y].into_iter().enumerate() {
+        let gamma_u = d.gamma.column(idx(Signal::AmbCurrent(axis))).map(c);
+        let c_s = d.c.row(out(Signal::AmbSensor(axis))).map(c);
+        m -= gamma_u * c_s * g[k];
+    }
+    let me = rig.spec.unbalance.magnitude_kg_m * omega * omega;
+    let f = d.gamma.column(idx(Signal::DiskForce(Axis::X))).map(c) * c(me)
+        + d.gamma.column(idx(Signal::DiskForce(Axis::Y))).map(c) * Complex::new(0.0, -me);
+    let x: DVector<Complex<f64>> = m.lu().solve(&f).expect("regular");
+    let amp = |s| (d.c.row(out(s)).map(c) * &x)[0].norm();
+    [
+        amp(Signal::AmbSensor(Axis::X)),
+        amp(Signal::AmbSensor(Axis::Y)),
+        amp(Signal::DiskProbe(Axis::X)),
+        amp(Signal::DiskProbe(Axis::Y)),
+    ]
+}
+
+#[test]
+fn unbalance_orbits_match_the_discrete_frequency_response_within_half_a_percent() {
+    let rig = ideal_sensor_rig(false);
+    let plant = Plant::new(&rig, false).expect("plant");
+    for rpm in [1000.0, 1600.0, 2000.0, 2500.0] {
+        let mut ctl = internal_controller(&rig, &plant, "B");
+        let expected = discrete_unbalance_response(&rig, &plant, &ctl, rpm);
+        let mut state = plant.initial_state(rpm * RAD_PER_S_PER_RPM);
+        let settle = 60_000u64;
+        let window = 20_000u64;
+        let mut samples: [Vec<(f64, f64)>; 4] = Default::default();
+        let mut observe = |r: &SensorReadings, _: &PlantState| {
+            if r.step >= settle {
+                let t = r.time_ns as f64 * 1e-9;
+                for (k, v) in [
+                    r.amb_x.value_m,
+                    r.amb_y.value_m,
+                    r.disk_x.value_m,
+                    r.disk_y.value_m,
+                ]
+                .into_iter()
+                .enumerate()
+                {
+                    samples[k].push((t, v));
+                }
+            }
+        };
+        run_lockstep(
+            &plant,
+            &mut state,
+            &mut ctl,
+            &options(settle + window, vec![]),
+            &mut observe,
+        );
+        let omega = rpm * RAD_PER_S_PER_RPM;
+        for k in 0..4 {
+            let got = sine_amplitude(&samples[k], omega);
+            let rel = (got - expected[k]).abs() / expected[k];
+            assert!(rel < 0.005, "{rpm} rpm channel {k}: simulated {got:.4e} m vs frequency domain {:.4e} m ({rel:.2e})", expected[k]);
+        }
+    }
+}
+
+#[test]
+fn two_lockstep_runs_give_the_same_digest_and_a_new_seed_another() {
+    let run = |seed: u64| {
+        let mut rig = rotorhil_plant::rig::Rig::builtin().expect("rig");
+        rig.spec.plant.noise_seed = seed;
+        let plant = Plant::new(&rig, false).expect("plant");
+        let mut ctl = internal_controller(&rig, &plant, "B");
+        let mut state = plant.initial_state(2000.0 * RAD_PER_S_PER_RPM);
+        run_lockstep(
+            &plant,
+            &mut state,
+            &mut ctl,
+            &options(20_000, vec![]),
+            &mut |_, _| {},
+        )
+    };
+    let (a, b, other) = (run(1), run(1), run(2));
+    assert_eq!(a.sensor_digest, b.sensor_digest);
+    assert_eq!(a, b);
+    assert_ne!(
+        a.sensor_digest, other.sensor_digest,
+        "the noise seed must change the frames"
+    );
+}
+
+#[test]
+fn free_decay_rings_at_the_closed_loop_first_mode() {
+    // An x displacement at the disk, released at 0 rpm: the AMB sensor rings at the first
+    // closed-loop x mode of `rotorhil modes --closed-loop B` (29.51 Hz), within 1 %.
+    let rig = ideal_sensor_rig(false);
+    let plant = Plant::new(&rig, false).expect("plant");
+    let mech = MechanicalModel::finite_element(&rig, Supports::Supported, false).expect("fe");
+    let cl = Lti::closed_loop(&mech, &rig, &ControllerSpec::resolve("B").expect("B")).expect("cl");
+    let first = modes(&cl, 0.0)
+        .expect("modes")
+        .into_iter()
+        .find(|m| m.frequency_hz > 1.0 && m.damping_ratio < 0.3)
+        .expect("mode")
+        .frequency_hz;
+    let mut state = plant.initial_state(0.0);
+    // A static-like shape: 10 µm along the disk's x translation row, in modal coordinates.
+    let t = mech
+        .translation_row(Location::DiskProbe, Axis::X)
+        .expect("row");
+    let q = t.transpose() * (10e-6 / t.norm_squared());
+    state.x.rows_mut(0, q.len()).copy_from(&q);
+    let mut trace = Vec::new();
+    let mut ctl = internal_controller(&rig, &plant, "B");
+    run_lockstep(
+        &plant,
+        &mut state,
+        &mut ctl,
+        &options(8_000, vec![]),
+        &mut |r, _| trace.push((r.time_ns as f64 * 1e-9, r.amb_x.value_m)),
+    );
+    // Upward zero crossings after 50 ms (the fast modes have died out by then).
+    let ups: Vec<f64> = trace
+        .windows(2)
+        .filter(|w| w[0].0 > 0.05 && w[0].1 < 0.0 && w[1].1 >= 0.0)
+        .map(|w| w[0].0 + (w[1].0 - w[0].0) * (-w[0].1) / (w[1].1 - w[0].1))
+        .collect();
+    assert!(ups.len() >= 5, "only {} crossings", ups.len());
+    let ringing = (ups.len() - 1) as f64 / (ups[ups.len() - 1] - ups[0]);
+    assert!(
+        (ringing - first).abs() / first < 0.01,
+        "rings at {ringing:.3} Hz, mode {first:.3} Hz"
+    );
+}
+
+#[test]
+fn energy_is_conserved_without_damping_and_with_the_amb_as_a_spring() {
+    // Shaft and bushing damping off, the AMB replaced by a +5e4 N/m spring, no gravity, no
+    // unbalance, spinning at 3000 rpm (gyroscopic forces do no work): ½q̇ᵀMq̇ + ½qᵀKq drifts
+    // by less than 0.1 % over 1 s.
+    let mut rig = ideal_sensor_rig(false);
+    rig.spec.shaft_damping.modal_damping_ratio = 0.0;
+    rig.spec.bushing.damping_x_n_s_per_m = 0.0;
+    rig.spec.bushing.damping_y_n_s_per_m = 0.0;
+    rig.spec.unbalance.magnitude_kg_m = 0.0;
+    let mut mech = MechanicalModel::finite_element(&rig, Supports::BushingOnly, false).expect("fe");
+    for axis in [Axis::X, Axis::Y] {
+        mech.add_spring(Location::AmbForce, axis, 5e4, 0.0)
+            .expect("spring");
+    }
+    let plant = Plant::from_mechanical(&rig, &mech).expect("plant");
+    let mut state = plant.initial_state(3000.0 * RAD_PER_S_PER_RPM);
+    let m = mech.dof_count();
+    for i in 0..m {
+        state.x[i] = 1e-6 * ((i % 5) as f64 - 2.0);
+    }
+    let energy = |s: &PlantState| {
+        let q = s.x.rows(0, m);
+        let v = s.x.rows(m, m);
+        0.5 * (v.transpose() * &mech.mass * v)[0] + 0.5 * (q.transpose() * &mech.stiffness * q)[0]
+    };
+    let e0 = energy(&state);
+    let zero = rotorhil_plant::plant::Command::default();
+    let mut worst: f64 = 0.0;
+    for _ in 0..20_000 {
+        plant.step(&mut state, &zero);
+        worst = worst.max((energy(&state) - e0).abs() / e0);
+    }
+    assert!(worst < 1e-3, "energy drift {worst:.3e}");
+}
+
+#[test]
+fn levitation_from_the_touchdown_bearing_and_drop() {
+    // AMB off: the rotor falls onto the touchdown bearing (0.2 mm). At 0.3 s the AMB comes on
+    // with controller B and lifts it off: from 1 s on no contact and the AMB sensor above
+    // −100 µm; the weight's sag (~70 µm under K_P alone) shrinks under the y integral action
+    // (its closed-loop time constant is ~7 s); at 2.5 s the AMB goes off and the rotor drops
+    // back, without NaN.
+    let rig = ideal_sensor_rig(true);
+    let plant = Plant::new(&rig, false).expect("plant");
+    let mut ctl = internal_controller(&rig, &plant, "B");
+    let mut state = plant.initial_state(0.0);
+    let ev = |step, enabled| ScheduledEvent {
+        step,
+        event: Event::AmbEnabled { enabled },
+    };
+    let mut lowest: f64 = 0.0;
+    let mut settled_max: f64 = 0.0;
+    let (mut sag_at_1s, mut sag_at_2_4s) = (0.0, 0.0);
+    let mut contact_while_levitated = false;
+    let mut final_y = 0.0;
+    let out = run_lockstep(
+        &plant,
+        &mut state,
+        &mut ctl,
+        &options(
+            60_000,
+            vec![ev(0, false), ev(6_000, true), ev(50_000, false)],
+        ),
+        &mut |r, s| {
+            assert!(s.x.iter().all(|v| v.is_finite()), "NaN at step {}", r.step);
+            if r.step < 6_000 {
+                lowest = lowest.min(r.amb_y.value_m);
+            }
+            if (20_000..50_000).contains(&r.step) {
+                settled_max = settled_max.max(r.amb_y.value_m.abs());
+                contact_while_levitated |= r.in_contact;
+            }
+            if r.step == 20_000 {
+                sag_at_1s = r.amb_y.value_m;
+            }
+            if r.step == 48_000 {
+                sag_at_2_4s = r.amb_y.value_m;
+            }
+            final_y = r.amb_y.value_m;
+        },
+    );
+    assert!(
+        lowest < -150e-6,
+        "did not fall onto the touchdown bearing: lowest {lowest:e} m"
+    );
+    assert!(
+        settled_max < 100e-6 && !contact_while_levitated,
+        "not levitated: |y| up to {settled_max:e} m"
+    );
+    assert!(
+        sag_at_2_4s.abs() < sag_at_1s.abs(),
+        "the integral does not lift: {sag_at_1s:e} → {sag_at_2_4s:e} m"
+    );
+    assert!(final_y < -150e-6, "did not drop back: {final_y:e} m");
+    assert!(
+        out.touchdown_contacts >= 2,
+        "contacts {}",
+        out.touchdown_contacts
+    );
+}
+
+#[test]
+fn bad_commands_are_rejected_counted_and_the_loop_keeps_stepping() {
+    struct Garbage(rotorhil_rt::lockstep::InternalController, u64);
+    impl rotorhil_rt::lockstep::CommandSource for Garbage {
+        fn command(&mut self, r: &SensorReadings) -> rotorhil_plant::plant::Command {
+            let mut c = self.0.command(r);
+            self.1 += 1;
+            match self.1 % 10 {
+                0 => c.current_x_a = f64::NAN,
+                3 => c.current_y_a = f64::INFINITY,
+                6 => c.current_x_a = 10.0,
+                _ => {}
+            }
+            c
+        }
+    }
+    let rig = ideal_sensor_rig(true);
+    let plant = Plant::new(&rig, false).expect("plant");
+    let mut src = Garbage(internal_controller(&rig, &plant, "B"), 0);
+    let mut state = plant.initial_state(2000.0 * RAD_PER_S_PER_RPM);
+    let out = run_lockstep(
+        &plant,
+        &mut state,
+        &mut src,
+        &options(20_000, vec![]),
+        &mut |_, _| {},
+    );
+    assert_eq!(out.steps, 20_000);
+    assert_eq!(state.step, 20_000);
+    assert_eq!(out.rejected_commands.not_finite, 4_000);
+    assert_eq!(out.rejected_commands.out_of_range, 2_000);
+    assert!(state.x.iter().all(|v| v.is_finite()));
+    assert!(
+        out.stats.amb_sensor_x.max_abs_m < 50e-6,
+        "held commands keep it levitated: {:?}",
+        out.stats.amb_sensor_x
+    );
+}
