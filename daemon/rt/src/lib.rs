@@ -8,5 +8,7 @@
 pub mod command_check;
 pub mod controller_bridge;
 pub mod digest;
+pub mod histograms;
 pub mod lockstep;
+pub mod realtime;
 pub mod stats;

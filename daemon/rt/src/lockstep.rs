@@ -77,6 +77,95 @@ pub struct LockstepOptions {
     pub max_current_a: f64,
 }
 
+/// The body of one step, shared by every pacing mode: due events, sensors, digest and
+/// statistics, the controller's answer (checked), and the plant step with the command that
+/// answered `d` steps ago. Holds everything preallocated, so [`Stepper::tick`] allocates
+/// nothing.
+pub struct Stepper<'p> {
+    plant: &'p Plant,
+    events: Vec<ScheduledEvent>,
+    next_event: usize,
+    applied_events: Vec<ScheduledEvent>,
+    pending: [Command; MAX_INPUT_DELAY_STEPS + 1],
+    delay: u64,
+    check: CommandCheck,
+    digest: SensorDigest,
+    stats: RunStats,
+    steps: u64,
+}
+
+impl<'p> Stepper<'p> {
+    pub fn new(plant: &'p Plant, options: &LockstepOptions) -> Self {
+        let mut events = options.events.clone();
+        events.sort_by_key(|e| e.step);
+        Stepper {
+            plant,
+            applied_events: Vec::with_capacity(events.len()),
+            events,
+            next_event: 0,
+            pending: [Command::default(); MAX_INPUT_DELAY_STEPS + 1],
+            delay: options.input_delay_steps.min(MAX_INPUT_DELAY_STEPS) as u64,
+            check: CommandCheck::new(options.max_current_a),
+            digest: SensorDigest::new(),
+            stats: RunStats::default(),
+            steps: 0,
+        }
+    }
+
+    /// One step; `observe` sees the frame and the state before the plant steps.
+    pub fn tick(
+        &mut self,
+        state: &mut PlantState,
+        source: &mut dyn CommandSource,
+        observe: &mut dyn FnMut(&SensorReadings, &PlantState),
+    ) -> SensorReadings {
+        while self.next_event < self.events.len() && self.events[self.next_event].step <= state.step
+        {
+            let e = ScheduledEvent {
+                step: state.step,
+                event: self.events[self.next_event].event,
+            };
+            apply_event(self.plant, state, &e.event);
+            self.applied_events.push(e);
+            self.next_event += 1;
+        }
+        let k = state.step;
+        let readings = self.plant.sense(state);
+        self.digest.update(&readings);
+        self.stats.update(&readings);
+        observe(&readings, state);
+        let command = self.check.check(source.command(&readings));
+        let ring = self.pending.len() as u64;
+        self.pending[((k + self.delay) % ring) as usize] = command;
+        let applied = self.pending[(k % ring) as usize];
+        self.plant.step(state, &applied);
+        self.steps += 1;
+        readings
+    }
+
+    /// Statistics so far (rms computed).
+    pub fn stats(&self) -> RunStats {
+        self.stats.finished()
+    }
+
+    /// Rejected commands so far.
+    pub fn rejections(&self) -> Rejections {
+        self.check.rejections
+    }
+
+    /// The run's outcome.
+    pub fn finish(self, state: &PlantState) -> LockstepOutcome {
+        LockstepOutcome {
+            steps: self.steps,
+            sensor_digest: self.digest.hex(),
+            stats: self.stats.finished(),
+            rejected_commands: self.check.rejections,
+            touchdown_contacts: state.touchdown_contacts,
+            applied_events: self.applied_events,
+        }
+    }
+}
+
 /// Runs `options.steps` steps; `observe` sees every frame (after the digest has it).
 pub fn run_lockstep(
     plant: &Plant,
@@ -85,44 +174,11 @@ pub fn run_lockstep(
     options: &LockstepOptions,
     observe: &mut dyn FnMut(&SensorReadings, &PlantState),
 ) -> LockstepOutcome {
-    let d = options.input_delay_steps.min(MAX_INPUT_DELAY_STEPS);
-    let mut events = options.events.clone();
-    events.sort_by_key(|e| e.step);
-    let mut applied_events = Vec::with_capacity(events.len());
-    let mut next_event = 0;
-    let mut pending = [Command::default(); MAX_INPUT_DELAY_STEPS + 1];
-    let ring = pending.len() as u64;
-    let mut check = CommandCheck::new(options.max_current_a);
-    let mut digest = SensorDigest::new();
-    let mut stats = RunStats::default();
+    let mut stepper = Stepper::new(plant, options);
     for _ in 0..options.steps {
-        while next_event < events.len() && events[next_event].step <= state.step {
-            let e = ScheduledEvent {
-                step: state.step,
-                event: events[next_event].event,
-            };
-            apply_event(plant, state, &e.event);
-            applied_events.push(e);
-            next_event += 1;
-        }
-        let k = state.step;
-        let readings = plant.sense(state);
-        digest.update(&readings);
-        stats.update(&readings);
-        observe(&readings, state);
-        let command = check.check(source.command(&readings));
-        pending[((k + d as u64) % ring) as usize] = command;
-        let applied = pending[(k % ring) as usize];
-        plant.step(state, &applied);
+        stepper.tick(state, source, observe);
     }
-    LockstepOutcome {
-        steps: options.steps,
-        sensor_digest: digest.hex(),
-        stats: stats.finished(),
-        rejected_commands: check.rejections,
-        touchdown_contacts: state.touchdown_contacts,
-        applied_events,
-    }
+    stepper.finish(state)
 }
 
 /// Applies one event to the plant state.

@@ -1,0 +1,100 @@
+//! Command-line arguments of `rotorhild`.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::{Parser, ValueEnum};
+
+/// How the loop is paced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Mode {
+    /// No clock: each step waits for the controller's answer; as fast as it allows.
+    Lockstep,
+    /// Absolute deadlines every step (SCHED_FIFO, pinned, memory locked where allowed).
+    Realtime,
+}
+
+/// Which controller closes the loop.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ControllerChoice {
+    /// The reference controller in-process, from `A`, `B` or a controller file.
+    Internal(String),
+    /// A controller in another process (iceoryx2 or SocketCAN).
+    External,
+}
+
+impl std::str::FromStr for ControllerChoice {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "external" {
+            return Ok(ControllerChoice::External);
+        }
+        match s.strip_prefix("internal:") {
+            Some(name) if !name.is_empty() => Ok(ControllerChoice::Internal(name.to_owned())),
+            _ => Err(format!(
+                "`{s}`: expected internal:A, internal:B, internal:FILE or external"
+            )),
+        }
+    }
+}
+
+fn parse_duration(s: &str) -> Result<Duration, String> {
+    humantime::parse_duration(s).map_err(|e| format!("`{s}`: {e} (examples: 10s, 500ms, 2m)"))
+}
+
+#[derive(Debug, Clone, Parser)]
+#[command(
+    name = "rotorhild",
+    version,
+    about = "The rotorhil plant daemon: the rig's rotor on its AMB, stepped at 20 kHz"
+)]
+pub struct Args {
+    /// Rig file (default: the built-in config/rk4-amb.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Pacing.
+    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
+    pub mode: Mode,
+    /// The controller: internal:A, internal:B, internal:FILE or external.
+    #[arg(long, default_value = "internal:B")]
+    pub controller: ControllerChoice,
+    /// Rotor speed (rpm).
+    #[arg(long, default_value_t = 2000.0)]
+    pub speed_rpm: f64,
+    /// Run for this simulated time (e.g. 10s, 500ms).
+    #[arg(long, value_parser = parse_duration, conflicts_with = "steps")]
+    pub duration: Option<Duration>,
+    /// Run for this many steps.
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Steps between a sensor frame and the step its command is applied to (lockstep).
+    #[arg(long, default_value_t = 1)]
+    pub input_delay_steps: usize,
+    /// Write HdrHistogram interval logs (.hlog) here.
+    #[arg(long, value_name = "DIR")]
+    pub histograms: Option<PathBuf>,
+    /// Write the run's summary as JSON.
+    #[arg(long, value_name = "FILE")]
+    pub summary_json: Option<PathBuf>,
+    /// SCHED_FIFO priority of the real-time loop (0 keeps SCHED_OTHER).
+    #[arg(long, default_value_t = 80)]
+    pub fifo_priority: u8,
+    /// CPU to pin the real-time loop to.
+    #[arg(long, default_value_t = 1)]
+    pub cpu: usize,
+    /// Wake this many µs before each deadline and spin the rest.
+    #[arg(long, default_value_t = 5)]
+    pub spin_us: u64,
+    /// Do not lock memory.
+    #[arg(long)]
+    pub no_mlock: bool,
+    /// Stop at the first missed deadline instead of counting it.
+    #[arg(long)]
+    pub stop_on_overrun: bool,
+    /// Only measure the pacing: a bare loop that sleeps to the same deadlines and does no work.
+    #[arg(long)]
+    pub bare_loop: bool,
+    /// No live status line.
+    #[arg(long)]
+    pub quiet: bool,
+}

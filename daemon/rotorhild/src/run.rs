@@ -1,0 +1,255 @@
+//! Wiring: rig → plant, controller, pacing, then the summary.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{bail, ensure, Context};
+use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
+use rotorhil_plant::controller_spec::ControllerSpec;
+use rotorhil_plant::plant::Plant;
+use rotorhil_plant::rig::Rig;
+use rotorhil_rt::controller_bridge::reference_controller;
+use rotorhil_rt::histograms::{Histograms, Metric};
+use rotorhil_rt::lockstep::{InternalController, LockstepOptions, Stepper, MAX_INPUT_DELAY_STEPS};
+use rotorhil_rt::realtime::{
+    now_ns, run_bare_loop, run_realtime, setup_current_thread, OverrunPolicy, RealtimeOptions,
+    Status,
+};
+
+use crate::args::{Args, ControllerChoice, Mode};
+use crate::summary::{Latency, Summary};
+
+/// Steps between two status snapshots (0.25 s of simulated time at 50 µs).
+const STATUS_EVERY_STEPS: u64 = 5_000;
+
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    ensure!(
+        args.speed_rpm.is_finite() && args.speed_rpm >= 0.0,
+        "--speed-rpm {} must be a finite number >= 0",
+        args.speed_rpm
+    );
+    ensure!(
+        args.input_delay_steps <= MAX_INPUT_DELAY_STEPS,
+        "--input-delay-steps {} is above the maximum {MAX_INPUT_DELAY_STEPS}",
+        args.input_delay_steps
+    );
+    let rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
+    ensure!(
+        args.speed_rpm <= rig.spec.plant.max_speed_rpm,
+        "--speed-rpm {} is above the rig's plant.max_speed_rpm {}",
+        args.speed_rpm,
+        rig.spec.plant.max_speed_rpm
+    );
+    let step_ns = rig.spec.rig.time_step_ns;
+    let rt_options = RealtimeOptions {
+        period_ns: step_ns,
+        spin_ns: args.spin_us * 1000,
+        fifo_priority: (args.fifo_priority > 0).then_some(args.fifo_priority),
+        cpu: Some(args.cpu),
+        lock_memory: !args.no_mlock,
+        overrun: if args.stop_on_overrun {
+            OverrunPolicy::Stop
+        } else {
+            OverrunPolicy::CountAndContinue
+        },
+        max_steps: None,
+    };
+    let steps = args.steps.or(args
+        .duration
+        .map(|d| d.as_nanos().div_ceil(u128::from(step_ns)) as u64));
+    if args.bare_loop {
+        return bare_loop(args, &rt_options, steps.unwrap_or(20_000 * 10));
+    }
+    let spec = match &args.controller {
+        ControllerChoice::Internal(name) => {
+            ControllerSpec::resolve(name).context("loading the controller")?
+        }
+        ControllerChoice::External => {
+            bail!("--controller external needs a transport (iceoryx2 or SocketCAN), which is not built yet")
+        }
+    };
+    let plant = Plant::new(&rig, false).context("building the plant")?;
+    let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let mut source = InternalController(
+        reference_controller(&spec, plant.step_s, max_current)
+            .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?,
+    );
+
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = Arc::clone(&stop);
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+            .context("installing the Ctrl-C handler")?;
+    }
+    let options = LockstepOptions {
+        steps: steps.unwrap_or(u64::MAX),
+        input_delay_steps: args.input_delay_steps,
+        events: Vec::new(),
+        max_current_a: max_current,
+    };
+    let mut state = plant.initial_state(args.speed_rpm * RAD_PER_S_PER_RPM);
+    let mut stepper = Stepper::new(&plant, &options);
+    let mut histograms = Histograms::new();
+    let (tx, rx) = crossbeam_channel::bounded::<Status>(4);
+    let printer =
+        (!args.quiet).then(|| std::thread::spawn(move || crate::status::print_status(rx, step_ns)));
+
+    let mut warnings = Vec::new();
+    let started = Instant::now();
+    let (done_steps, missed) = match args.mode {
+        Mode::Lockstep => {
+            let limit = steps.unwrap_or(u64::MAX);
+            let mut k = 0;
+            while k < limit && !(k.is_multiple_of(1024) && stop.load(Ordering::Relaxed)) {
+                let t0 = now_ns();
+                let r = stepper.tick(&mut state, &mut source, &mut |_, _| {});
+                histograms.record(Metric::StepCompute, now_ns() - t0);
+                histograms.record(Metric::CommandAge, args.input_delay_steps as u64);
+                k += 1;
+                if k.is_multiple_of(STATUS_EVERY_STEPS) {
+                    let _ = tx.try_send(Status {
+                        readings: r,
+                        missed_deadlines: 0,
+                        wall_ns: started.elapsed().as_nanos() as u64,
+                    });
+                }
+            }
+            (k, 0)
+        }
+        Mode::Realtime => {
+            let report = setup_current_thread(&rt_options);
+            for w in &report.warnings {
+                eprintln!("rotorhild: warning: {w}");
+            }
+            warnings = report.warnings;
+            let rt = RealtimeOptions {
+                max_steps: steps,
+                ..rt_options.clone()
+            };
+            let c = run_realtime(
+                &mut stepper,
+                &mut state,
+                &mut source,
+                &rt,
+                &mut histograms,
+                &stop,
+                Some(&tx),
+                STATUS_EVERY_STEPS,
+            );
+            (c.steps, c.missed_deadlines)
+        }
+    };
+    let wall_time_s = started.elapsed().as_secs_f64();
+    drop(tx);
+    if let Some(p) = printer {
+        let _ = p.join();
+    }
+    let rejected = stepper.rejections();
+    let outcome = stepper.finish(&state);
+    let sim_time_s = (done_steps * step_ns) as f64 * 1e-9;
+    let summary = Summary {
+        mode: format!("{:?}", args.mode).to_lowercase(),
+        controller: format!("internal:{}", spec.name),
+        plant: plant.description.clone(),
+        speed_rpm: args.speed_rpm,
+        step_ns,
+        steps: done_steps,
+        sim_time_s,
+        wall_time_s,
+        realtime_factor: if wall_time_s > 0.0 {
+            sim_time_s / wall_time_s
+        } else {
+            0.0
+        },
+        missed_deadlines: missed,
+        late_commands: 0,
+        rejected_commands: rejected,
+        touchdown_contacts: outcome.touchdown_contacts,
+        peak_coil_current_a: outcome.stats.peak_coil_current_a,
+        sensors: outcome.stats,
+        latency: latency(&histograms),
+        sensor_digest: outcome.sensor_digest.clone(),
+        events: outcome.applied_events.clone(),
+        warnings,
+    };
+    print_summary(&summary);
+    if let Some(path) = &args.summary_json {
+        std::fs::write(path, serde_json::to_string_pretty(&summary)? + "\n")
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(dir) = &args.histograms {
+        histograms
+            .write_logs(dir, wall_time_s)
+            .with_context(|| format!("writing histograms to {}", dir.display()))?;
+    }
+    Ok(())
+}
+
+fn latency(h: &Histograms) -> Latency {
+    Latency {
+        step_compute_ns: h.percentiles(Metric::StepCompute),
+        wake_lateness_ns: h.percentiles(Metric::WakeLateness),
+        command_latency_ns: h.percentiles(Metric::CommandLatency),
+        command_age_steps: h.percentiles(Metric::CommandAge),
+        transport_send_ns: h.percentiles(Metric::TransportSend),
+    }
+}
+
+fn print_summary(s: &Summary) {
+    println!("rotorhild: {} steps ({:.3} s simulated) in {:.3} s wall: {:.1}x real time, mode {}, controller {}", s.steps, s.sim_time_s, s.wall_time_s, s.realtime_factor, s.mode, s.controller);
+    println!("  plant: {}", s.plant);
+    println!(
+        "  AMB sensor max |x| {:.3} µm |y| {:.3} µm; disk max |x| {:.3} µm |y| {:.3} µm; peak coil current {:.3} A; touchdown contacts {}",
+        s.sensors.amb_sensor_x.max_abs_m * 1e6,
+        s.sensors.amb_sensor_y.max_abs_m * 1e6,
+        s.sensors.disk_probe_x.max_abs_m * 1e6,
+        s.sensors.disk_probe_y.max_abs_m * 1e6,
+        s.peak_coil_current_a,
+        s.touchdown_contacts
+    );
+    let p = &s.latency.step_compute_ns;
+    println!(
+        "  step compute p50 {} ns p99 {} ns max {} ns",
+        p.p50, p.p99, p.max
+    );
+    if s.mode == "realtime" {
+        let w = &s.latency.wake_lateness_ns;
+        println!(
+            "  wake lateness p50 {} ns p99 {} ns max {} ns; missed deadlines {}",
+            w.p50, w.p99, w.max, s.missed_deadlines
+        );
+    }
+    println!(
+        "  rejected commands {}; sensor_digest {}",
+        s.rejected_commands.total(),
+        s.sensor_digest
+    );
+}
+
+fn bare_loop(args: &Args, options: &RealtimeOptions, steps: u64) -> anyhow::Result<()> {
+    let report = setup_current_thread(options);
+    for w in &report.warnings {
+        eprintln!("rotorhild: warning: {w}");
+    }
+    let mut h = Histograms::new();
+    let c = run_bare_loop(options, steps, &mut h);
+    let w = h.percentiles(Metric::WakeLateness);
+    println!(
+        "bare loop: {} deadlines of {} ns in {:.3} s: wake lateness p50 {} ns p90 {} ns p99 {} ns p99.9 {} ns max {} ns; missed {} ({:.3} %)",
+        c.steps,
+        options.period_ns,
+        c.wall_ns as f64 * 1e-9,
+        w.p50,
+        w.p90,
+        w.p99,
+        w.p999,
+        w.max,
+        c.missed_deadlines,
+        100.0 * c.missed_deadlines as f64 / c.steps.max(1) as f64
+    );
+    if let Some(dir) = &args.histograms {
+        h.write_logs(dir, c.wall_ns as f64 * 1e-9)?;
+    }
+    Ok(())
+}

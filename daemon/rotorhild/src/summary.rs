@@ -1,0 +1,42 @@
+//! The summary a run prints and writes (`--summary-json`).
+
+use serde::Serialize;
+
+use rotorhil_rt::command_check::Rejections;
+use rotorhil_rt::histograms::Percentiles;
+use rotorhil_rt::lockstep::ScheduledEvent;
+use rotorhil_rt::stats::RunStats;
+
+/// Latency percentiles per metric (ns, or steps for the command age).
+#[derive(Debug, Clone, Serialize)]
+pub struct Latency {
+    pub step_compute_ns: Percentiles,
+    pub wake_lateness_ns: Percentiles,
+    pub command_latency_ns: Percentiles,
+    pub command_age_steps: Percentiles,
+    pub transport_send_ns: Percentiles,
+}
+
+/// Everything a run reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub mode: String,
+    pub controller: String,
+    pub plant: String,
+    pub speed_rpm: f64,
+    pub step_ns: u64,
+    pub steps: u64,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    pub realtime_factor: f64,
+    pub missed_deadlines: u64,
+    pub late_commands: u64,
+    pub rejected_commands: Rejections,
+    pub touchdown_contacts: u64,
+    pub sensors: RunStats,
+    pub peak_coil_current_a: f64,
+    pub latency: Latency,
+    pub sensor_digest: String,
+    pub events: Vec<ScheduledEvent>,
+    pub warnings: Vec<String>,
+}

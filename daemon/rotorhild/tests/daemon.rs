@@ -1,0 +1,121 @@
+//! `rotorhild` as a user runs it: summaries, digests across runs and pacing modes, histograms.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("rotorhild-test-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+fn run(args: &[&str], summary: &std::path::Path) -> serde_json::Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_rotorhild"))
+        .args(args)
+        .args(["--quiet", "--summary-json", summary.to_str().expect("utf8")])
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(summary).expect("summary written")).expect("JSON")
+}
+
+#[test]
+fn lockstep_runs_repeat_and_realtime_equals_lockstep_with_delay_one() {
+    let dir = scratch("digest");
+    let a = run(
+        &["--mode", "lockstep", "--steps", "4000"],
+        &dir.join("a.json"),
+    );
+    let b = run(
+        &["--mode", "lockstep", "--steps", "4000"],
+        &dir.join("b.json"),
+    );
+    // Real time with the in-process controller: no command can be late, so the frames equal
+    // the lockstep run's with d = 1 (the default), whatever the wake-ups did.
+    let rt = run(
+        &[
+            "--mode",
+            "realtime",
+            "--duration",
+            "200ms",
+            "--histograms",
+            dir.join("h").to_str().expect("utf8"),
+        ],
+        &dir.join("rt.json"),
+    );
+    assert_eq!(a["sensor_digest"], b["sensor_digest"]);
+    assert_eq!(rt["steps"], 4000);
+    assert_eq!(rt["sensor_digest"], a["sensor_digest"]);
+    let other = run(
+        &[
+            "--mode",
+            "lockstep",
+            "--steps",
+            "4000",
+            "--speed-rpm",
+            "2500",
+        ],
+        &dir.join("c.json"),
+    );
+    assert_ne!(other["sensor_digest"], a["sensor_digest"]);
+    for key in [
+        "steps",
+        "sim_time_s",
+        "wall_time_s",
+        "realtime_factor",
+        "missed_deadlines",
+        "late_commands",
+        "touchdown_contacts",
+        "peak_coil_current_a",
+        "sensor_digest",
+    ] {
+        assert!(!a[key].is_null(), "summary lacks {key}");
+    }
+    assert!(a["sensors"]["amb_sensor_x"]["rms_m"].as_f64().expect("rms") > 0.0);
+    assert!(
+        rt["latency"]["wake_lateness_ns"]["count"]
+            .as_u64()
+            .expect("count")
+            == 4000
+    );
+    for m in [
+        "step_compute_ns",
+        "wake_lateness_ns",
+        "command_latency_ns",
+        "command_age_steps",
+        "transport_send_ns",
+    ] {
+        assert!(dir.join("h").join(format!("{m}.hlog")).exists(), "{m}.hlog");
+    }
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn bad_arguments_are_refused_with_the_value() {
+    let out = Command::new(env!("CARGO_BIN_EXE_rotorhild"))
+        .args(["--controller", "internal:Z", "--steps", "1", "--quiet"])
+        .output()
+        .expect("runs");
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("Z"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_rotorhild"))
+        .args(["--speed-rpm", "20000", "--steps", "1", "--quiet"])
+        .output()
+        .expect("runs");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("20000"));
+    let out = Command::new(env!("CARGO_BIN_EXE_rotorhild"))
+        .args(["--duration", "ten", "--quiet"])
+        .output()
+        .expect("runs");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("ten"));
+}

@@ -1,0 +1,212 @@
+//! Real-time pacing: ticks on absolute deadlines `t₀ + k·T` (`clock_nanosleep` with
+//! `TIMER_ABSTIME`, then an optional short spin), on a SCHED_FIFO thread pinned to a CPU with
+//! memory locked and timer slack minimised, each where the OS allows it (a warning where not).
+//! A late wake is counted as a missed deadline; the overrun policy says whether to go on.
+//!
+//! The step body is the lockstep one ([`Stepper::tick`]), so a run in which no command is late
+//! gives the same frames, bit for bit, as a lockstep run with `d = 1`.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use nix::sys::time::TimeSpec;
+use nix::time::{clock_gettime, clock_nanosleep, ClockId, ClockNanosleepFlags};
+use rotorhil_plant::plant::{PlantState, SensorReadings};
+
+use crate::histograms::{Histograms, Metric};
+use crate::lockstep::{CommandSource, Stepper};
+
+/// What to do when a deadline is missed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OverrunPolicy {
+    CountAndContinue,
+    Stop,
+}
+
+/// Real-time set-up wishes; each is tried and reported.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RealtimeOptions {
+    pub period_ns: u64,
+    /// Wake this early and spin the rest (0: pure sleep). Keep it small: a SCHED_FIFO thread
+    /// that spins all the time is throttled by `sched_rt_runtime_us`.
+    pub spin_ns: u64,
+    /// SCHED_FIFO priority (1–99), or none to stay SCHED_OTHER.
+    pub fifo_priority: Option<u8>,
+    pub cpu: Option<usize>,
+    pub lock_memory: bool,
+    pub overrun: OverrunPolicy,
+    /// Stop after this many steps (None: until `stop` is set).
+    pub max_steps: Option<u64>,
+}
+
+/// What the real-time set-up achieved, as warnings for the user.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SetupReport {
+    pub warnings: Vec<String>,
+}
+
+/// A snapshot for the status line, sent off the RT thread.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Status {
+    pub readings: SensorReadings,
+    pub missed_deadlines: u64,
+    pub wall_ns: u64,
+}
+
+/// Counters of a real-time run.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RealtimeCounters {
+    pub steps: u64,
+    pub missed_deadlines: u64,
+    pub wall_ns: u64,
+}
+
+/// Monotonic time in ns.
+pub fn now_ns() -> u64 {
+    match clock_gettime(ClockId::CLOCK_MONOTONIC) {
+        Ok(t) => t.tv_sec() as u64 * 1_000_000_000 + t.tv_nsec() as u64,
+        Err(_) => 0,
+    }
+}
+
+fn sleep_until_ns(deadline_ns: u64) {
+    let ts = TimeSpec::from(Duration::from_nanos(deadline_ns));
+    // EINTR just wakes us early; the spin or the next deadline takes care of it.
+    let _ = clock_nanosleep(
+        ClockId::CLOCK_MONOTONIC,
+        ClockNanosleepFlags::TIMER_ABSTIME,
+        &ts,
+    );
+}
+
+/// Applies what it can of the RT set-up to the calling thread.
+pub fn setup_current_thread(options: &RealtimeOptions) -> SetupReport {
+    let mut report = SetupReport::default();
+    if let Err(e) = nix::sys::prctl::set_timerslack(1) {
+        report.warnings.push(format!(
+            "cannot set timer slack to 1 ns ({e}); sleeps may wake up to 50 µs late"
+        ));
+    }
+    if options.lock_memory {
+        use nix::sys::mman::{mlockall, MlockAllFlags};
+        if let Err(e) = mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE) {
+            report.warnings.push(format!(
+                "cannot lock memory ({e}); page faults may delay steps"
+            ));
+        }
+    }
+    if let Some(p) = options.fifo_priority {
+        use thread_priority::{
+            set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
+            ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
+        };
+        let result = ThreadPriorityValue::try_from(p.min(99))
+            .map_err(|e| format!("{e:?}"))
+            .and_then(|v| {
+                set_thread_priority_and_policy(
+                    thread_native_id(),
+                    ThreadPriority::Crossplatform(v),
+                    ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+                )
+                .map_err(|e| format!("{e:?}"))
+            });
+        if let Err(e) = result {
+            report.warnings.push(format!(
+                "cannot switch to SCHED_FIFO priority {p} ({e}); running SCHED_OTHER"
+            ));
+        }
+    }
+    if let Some(cpu) = options.cpu {
+        if !core_affinity::set_for_current(core_affinity::CoreId { id: cpu }) {
+            report.warnings.push(format!(
+                "cannot pin to CPU {cpu}; the scheduler may move the loop"
+            ));
+        }
+    }
+    report
+}
+
+/// Runs the stepper on deadlines until `stop` or `max_steps`. `status` receives a snapshot
+/// every `status_every` steps (dropped if the receiver is behind: the loop never blocks).
+#[allow(clippy::too_many_arguments)]
+pub fn run_realtime(
+    stepper: &mut Stepper<'_>,
+    state: &mut PlantState,
+    source: &mut dyn CommandSource,
+    options: &RealtimeOptions,
+    histograms: &mut Histograms,
+    stop: &AtomicBool,
+    status: Option<&crossbeam_channel::Sender<Status>>,
+    status_every: u64,
+) -> RealtimeCounters {
+    let period = options.period_ns;
+    let start = now_ns() + period;
+    let mut counters = RealtimeCounters::default();
+    let mut k: u64 = 0;
+    loop {
+        if stop.load(Ordering::Relaxed) || options.max_steps.is_some_and(|m| k >= m) {
+            break;
+        }
+        let deadline = start + k * period;
+        sleep_until_ns(deadline.saturating_sub(options.spin_ns));
+        let mut woke = now_ns();
+        while woke < deadline {
+            std::hint::spin_loop();
+            woke = now_ns();
+        }
+        let lateness = woke - deadline;
+        histograms.record(Metric::WakeLateness, lateness);
+        if lateness > period {
+            counters.missed_deadlines += 1;
+            if options.overrun == OverrunPolicy::Stop {
+                break;
+            }
+        }
+        let t0 = now_ns();
+        let readings = stepper.tick(state, source, &mut |_, _| {});
+        let t1 = now_ns();
+        histograms.record(Metric::StepCompute, t1 - t0);
+        histograms.record(Metric::CommandAge, 1);
+        k += 1;
+        counters.steps = k;
+        if let Some(tx) = status {
+            if status_every > 0 && k.is_multiple_of(status_every) {
+                let _ = tx.try_send(Status {
+                    readings,
+                    missed_deadlines: counters.missed_deadlines,
+                    wall_ns: t1 - start,
+                });
+            }
+        }
+    }
+    counters.wall_ns = now_ns().saturating_sub(start);
+    counters
+}
+
+/// The same pacing with no work: the machine's own wake-up figures, for comparison.
+pub fn run_bare_loop(
+    options: &RealtimeOptions,
+    steps: u64,
+    histograms: &mut Histograms,
+) -> RealtimeCounters {
+    let period = options.period_ns;
+    let start = now_ns() + period;
+    let mut counters = RealtimeCounters::default();
+    for k in 0..steps {
+        let deadline = start + k * period;
+        sleep_until_ns(deadline.saturating_sub(options.spin_ns));
+        let mut woke = now_ns();
+        while woke < deadline {
+            std::hint::spin_loop();
+            woke = now_ns();
+        }
+        let lateness = woke - deadline;
+        histograms.record(Metric::WakeLateness, lateness);
+        if lateness > period {
+            counters.missed_deadlines += 1;
+        }
+        counters.steps = k + 1;
+    }
+    counters.wall_ns = now_ns().saturating_sub(start);
+    counters
+}
