@@ -170,6 +170,25 @@ pub struct PlantStepping {
     pub noise_seed: u64,
 }
 
+/// What to do when a real-time deadline is missed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OverrunPolicy {
+    /// Count the miss and go on.
+    Count,
+    /// Stop the run at the first miss.
+    Stop,
+}
+
+/// Settings of the daemon around the plant.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Daemon {
+    pub control_socket_path: PathBuf,
+    pub overrun_policy: OverrunPolicy,
+    pub histogram_interval_s: f64,
+}
+
 /// The whole rig file, as written.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -185,6 +204,7 @@ pub struct RigSpec {
     pub unbalance: Unbalance,
     pub three_mass: ThreeMass,
     pub plant: PlantStepping,
+    pub daemon: Daemon,
 }
 
 /// A validated rig with its rotor file loaded.
@@ -389,7 +409,12 @@ impl RigSpec {
                 Positive,
             ),
         ];
-        let more: [(&'static str, f64, Range); 8] = [
+        let more: [(&'static str, f64, Range); 9] = [
+            (
+                "daemon.histogram_interval_s",
+                s.daemon.histogram_interval_s,
+                Positive,
+            ),
             ("plant.max_speed_rpm", s.plant.max_speed_rpm, Positive),
             (
                 "plant.speed_grid_step_rpm",

@@ -94,6 +94,9 @@ pub struct Args {
     /// Only measure the pacing: a bare loop that sleeps to the same deadlines and does no work.
     #[arg(long)]
     pub bare_loop: bool,
+    /// Control-API socket (default: the rig's daemon.control_socket_path).
+    #[arg(long, value_name = "PATH")]
+    pub control_socket: Option<PathBuf>,
     /// No live status line.
     #[arg(long)]
     pub quiet: bool,

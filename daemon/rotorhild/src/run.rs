@@ -1,6 +1,7 @@
 //! Wiring: rig → plant, controller, pacing, then the summary.
 
 use std::sync::atomic::{AtomicBool, Ordering};
+
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -9,12 +10,13 @@ use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
+use rotorhil_rt::control::ControlServer;
 use rotorhil_rt::controller_bridge::reference_controller;
 use rotorhil_rt::histograms::{Histograms, Metric};
 use rotorhil_rt::lockstep::{InternalController, LockstepOptions, Stepper, MAX_INPUT_DELAY_STEPS};
 use rotorhil_rt::realtime::{
-    now_ns, run_bare_loop, run_realtime, setup_current_thread, OverrunPolicy, RealtimeOptions,
-    Status,
+    now_ns, run_bare_loop, run_realtime, setup_current_thread, LoopLinks, OverrunPolicy,
+    RealtimeOptions, Status,
 };
 
 use crate::args::{Args, ControllerChoice, Mode};
@@ -48,7 +50,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         fifo_priority: (args.fifo_priority > 0).then_some(args.fifo_priority),
         cpu: Some(args.cpu),
         lock_memory: !args.no_mlock,
-        overrun: if args.stop_on_overrun {
+        overrun: if args.stop_on_overrun
+            || rig.spec.daemon.overrun_policy == rotorhil_plant::rig::OverrunPolicy::Stop
+        {
             OverrunPolicy::Stop
         } else {
             OverrunPolicy::CountAndContinue
@@ -95,6 +99,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let printer =
         (!args.quiet).then(|| std::thread::spawn(move || crate::status::print_status(rx, step_ns)));
 
+    let socket = args
+        .control_socket
+        .clone()
+        .unwrap_or_else(|| rig.spec.daemon.control_socket_path.clone());
+    let (control, port) = ControlServer::start(&socket, rig.spec.plant.max_speed_rpm)
+        .with_context(|| format!("starting the control API on {}", socket.display()))?;
+    let links = LoopLinks {
+        status: Some(&tx),
+        control: Some(&port),
+        status_every: STATUS_EVERY_STEPS,
+        stop: &stop,
+    };
     let mut warnings = Vec::new();
     let started = Instant::now();
     let (done_steps, missed) = match args.mode {
@@ -102,18 +118,21 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             let limit = steps.unwrap_or(u64::MAX);
             let mut k = 0;
             while k < limit && !(k.is_multiple_of(1024) && stop.load(Ordering::Relaxed)) {
+                links.before_step(&mut stepper, &mut state);
                 let t0 = now_ns();
                 let r = stepper.tick(&mut state, &mut source, &mut |_, _| {});
-                histograms.record(Metric::StepCompute, now_ns() - t0);
+                let t1 = now_ns();
+                histograms.record(Metric::StepCompute, t1 - t0);
                 histograms.record(Metric::CommandAge, args.input_delay_steps as u64);
                 k += 1;
-                if k.is_multiple_of(STATUS_EVERY_STEPS) {
-                    let _ = tx.try_send(Status {
-                        readings: r,
-                        missed_deadlines: 0,
-                        wall_ns: started.elapsed().as_nanos() as u64,
-                    });
-                }
+                links.after_step(
+                    k,
+                    &r,
+                    &state,
+                    &stepper,
+                    0,
+                    started.elapsed().as_nanos() as u64,
+                );
             }
             (k, 0)
         }
@@ -133,15 +152,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 &mut source,
                 &rt,
                 &mut histograms,
-                &stop,
-                Some(&tx),
-                STATUS_EVERY_STEPS,
+                &links,
             );
             (c.steps, c.missed_deadlines)
         }
     };
     let wall_time_s = started.elapsed().as_secs_f64();
+    drop(links);
     drop(tx);
+    let control_rejected = control.rejected_lines.load(Ordering::Relaxed);
+    drop(control);
     if let Some(p) = printer {
         let _ = p.join();
     }
@@ -165,6 +185,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         missed_deadlines: missed,
         late_commands: 0,
         rejected_commands: rejected,
+        rejected_control_lines: control_rejected,
         touchdown_contacts: outcome.touchdown_contacts,
         peak_coil_current_a: outcome.stats.peak_coil_current_a,
         sensors: outcome.stats,

@@ -32,6 +32,8 @@ pub struct Summary {
     pub missed_deadlines: u64,
     pub late_commands: u64,
     pub rejected_commands: Rejections,
+    /// Control-API lines refused (bad JSON, unknown command, out-of-range value).
+    pub rejected_control_lines: u64,
     pub touchdown_contacts: u64,
     pub sensors: RunStats,
     pub peak_coil_current_a: f64,

@@ -119,3 +119,72 @@ fn bad_arguments_are_refused_with_the_value() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("ten"));
 }
+
+#[test]
+fn control_api_changes_take_effect_at_logged_steps_and_bad_lines_are_counted() {
+    use std::io::{BufRead, BufReader, Write};
+    use std::os::unix::fs::PermissionsExt;
+    use std::os::unix::net::UnixStream;
+    let dir = scratch("control");
+    let socket = dir.join("ctl.sock");
+    let summary = dir.join("s.json");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_rotorhild"))
+        .args([
+            "--mode",
+            "realtime",
+            "--duration",
+            "1500ms",
+            "--quiet",
+            "--control-socket",
+        ])
+        .arg(&socket)
+        .arg("--summary-json")
+        .arg(&summary)
+        .spawn()
+        .expect("starts");
+    let stream = (0..200)
+        .find_map(|_| {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+            UnixStream::connect(&socket).ok()
+        })
+        .expect("the daemon's socket comes up");
+    let mode = std::fs::metadata(&socket)
+        .expect("socket")
+        .permissions()
+        .mode()
+        & 0o777;
+    assert_eq!(mode, 0o600, "socket mode {mode:o}");
+    let mut reader = BufReader::new(stream.try_clone().expect("clone"));
+    let mut writer = stream;
+    let mut ask = |line: &str| {
+        writeln!(writer, "{line}").expect("send");
+        let mut reply = String::new();
+        reader.read_line(&mut reply).expect("reply");
+        serde_json::from_str::<serde_json::Value>(&reply).expect("JSON reply")
+    };
+    let speed = ask(r#"{"cmd":"set_speed","speed_rpm":2500,"accel_rpm_per_s":0}"#);
+    let off = ask(r#"{"cmd":"amb","enabled":false}"#);
+    let bad = ask(r#"{"cmd":"set_speed","speed_rpm":-3}"#);
+    let garbage = ask("hello");
+    let stats = ask(r#"{"cmd":"stats"}"#);
+    assert_eq!(speed["ok"], true, "{speed}");
+    assert_eq!(off["ok"], true, "{off}");
+    assert_eq!(bad["ok"], false);
+    assert!(bad["error"]
+        .as_str()
+        .expect("error")
+        .contains("speed_rpm = -3"));
+    assert_eq!(garbage["ok"], false);
+    assert_eq!(stats["ok"], true);
+    assert!(child.wait().expect("exits").success());
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("JSON");
+    let events = s["events"].as_array().expect("events");
+    assert_eq!(events.len(), 2, "{events:?}");
+    assert_eq!(events[0]["step"], speed["applied_at_step"]);
+    assert_eq!(events[0]["event"], "set_speed");
+    assert_eq!(events[1]["step"], off["applied_at_step"]);
+    assert_eq!(s["rejected_control_lines"], 2);
+    assert!(!socket.exists(), "the socket is removed at exit");
+    std::fs::remove_dir_all(dir).ok();
+}

@@ -6,6 +6,7 @@
 //! The plant itself stays in `rotorhil-plant`; nothing here reaches inside its step.
 
 pub mod command_check;
+pub mod control;
 pub mod controller_bridge;
 pub mod digest;
 pub mod histograms;

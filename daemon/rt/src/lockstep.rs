@@ -64,6 +64,8 @@ pub struct LockstepOutcome {
     pub touchdown_contacts: u64,
     /// Every event with the step it took effect at, for replay.
     pub applied_events: Vec<ScheduledEvent>,
+    /// Events applied after the log was full (not in `applied_events`).
+    pub unlogged_events: u64,
 }
 
 /// Options of a lockstep run.
@@ -92,7 +94,11 @@ pub struct Stepper<'p> {
     digest: SensorDigest,
     stats: RunStats,
     steps: u64,
+    unlogged_events: u64,
 }
+
+/// Control-API events a run can log (beyond its scheduled ones) without allocating.
+pub const EVENT_LOG_CAPACITY: usize = 65_536;
 
 impl<'p> Stepper<'p> {
     pub fn new(plant: &'p Plant, options: &LockstepOptions) -> Self {
@@ -100,7 +106,8 @@ impl<'p> Stepper<'p> {
         events.sort_by_key(|e| e.step);
         Stepper {
             plant,
-            applied_events: Vec::with_capacity(events.len()),
+            applied_events: Vec::with_capacity(events.len() + EVENT_LOG_CAPACITY),
+            unlogged_events: 0,
             events,
             next_event: 0,
             pending: [Command::default(); MAX_INPUT_DELAY_STEPS + 1],
@@ -143,6 +150,21 @@ impl<'p> Stepper<'p> {
         readings
     }
 
+    /// Applies `event` now, at the boundary before the next step, and logs it with that step.
+    /// The log has a fixed capacity so this never allocates; entries past it are counted.
+    pub fn apply_now(&mut self, state: &mut PlantState, event: Event) -> u64 {
+        apply_event(self.plant, state, &event);
+        if self.applied_events.len() < self.applied_events.capacity() {
+            self.applied_events.push(ScheduledEvent {
+                step: state.step,
+                event,
+            });
+        } else {
+            self.unlogged_events += 1;
+        }
+        state.step
+    }
+
     /// Statistics so far (rms computed).
     pub fn stats(&self) -> RunStats {
         self.stats.finished()
@@ -162,6 +184,7 @@ impl<'p> Stepper<'p> {
             rejected_commands: self.check.rejections,
             touchdown_contacts: state.touchdown_contacts,
             applied_events: self.applied_events,
+            unlogged_events: self.unlogged_events,
         }
     }
 }

@@ -13,6 +13,7 @@ use nix::sys::time::TimeSpec;
 use nix::time::{clock_gettime, clock_nanosleep, ClockId, ClockNanosleepFlags};
 use rotorhil_plant::plant::{PlantState, SensorReadings};
 
+use crate::control::{ControlPort, Snapshot};
 use crate::histograms::{Histograms, Metric};
 use crate::lockstep::{CommandSource, Stepper};
 
@@ -126,25 +127,70 @@ pub fn setup_current_thread(options: &RealtimeOptions) -> SetupReport {
     report
 }
 
-/// Runs the stepper on deadlines until `stop` or `max_steps`. `status` receives a snapshot
-/// every `status_every` steps (dropped if the receiver is behind: the loop never blocks).
-#[allow(clippy::too_many_arguments)]
+/// The loop's links to the other threads, each optional and none blocking.
+pub struct LoopLinks<'a> {
+    /// Receives a snapshot every `status_every` steps (dropped if the receiver is behind).
+    pub status: Option<&'a crossbeam_channel::Sender<Status>>,
+    /// The control API: serviced at every step boundary, fed snapshots for `stats`.
+    pub control: Option<&'a ControlPort>,
+    pub status_every: u64,
+    pub stop: &'a AtomicBool,
+}
+
+impl LoopLinks<'_> {
+    /// Called at every step boundary: control requests apply here.
+    pub fn before_step(&self, stepper: &mut Stepper<'_>, state: &mut PlantState) {
+        if let Some(c) = self.control {
+            c.service(stepper, state);
+        }
+    }
+
+    /// Called after step `k` (1-based count) with its frame.
+    pub fn after_step(
+        &self,
+        k: u64,
+        readings: &SensorReadings,
+        state: &PlantState,
+        stepper: &Stepper<'_>,
+        missed: u64,
+        wall_ns: u64,
+    ) {
+        if self.status_every == 0 || !k.is_multiple_of(self.status_every) {
+            return;
+        }
+        if let Some(tx) = self.status {
+            let _ = tx.try_send(Status {
+                readings: *readings,
+                missed_deadlines: missed,
+                wall_ns,
+            });
+        }
+        if let Some(c) = self.control {
+            c.publish(Snapshot::new(
+                readings,
+                state,
+                missed,
+                stepper.rejections().total(),
+            ));
+        }
+    }
+}
+
+/// Runs the stepper on deadlines until `links.stop` or `max_steps`.
 pub fn run_realtime(
     stepper: &mut Stepper<'_>,
     state: &mut PlantState,
     source: &mut dyn CommandSource,
     options: &RealtimeOptions,
     histograms: &mut Histograms,
-    stop: &AtomicBool,
-    status: Option<&crossbeam_channel::Sender<Status>>,
-    status_every: u64,
+    links: &LoopLinks<'_>,
 ) -> RealtimeCounters {
     let period = options.period_ns;
     let start = now_ns() + period;
     let mut counters = RealtimeCounters::default();
     let mut k: u64 = 0;
     loop {
-        if stop.load(Ordering::Relaxed) || options.max_steps.is_some_and(|m| k >= m) {
+        if links.stop.load(Ordering::Relaxed) || options.max_steps.is_some_and(|m| k >= m) {
             break;
         }
         let deadline = start + k * period;
@@ -162,6 +208,7 @@ pub fn run_realtime(
                 break;
             }
         }
+        links.before_step(stepper, state);
         let t0 = now_ns();
         let readings = stepper.tick(state, source, &mut |_, _| {});
         let t1 = now_ns();
@@ -169,15 +216,14 @@ pub fn run_realtime(
         histograms.record(Metric::CommandAge, 1);
         k += 1;
         counters.steps = k;
-        if let Some(tx) = status {
-            if status_every > 0 && k.is_multiple_of(status_every) {
-                let _ = tx.try_send(Status {
-                    readings,
-                    missed_deadlines: counters.missed_deadlines,
-                    wall_ns: t1 - start,
-                });
-            }
-        }
+        links.after_step(
+            k,
+            &readings,
+            state,
+            stepper,
+            counters.missed_deadlines,
+            t1.saturating_sub(start),
+        );
     }
     counters.wall_ns = now_ns().saturating_sub(start);
     counters

@@ -3,6 +3,7 @@
 
 mod bode_cmd;
 mod campbell_cmd;
+mod ctl_cmd;
 mod model_args;
 mod modes_cmd;
 mod plot;
@@ -31,6 +32,8 @@ enum Command {
     Campbell(campbell_cmd::CampbellArgs),
     /// Frequency response between two signals (figs. 3.6, 3.12, 3.13 of the thesis).
     Bode(bode_cmd::BodeArgs),
+    /// Talk to a running rotorhild: speed, unbalance, AMB on/off, stats.
+    Ctl(ctl_cmd::CtlArgs),
 }
 
 fn main() -> ExitCode {
@@ -40,6 +43,7 @@ fn main() -> ExitCode {
         Command::Modes(args) => modes_cmd::run(&mut out, &args),
         Command::Campbell(args) => campbell_cmd::run(&mut out, &args),
         Command::Bode(args) => bode_cmd::run(&mut out, &args),
+        Command::Ctl(args) => ctl_cmd::run(&mut out, &args),
     };
     // Whatever was produced is printed even on error; a closed pipe (`| head`) is not an error.
     let _ = std::io::stdout().write_all(out.as_bytes());
