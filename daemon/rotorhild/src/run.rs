@@ -158,7 +158,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     };
     let wall_time_s = started.elapsed().as_secs_f64();
-    drop(links);
     drop(tx);
     let control_rejected = control.rejected_lines.load(Ordering::Relaxed);
     drop(control);

@@ -44,7 +44,8 @@ pub enum Request {
     Amb {
         enabled: bool,
     },
-    Stats,
+    /// A struct variant, not a unit one, so serde refuses extra fields here too.
+    Stats {},
 }
 
 /// The newest state of the run, for `stats`.
@@ -124,7 +125,7 @@ pub fn parse_request(line: &str, max_speed_rpm: f64) -> Result<Request, String> 
                 return Err(format!("phase_deg = {phase_deg}: expected a finite number"));
             }
         }
-        Request::Amb { .. } | Request::Stats => {}
+        Request::Amb { .. } | Request::Stats {} => {}
     }
     Ok(req)
 }
@@ -290,7 +291,7 @@ impl Worker {
             }
         };
         let event = match request {
-            Request::Stats => {
+            Request::Stats {} => {
                 return serde_json::json!({"ok": true, "stats": self.latest}).to_string()
             }
             Request::SetSpeed {
