@@ -12,6 +12,7 @@ use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
 use rotorhil_rt::control::ControlServer;
 use rotorhil_rt::controller_bridge::reference_controller;
+use rotorhil_rt::histogram_log;
 use rotorhil_rt::histograms::{Histograms, Metric};
 use rotorhil_rt::lockstep::{InternalController, LockstepOptions, Stepper, MAX_INPUT_DELAY_STEPS};
 use rotorhil_rt::realtime::{
@@ -94,10 +95,14 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     let mut state = plant.initial_state(args.speed_rpm * RAD_PER_S_PER_RPM);
     let mut stepper = Stepper::new(&plant, &options);
-    let mut histograms = Histograms::new();
     let (tx, rx) = crossbeam_channel::bounded::<Status>(4);
-    let printer =
-        (!args.quiet).then(|| std::thread::spawn(move || crate::status::print_status(rx, step_ns)));
+    let (latency_tx, latency_rx) = crossbeam_channel::bounded(1);
+    let interval_ns = (rig.spec.daemon.histogram_interval_s * 1e9) as u64;
+    let (mut histograms, hlog_writer) =
+        histogram_log::start(args.histograms.as_deref(), interval_ns, Some(latency_tx))
+            .context("starting the histogram writer")?;
+    let printer = (!args.quiet)
+        .then(|| std::thread::spawn(move || crate::status::print_status(rx, latency_rx, step_ns)));
 
     let socket = args
         .control_socket
@@ -113,6 +118,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     let mut warnings = Vec::new();
     let started = Instant::now();
+    let t_start = now_ns();
     let (done_steps, missed) = match args.mode {
         Mode::Lockstep => {
             let limit = steps.unwrap_or(u64::MAX);
@@ -124,6 +130,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 let t1 = now_ns();
                 histograms.record(Metric::StepCompute, t1 - t0);
                 histograms.record(Metric::CommandAge, args.input_delay_steps as u64);
+                histograms.maybe_rotate(t1.saturating_sub(t_start));
                 k += 1;
                 links.after_step(
                     k,
@@ -158,6 +165,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     };
     let wall_time_s = started.elapsed().as_secs_f64();
+    histograms.finish(started.elapsed().as_nanos() as u64);
+    let totals = hlog_writer
+        .join()
+        .with_context(|| format!("writing the histograms to {:?}", args.histograms))?;
     drop(tx);
     let control_rejected = control.rejected_lines.load(Ordering::Relaxed);
     drop(control);
@@ -188,7 +199,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         touchdown_contacts: outcome.touchdown_contacts,
         peak_coil_current_a: outcome.stats.peak_coil_current_a,
         sensors: outcome.stats,
-        latency: latency(&histograms),
+        latency: latency(&totals),
         sensor_digest: outcome.sensor_digest.clone(),
         events: outcome.applied_events.clone(),
         warnings,
@@ -197,11 +208,6 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if let Some(path) = &args.summary_json {
         std::fs::write(path, serde_json::to_string_pretty(&summary)? + "\n")
             .with_context(|| format!("writing {}", path.display()))?;
-    }
-    if let Some(dir) = &args.histograms {
-        histograms
-            .write_logs(dir, wall_time_s)
-            .with_context(|| format!("writing histograms to {}", dir.display()))?;
     }
     Ok(())
 }
@@ -252,8 +258,11 @@ fn bare_loop(args: &Args, options: &RealtimeOptions, steps: u64) -> anyhow::Resu
     for w in &report.warnings {
         eprintln!("rotorhild: warning: {w}");
     }
-    let mut h = Histograms::new();
-    let c = run_bare_loop(options, steps, &mut h);
+    let (mut recorder, writer) =
+        histogram_log::start(args.histograms.as_deref(), 1_000_000_000, None)?;
+    let c = run_bare_loop(options, steps, &mut recorder);
+    recorder.finish(c.wall_ns);
+    let h = writer.join()?;
     let w = h.percentiles(Metric::WakeLateness);
     println!(
         "bare loop: {} deadlines of {} ns in {:.3} s: wake lateness p50 {} ns p90 {} ns p99 {} ns p99.9 {} ns max {} ns; missed {} ({:.3} %)",
@@ -268,8 +277,5 @@ fn bare_loop(args: &Args, options: &RealtimeOptions, steps: u64) -> anyhow::Resu
         c.missed_deadlines,
         100.0 * c.missed_deadlines as f64 / c.steps.max(1) as f64
     );
-    if let Some(dir) = &args.histograms {
-        h.write_logs(dir, c.wall_ns as f64 * 1e-9)?;
-    }
     Ok(())
 }

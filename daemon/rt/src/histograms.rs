@@ -1,12 +1,7 @@
 //! The latency histograms of a run: fixed bounds (1 ns to 10 s, 3 significant digits) so
 //! recording never allocates, `saturating_record` so an outlier is clamped, not lost.
-//! Written as HdrHistogram interval logs (`.hlog`, readable by HdrHistogram's own tools) and
-//! summarised as percentiles.
+//! [`crate::histogram_log`] swaps them off the real-time thread and writes interval logs.
 
-use std::path::Path;
-
-use hdrhistogram::serialization::interval_log::IntervalLogWriterBuilder;
-use hdrhistogram::serialization::V2DeflateSerializer;
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
@@ -105,26 +100,17 @@ impl Histograms {
         }
     }
 
-    /// Writes one `.hlog` per metric into `dir` (one interval covering the run).
-    pub fn write_logs(&self, dir: &Path, run_seconds: f64) -> std::io::Result<()> {
-        std::fs::create_dir_all(dir)?;
-        for m in Metric::ALL {
-            let path = dir.join(format!("{}.hlog", m.name()));
-            let mut file = std::io::BufWriter::new(std::fs::File::create(&path)?);
-            let mut serializer = V2DeflateSerializer::new();
-            let mut writer = IntervalLogWriterBuilder::new()
-                .with_base_time(std::time::SystemTime::UNIX_EPOCH)
-                .begin_log_with(&mut file, &mut serializer)
-                .map_err(std::io::Error::other)?;
-            writer
-                .write_histogram(
-                    self.get(m),
-                    std::time::Duration::ZERO,
-                    std::time::Duration::from_secs_f64(run_seconds.max(0.0)),
-                    hdrhistogram::serialization::interval_log::Tag::new(m.name()),
-                )
-                .map_err(|e| std::io::Error::other(format!("{e:?}")))?;
+    /// Adds every metric of `other` (same bounds, so it never fails).
+    pub fn add(&mut self, other: &Histograms) {
+        for (a, b) in self.h.iter_mut().zip(&other.h) {
+            let _ = a.add(b);
         }
-        Ok(())
+    }
+
+    /// Empties every metric, keeping the memory.
+    pub fn reset(&mut self) {
+        for h in &mut self.h {
+            h.reset();
+        }
     }
 }

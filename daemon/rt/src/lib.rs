@@ -9,6 +9,7 @@ pub mod command_check;
 pub mod control;
 pub mod controller_bridge;
 pub mod digest;
+pub mod histogram_log;
 pub mod histograms;
 pub mod lockstep;
 pub mod realtime;

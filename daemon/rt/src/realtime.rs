@@ -14,7 +14,8 @@ use nix::time::{clock_gettime, clock_nanosleep, ClockId, ClockNanosleepFlags};
 use rotorhil_plant::plant::{PlantState, SensorReadings};
 
 use crate::control::{ControlPort, Snapshot};
-use crate::histograms::{Histograms, Metric};
+use crate::histogram_log::HistogramRecorder;
+use crate::histograms::Metric;
 use crate::lockstep::{CommandSource, Stepper};
 
 /// What to do when a deadline is missed.
@@ -182,7 +183,7 @@ pub fn run_realtime(
     state: &mut PlantState,
     source: &mut dyn CommandSource,
     options: &RealtimeOptions,
-    histograms: &mut Histograms,
+    histograms: &mut HistogramRecorder,
     links: &LoopLinks<'_>,
 ) -> RealtimeCounters {
     let period = options.period_ns;
@@ -214,6 +215,7 @@ pub fn run_realtime(
         let t1 = now_ns();
         histograms.record(Metric::StepCompute, t1 - t0);
         histograms.record(Metric::CommandAge, 1);
+        histograms.maybe_rotate(t1.saturating_sub(start));
         k += 1;
         counters.steps = k;
         links.after_step(
@@ -233,7 +235,7 @@ pub fn run_realtime(
 pub fn run_bare_loop(
     options: &RealtimeOptions,
     steps: u64,
-    histograms: &mut Histograms,
+    histograms: &mut HistogramRecorder,
 ) -> RealtimeCounters {
     let period = options.period_ns;
     let start = now_ns() + period;
@@ -248,6 +250,7 @@ pub fn run_bare_loop(
         }
         let lateness = woke - deadline;
         histograms.record(Metric::WakeLateness, lateness);
+        histograms.maybe_rotate(woke.saturating_sub(start));
         if lateness > period {
             counters.missed_deadlines += 1;
         }
