@@ -203,6 +203,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         sensor_digest: outcome.sensor_digest.clone(),
         events: outcome.applied_events.clone(),
         warnings,
+        peak_rss_bytes: crate::summary::peak_rss_bytes(),
     };
     print_summary(&summary);
     if let Some(path) = &args.summary_json {
@@ -246,6 +247,10 @@ fn print_summary(s: &Summary) {
             w.p50, w.p99, w.max, s.missed_deadlines
         );
     }
+    println!(
+        "  peak resident memory {:.1} MB",
+        s.peak_rss_bytes as f64 / 1e6
+    );
     println!(
         "  rejected commands {}; sensor_digest {}",
         s.rejected_commands.total(),

@@ -41,4 +41,19 @@ pub struct Summary {
     pub sensor_digest: String,
     pub events: Vec<ScheduledEvent>,
     pub warnings: Vec<String>,
+    /// Peak resident memory of the daemon (VmHWM), bytes; 0 where /proc is not available.
+    pub peak_rss_bytes: u64,
+}
+
+/// Peak resident set size of this process, from `/proc/self/status` (`VmHWM`, in kB).
+pub fn peak_rss_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<u64>().ok())
+        })
+        .map_or(0, |kb| kb * 1024)
 }
