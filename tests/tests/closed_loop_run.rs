@@ -320,3 +320,36 @@ fn bad_commands_are_rejected_counted_and_the_loop_keeps_stepping() {
         out.stats.amb_sensor_x
     );
 }
+
+#[test]
+fn the_eq_2_1_force_law_levitates_under_controller_b_too() {
+    // With the opposed-pair force law (per-coil currents I_b ± I_c clamped at zero) the AMB's
+    // linearisation is eq. 2.5/2.6 (≈ 11.4 N/A, −1.4e4 N/m) rather than the stated values; B
+    // still holds the rotor: after 1 s at 2000 rpm the AMB orbit stays within 30 µm and the
+    // rotor never touches down.
+    let mut rig = ideal_sensor_rig(true);
+    rig.spec.amb.force_model = rotorhil_plant::rig::AmbForceModel::ForceLaw;
+    let plant = Plant::new(&rig, false).expect("plant");
+    assert!(
+        plant.description.contains("force-law"),
+        "{}",
+        plant.description
+    );
+    let mut ctl = internal_controller(&rig, &plant, "B");
+    let mut state = plant.initial_state(2000.0 * RAD_PER_S_PER_RPM);
+    let mut late_max: f64 = 0.0;
+    let out = run_lockstep(
+        &plant,
+        &mut state,
+        &mut ctl,
+        &options(40_000, vec![]),
+        &mut |r, _| {
+            if r.step >= 20_000 {
+                late_max = late_max.max(r.amb_x.value_m.abs());
+            }
+        },
+    );
+    assert!(state.x.iter().all(|v| v.is_finite()));
+    assert_eq!(out.touchdown_contacts, 0);
+    assert!(late_max < 30e-6, "AMB x orbit up to {late_max:e} m");
+}

@@ -577,6 +577,20 @@ mod tests {
     }
 
     #[test]
+    fn force_law_never_pulls_with_a_negative_coil_current() {
+        // Beyond I_c = I_b the bottom coil is off (clamped at 0 A, not reversed): the force is
+        // the top coil's alone.
+        let law = ForceLaw {
+            factor: 1e-6,
+            gap_m: 4e-4,
+            bias_a: 0.5,
+        };
+        let only_top = 1e-6 * 1.5f64.powi(2) / 4e-4f64.powi(2);
+        assert!((law.force_n(0.0, 1.0) - only_top).abs() < 1e-12 * only_top);
+        assert!((law.force_n(0.0, -1.0) + only_top).abs() < 1e-12 * only_top);
+    }
+
+    #[test]
     fn adc_quantises_and_clamps() {
         let s = Sensor {
             station: 26,
