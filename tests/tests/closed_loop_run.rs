@@ -284,9 +284,16 @@ fn levitation_from_the_touchdown_bearing_and_drop() {
 
 #[test]
 fn bad_commands_are_rejected_counted_and_the_loop_keeps_stepping() {
+    // Every 10th answer NaN, every 10th +3 infinite, every 10th +6 out of range (10 A); every
+    // 7th frame also gets an answer to a future step, every 11th one to a stale step, and
+    // every 13th frame gets no answer at all (late).
     struct Garbage(rotorhil_rt::lockstep::InternalController, u64);
     impl rotorhil_rt::lockstep::CommandSource for Garbage {
-        fn command(&mut self, r: &SensorReadings) -> rotorhil_plant::plant::Command {
+        fn on_frame(
+            &mut self,
+            r: &SensorReadings,
+            sink: &mut rotorhil_rt::command_check::CommandSink,
+        ) {
             let mut c = self.0.command(r);
             self.1 += 1;
             match self.1 % 10 {
@@ -295,7 +302,15 @@ fn bad_commands_are_rejected_counted_and_the_loop_keeps_stepping() {
                 6 => c.current_x_a = 10.0,
                 _ => {}
             }
-            c
+            if self.1 % 7 == 0 {
+                sink.submit(r.step + 5, c);
+            }
+            if self.1 % 11 == 0 {
+                sink.submit(r.step - 5, c);
+            }
+            if self.1 % 13 != 0 {
+                sink.submit(r.step, c);
+            }
         }
     }
     let rig = ideal_sensor_rig(true);
@@ -311,8 +326,17 @@ fn bad_commands_are_rejected_counted_and_the_loop_keeps_stepping() {
     );
     assert_eq!(out.steps, 20_000);
     assert_eq!(state.step, 20_000);
-    assert_eq!(out.rejected_commands.not_finite, 4_000);
-    assert_eq!(out.rejected_commands.out_of_range, 2_000);
+    // Counts over i = 1..=20 000 answered frames, minus the unanswered (i % 13 == 0) ones.
+    let count = |pred: &dyn Fn(u64) -> bool| (1..=20_000u64).filter(|&i| pred(i)).count() as u64;
+    let nan = count(&|i| (i % 10 == 0 || i % 10 == 3) && i % 13 != 0);
+    let range = count(&|i| i % 10 == 6 && i % 13 != 0);
+    assert_eq!(out.rejected_commands.not_finite, nan);
+    assert_eq!(out.rejected_commands.out_of_range, range);
+    assert_eq!(out.rejected_commands.future_step, count(&|i| i % 7 == 0));
+    assert_eq!(out.rejected_commands.stale_step, count(&|i| i % 11 == 0));
+    // Step k applies the answer to k − 1: the unanswered frames i (step i − 1) are missed by
+    // step i, except the very last frame's, which no step needs.
+    assert_eq!(out.late_commands, count(&|i| i % 13 == 0 && i < 20_000));
     assert!(state.x.iter().all(|v| v.is_finite()));
     assert!(
         out.stats.amb_sensor_x.max_abs_m < 50e-6,

@@ -144,6 +144,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             (k, 0)
         }
         Mode::Realtime => {
+            stepper.set_waits_for_answers(false);
             let report = setup_current_thread(&rt_options);
             for w in &report.warnings {
                 eprintln!("rotorhild: warning: {w}");
@@ -193,7 +194,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             0.0
         },
         missed_deadlines: missed,
-        late_commands: 0,
+        late_commands: outcome.late_commands,
         rejected_commands: rejected,
         rejected_control_lines: control_rejected,
         touchdown_contacts: outcome.touchdown_contacts,

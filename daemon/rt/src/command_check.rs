@@ -1,6 +1,8 @@
-//! What the loop does with a command: a non-finite or out-of-range current is rejected with a
-//! counted reason and the last good command is held, so bad input never reaches the plant and
-//! never stops the loop.
+//! Which command a step gets. Answers land in a [`CommandSink`] by the step they answer; the
+//! step `k` applies the answer to `k − d`. A non-finite or out-of-range current, an answer to a
+//! step not yet published (future) or too old to be used (stale) is rejected with a counted
+//! reason; a step whose answer is missing is counted late. In every such case the last good
+//! command is held, so bad input never reaches the plant and never stops the loop.
 
 use rotorhil_plant::plant::Command;
 use serde::Serialize;
@@ -10,41 +12,112 @@ use serde::Serialize;
 pub struct Rejections {
     pub not_finite: u64,
     pub out_of_range: u64,
+    /// Answers to a step the loop has not published yet.
+    pub future_step: u64,
+    /// Answers to a step older than the one they could still be applied to.
+    pub stale_step: u64,
 }
 
 impl Rejections {
     pub fn total(&self) -> u64 {
-        self.not_finite + self.out_of_range
+        self.not_finite + self.out_of_range + self.future_step + self.stale_step
     }
 }
 
-/// Checks commands against the amplifier's range and holds the last good one.
+/// Number of slots: the longest input delay plus the step being answered.
+pub const SLOTS: usize = crate::lockstep::MAX_INPUT_DELAY_STEPS + 2;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CommandCheck {
-    max_abs_current_a: f64,
-    last_good: Command,
-    pub rejections: Rejections,
+struct Slot {
+    step: u64,
+    command: Option<Command>,
 }
 
-impl CommandCheck {
-    /// Accepts currents within `±max_abs_current_a`.
-    pub fn new(max_abs_current_a: f64) -> Self {
-        CommandCheck {
+const EMPTY: Slot = Slot {
+    step: u64::MAX,
+    command: None,
+};
+
+/// Answers by step, checked, with the last good command held (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CommandSink {
+    slots: [Slot; SLOTS],
+    delay: u64,
+    max_abs_current_a: f64,
+    /// The newest step published (answers beyond it are from the future).
+    published: u64,
+    last_good: Command,
+    pub rejections: Rejections,
+    /// Steps whose answer had not arrived when they were stepped.
+    pub late: u64,
+}
+
+impl CommandSink {
+    /// Accepts currents within `±max_abs_current_a`; step `k` uses the answer to `k − delay`.
+    pub fn new(delay: u64, max_abs_current_a: f64) -> Self {
+        CommandSink {
+            slots: [EMPTY; SLOTS],
+            delay,
             max_abs_current_a,
+            published: 0,
             last_good: Command::default(),
             rejections: Rejections::default(),
+            late: 0,
         }
     }
 
-    /// The command to apply: `candidate` if valid, else the last good one (counted).
-    pub fn check(&mut self, candidate: Command) -> Command {
+    /// The loop has published the frame of `step`.
+    pub fn published(&mut self, step: u64) {
+        self.published = step;
+    }
+
+    /// The step whose answer step `k` applies, if any (none before the first `d` steps).
+    pub fn needed_for(&self, k: u64) -> Option<u64> {
+        k.checked_sub(self.delay)
+    }
+
+    /// Whether the answer to `step` has arrived (valid or rejected).
+    pub fn has_answer(&self, step: u64) -> bool {
+        self.slots[(step % SLOTS as u64) as usize].step == step
+    }
+
+    /// An answer to `answers_step`.
+    pub fn submit(&mut self, answers_step: u64, candidate: Command) {
+        if answers_step > self.published {
+            self.rejections.future_step += 1;
+            return;
+        }
+        if answers_step + self.delay < self.published {
+            self.rejections.stale_step += 1;
+            return;
+        }
         let values = [candidate.current_x_a, candidate.current_y_a];
-        if values.iter().any(|v| !v.is_finite()) {
+        let command = if values.iter().any(|v| !v.is_finite()) {
             self.rejections.not_finite += 1;
+            None
         } else if values.iter().any(|v| v.abs() > self.max_abs_current_a) {
             self.rejections.out_of_range += 1;
+            None
         } else {
-            self.last_good = candidate;
+            Some(candidate)
+        };
+        self.slots[(answers_step % SLOTS as u64) as usize] = Slot {
+            step: answers_step,
+            command,
+        };
+    }
+
+    /// The command step `k` applies: the answer to `k − d` if it came and was good, else the
+    /// last good one (a missing answer is counted late; a rejected one was counted already).
+    pub fn command_for(&mut self, k: u64) -> Command {
+        let Some(needed) = self.needed_for(k) else {
+            return Command::default();
+        };
+        let slot = self.slots[(needed % SLOTS as u64) as usize];
+        if slot.step != needed {
+            self.late += 1;
+        } else if let Some(c) = slot.command {
+            self.last_good = c;
         }
         self.last_good
     }
@@ -54,36 +127,39 @@ impl CommandCheck {
 mod tests {
     use super::*;
 
+    fn cmd(x: f64) -> Command {
+        Command {
+            current_x_a: x,
+            current_y_a: 0.0,
+        }
+    }
+
     #[test]
     fn bad_commands_are_counted_and_the_last_good_one_held() {
-        let mut c = CommandCheck::new(2.5);
-        let good = Command {
-            current_x_a: 0.1,
-            current_y_a: -0.2,
-        };
-        assert_eq!(c.check(good), good);
-        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
-            assert_eq!(
-                c.check(Command {
-                    current_x_a: bad,
-                    current_y_a: 0.0
-                }),
-                good
-            );
+        let mut s = CommandSink::new(1, 2.5);
+        s.published(0);
+        assert_eq!(s.command_for(0), Command::default());
+        s.submit(0, cmd(0.1));
+        s.published(1);
+        assert_eq!(s.command_for(1), cmd(0.1));
+        for (k, bad) in [(1, f64::NAN), (2, f64::INFINITY), (3, 3.0)] {
+            s.submit(k, cmd(bad));
+            s.published(k + 1);
+            assert_eq!(s.command_for(k + 1), cmd(0.1), "step {}", k + 1);
         }
+        s.submit(9, cmd(0.2)); // from the future
+        s.submit(1, cmd(0.2)); // stale: step 1's answer was needed at step 2, now 4
         assert_eq!(
-            c.check(Command {
-                current_x_a: 0.0,
-                current_y_a: 3.0
-            }),
-            good
-        );
-        assert_eq!(
-            c.rejections,
+            s.rejections,
             Rejections {
-                not_finite: 3,
-                out_of_range: 1
+                not_finite: 2,
+                out_of_range: 1,
+                future_step: 1,
+                stale_step: 1
             }
         );
+        s.published(5);
+        assert_eq!(s.command_for(5), cmd(0.1));
+        assert_eq!(s.late, 1, "no answer to step 4");
     }
 }

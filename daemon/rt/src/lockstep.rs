@@ -6,28 +6,43 @@
 use rotorhil_plant::plant::{Command, Plant, PlantState, SensorReadings};
 use serde::Serialize;
 
-use crate::command_check::{CommandCheck, Rejections};
+use crate::command_check::{CommandSink, Rejections};
 use crate::digest::SensorDigest;
 use crate::stats::RunStats;
 
 /// The longest input delay the loop supports (steps).
 pub const MAX_INPUT_DELAY_STEPS: usize = 64;
 
-/// Anything that answers a sensor frame with a command.
+/// Anything that answers sensor frames with commands: in-process, or a transport to a
+/// controller in another process.
 pub trait CommandSource {
-    fn command(&mut self, readings: &SensorReadings) -> Command;
+    /// Sees the frame of step `k` (publishes it, for a transport) and submits whatever
+    /// answers it has, each tagged with the step it answers.
+    fn on_frame(&mut self, readings: &SensorReadings, sink: &mut CommandSink);
+
+    /// Lockstep only: return once the answer to `step` is in `sink`, or when it never will be
+    /// (the peer is gone); the step then counts it late. In-process sources answer at once.
+    fn await_answer(&mut self, _step: u64, _sink: &mut CommandSink) {}
 }
 
 /// The reference controller run in-process on the AMB sensor readings.
 pub struct InternalController(pub rotorhil_controller::Controller);
 
-impl CommandSource for InternalController {
-    fn command(&mut self, r: &SensorReadings) -> Command {
+impl InternalController {
+    /// One controller step on a frame.
+    pub fn command(&mut self, r: &SensorReadings) -> Command {
         let (x, y) = self.0.step(r.amb_x.value_m, r.amb_y.value_m);
         Command {
             current_x_a: x,
             current_y_a: y,
         }
+    }
+}
+
+impl CommandSource for InternalController {
+    fn on_frame(&mut self, r: &SensorReadings, sink: &mut CommandSink) {
+        let c = self.command(r);
+        sink.submit(r.step, c);
     }
 }
 
@@ -61,6 +76,7 @@ pub struct LockstepOutcome {
     pub sensor_digest: String,
     pub stats: RunStats,
     pub rejected_commands: Rejections,
+    pub late_commands: u64,
     pub touchdown_contacts: u64,
     /// Every event with the step it took effect at, for replay.
     pub applied_events: Vec<ScheduledEvent>,
@@ -88,9 +104,9 @@ pub struct Stepper<'p> {
     events: Vec<ScheduledEvent>,
     next_event: usize,
     applied_events: Vec<ScheduledEvent>,
-    pending: [Command; MAX_INPUT_DELAY_STEPS + 1],
-    delay: u64,
-    check: CommandCheck,
+    sink: CommandSink,
+    /// Whether a step waits for its answer (lockstep) or takes what has arrived (real time).
+    waits_for_answers: bool,
     digest: SensorDigest,
     stats: RunStats,
     steps: u64,
@@ -110,9 +126,11 @@ impl<'p> Stepper<'p> {
             unlogged_events: 0,
             events,
             next_event: 0,
-            pending: [Command::default(); MAX_INPUT_DELAY_STEPS + 1],
-            delay: options.input_delay_steps.min(MAX_INPUT_DELAY_STEPS) as u64,
-            check: CommandCheck::new(options.max_current_a),
+            sink: CommandSink::new(
+                options.input_delay_steps.min(MAX_INPUT_DELAY_STEPS) as u64,
+                options.max_current_a,
+            ),
+            waits_for_answers: true,
             digest: SensorDigest::new(),
             stats: RunStats::default(),
             steps: 0,
@@ -141,10 +159,16 @@ impl<'p> Stepper<'p> {
         self.digest.update(&readings);
         self.stats.update(&readings);
         observe(&readings, state);
-        let command = self.check.check(source.command(&readings));
-        let ring = self.pending.len() as u64;
-        self.pending[((k + self.delay) % ring) as usize] = command;
-        let applied = self.pending[(k % ring) as usize];
+        self.sink.published(k);
+        source.on_frame(&readings, &mut self.sink);
+        if self.waits_for_answers {
+            if let Some(needed) = self.sink.needed_for(k) {
+                if !self.sink.has_answer(needed) {
+                    source.await_answer(needed, &mut self.sink);
+                }
+            }
+        }
+        let applied = self.sink.command_for(k);
         self.plant.step(state, &applied);
         self.steps += 1;
         readings
@@ -172,7 +196,22 @@ impl<'p> Stepper<'p> {
 
     /// Rejected commands so far.
     pub fn rejections(&self) -> Rejections {
-        self.check.rejections
+        self.sink.rejections
+    }
+
+    /// Steps whose answer was missing (late or never sent) so far.
+    pub fn late_commands(&self) -> u64 {
+        self.sink.late
+    }
+
+    /// Real-time pacing takes whatever answer has arrived instead of waiting for it.
+    pub fn set_waits_for_answers(&mut self, waits: bool) {
+        self.waits_for_answers = waits;
+    }
+
+    /// The input delay `d` in steps.
+    pub fn input_delay_steps(&self) -> u64 {
+        self.sink.needed_for(u64::MAX).map_or(0, |n| u64::MAX - n)
     }
 
     /// The run's outcome.
@@ -181,7 +220,8 @@ impl<'p> Stepper<'p> {
             steps: self.steps,
             sensor_digest: self.digest.hex(),
             stats: self.stats.finished(),
-            rejected_commands: self.check.rejections,
+            rejected_commands: self.sink.rejections,
+            late_commands: self.sink.late,
             touchdown_contacts: state.touchdown_contacts,
             applied_events: self.applied_events,
             unlogged_events: self.unlogged_events,

@@ -214,7 +214,7 @@ pub fn run_realtime(
         let readings = stepper.tick(state, source, &mut |_, _| {});
         let t1 = now_ns();
         histograms.record(Metric::StepCompute, t1 - t0);
-        histograms.record(Metric::CommandAge, 1);
+        histograms.record(Metric::CommandAge, stepper.input_delay_steps());
         histograms.maybe_rotate(t1.saturating_sub(start));
         k += 1;
         counters.steps = k;
