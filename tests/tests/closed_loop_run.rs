@@ -302,13 +302,13 @@ fn bad_commands_are_rejected_counted_and_the_loop_keeps_stepping() {
                 6 => c.current_x_a = 10.0,
                 _ => {}
             }
-            if self.1 % 7 == 0 {
+            if self.1.is_multiple_of(7) {
                 sink.submit(r.step + 5, c);
             }
-            if self.1 % 11 == 0 {
+            if self.1.is_multiple_of(11) {
                 sink.submit(r.step - 5, c);
             }
-            if self.1 % 13 != 0 {
+            if !self.1.is_multiple_of(13) {
                 sink.submit(r.step, c);
             }
         }
