@@ -94,6 +94,23 @@ pub struct Args {
     /// Only measure the pacing: a bare loop that sleeps to the same deadlines and does no work.
     #[arg(long)]
     pub bare_loop: bool,
+    /// Transport to an external controller: iceoryx2 (socketcan:IFACE arrives with the CAN
+    /// milestone).
+    #[arg(long, default_value = "iceoryx2")]
+    pub transport: String,
+    /// iceoryx2 prefix: daemon and controllers must use the same; parallel runs use their own.
+    #[arg(long, default_value = "rotorhil")]
+    pub iceoryx2_prefix: String,
+    /// Spin on the command stream instead of blocking on its event (lockstep, external).
+    #[arg(long)]
+    pub busy_poll: bool,
+    /// Lockstep: stop waiting for an external controller's answer after this long (s); the
+    /// step goes on with the last good command and the answer counts late.
+    #[arg(long, default_value_t = 2.0)]
+    pub wait_timeout_s: f64,
+    /// Wait this long for an external controller to connect before the first step (s).
+    #[arg(long, default_value_t = 30.0)]
+    pub connect_timeout_s: f64,
     /// Control-API socket (default: the rig's daemon.control_socket_path).
     #[arg(long, value_name = "PATH")]
     pub control_socket: Option<PathBuf>,

@@ -3,6 +3,7 @@
 
 mod args;
 mod run;
+mod source;
 mod status;
 mod summary;
 

@@ -6,6 +6,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, ensure, Context};
+use rotorhil_iceoryx2::{DaemonTransport, Endpoint};
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_plant::plant::Plant;
@@ -14,7 +15,11 @@ use rotorhil_rt::control::ControlServer;
 use rotorhil_rt::controller_bridge::reference_controller;
 use rotorhil_rt::histogram_log;
 use rotorhil_rt::histograms::{Histograms, Metric};
-use rotorhil_rt::lockstep::{InternalController, LockstepOptions, Stepper, MAX_INPUT_DELAY_STEPS};
+use rotorhil_rt::lockstep::{
+    CommandSource, InternalController, LockstepOptions, Stepper, MAX_INPUT_DELAY_STEPS,
+};
+
+use crate::source::Source;
 use rotorhil_rt::realtime::{
     now_ns, run_bare_loop, run_realtime, setup_current_thread, LoopLinks, OverrunPolicy,
     RealtimeOptions, Status,
@@ -66,21 +71,58 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if args.bare_loop {
         return bare_loop(args, &rt_options, steps.unwrap_or(20_000 * 10));
     }
-    let spec = match &args.controller {
-        ControllerChoice::Internal(name) => {
-            ControllerSpec::resolve(name).context("loading the controller")?
-        }
-        ControllerChoice::External => {
-            bail!("--controller external needs a transport (iceoryx2 or SocketCAN), which is not built yet")
-        }
-    };
     let plant = Plant::new(&rig, false).context("building the plant")?;
     let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
-    let mut source = InternalController(
-        reference_controller(&spec, plant.step_s, max_current)
-            .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?,
-    );
+    let (mut source, controller_name) = match &args.controller {
+        ControllerChoice::Internal(name) => {
+            let spec = ControllerSpec::resolve(name).context("loading the controller")?;
+            let c = reference_controller(&spec, plant.step_s, max_current)
+                .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
+            (
+                Source::Internal(InternalController(c)),
+                format!("internal:{}", spec.name),
+            )
+        }
+        ControllerChoice::External => {
+            if args.transport != "iceoryx2" {
+                bail!("--transport {}: only iceoryx2 is available so far (SocketCAN is not built yet)", args.transport);
+            }
+            ensure!(
+                args.wait_timeout_s.is_finite() && args.wait_timeout_s > 0.0,
+                "--wait-timeout-s {} must be a positive number",
+                args.wait_timeout_s
+            );
+            let endpoint = Endpoint {
+                rig: rig.spec.rig.name.clone(),
+                prefix: args.iceoryx2_prefix.clone(),
+            };
+            let t = DaemonTransport::open(
+                &endpoint,
+                args.busy_poll,
+                std::time::Duration::from_secs_f64(args.wait_timeout_s),
+            )
+            .context("opening the iceoryx2 transport")?;
+            (
+                Source::Iceoryx2(Box::new(t)),
+                format!(
+                    "external:iceoryx2 ({}/{})",
+                    args.iceoryx2_prefix,
+                    endpoint.service("*")
+                ),
+            )
+        }
+    };
 
+    if !source.wait_for_peer(std::time::Duration::from_secs_f64(
+        args.connect_timeout_s.max(0.0),
+    )) {
+        bail!(
+            "no controller connected over {} within {} s (start rotorhil-ctrl with --iceoryx2-prefix {})",
+            args.transport,
+            args.connect_timeout_s,
+            args.iceoryx2_prefix
+        );
+    }
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = Arc::clone(&stop);
@@ -130,6 +172,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 let t1 = now_ns();
                 histograms.record(Metric::StepCompute, t1 - t0);
                 histograms.record(Metric::CommandAge, args.input_delay_steps as u64);
+                let (latency, send) = source.latency_sample();
+                if let Some(v) = latency {
+                    histograms.record(Metric::CommandLatency, v);
+                }
+                if let Some(v) = send {
+                    histograms.record(Metric::TransportSend, v);
+                }
                 histograms.maybe_rotate(t1.saturating_sub(t_start));
                 k += 1;
                 links.after_step(
@@ -165,6 +214,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             (c.steps, c.missed_deadlines)
         }
     };
+    source.finish(state.step);
     let wall_time_s = started.elapsed().as_secs_f64();
     histograms.finish(started.elapsed().as_nanos() as u64);
     let totals = hlog_writer
@@ -181,7 +231,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let sim_time_s = (done_steps * step_ns) as f64 * 1e-9;
     let summary = Summary {
         mode: format!("{:?}", args.mode).to_lowercase(),
-        controller: format!("internal:{}", spec.name),
+        controller: controller_name,
+        transport: source
+            .transport_counters()
+            .map(crate::summary::TransportSummary::from),
         plant: plant.description.clone(),
         speed_rpm: args.speed_rpm,
         step_ns,

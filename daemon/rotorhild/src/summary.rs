@@ -17,11 +17,35 @@ pub struct Latency {
     pub transport_send_ns: Percentiles,
 }
 
+/// What the transport to an external controller saw.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct TransportSummary {
+    pub frames_published: u64,
+    pub publish_failures: u64,
+    pub commands_received: u64,
+    pub wrong_version: u64,
+    pub wait_timeouts: u64,
+}
+
+impl From<rotorhil_iceoryx2::TransportCounters> for TransportSummary {
+    fn from(c: rotorhil_iceoryx2::TransportCounters) -> Self {
+        TransportSummary {
+            frames_published: c.frames_published,
+            publish_failures: c.publish_failures,
+            commands_received: c.commands_received,
+            wrong_version: c.wrong_version,
+            wait_timeouts: c.wait_timeouts,
+        }
+    }
+}
+
 /// Everything a run reports.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
     pub mode: String,
     pub controller: String,
+    /// Present with an external controller.
+    pub transport: Option<TransportSummary>,
     pub plant: String,
     pub speed_rpm: f64,
     pub step_ns: u64,

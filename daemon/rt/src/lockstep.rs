@@ -23,6 +23,12 @@ pub trait CommandSource {
     /// Lockstep only: return once the answer to `step` is in `sink`, or when it never will be
     /// (the peer is gone); the step then counts it late. In-process sources answer at once.
     fn await_answer(&mut self, _step: u64, _sink: &mut CommandSink) {}
+
+    /// For the histograms, once per step: the newest command latency (sensor publish →
+    /// command arrival, ns) and the time the sensor publish took (ns), where there are any.
+    fn latency_sample(&mut self) -> (Option<u64>, Option<u64>) {
+        (None, None)
+    }
 }
 
 /// The reference controller run in-process on the AMB sensor readings.

@@ -1,0 +1,65 @@
+//! Where the commands come from: the reference controller in-process, or a controller in
+//! another process over a transport.
+
+use rotorhil_iceoryx2::{DaemonTransport, TransportCounters};
+use rotorhil_plant::plant::SensorReadings;
+use rotorhil_rt::command_check::CommandSink;
+use rotorhil_rt::lockstep::{CommandSource, InternalController};
+
+/// One per run, made once and never moved inside the loop, so variant sizes do not matter.
+#[allow(clippy::large_enum_variant)]
+pub enum Source {
+    Internal(InternalController),
+    Iceoryx2(DaemonTransport),
+}
+
+impl Source {
+    /// Tells an external controller the run is over.
+    pub fn finish(&mut self, step: u64) {
+        if let Source::Iceoryx2(t) = self {
+            t.publish_final(&SensorReadings {
+                step,
+                ..SensorReadings::default()
+            });
+        }
+    }
+
+    /// Waits for an external controller to connect (true at once for an internal one).
+    pub fn wait_for_peer(&self, timeout: std::time::Duration) -> bool {
+        match self {
+            Source::Internal(_) => true,
+            Source::Iceoryx2(t) => t.wait_for_controller(timeout),
+        }
+    }
+
+    /// The transport's counters, for the summary.
+    pub fn transport_counters(&self) -> Option<TransportCounters> {
+        match self {
+            Source::Internal(_) => None,
+            Source::Iceoryx2(t) => Some(t.counters),
+        }
+    }
+}
+
+impl CommandSource for Source {
+    fn on_frame(&mut self, readings: &SensorReadings, sink: &mut CommandSink) {
+        match self {
+            Source::Internal(c) => c.on_frame(readings, sink),
+            Source::Iceoryx2(t) => t.on_frame(readings, sink),
+        }
+    }
+
+    fn await_answer(&mut self, step: u64, sink: &mut CommandSink) {
+        match self {
+            Source::Internal(c) => c.await_answer(step, sink),
+            Source::Iceoryx2(t) => t.await_answer(step, sink),
+        }
+    }
+
+    fn latency_sample(&mut self) -> (Option<u64>, Option<u64>) {
+        match self {
+            Source::Internal(c) => c.latency_sample(),
+            Source::Iceoryx2(t) => t.latency_sample(),
+        }
+    }
+}

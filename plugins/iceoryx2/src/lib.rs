@@ -1,0 +1,80 @@
+//! rotorhil over iceoryx2 (pinned to 0.10.0, like the Python wheel a Python controller must
+//! use: versions do not interoperate).
+//!
+//! Services, for a rig named `<rig>`:
+//! - `rotorhil/<rig>/sensors`: publish-subscribe of [`SensorFrame`]. Latest-value semantics:
+//!   safe overflow, a small subscriber buffer, no history, so the daemon never blocks.
+//! - `rotorhil/<rig>/commands`: publish-subscribe of [`CommandFrame`], the same way back.
+//! - `rotorhil/<rig>/sensors-ready` and `rotorhil/<rig>/commands-ready`: events. Each side
+//!   notifies after publishing, so the other can block on a listener (or a WaitSet it attaches
+//!   the listener to) instead of spinning; `busy_poll` spins instead, for the lowest latency.
+//!
+//! Every process uses the configuration built by [`config`] (a per-run prefix isolates
+//! parallel runs and tests) and cleans up the resources of crashed nodes when it starts.
+
+mod client;
+mod daemon;
+
+pub use client::{ClientError, ControllerClient};
+pub use daemon::{DaemonTransport, TransportCounters};
+pub use rotorhil_protocol::{
+    CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_AMB_ENABLED, STATUS_FINAL,
+    STATUS_IN_CONTACT,
+};
+
+use iceoryx2::prelude::*;
+
+/// Errors of opening the iceoryx2 side of either end.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    #[error("iceoryx2: {what}: {detail}")]
+    Iceoryx2 { what: &'static str, detail: String },
+}
+
+pub(crate) fn iox<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> OpenError {
+    move |e| OpenError::Iceoryx2 {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// Where the services of a run live.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Endpoint {
+    /// The rig's name (`rig.name` of the rig file).
+    pub rig: String,
+    /// iceoryx2's `global.prefix`: runs with different prefixes never see each other.
+    pub prefix: String,
+}
+
+impl Endpoint {
+    pub fn service(&self, leaf: &str) -> String {
+        format!("rotorhil/{}/{leaf}", self.rig)
+    }
+}
+
+/// The iceoryx2 configuration of an endpoint: the defaults with the endpoint's prefix, dead
+/// nodes cleaned up on creation and destruction.
+pub fn config(endpoint: &Endpoint) -> Result<Config, OpenError> {
+    let mut config = Config::default();
+    config.global.prefix = FileName::new(endpoint.prefix.as_bytes()).map_err(iox("prefix"))?;
+    config.global.node.cleanup_dead_nodes_on_creation = true;
+    config.global.node.cleanup_dead_nodes_on_destruction = true;
+    Ok(config)
+}
+
+/// A node of an endpoint; stale resources of crashed processes are removed first.
+pub(crate) fn node(endpoint: &Endpoint, name: &str) -> Result<Node<ipc::Service>, OpenError> {
+    let config = config(endpoint)?;
+    let node = NodeBuilder::new()
+        .name(&NodeName::new(name).map_err(iox("node name"))?)
+        .config(&config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(iox("node"))?;
+    let _ = node.try_cleanup_dead_nodes();
+    Ok(node)
+}
+
+/// Subscriber buffer of both streams: a controller one step behind still gets every frame.
+pub(crate) const BUFFER: usize = 4;

@@ -1,0 +1,201 @@
+//! The rotorhil wire protocol: what the plant daemon publishes every step and what a controller
+//! sends back. `no_std`, plain `#[repr(C)]` frames with fixed-width fields, so a controller in
+//! C (see `include/rotorhil_protocol.h`, checked against these layouts by a test) or Python
+//! (ctypes) reads the same bytes.
+//!
+//! # Timing
+//! The daemon publishes [`SensorFrame`] `step = k`, sampled at `sim_time_ns = k · step_ns`. A
+//! controller answers with a [`CommandFrame`] whose `answers_step = k`. The daemon applies that
+//! answer over the step `k + d` (`d` = input delay, default 1). In lockstep it waits for the
+//! answer; in real time it uses what has arrived by the tick and counts a missing one as late.
+//! Answers with a future or stale step, a wrong version, or a non-finite or out-of-range
+//! current are rejected and counted, and the last good command is held.
+//!
+//! # Units
+//! SI: metres, amperes, rad/s, rad, nanoseconds. Currents are *control* currents `I_c` (the
+//! coils carry `I_b ± I_c`).
+#![no_std]
+// The ZeroCopySend derive expands to an `unsafe impl`; the frames are plain-old-data.
+#![cfg_attr(feature = "iceoryx2", allow(unsafe_code))]
+
+#[cfg(feature = "iceoryx2")]
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+#[cfg(feature = "iceoryx2")]
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+
+/// Version of both frames; a frame of another version is rejected.
+pub const PROTOCOL_VERSION: u16 = 1;
+
+/// [`SensorFrame::status`] bit: the AMB is powered (bias and control current).
+pub const STATUS_AMB_ENABLED: u16 = 1 << 0;
+/// [`SensorFrame::status`] bit: the rotor touches the touchdown bearing.
+pub const STATUS_IN_CONTACT: u16 = 1 << 1;
+/// [`SensorFrame::status`] bit: the daemon's last frame of the run; a controller may exit.
+pub const STATUS_FINAL: u16 = 1 << 2;
+
+/// What the daemon publishes at every step (112 bytes).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("rotorhil::SensorFrame::v1")
+)]
+pub struct SensorFrame {
+    /// [`PROTOCOL_VERSION`].
+    pub version: u16,
+    /// `STATUS_*` bits.
+    pub status: u16,
+    /// Zero.
+    pub reserved: u32,
+    /// The step `k` this frame samples.
+    pub step: u64,
+    /// `k · step_ns`: simulated time (ns).
+    pub sim_time_ns: u64,
+    /// The daemon's `CLOCK_MONOTONIC` when it published the frame (ns); for latency only.
+    pub publish_monotonic_ns: u64,
+    /// AMB sensor (station 26) displacement, x and y (m), as converted by the ADC.
+    pub amb_x_m: f64,
+    pub amb_y_m: f64,
+    /// Disk probes (station 14), x and y (m).
+    pub disk_x_m: f64,
+    pub disk_y_m: f64,
+    /// Raw converter codes of the four channels (signed).
+    pub amb_x_code: i32,
+    pub amb_y_code: i32,
+    pub disk_x_code: i32,
+    pub disk_y_code: i32,
+    /// Coil control currents the amplifier delivers (A).
+    pub coil_current_x_a: f64,
+    pub coil_current_y_a: f64,
+    /// Spin speed (rad/s) and rotor angle in [0, 2π) (rad).
+    pub speed_rad_per_s: f64,
+    pub rotor_angle_rad: f64,
+}
+
+/// What a controller sends back (40 bytes).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("rotorhil::CommandFrame::v1")
+)]
+pub struct CommandFrame {
+    /// [`PROTOCOL_VERSION`].
+    pub version: u16,
+    /// Zero.
+    pub reserved: [u16; 3],
+    /// The sensor step this command answers.
+    pub answers_step: u64,
+    /// The controller's `CLOCK_MONOTONIC` when it sent the command (ns); for latency only.
+    pub send_monotonic_ns: u64,
+    /// Control-current commands, x and y (A).
+    pub current_x_a: f64,
+    pub current_y_a: f64,
+}
+
+impl CommandFrame {
+    /// A command of this protocol version.
+    pub fn new(
+        answers_step: u64,
+        current_x_a: f64,
+        current_y_a: f64,
+        send_monotonic_ns: u64,
+    ) -> Self {
+        CommandFrame {
+            version: PROTOCOL_VERSION,
+            reserved: [0; 3],
+            answers_step,
+            send_monotonic_ns,
+            current_x_a,
+            current_y_a,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use core::mem::{offset_of, size_of};
+
+    /// Reads `#define NAME value` lines of the C header.
+    fn header_defines() -> std::collections::BTreeMap<std::string::String, u64> {
+        let text = include_str!("../include/rotorhil_protocol.h");
+        text.lines()
+            .filter_map(|l| {
+                let mut it = l.split_whitespace();
+                (it.next() == Some("#define")).then_some(())?;
+                let name = it.next()?;
+                let value = it.next()?.trim_end_matches('u').parse().ok()?;
+                Some((name.into(), value))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_c_header_describes_the_same_layout() {
+        let d = header_defines();
+        let get = |k: &str| *d.get(k).unwrap_or_else(|| panic!("header lacks {k}"));
+        assert_eq!(
+            get("ROTORHIL_PROTOCOL_VERSION"),
+            u64::from(PROTOCOL_VERSION)
+        );
+        assert_eq!(
+            get("ROTORHIL_SENSOR_FRAME_SIZE"),
+            size_of::<SensorFrame>() as u64
+        );
+        assert_eq!(
+            get("ROTORHIL_COMMAND_FRAME_SIZE"),
+            size_of::<CommandFrame>() as u64
+        );
+        assert_eq!(
+            get("ROTORHIL_STATUS_AMB_ENABLED"),
+            u64::from(STATUS_AMB_ENABLED)
+        );
+        assert_eq!(
+            get("ROTORHIL_STATUS_IN_CONTACT"),
+            u64::from(STATUS_IN_CONTACT)
+        );
+        assert_eq!(get("ROTORHIL_STATUS_FINAL"), u64::from(STATUS_FINAL));
+        let sensor = [
+            ("ROTORHIL_SENSOR_OFFSET_STEP", offset_of!(SensorFrame, step)),
+            (
+                "ROTORHIL_SENSOR_OFFSET_AMB_X_M",
+                offset_of!(SensorFrame, amb_x_m),
+            ),
+            (
+                "ROTORHIL_SENSOR_OFFSET_AMB_X_CODE",
+                offset_of!(SensorFrame, amb_x_code),
+            ),
+            (
+                "ROTORHIL_SENSOR_OFFSET_COIL_CURRENT_X_A",
+                offset_of!(SensorFrame, coil_current_x_a),
+            ),
+            (
+                "ROTORHIL_SENSOR_OFFSET_ROTOR_ANGLE_RAD",
+                offset_of!(SensorFrame, rotor_angle_rad),
+            ),
+        ];
+        let command = [
+            (
+                "ROTORHIL_COMMAND_OFFSET_ANSWERS_STEP",
+                offset_of!(CommandFrame, answers_step),
+            ),
+            (
+                "ROTORHIL_COMMAND_OFFSET_CURRENT_X_A",
+                offset_of!(CommandFrame, current_x_a),
+            ),
+            (
+                "ROTORHIL_COMMAND_OFFSET_CURRENT_Y_A",
+                offset_of!(CommandFrame, current_y_a),
+            ),
+        ];
+        for (k, v) in sensor.into_iter().chain(command) {
+            assert_eq!(get(k), v as u64, "{k}");
+        }
+        assert_eq!(size_of::<SensorFrame>(), 112);
+        assert_eq!(size_of::<CommandFrame>(), 40);
+    }
+}

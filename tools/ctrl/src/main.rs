@@ -1,0 +1,106 @@
+//! `rotorhil-ctrl`: a controller process. Runs the reference AMB controller (the `no_std`
+//! firmware core of `plugins/controller`, built for the host) against a running `rotorhild`:
+//! every sensor frame in, one command out, tagged with the step it answers.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::{bail, Context};
+use clap::Parser;
+use rotorhil_iceoryx2::{ControllerClient, Endpoint};
+use rotorhil_iceoryx2::{PROTOCOL_VERSION, STATUS_FINAL};
+use rotorhil_plant::controller_spec::ControllerSpec;
+use rotorhil_plant::rig::Rig;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "rotorhil-ctrl",
+    version,
+    about = "The reference AMB controller as a separate process, over iceoryx2"
+)]
+struct Args {
+    /// Transport to the daemon (iceoryx2; SocketCAN arrives with the CAN milestone).
+    #[arg(long, default_value = "iceoryx2")]
+    transport: String,
+    /// Controller: A, B (Table VII, built in) or a controller file.
+    #[arg(long, default_value = "B")]
+    controller: String,
+    /// Rig file (for its name, step and current limit; default: the built-in rig).
+    #[arg(long, value_name = "FILE")]
+    config: Option<std::path::PathBuf>,
+    /// iceoryx2 prefix; must match the daemon's.
+    #[arg(long, default_value = "rotorhil")]
+    iceoryx2_prefix: String,
+    /// Spin instead of blocking on the sensor event.
+    #[arg(long)]
+    busy_poll: bool,
+    /// Give up when no frame comes for this long (s).
+    #[arg(long, default_value_t = 10.0)]
+    timeout_s: f64,
+}
+
+fn main() -> ExitCode {
+    match run(&Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("rotorhil-ctrl: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &Args) -> anyhow::Result<()> {
+    if args.transport != "iceoryx2" {
+        bail!(
+            "--transport {}: only iceoryx2 is available so far",
+            args.transport
+        );
+    }
+    let rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
+    let spec = ControllerSpec::resolve(&args.controller).context("loading the controller")?;
+    let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
+    let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let mut controller =
+        rotorhil_rt::controller_bridge::reference_controller(&spec, step_s, max_current)
+            .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
+    let endpoint = Endpoint {
+        rig: rig.spec.rig.name.clone(),
+        prefix: args.iceoryx2_prefix.clone(),
+    };
+    let mut client = ControllerClient::open(&endpoint, "rotorhil-ctrl", args.busy_poll)
+        .context("opening iceoryx2")?;
+    let timeout = Duration::from_secs_f64(args.timeout_s.max(0.001));
+    let (mut frames, mut gaps, mut last): (u64, u64, Option<u64>) = (0, 0, None);
+    loop {
+        let Some(frame) = client.next_frame(timeout)? else {
+            bail!(
+                "no sensor frame from rotorhild for {} s (after {frames} frames)",
+                args.timeout_s
+            );
+        };
+        if frame.status & STATUS_FINAL != 0 {
+            break;
+        }
+        if let Some(l) = last {
+            if frame.step <= l {
+                // A frame seen already (or older): the controller steps once per sample.
+                continue;
+            }
+            if frame.step != l + 1 {
+                gaps += 1;
+            }
+        }
+        last = Some(frame.step);
+        frames += 1;
+        let (ix, iy) = controller.step(frame.amb_x_m, frame.amb_y_m);
+        client.send(frame.step, ix, iy)?;
+    }
+    eprintln!(
+        "rotorhil-ctrl: controller {} answered {frames} frames ({gaps} gaps, {} of a wrong version, {} rejected inputs); protocol v{}",
+        spec.name,
+        client.wrong_version,
+        controller.rejected_inputs(),
+        PROTOCOL_VERSION
+    );
+    Ok(())
+}
