@@ -103,7 +103,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             )
             .context("opening the iceoryx2 transport")?;
             (
-                Source::Iceoryx2(Box::new(t)),
+                Source::Iceoryx2(t),
                 format!(
                     "external:iceoryx2 ({}/{})",
                     args.iceoryx2_prefix,
