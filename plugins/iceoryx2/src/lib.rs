@@ -76,5 +76,6 @@ pub(crate) fn node(endpoint: &Endpoint, name: &str) -> Result<Node<ipc::Service>
     Ok(node)
 }
 
-/// Subscriber buffer of both streams: a controller one step behind still gets every frame.
-pub(crate) const BUFFER: usize = 4;
+/// Subscriber buffer of both streams: a controller a few steps behind still gets every frame,
+/// and a burst of several commands per step (retries, garbage) is seen and counted whole.
+pub(crate) const BUFFER: usize = 16;
