@@ -18,6 +18,7 @@ fn options(steps: u64, events: Vec<ScheduledEvent>) -> LockstepOptions {
         input_delay_steps: 1,
         events,
         max_current_a: 2.5,
+        safe_action: None,
     }
 }
 

@@ -63,6 +63,7 @@ fn the_step_loop_does_not_allocate_over_100_000_steps() {
         input_delay_steps: 1,
         events,
         max_current_a: 2.5,
+        safe_action: None,
     };
     let (mut first, mut last) = (None, 0);
     let out = run_lockstep(&plant, &mut state, &mut ctl, &options, &mut |r, _| {

@@ -180,12 +180,24 @@ pub enum OverrunPolicy {
     Stop,
 }
 
+/// What a step does once its commands have gone missing for too long.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MissingCommandAction {
+    /// Keep applying the last good command.
+    Hold,
+    /// Apply zero control current.
+    Zero,
+}
+
 /// Settings of the daemon around the plant.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Daemon {
     pub control_socket_path: PathBuf,
     pub overrun_policy: OverrunPolicy,
+    pub missing_command_action: MissingCommandAction,
+    pub missing_command_limit_steps: u64,
     pub histogram_interval_s: f64,
 }
 

@@ -134,6 +134,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         input_delay_steps: args.input_delay_steps,
         events: Vec::new(),
         max_current_a: max_current,
+        safe_action: match rig.spec.daemon.missing_command_action {
+            rotorhil_plant::rig::MissingCommandAction::Hold => None,
+            rotorhil_plant::rig::MissingCommandAction::Zero => Some((
+                rig.spec.daemon.missing_command_limit_steps,
+                rotorhil_plant::plant::Command::default(),
+            )),
+        },
     };
     let mut state = plant.initial_state(args.speed_rpm * RAD_PER_S_PER_RPM);
     let mut stepper = Stepper::new(&plant, &options);
@@ -248,6 +255,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         },
         missed_deadlines: missed,
         late_commands: outcome.late_commands,
+        safe_action_steps: outcome.safe_action_steps,
         rejected_commands: rejected,
         rejected_control_lines: control_rejected,
         touchdown_contacts: outcome.touchdown_contacts,

@@ -55,6 +55,8 @@ pub struct Summary {
     pub realtime_factor: f64,
     pub missed_deadlines: u64,
     pub late_commands: u64,
+    /// Steps that applied the rig's missing-command action instead of holding.
+    pub safe_action_steps: u64,
     pub rejected_commands: Rejections,
     /// Control-API lines refused (bad JSON, unknown command, out-of-range value).
     pub rejected_control_lines: u64,

@@ -20,6 +20,7 @@ fn bench_lockstep(c: &mut Criterion) {
         input_delay_steps: 1,
         events: Vec::new(),
         max_current_a: 2.5,
+        safe_action: None,
     };
     let mut state = plant.initial_state(2000.0 * std::f64::consts::TAU / 60.0);
     let mut stepper = Stepper::new(&plant, &options);

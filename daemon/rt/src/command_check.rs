@@ -50,6 +50,11 @@ pub struct CommandSink {
     pub rejections: Rejections,
     /// Steps whose answer had not arrived when they were stepped.
     pub late: u64,
+    /// Missing answers in a row, and how many make the safe action apply.
+    missing_in_a_row: u64,
+    safe_action: Option<(u64, Command)>,
+    /// Steps that applied the safe action.
+    pub safe_action_steps: u64,
 }
 
 impl CommandSink {
@@ -63,7 +68,17 @@ impl CommandSink {
             last_good: Command::default(),
             rejections: Rejections::default(),
             late: 0,
+            missing_in_a_row: 0,
+            safe_action: None,
+            safe_action_steps: 0,
         }
+    }
+
+    /// After `limit` missing answers in a row, apply `command` (e.g. zero current) instead of
+    /// holding the last good one, until answers come again.
+    pub fn with_safe_action(mut self, limit: u64, command: Command) -> Self {
+        self.safe_action = Some((limit, command));
+        self
     }
 
     /// The loop has published the frame of `step`.
@@ -116,8 +131,18 @@ impl CommandSink {
         let slot = self.slots[(needed % SLOTS as u64) as usize];
         if slot.step != needed {
             self.late += 1;
-        } else if let Some(c) = slot.command {
-            self.last_good = c;
+            self.missing_in_a_row += 1;
+            if let Some((limit, safe)) = self.safe_action {
+                if self.missing_in_a_row > limit {
+                    self.safe_action_steps += 1;
+                    return safe;
+                }
+            }
+        } else {
+            self.missing_in_a_row = 0;
+            if let Some(c) = slot.command {
+                self.last_good = c;
+            }
         }
         self.last_good
     }
@@ -126,6 +151,37 @@ impl CommandSink {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_safe_action_applies_after_the_limit_and_ends_with_the_next_answer() {
+        let mut s = CommandSink::new(1, 2.5).with_safe_action(3, Command::default());
+        s.published(0);
+        s.submit(0, cmd(0.4));
+        s.published(1);
+        assert_eq!(s.command_for(1), cmd(0.4));
+        let applied: Vec<Command> = (2..8)
+            .map(|k| {
+                s.published(k);
+                s.command_for(k)
+            })
+            .collect();
+        // Steps 2, 3, 4 hold 0.4 (3 missing); from the 4th missing one on: zero.
+        assert_eq!(
+            applied,
+            vec![
+                cmd(0.4),
+                cmd(0.4),
+                cmd(0.4),
+                Command::default(),
+                Command::default(),
+                Command::default()
+            ]
+        );
+        assert_eq!(s.safe_action_steps, 3);
+        s.submit(7, cmd(0.1));
+        s.published(8);
+        assert_eq!(s.command_for(8), cmd(0.1));
+    }
 
     fn cmd(x: f64) -> Command {
         Command {

@@ -83,6 +83,8 @@ pub struct LockstepOutcome {
     pub stats: RunStats,
     pub rejected_commands: Rejections,
     pub late_commands: u64,
+    /// Steps that applied the safe action because commands were missing.
+    pub safe_action_steps: u64,
     pub touchdown_contacts: u64,
     /// Every event with the step it took effect at, for replay.
     pub applied_events: Vec<ScheduledEvent>,
@@ -99,6 +101,8 @@ pub struct LockstepOptions {
     pub events: Vec<ScheduledEvent>,
     /// Commands beyond `±max_current_a` are rejected.
     pub max_current_a: f64,
+    /// After this many missing commands in a row, apply this one instead of holding.
+    pub safe_action: Option<(u64, Command)>,
 }
 
 /// The body of one step, shared by every pacing mode: due events, sensors, digest and
@@ -132,10 +136,16 @@ impl<'p> Stepper<'p> {
             unlogged_events: 0,
             events,
             next_event: 0,
-            sink: CommandSink::new(
-                options.input_delay_steps.min(MAX_INPUT_DELAY_STEPS) as u64,
-                options.max_current_a,
-            ),
+            sink: {
+                let sink = CommandSink::new(
+                    options.input_delay_steps.min(MAX_INPUT_DELAY_STEPS) as u64,
+                    options.max_current_a,
+                );
+                match options.safe_action {
+                    Some((limit, c)) => sink.with_safe_action(limit, c),
+                    None => sink,
+                }
+            },
             waits_for_answers: true,
             digest: SensorDigest::new(),
             stats: RunStats::default(),
@@ -228,6 +238,7 @@ impl<'p> Stepper<'p> {
             stats: self.stats.finished(),
             rejected_commands: self.sink.rejections,
             late_commands: self.sink.late,
+            safe_action_steps: self.sink.safe_action_steps,
             touchdown_contacts: state.touchdown_contacts,
             applied_events: self.applied_events,
             unlogged_events: self.unlogged_events,

@@ -176,7 +176,7 @@ fn garbage_on_the_wire_is_rejected_and_counted() {
         if f.status & STATUS_FINAL != 0 {
             break;
         }
-        // Per frame: one of each kind of garbage, then the valid answer (zero current).
+        // Per frame: one of each kind of garbage, then the answer.
         let mut wrong = CommandFrame::new(f.step, 0.0, 0.0, 0);
         wrong.version = 99;
         client.send_frame(wrong).expect("send");
@@ -184,8 +184,11 @@ fn garbage_on_the_wire_is_rejected_and_counted() {
         if f.step >= 5 {
             client.send(f.step - 5, 0.0, 0.0).expect("send"); // stale
         }
-        client.send(f.step, f64::NAN, 0.0).expect("send"); // rejected; the valid one below replaces it
-        client.send(f.step, 0.0, 0.0).expect("send");
+        // The one real answer: NaN on odd steps (rejected, the last good command held), else
+        // zero current. (An answer, even a rejected one, is the answer: a second one for the
+        // same step would arrive stale.)
+        let x = if f.step % 2 == 1 { f64::NAN } else { 0.0 };
+        client.send(f.step, x, 0.0).expect("send");
         answered += 1;
         // Do not overrun the daemon's small command buffer.
         std::thread::sleep(Duration::from_micros(200));
@@ -214,7 +217,7 @@ fn garbage_on_the_wire_is_rejected_and_counted() {
         s["rejected_commands"]
     );
     assert!(
-        near(n(&s["rejected_commands"]["not_finite"]), 600),
+        near(n(&s["rejected_commands"]["not_finite"]), 300),
         "{}",
         s["rejected_commands"]
     );
