@@ -23,6 +23,8 @@ use iceoryx2_bb_derive_macros::ZeroCopySend;
 #[cfg(feature = "iceoryx2")]
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
+pub mod can;
+
 /// Version of both frames; a frame of another version is rejected.
 pub const PROTOCOL_VERSION: u16 = 1;
 

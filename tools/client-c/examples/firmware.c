@@ -1,0 +1,78 @@
+/* A controller firmware in C: reference controller B against a running rotorhild over
+ * iceoryx2, the same loop as rotorhil-ctrl. Every sensor frame in, one command out, tagged
+ * with the step it answers.
+ *
+ *   firmware [ICEORYX2_PREFIX]    (default prefix: "rotorhil", the daemon's default)
+ *
+ * Build (from tools/client-c, after cargo build -p rotorhil-client-c):
+ *   cc -O2 -I../../plugins/protocol/include -Iinclude examples/firmware.c \
+ *      ../../target/debug/librotorhil_client_c.a -lgcc_s -lutil -lrt -lpthread -lm -ldl -lc \
+ *      -o firmware
+ *
+ * Exit code 0 when the daemon's final frame came, 1 on an error or after 10 s without a
+ * frame. */
+#include <inttypes.h>
+#include <stdio.h>
+
+#include "rotorhil_client.h"
+
+#define TIMEOUT_NS 10000000000ull
+
+int main(int argc, char** argv) {
+    const char* prefix = argc > 1 ? argv[1] : "rotorhil";
+    rotorhil_client* client = rotorhil_client_open("rk4", prefix, 0);
+    if (client == NULL) {
+        fprintf(stderr, "firmware.c: error: %s\n", rotorhil_last_error());
+        return 1;
+    }
+    /* The built-in rig: 50 us steps, 3 A amplifier limit minus 0.5 A bias. */
+    rotorhil_controller* controller = rotorhil_controller_builtin("B", 50e-6, 2.5);
+    if (controller == NULL) {
+        fprintf(stderr, "firmware.c: error: %s\n", rotorhil_last_error());
+        rotorhil_client_close(client);
+        return 1;
+    }
+
+    int status = 0;
+    uint64_t answered = 0;
+    uint64_t last_step = 0;
+    int seen_any = 0;
+    for (;;) {
+        rotorhil_sensor_frame frame;
+        int got = rotorhil_client_next_frame(client, TIMEOUT_NS, &frame);
+        if (got < 0) {
+            fprintf(stderr, "firmware.c: error: %s\n", rotorhil_last_error());
+            status = 1;
+            break;
+        }
+        if (got == 0) {
+            fprintf(stderr, "firmware.c: error: no sensor frame for 10 s\n");
+            status = 1;
+            break;
+        }
+        if (frame.status & ROTORHIL_STATUS_FINAL) {
+            break;
+        }
+        /* A frame seen already (or older): the controller steps once per sample. */
+        if (seen_any && frame.step <= last_step) {
+            continue;
+        }
+        seen_any = 1;
+        last_step = frame.step;
+
+        double current_x_a, current_y_a;
+        rotorhil_controller_step(controller, frame.amb_x_m, frame.amb_y_m, &current_x_a,
+                                 &current_y_a);
+        if (rotorhil_client_send(client, frame.step, current_x_a, current_y_a) != 0) {
+            fprintf(stderr, "firmware.c: error: %s\n", rotorhil_last_error());
+            status = 1;
+            break;
+        }
+        answered++;
+    }
+
+    fprintf(stderr, "firmware.c: answered %" PRIu64 " frames\n", answered);
+    rotorhil_controller_free(controller);
+    rotorhil_client_close(client);
+    return status;
+}

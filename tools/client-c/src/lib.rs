@@ -1,0 +1,298 @@
+//! The C API of rotorhil's controller side (`include/rotorhil_client.h`): the iceoryx2 client
+//! of `rotorhil-iceoryx2` and the reference controller of `rotorhil-controller` (the firmware
+//! core), so a controller written in C talks to `rotorhild` and, if it wants, runs exactly the
+//! controller `rotorhil-ctrl` runs, bit for bit.
+//!
+//! Every function is `extern "C"` and never unwinds into C: each body runs under
+//! [`std::panic::catch_unwind`], and a failure (an error or a panic) is reported by the return
+//! value plus a message for [`rotorhil_last_error`], kept per thread.
+//!
+//! Link a C program with `target/<profile>/librotorhil_client_c.a` and the system libraries
+//! `cargo rustc -p rotorhil-client-c --lib -- --print native-static-libs` lists (on Linux:
+//! `-lgcc_s -lutil -lrt -lpthread -lm -ldl -lc`); `examples/firmware.c` is a complete firmware.
+
+// FFI: `#[no_mangle]` exports and raw pointers from C are this crate's whole purpose. Every
+// pointer is checked for null before use, and the rest of each function's contract is in its
+// `# Safety` section and in the C header.
+#![allow(unsafe_code)]
+
+use std::cell::RefCell;
+use std::ffi::{c_char, c_int, CStr, CString};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::time::Duration;
+
+use rotorhil_controller::Controller;
+use rotorhil_iceoryx2::{ControllerClient, Endpoint};
+use rotorhil_plant::controller_spec::ControllerSpec;
+use rotorhil_protocol::SensorFrame;
+
+/// The iceoryx2 node name of every client opened through this API.
+pub const NODE_NAME: &str = "rotorhil-client-c";
+
+/// `rotorhil_client` of the C header: a connection to a daemon (opaque to C).
+pub struct RotorhilClient {
+    inner: ControllerClient,
+}
+
+/// `rotorhil_controller` of the C header: the reference controller, both axes (opaque to C).
+pub struct RotorhilController {
+    inner: Controller,
+}
+
+thread_local! {
+    static LAST_ERROR: RefCell<CString> = RefCell::new(CString::default());
+}
+
+/// Records `message` as this thread's last error (a NUL inside it is escaped).
+fn set_error(message: &str) {
+    let text = CString::new(message.replace('\0', "\\0")).unwrap_or_default();
+    let _ = LAST_ERROR.try_with(|e| {
+        if let Ok(mut slot) = e.try_borrow_mut() {
+            *slot = text;
+        }
+    });
+}
+
+fn panic_text(payload: &(dyn std::any::Any + Send)) -> &str {
+    payload
+        .downcast_ref::<&str>()
+        .copied()
+        .or_else(|| payload.downcast_ref::<String>().map(String::as_str))
+        .unwrap_or("(no message)")
+}
+
+/// Runs `body`, turning an error or a panic into `failed` and a message for
+/// [`rotorhil_last_error`] prefixed with `function`.
+fn guard<T>(function: &str, failed: T, body: impl FnOnce() -> Result<T, String>) -> T {
+    match catch_unwind(AssertUnwindSafe(body)) {
+        Ok(Ok(value)) => value,
+        Ok(Err(message)) => {
+            set_error(&format!("{function}: {message}"));
+            failed
+        }
+        Err(payload) => {
+            set_error(&format!("{function}: panicked: {}", panic_text(&*payload)));
+            failed
+        }
+    }
+}
+
+/// A NUL-terminated UTF-8 argument, or why not.
+///
+/// # Safety
+/// `p` is null or points to a NUL-terminated string.
+unsafe fn utf8_arg<'a>(p: *const c_char, name: &str) -> Result<&'a str, String> {
+    if p.is_null() {
+        return Err(format!("{name} is NULL"));
+    }
+    // SAFETY: not null, and NUL-terminated by the caller's contract.
+    let s = unsafe { CStr::from_ptr(p) };
+    s.to_str().map_err(|e| format!("{name} is not UTF-8: {e}"))
+}
+
+/// The message of this thread's last failure (`""` if nothing has failed yet). The string
+/// belongs to the library and stays valid until the next failure on the same thread; a
+/// successful call does not clear it.
+#[no_mangle]
+pub extern "C" fn rotorhil_last_error() -> *const c_char {
+    let fallback = c"rotorhil_last_error: the message is not available on this thread".as_ptr();
+    catch_unwind(|| {
+        LAST_ERROR
+            .try_with(|e| e.try_borrow().map(|s| s.as_ptr()).unwrap_or(fallback))
+            .unwrap_or(fallback)
+    })
+    .unwrap_or(fallback)
+}
+
+/// Opens (or creates, if the daemon is not up yet) the iceoryx2 services of rig `rig_name`
+/// under `iceoryx2_prefix` (the daemon's `--iceoryx2-prefix`). `busy_poll != 0` spins while
+/// waiting for frames instead of blocking on the sensor event. NULL on failure.
+///
+/// # Safety
+/// `rig_name` and `iceoryx2_prefix` are null or NUL-terminated strings.
+#[no_mangle]
+pub unsafe extern "C" fn rotorhil_client_open(
+    rig_name: *const c_char,
+    iceoryx2_prefix: *const c_char,
+    busy_poll: c_int,
+) -> *mut RotorhilClient {
+    guard("rotorhil_client_open", std::ptr::null_mut(), || {
+        // SAFETY: the caller's contract.
+        let rig = unsafe { utf8_arg(rig_name, "rig_name") }?;
+        // SAFETY: the caller's contract.
+        let prefix = unsafe { utf8_arg(iceoryx2_prefix, "iceoryx2_prefix") }?;
+        let endpoint = Endpoint {
+            rig: rig.to_owned(),
+            prefix: prefix.to_owned(),
+        };
+        let inner = ControllerClient::open(&endpoint, NODE_NAME, busy_poll != 0)
+            .map_err(|e| format!("rig {rig:?}, prefix {prefix:?}: {e}"))?;
+        Ok(Box::into_raw(Box::new(RotorhilClient { inner })))
+    })
+}
+
+/// Waits up to `timeout_ns` for the next sensor frame (frames of another protocol version are
+/// dropped) and writes it to `*out`: 1 when a frame was written, 0 on timeout (`*out`
+/// untouched), −1 on error.
+///
+/// # Safety
+/// `client` is null or a live pointer from [`rotorhil_client_open`], used by one thread at a
+/// time; `out` is null or valid for writing a `rotorhil_sensor_frame`.
+#[no_mangle]
+pub unsafe extern "C" fn rotorhil_client_next_frame(
+    client: *mut RotorhilClient,
+    timeout_ns: u64,
+    out: *mut SensorFrame,
+) -> c_int {
+    guard("rotorhil_client_next_frame", -1, || {
+        if out.is_null() {
+            return Err("out is NULL".into());
+        }
+        // SAFETY: the caller's contract; null is checked by as_mut.
+        let client = unsafe { client.as_mut() }.ok_or("client is NULL")?;
+        match client
+            .inner
+            .next_frame(Duration::from_nanos(timeout_ns))
+            .map_err(|e| e.to_string())?
+        {
+            Some(frame) => {
+                // SAFETY: not null, valid for writes by the caller's contract; the C struct
+                // has SensorFrame's layout (checked by rotorhil-protocol's header test).
+                unsafe { out.write(frame) };
+                Ok(1)
+            }
+            None => Ok(0),
+        }
+    })
+}
+
+/// Sends the command answering sensor step `answers_step`: control currents (A) for x and y.
+/// 0 on success, −1 on error. The daemon checks the values (non-finite or out-of-range
+/// currents are rejected there and counted, not here).
+///
+/// # Safety
+/// `client` is null or a live pointer from [`rotorhil_client_open`], used by one thread at a
+/// time.
+#[no_mangle]
+pub unsafe extern "C" fn rotorhil_client_send(
+    client: *mut RotorhilClient,
+    answers_step: u64,
+    current_x_a: f64,
+    current_y_a: f64,
+) -> c_int {
+    guard("rotorhil_client_send", -1, || {
+        // SAFETY: the caller's contract; null is checked by as_mut.
+        let client = unsafe { client.as_mut() }.ok_or("client is NULL")?;
+        client
+            .inner
+            .send(answers_step, current_x_a, current_y_a)
+            .map_err(|e| e.to_string())?;
+        Ok(0)
+    })
+}
+
+/// Closes a client and frees it. NULL is a no-op.
+///
+/// # Safety
+/// `client` is null or a live pointer from [`rotorhil_client_open`], not used afterwards.
+#[no_mangle]
+pub unsafe extern "C" fn rotorhil_client_close(client: *mut RotorhilClient) {
+    guard("rotorhil_client_close", (), || {
+        if !client.is_null() {
+            // SAFETY: from Box::into_raw in rotorhil_client_open, by the caller's contract.
+            drop(unsafe { Box::from_raw(client) });
+        }
+        Ok(())
+    });
+}
+
+/// The built-in reference controller `name` (`"A"` or `"B"`, Table VII), discretised at
+/// `sample_period_s` with its commands clamped to `±max_current_a`. NULL on failure (an
+/// unknown name, or a period or limit the design refuses).
+///
+/// # Safety
+/// `name` is null or a NUL-terminated string.
+#[no_mangle]
+pub unsafe extern "C" fn rotorhil_controller_builtin(
+    name: *const c_char,
+    sample_period_s: f64,
+    max_current_a: f64,
+) -> *mut RotorhilController {
+    guard("rotorhil_controller_builtin", std::ptr::null_mut(), || {
+        // SAFETY: the caller's contract.
+        let name = unsafe { utf8_arg(name, "name") }?;
+        // Only the built-in ones: ControllerSpec::resolve would read any other name as a file.
+        if !matches!(name, "A" | "a" | "B" | "b") {
+            return Err(format!(
+                "unknown built-in controller {name:?}: expected \"A\" or \"B\""
+            ));
+        }
+        let spec = ControllerSpec::resolve(name).map_err(|e| e.to_string())?;
+        let inner = rotorhil_rt::controller_bridge::reference_controller(
+            &spec,
+            sample_period_s,
+            max_current_a,
+        )
+        .map_err(|e| format!("controller {}: {e}", spec.name))?;
+        Ok(Box::into_raw(Box::new(RotorhilController { inner })))
+    })
+}
+
+/// One sample of both axes: AMB sensor displacements (m) in, control-current commands (A) out.
+/// A non-finite input is rejected by the controller itself (its last command is held).
+/// With a NULL argument nothing steps: NaN goes to whichever outputs are not NULL and
+/// [`rotorhil_last_error`] says which argument was NULL.
+///
+/// # Safety
+/// `controller` is null or a live pointer from [`rotorhil_controller_builtin`], used by one
+/// thread at a time; `out_x_a` and `out_y_a` are null or valid for writing a `double`.
+#[no_mangle]
+pub unsafe extern "C" fn rotorhil_controller_step(
+    controller: *mut RotorhilController,
+    x_m: f64,
+    y_m: f64,
+    out_x_a: *mut f64,
+    out_y_a: *mut f64,
+) {
+    let (x, y) = guard("rotorhil_controller_step", (f64::NAN, f64::NAN), || {
+        // SAFETY: the caller's contract; null is checked by as_mut.
+        let controller = unsafe { controller.as_mut() }.ok_or("controller is NULL")?;
+        if out_x_a.is_null() || out_y_a.is_null() {
+            return Err(format!(
+                "{} is NULL",
+                if out_x_a.is_null() {
+                    "out_x_a"
+                } else {
+                    "out_y_a"
+                }
+            ));
+        }
+        Ok(controller.inner.step(x_m, y_m))
+    });
+    for (out, value) in [(out_x_a, x), (out_y_a, y)] {
+        if !out.is_null() {
+            // SAFETY: not null, valid for writes by the caller's contract.
+            unsafe { out.write(value) };
+        }
+    }
+}
+
+/// Frees a controller. NULL is a no-op.
+///
+/// # Safety
+/// `controller` is null or a live pointer from [`rotorhil_controller_builtin`], not used
+/// afterwards.
+#[no_mangle]
+pub unsafe extern "C" fn rotorhil_controller_free(controller: *mut RotorhilController) {
+    guard("rotorhil_controller_free", (), || {
+        if !controller.is_null() {
+            // SAFETY: from Box::into_raw in rotorhil_controller_builtin, by the caller's
+            // contract.
+            drop(unsafe { Box::from_raw(controller) });
+        }
+        Ok(())
+    });
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,230 @@
+//! The C API called from Rust, as C would call it.
+
+use super::*;
+
+fn last_error() -> String {
+    // SAFETY: rotorhil_last_error always returns a valid NUL-terminated string.
+    unsafe { CStr::from_ptr(rotorhil_last_error()) }
+        .to_string_lossy()
+        .into_owned()
+}
+
+/// A prefix no other test or run uses.
+fn prefix(name: &str) -> CString {
+    CString::new(format!("rhcapi{}{name}", std::process::id())).expect("no NUL")
+}
+
+fn builtin(name: &CStr, period_s: f64, max_a: f64) -> *mut RotorhilController {
+    // SAFETY: a valid C string.
+    unsafe { rotorhil_controller_builtin(name.as_ptr(), period_s, max_a) }
+}
+
+#[test]
+fn the_last_error_is_empty_at_first_and_kept_per_thread() {
+    std::thread::spawn(|| {
+        assert_eq!(last_error(), "");
+        // SAFETY: a null argument is allowed.
+        assert!(unsafe { rotorhil_controller_builtin(std::ptr::null(), 50e-6, 2.5) }.is_null());
+        let here = last_error();
+        assert_eq!(here, "rotorhil_controller_builtin: name is NULL");
+        std::thread::spawn(|| {
+            assert_eq!(last_error(), "", "another thread's failure is not seen");
+            builtin(c"Z", 50e-6, 2.5);
+            assert!(last_error().contains("\"Z\""));
+        })
+        .join()
+        .expect("inner thread");
+        assert_eq!(last_error(), here, "nor does it overwrite this thread's");
+        // A successful call keeps the message of the last failure.
+        let c = builtin(c"B", 50e-6, 2.5);
+        assert!(!c.is_null());
+        assert_eq!(last_error(), here);
+        // SAFETY: from rotorhil_controller_builtin.
+        unsafe { rotorhil_controller_free(c) };
+    })
+    .join()
+    .expect("test thread");
+}
+
+#[test]
+fn null_pointers_are_errors_not_crashes() {
+    let p = prefix("null");
+    let mut frame = SensorFrame::default();
+    // SAFETY: every pointer is null or valid; null is what is tested.
+    unsafe {
+        assert!(rotorhil_client_open(std::ptr::null(), p.as_ptr(), 0).is_null());
+        assert_eq!(last_error(), "rotorhil_client_open: rig_name is NULL");
+        assert!(rotorhil_client_open(c"rk4".as_ptr(), std::ptr::null(), 0).is_null());
+        assert_eq!(
+            last_error(),
+            "rotorhil_client_open: iceoryx2_prefix is NULL"
+        );
+
+        assert_eq!(
+            rotorhil_client_next_frame(std::ptr::null_mut(), 1_000, &mut frame),
+            -1
+        );
+        assert_eq!(last_error(), "rotorhil_client_next_frame: client is NULL");
+        assert_eq!(rotorhil_client_send(std::ptr::null_mut(), 0, 0.0, 0.0), -1);
+        assert_eq!(last_error(), "rotorhil_client_send: client is NULL");
+        rotorhil_client_close(std::ptr::null_mut());
+
+        let client = rotorhil_client_open(c"rk4".as_ptr(), p.as_ptr(), 0);
+        assert!(!client.is_null(), "{}", last_error());
+        assert_eq!(
+            rotorhil_client_next_frame(client, 1_000, std::ptr::null_mut()),
+            -1
+        );
+        assert_eq!(last_error(), "rotorhil_client_next_frame: out is NULL");
+        rotorhil_client_close(client);
+
+        let (mut x, mut y) = (1.0, 1.0);
+        rotorhil_controller_step(std::ptr::null_mut(), 1e-6, 1e-6, &mut x, &mut y);
+        assert!(x.is_nan() && y.is_nan());
+        assert_eq!(last_error(), "rotorhil_controller_step: controller is NULL");
+        let c = builtin(c"B", 50e-6, 2.5);
+        assert!(!c.is_null());
+        let mut y = 1.0;
+        rotorhil_controller_step(c, 1e-6, 1e-6, std::ptr::null_mut(), &mut y);
+        assert!(y.is_nan());
+        assert_eq!(last_error(), "rotorhil_controller_step: out_x_a is NULL");
+        let mut x = 1.0;
+        rotorhil_controller_step(c, 1e-6, 1e-6, &mut x, std::ptr::null_mut());
+        assert!(x.is_nan());
+        assert_eq!(last_error(), "rotorhil_controller_step: out_y_a is NULL");
+        // Nothing stepped: the controller is still the as-new one.
+        assert_eq!((*c).inner.x.output_a(), 0.0);
+        assert_eq!((*c).inner.x.integral_a(), 0.0);
+        rotorhil_controller_free(c);
+        rotorhil_controller_free(std::ptr::null_mut());
+    }
+}
+
+#[test]
+fn bad_strings_and_names_give_null_and_a_message() {
+    // SAFETY: valid C strings.
+    unsafe {
+        let not_utf8 = c"rk\xff4";
+        assert!(rotorhil_client_open(not_utf8.as_ptr(), prefix("u").as_ptr(), 0).is_null());
+        assert!(
+            last_error().starts_with("rotorhil_client_open: rig_name is not UTF-8"),
+            "{}",
+            last_error()
+        );
+        // iceoryx2 refuses a prefix that is not a file name.
+        assert!(rotorhil_client_open(c"rk4".as_ptr(), c"a/b".as_ptr(), 0).is_null());
+        assert!(
+            last_error().starts_with("rotorhil_client_open: rig \"rk4\", prefix \"a/b\": "),
+            "{}",
+            last_error()
+        );
+    }
+    for name in [c"C", c"", c"AB", c"../../config/controller-b.toml"] {
+        assert!(builtin(name, 50e-6, 2.5).is_null(), "{name:?}");
+        let text = last_error();
+        assert!(
+            text.starts_with("rotorhil_controller_builtin: unknown built-in controller")
+                && text.ends_with("expected \"A\" or \"B\""),
+            "{text}"
+        );
+    }
+    assert!(builtin(c"B", 0.0, 2.5).is_null());
+    assert!(
+        last_error().contains("sample_period_s = 0 s"),
+        "{}",
+        last_error()
+    );
+    assert!(builtin(c"A", 50e-6, f64::NAN).is_null());
+    assert!(last_error().contains("controller A: "), "{}", last_error());
+    assert!(builtin(c"B", 50e-6, 0.0).is_null());
+    assert!(last_error().contains("min_a"), "{}", last_error());
+}
+
+/// A deterministic sequence in ±300 µm (enough to saturate the ±2.5 A clamp), with a NaN.
+fn inputs(n: usize) -> Vec<(f64, f64)> {
+    let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut next = move || {
+        state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 600.0e-6
+    };
+    let mut v: Vec<(f64, f64)> = (0..n).map(|_| (next(), next())).collect();
+    v[n / 2].0 = f64::NAN;
+    v
+}
+
+#[test]
+fn the_builtin_controllers_step_like_the_rust_controller_bit_for_bit() {
+    for (c_name, name) in [(c"B", "B"), (c"b", "B"), (c"A", "A")] {
+        let spec = ControllerSpec::resolve(name).expect("built in");
+        let mut reference = rotorhil_rt::controller_bridge::reference_controller(&spec, 50e-6, 2.5)
+            .expect("design");
+        let c = builtin(c_name, 50e-6, 2.5);
+        assert!(!c.is_null(), "{}", last_error());
+        let mut saturated = false;
+        for (x, y) in inputs(20_000) {
+            let (mut ix, mut iy) = (0.0, 0.0);
+            // SAFETY: a live controller and valid outputs.
+            unsafe { rotorhil_controller_step(c, x, y, &mut ix, &mut iy) };
+            let (rx, ry) = reference.step(x, y);
+            assert_eq!((ix.to_bits(), iy.to_bits()), (rx.to_bits(), ry.to_bits()));
+            saturated |= rx.abs() == 2.5 || ry.abs() == 2.5;
+        }
+        assert!(saturated, "the sequence exercises the clamp");
+        // SAFETY: from rotorhil_controller_builtin.
+        let rejected = unsafe { (*c).inner.rejected_inputs() };
+        assert_eq!(rejected, 1);
+        assert_eq!(rejected, reference.rejected_inputs());
+        // SAFETY: from rotorhil_controller_builtin.
+        unsafe { rotorhil_controller_free(c) };
+    }
+}
+
+#[test]
+fn a_client_without_a_daemon_times_out_and_can_send() {
+    let p = prefix("alone");
+    // SAFETY: valid strings, a live client, a valid output.
+    unsafe {
+        let client = rotorhil_client_open(c"rk4".as_ptr(), p.as_ptr(), 0);
+        assert!(!client.is_null(), "{}", last_error());
+        let mut frame = SensorFrame {
+            step: 77,
+            ..SensorFrame::default()
+        };
+        let start = std::time::Instant::now();
+        assert_eq!(
+            rotorhil_client_next_frame(client, 20_000_000, &mut frame),
+            0
+        );
+        assert!(start.elapsed() >= Duration::from_millis(20));
+        assert_eq!(frame.step, 77, "untouched on timeout");
+        assert_eq!(rotorhil_client_send(client, 0, 0.1, -0.1), 0);
+        rotorhil_client_close(client);
+        let busy = rotorhil_client_open(c"rk4".as_ptr(), p.as_ptr(), 1);
+        assert!(!busy.is_null(), "{}", last_error());
+        assert_eq!(rotorhil_client_next_frame(busy, 1_000_000, &mut frame), 0);
+        rotorhil_client_close(busy);
+    }
+}
+
+#[test]
+fn the_header_declares_every_exported_function() {
+    let header = include_str!("../include/rotorhil_client.h");
+    let source = include_str!("lib.rs");
+    let exported: Vec<&str> = source
+        .split("extern \"C\" fn ")
+        .skip(1)
+        .filter_map(|rest| rest.split('(').next())
+        .collect();
+    assert_eq!(exported.len(), 8, "{exported:?}");
+    for name in exported {
+        assert!(
+            header.contains(&format!(" {name}(")) || header.contains(&format!("*{name}(")),
+            "the header lacks {name}"
+        );
+    }
+    assert!(header.contains("#include \"rotorhil_protocol.h\""));
+    assert!(header.contains("typedef struct rotorhil_client rotorhil_client;"));
+    assert!(header.contains("typedef struct rotorhil_controller rotorhil_controller;"));
+}

@@ -1,0 +1,184 @@
+//! The C firmware (`examples/firmware.c`), compiled with the system C compiler against this
+//! crate's static library, run against a real `rotorhild` over iceoryx2: it must give the
+//! digest of the daemon's internal controller B.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+/// The tests start daemons and busy controllers: one at a time (a 2-core machine).
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+const MANIFEST_DIR: &str = env!("CARGO_MANIFEST_DIR");
+
+/// The profile directory this test was built into (`target/debug`, or
+/// `target/<triple>/<profile>`): the parent of the `deps` directory holding this test binary.
+fn profile_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("the test binary's path");
+    exe.ancestors()
+        .find(|a| a.file_name().is_some_and(|n| n == "deps"))
+        .and_then(Path::parent)
+        .unwrap_or_else(|| panic!("{} is not inside a deps directory", exe.display()))
+        .to_path_buf()
+}
+
+/// This crate's static library, which cargo built for these tests: the uplifted
+/// `<profile>/librotorhil_client_c.a` or a hashed `deps/librotorhil_client_c-*.a`, whichever is
+/// newest.
+fn static_lib() -> PathBuf {
+    let profile = profile_dir();
+    let mut candidates = vec![profile.join("librotorhil_client_c.a")];
+    if let Ok(entries) = std::fs::read_dir(profile.join("deps")) {
+        candidates.extend(
+            entries
+                .filter_map(Result::ok)
+                .map(|e| e.path())
+                .filter(|p| {
+                    p.file_name()
+                        .and_then(|n| n.to_str())
+                        .is_some_and(|n| n.starts_with("librotorhil_client_c") && n.ends_with(".a"))
+                }),
+        );
+    }
+    candidates
+        .into_iter()
+        .filter_map(|p| Some((std::fs::metadata(&p).ok()?.modified().ok()?, p)))
+        .max()
+        .map(|(_, p)| p)
+        .unwrap_or_else(|| {
+            panic!(
+                "no librotorhil_client_c.a in {} or its deps/ (cargo test builds it)",
+                profile.display()
+            )
+        })
+}
+
+/// `rotorhild` is built into the same directory by `cargo test --workspace` (another package's
+/// binary: cargo gives no variable for it).
+fn daemon_bin() -> PathBuf {
+    let p = profile_dir().join("rotorhild");
+    assert!(
+        p.exists(),
+        "{} is missing: build it first (cargo build -p rotorhild, or cargo test --workspace)",
+        p.display()
+    );
+    p
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("rotorhil-client-c-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+/// The system libraries the static library needs
+/// (`cargo rustc -p rotorhil-client-c --lib -- --print native-static-libs`).
+const NATIVE_LIBS: [&str; 7] = [
+    "-lgcc_s",
+    "-lutil",
+    "-lrt",
+    "-lpthread",
+    "-lm",
+    "-ldl",
+    "-lc",
+];
+
+/// Compiles `examples/firmware.c` into `dir`, failing with the compiler's output.
+fn compile_firmware(dir: &Path) -> PathBuf {
+    let manifest = Path::new(MANIFEST_DIR);
+    let out = dir.join("firmware");
+    let compiler = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    let mut cc = Command::new(&compiler);
+    cc.args([
+        "-O2",
+        "-std=c11",
+        "-Wall",
+        "-Wextra",
+        "-Werror",
+        "-pedantic",
+    ])
+    .arg(format!(
+        "-I{}",
+        manifest.join("../../plugins/protocol/include").display()
+    ))
+    .arg(format!("-I{}", manifest.join("include").display()))
+    .arg(manifest.join("examples/firmware.c"))
+    .arg(static_lib())
+    .args(NATIVE_LIBS)
+    .arg("-o")
+    .arg(&out);
+    let result = cc
+        .output()
+        .unwrap_or_else(|e| panic!("{compiler} does not start: {e}"));
+    assert!(
+        result.status.success(),
+        "{cc:?} failed:\n{}{}",
+        String::from_utf8_lossy(&result.stdout),
+        String::from_utf8_lossy(&result.stderr)
+    );
+    out
+}
+
+fn internal_digest(steps: &str, dir: &Path) -> String {
+    let out = Command::new(daemon_bin())
+        .args(["--mode", "lockstep", "--steps", steps, "--quiet"])
+        .arg("--control-socket")
+        .arg(dir.join("internal.sock"))
+        .output()
+        .expect("rotorhild runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    text.split("sensor_digest ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no digest in {text:?}"))
+        .split_whitespace()
+        .next()
+        .expect("a digest")
+        .to_owned()
+}
+
+#[test]
+fn the_c_firmware_over_shared_memory_gives_the_internal_digest() {
+    let _serial = serial();
+    let dir = scratch("digest");
+    let firmware = compile_firmware(&dir);
+    let prefix = format!("rhctest{}d", std::process::id());
+    let mut daemon = Command::new(daemon_bin())
+        .args(["--mode", "lockstep", "--controller", "external"])
+        .args(["--steps", "20000", "--quiet", "--iceoryx2-prefix", &prefix])
+        .arg("--control-socket")
+        .arg(dir.join("ctl.sock"))
+        .arg("--summary-json")
+        .arg(dir.join("s.json"))
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("rotorhild starts");
+    let fw = Command::new(&firmware)
+        .arg(&prefix)
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the firmware starts");
+    assert!(daemon.wait().expect("rotorhild exits").success());
+    let out = fw.wait_with_output().expect("the firmware exits");
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(out.status.success(), "firmware: {err}");
+    assert!(err.contains("firmware.c: answered 20000 frames"), "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).expect("summary"))
+            .expect("JSON");
+    assert_eq!(
+        summary["sensor_digest"].as_str().expect("a digest"),
+        internal_digest("20000", &dir)
+    );
+    assert_eq!(summary["late_commands"], 0);
+    std::fs::remove_dir_all(dir).ok();
+}
