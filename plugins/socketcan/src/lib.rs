@@ -237,7 +237,7 @@ impl DaemonCan {
 
 impl CommandSource for DaemonCan {
     fn on_frame(&mut self, r: &SensorReadings, sink: &mut CommandSink) {
-        if r.step % self.divider == 0 {
+        if r.step.is_multiple_of(self.divider) {
             self.publish(r, 0);
         }
         self.drain(sink, r.step);
@@ -266,8 +266,6 @@ pub struct ControllerCan {
     socket: CanFdSocket,
     layout: Layout,
     last_step: u64,
-    /// Classic layout: the AMB codes of the step being assembled.
-    partial: Option<(u16, SensorFrame)>,
     pub counters: CanCounters,
 }
 
@@ -285,13 +283,13 @@ impl ControllerCan {
             )?,
             layout,
             last_step: 0,
-            partial: None,
             counters: CanCounters::default(),
         })
     }
 
-    /// The next sensor frame, waiting up to `timeout`. Classic frames are assembled from the
-    /// AMB frame (which carries the status and version; values are `code × lsb_m`).
+    /// The next sensor frame, waiting up to `timeout`. On classic CAN only the AMB frame is
+    /// read (it carries what a controller needs, with the status and version; values are
+    /// `code × lsb_m`); the disk and coil frames are for loggers.
     pub fn next_frame(&mut self, timeout: Duration, lsb_m: f64) -> Option<SensorFrame> {
         let start = Instant::now();
         loop {
