@@ -94,10 +94,16 @@ pub struct Args {
     /// Only measure the pacing: a bare loop that sleeps to the same deadlines and does no work.
     #[arg(long)]
     pub bare_loop: bool,
-    /// Transport to an external controller: iceoryx2 (socketcan:IFACE arrives with the CAN
-    /// milestone).
+    /// Transport to an external controller: iceoryx2, or socketcan:IFACE[,classic][,divider=N]
+    /// (CAN FD by default; classic CAN with scaled integers; a sensor frame every N steps, for
+    /// real buses in real time).
     #[arg(long, default_value = "iceoryx2")]
     pub transport: String,
+    /// Bit rates for the CAN bus-load estimate (vcan has none): nominal and data phase.
+    #[arg(long, default_value_t = 1_000_000.0)]
+    pub can_bitrate: f64,
+    #[arg(long, default_value_t = 5_000_000.0)]
+    pub can_data_bitrate: f64,
     /// iceoryx2 prefix: daemon and controllers must use the same; parallel runs use their own.
     #[arg(long, default_value = "rotorhil")]
     pub iceoryx2_prefix: String,

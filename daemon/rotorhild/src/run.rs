@@ -83,9 +83,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 format!("internal:{}", spec.name),
             )
         }
+        ControllerChoice::External if args.transport.starts_with("socketcan:") => {
+            can_source(args, &args.transport["socketcan:".len()..], &rig)?
+        }
         ControllerChoice::External => {
             if args.transport != "iceoryx2" {
-                bail!("--transport {}: only iceoryx2 is available so far (SocketCAN is not built yet)", args.transport);
+                bail!(
+                    "--transport {}: expected iceoryx2 or socketcan:IFACE[,classic][,divider=N]",
+                    args.transport
+                );
             }
             ensure!(
                 args.wait_timeout_s.is_finite() && args.wait_timeout_s > 0.0,
@@ -239,9 +245,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let summary = Summary {
         mode: format!("{:?}", args.mode).to_lowercase(),
         controller: controller_name,
-        transport: source
-            .transport_counters()
-            .map(crate::summary::TransportSummary::from),
+        transport: source.transport_counters(),
         plant: plant.description.clone(),
         speed_rpm: args.speed_rpm,
         step_ns,
@@ -273,6 +277,70 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
+}
+
+/// The SocketCAN source of `--transport socketcan:IFACE[,classic][,divider=N]`, with the bus
+/// load the configured bit rates would see reported (a warning above 70 %).
+fn can_source(args: &Args, spec: &str, rig: &Rig) -> anyhow::Result<(Source, String)> {
+    use rotorhil_socketcan::{bus_load, BitRates, DaemonCan, Layout};
+    let mut parts = spec.split(',');
+    let iface = parts
+        .next()
+        .filter(|s| !s.is_empty())
+        .ok_or_else(|| anyhow::anyhow!("--transport socketcan:IFACE needs an interface name"))?;
+    let (mut layout, mut divider) = (Layout::Fd, 1u64);
+    for p in parts {
+        if p == "classic" {
+            layout = Layout::Classic;
+        } else if let Some(n) = p.strip_prefix("divider=") {
+            divider = n.parse().ok().filter(|&d| d >= 1).ok_or_else(|| {
+                anyhow::anyhow!("`divider={n}` in --transport: expected a whole number >= 1")
+            })?;
+        } else {
+            bail!(
+                "`{p}` in --transport {}: expected classic or divider=N",
+                args.transport
+            );
+        }
+    }
+    ensure!(
+        divider == 1 || args.mode == Mode::Realtime,
+        "divider={divider}: a lockstep run answers every step, so it publishes every step (divider=1)"
+    );
+    ensure!(
+        args.wait_timeout_s.is_finite() && args.wait_timeout_s > 0.0,
+        "--wait-timeout-s {} must be a positive number",
+        args.wait_timeout_s
+    );
+    let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
+    let rates = BitRates {
+        nominal_bit_per_s: args.can_bitrate,
+        data_bit_per_s: args.can_data_bitrate,
+    };
+    let load = bus_load(layout, divider, step_s, rates);
+    eprintln!(
+        "rotorhild: CAN {layout:?} on {iface}, a sensor frame every {divider} step(s): {:.0} % of a bus at {} / {} bit/s",
+        load * 100.0,
+        args.can_bitrate,
+        args.can_data_bitrate
+    );
+    if load > 0.7 {
+        eprintln!("rotorhild: warning: a real bus at these bit rates would be {:.0} % loaded (above 70 %); raise the divider", load * 100.0);
+    }
+    let t = DaemonCan::open(
+        iface,
+        layout,
+        divider,
+        std::time::Duration::from_secs_f64(args.wait_timeout_s),
+    )
+    .context("opening the CAN interface")?;
+    Ok((
+        Source::Can(t),
+        format!(
+            "external:socketcan:{iface} ({layout:?}, divider {divider}, bus load {:.0} %)",
+            load * 100.0
+        ),
+    ))
 }
 
 fn latency(h: &Histograms) -> Latency {

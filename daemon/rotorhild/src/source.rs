@@ -1,7 +1,10 @@
 //! Where the commands come from: the reference controller in-process, or a controller in
 //! another process over a transport.
 
-use rotorhil_iceoryx2::{DaemonTransport, TransportCounters};
+use rotorhil_iceoryx2::DaemonTransport;
+use rotorhil_socketcan::DaemonCan;
+
+use crate::summary::TransportSummary;
 use rotorhil_plant::plant::SensorReadings;
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::{CommandSource, InternalController};
@@ -11,16 +14,19 @@ use rotorhil_rt::lockstep::{CommandSource, InternalController};
 pub enum Source {
     Internal(InternalController),
     Iceoryx2(DaemonTransport),
+    Can(DaemonCan),
 }
 
 impl Source {
     /// Tells an external controller the run is over.
     pub fn finish(&mut self, step: u64) {
-        if let Source::Iceoryx2(t) = self {
-            t.publish_final(&SensorReadings {
+        match self {
+            Source::Internal(_) => {}
+            Source::Iceoryx2(t) => t.publish_final(&SensorReadings {
                 step,
                 ..SensorReadings::default()
-            });
+            }),
+            Source::Can(t) => t.publish_final(step),
         }
     }
 
@@ -29,14 +35,17 @@ impl Source {
         match self {
             Source::Internal(_) => true,
             Source::Iceoryx2(t) => t.wait_for_controller(timeout),
+            // CAN has no connection: the lockstep wait for the first answer covers it.
+            Source::Can(_) => true,
         }
     }
 
     /// The transport's counters, for the summary.
-    pub fn transport_counters(&self) -> Option<TransportCounters> {
+    pub fn transport_counters(&self) -> Option<TransportSummary> {
         match self {
             Source::Internal(_) => None,
-            Source::Iceoryx2(t) => Some(t.counters),
+            Source::Iceoryx2(t) => Some(TransportSummary::from(t.counters)),
+            Source::Can(t) => Some(TransportSummary::from(t.counters)),
         }
     }
 }
@@ -46,6 +55,7 @@ impl CommandSource for Source {
         match self {
             Source::Internal(c) => c.on_frame(readings, sink),
             Source::Iceoryx2(t) => t.on_frame(readings, sink),
+            Source::Can(t) => t.on_frame(readings, sink),
         }
     }
 
@@ -53,6 +63,7 @@ impl CommandSource for Source {
         match self {
             Source::Internal(c) => c.await_answer(step, sink),
             Source::Iceoryx2(t) => t.await_answer(step, sink),
+            Source::Can(t) => t.await_answer(step, sink),
         }
     }
 
@@ -60,6 +71,7 @@ impl CommandSource for Source {
         match self {
             Source::Internal(c) => c.latency_sample(),
             Source::Iceoryx2(t) => t.latency_sample(),
+            Source::Can(t) => t.latency_sample(),
         }
     }
 }

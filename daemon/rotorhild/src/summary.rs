@@ -25,6 +25,9 @@ pub struct TransportSummary {
     pub commands_received: u64,
     pub wrong_version: u64,
     pub wait_timeouts: u64,
+    /// CAN only: error frames received, and frames that were not valid commands.
+    pub error_frames: u64,
+    pub bad_frames: u64,
 }
 
 impl From<rotorhil_iceoryx2::TransportCounters> for TransportSummary {
@@ -35,6 +38,22 @@ impl From<rotorhil_iceoryx2::TransportCounters> for TransportSummary {
             commands_received: c.commands_received,
             wrong_version: c.wrong_version,
             wait_timeouts: c.wait_timeouts,
+            error_frames: 0,
+            bad_frames: 0,
+        }
+    }
+}
+
+impl From<rotorhil_socketcan::CanCounters> for TransportSummary {
+    fn from(c: rotorhil_socketcan::CanCounters) -> Self {
+        TransportSummary {
+            frames_published: c.frames_sent,
+            publish_failures: c.send_failures,
+            commands_received: c.frames_received - c.error_frames - c.bad_frames,
+            wrong_version: 0,
+            wait_timeouts: 0,
+            error_frames: c.error_frames,
+            bad_frames: c.bad_frames,
         }
     }
 }

@@ -19,7 +19,7 @@ use rotorhil_plant::rig::Rig;
     about = "The reference AMB controller as a separate process, over iceoryx2"
 )]
 struct Args {
-    /// Transport to the daemon (iceoryx2; SocketCAN arrives with the CAN milestone).
+    /// Transport to the daemon: iceoryx2, or can:IFACE[,classic] (CAN FD by default).
     #[arg(long, default_value = "iceoryx2")]
     transport: String,
     /// Controller: A, B (Table VII, built in) or a controller file.
@@ -49,6 +49,76 @@ fn main() -> ExitCode {
     }
 }
 
+/// The controller's end of either transport.
+/// One per process, made once, so variant sizes do not matter.
+#[allow(clippy::large_enum_variant)]
+enum Client {
+    Iceoryx2(ControllerClient),
+    Can(rotorhil_socketcan::ControllerCan, f64),
+}
+
+impl Client {
+    fn open(
+        transport: &str,
+        endpoint: &Endpoint,
+        busy_poll: bool,
+        rig: &Rig,
+    ) -> anyhow::Result<Self> {
+        if transport == "iceoryx2" {
+            return Ok(Client::Iceoryx2(
+                ControllerClient::open(endpoint, "rotorhil-ctrl", busy_poll)
+                    .context("opening iceoryx2")?,
+            ));
+        }
+        let Some(spec) = transport.strip_prefix("can:") else {
+            bail!("--transport {transport}: expected iceoryx2 or can:IFACE[,classic]");
+        };
+        let mut parts = spec.split(',');
+        let iface = parts.next().unwrap_or_default();
+        let layout = match parts.next() {
+            None => rotorhil_socketcan::Layout::Fd,
+            Some("classic") => rotorhil_socketcan::Layout::Classic,
+            Some(other) => bail!("`{other}` in --transport {transport}: expected classic"),
+        };
+        let s = &rig.spec.sensors.amb;
+        let lsb_m = 2.0 * s.adc_range_m / 2f64.powi(s.adc_bits as i32);
+        Ok(Client::Can(
+            rotorhil_socketcan::ControllerCan::open(iface, layout)
+                .context("opening the CAN interface")?,
+            lsb_m,
+        ))
+    }
+
+    fn next_frame(
+        &mut self,
+        timeout: Duration,
+    ) -> anyhow::Result<Option<rotorhil_iceoryx2::SensorFrame>> {
+        match self {
+            Client::Iceoryx2(c) => Ok(c.next_frame(timeout)?),
+            Client::Can(c, lsb) => Ok(c.next_frame(timeout, *lsb)),
+        }
+    }
+
+    fn send(&mut self, step: u64, x: f64, y: f64) -> anyhow::Result<()> {
+        match self {
+            Client::Iceoryx2(c) => Ok(c.send(step, x, y)?),
+            Client::Can(c, _) => {
+                if !c.send(step, x, y) {
+                    bail!("the CAN write of the answer to step {step} failed");
+                }
+                Ok(())
+            }
+        }
+    }
+
+    fn wrong_version(&self) -> u64 {
+        match self {
+            Client::Iceoryx2(c) => c.wrong_version,
+            Client::Can(c, _) => c.counters.bad_frames,
+        }
+    }
+}
+
 fn run(args: &Args) -> anyhow::Result<()> {
     if args.transport != "iceoryx2" {
         bail!(
@@ -67,8 +137,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         rig: rig.spec.rig.name.clone(),
         prefix: args.iceoryx2_prefix.clone(),
     };
-    let mut client = ControllerClient::open(&endpoint, "rotorhil-ctrl", args.busy_poll)
-        .context("opening iceoryx2")?;
+    let mut client = Client::open(&args.transport, &endpoint, args.busy_poll, &rig)?;
     let timeout = Duration::from_secs_f64(args.timeout_s.max(0.001));
     let (mut frames, mut gaps, mut last): (u64, u64, Option<u64>) = (0, 0, None);
     loop {
@@ -98,7 +167,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     eprintln!(
         "rotorhil-ctrl: controller {} answered {frames} frames ({gaps} gaps, {} of a wrong version, {} rejected inputs); protocol v{}",
         spec.name,
-        client.wrong_version,
+        client.wrong_version(),
         controller.rejected_inputs(),
         PROTOCOL_VERSION
     );
