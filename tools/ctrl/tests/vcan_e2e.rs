@@ -1,0 +1,159 @@
+//! Real processes over a real kernel CAN stack (`vcan`). The host kernel of CI has no CAN, so
+//! these run inside the throwaway VM of `tools/vcan-vm` (`.ci/run` does that), which sets
+//! `ROTORHIL_VCAN`. They are `#[ignore]`d in the plain test run rather than passing silently
+//! where they could not run; inside the VM they are run with `--ignored` and must pass.
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+
+fn ctrl_bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_rotorhil-ctrl"))
+}
+
+fn daemon_bin() -> PathBuf {
+    let p = ctrl_bin().with_file_name("rotorhild");
+    assert!(
+        p.exists(),
+        "{} is missing: build the workspace first",
+        p.display()
+    );
+    p
+}
+
+fn vcan() -> String {
+    std::env::var("ROTORHIL_VCAN")
+        .expect("ROTORHIL_VCAN must name a vcan interface (run through tools/vcan-vm/run-in-vm.sh)")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("rotorhil-vcan-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+fn digest_of(stdout: &[u8]) -> String {
+    let text = String::from_utf8_lossy(stdout).to_string();
+    text.split("sensor_digest ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no digest in {text}"))
+        .trim()
+        .to_owned()
+}
+
+const STEPS: &str = "2000";
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn over_can_fd_a_controller_process_gives_the_internal_digest() {
+    let iface = vcan();
+    let dir = scratch("fd");
+    let daemon = Command::new(daemon_bin())
+        .args([
+            "--mode",
+            "lockstep",
+            "--controller",
+            "external",
+            "--transport",
+            &format!("socketcan:{iface}"),
+            "--steps",
+            STEPS,
+            "--quiet",
+            "--wait-timeout-s",
+            "20",
+        ])
+        .arg("--control-socket")
+        .arg(dir.join("a.sock"))
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("rotorhild starts");
+    let ctrl = Command::new(ctrl_bin())
+        .args([
+            "--transport",
+            &format!("can:{iface}"),
+            "--controller",
+            "B",
+            "--timeout-s",
+            "30",
+        ])
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("rotorhil-ctrl starts");
+    let d = daemon.wait_with_output().expect("daemon exits");
+    let c = ctrl.wait_with_output().expect("ctrl exits");
+    assert!(
+        d.status.success() && c.status.success(),
+        "daemon {:?} ctrl {}",
+        d.status,
+        String::from_utf8_lossy(&c.stderr)
+    );
+    let internal = Command::new(daemon_bin())
+        .args([
+            "--mode",
+            "lockstep",
+            "--steps",
+            STEPS,
+            "--quiet",
+            "--control-socket",
+        ])
+        .arg(dir.join("b.sock"))
+        .output()
+        .expect("runs");
+    assert_eq!(
+        digest_of(&d.stdout),
+        digest_of(&internal.stdout),
+        "CAN FD carries f64s: the run must be the same, bit for bit"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn garbage_frames_on_the_bus_are_counted_and_the_loop_goes_on() {
+    use socketcan::{CanFrame, EmbeddedFrame, Id, Socket, StandardId};
+    // While a real-time run has no controller, a raw socket sends 100 command-id frames that
+    // are not commands (50 too short, 50 of another version) and 100 frames of an id the
+    // daemon filters out: the 100 are counted as bad, the filtered ones never reach it, and
+    // every one of the 20 000 steps is stepped.
+    let iface = vcan();
+    let dir = scratch("garbage");
+    let summary = dir.join("s.json");
+    let mut daemon = Command::new(daemon_bin())
+        .args([
+            "--mode",
+            "realtime",
+            "--controller",
+            "external",
+            "--transport",
+            &format!("socketcan:{iface}"),
+            "--duration",
+            "1s",
+            "--quiet",
+            "--fifo-priority",
+            "0",
+        ])
+        .arg("--control-socket")
+        .arg(dir.join("a.sock"))
+        .arg("--summary-json")
+        .arg(&summary)
+        .spawn()
+        .expect("rotorhild starts");
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let s = socketcan::CanSocket::open(&iface).expect("raw CAN socket");
+    let id = |raw| Id::Standard(StandardId::new(raw).expect("11-bit id"));
+    for i in 0..100u16 {
+        let short = CanFrame::new(id(0x200), &[0, 0]).expect("frame");
+        let wrong_version =
+            CanFrame::new(id(0x200), &[i as u8, 0, 0, 0, 0, 0, 0xff, 0]).expect("frame");
+        let other = CanFrame::new(id(0x123), &[1, 2, 3]).expect("frame");
+        s.write_frame(if i % 2 == 0 { &short } else { &wrong_version })
+            .expect("write");
+        s.write_frame(&other).expect("write");
+    }
+    assert!(daemon.wait().expect("exits").success());
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("JSON");
+    assert_eq!(v["steps"], 20_000);
+    assert_eq!(v["transport"]["bad_frames"], 100, "{}", v["transport"]);
+    assert_eq!(v["transport"]["commands_received"], 0, "{}", v["transport"]);
+    std::fs::remove_dir_all(dir).ok();
+}
