@@ -157,3 +157,68 @@ fn garbage_frames_on_the_bus_are_counted_and_the_loop_goes_on() {
     assert_eq!(v["transport"]["commands_received"], 0, "{}", v["transport"]);
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn a_c_firmware_speaking_raw_socketcan_levitates_the_rotor() {
+    // tools/client-c/examples/raw_socketcan.c: no rotorhil library, its own PD. Every step is
+    // answered in lockstep and the rotor stays off the touchdown bearing.
+    let iface = vcan();
+    let dir = scratch("rawc");
+    let src =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../client-c/examples/raw_socketcan.c");
+    let exe = dir.join("raw_socketcan");
+    let cc = Command::new(std::env::var("CC").unwrap_or_else(|_| "cc".into()))
+        .args(["-O2", "-Wall", "-Wextra", "-Werror", "-o"])
+        .arg(&exe)
+        .arg(&src)
+        .output()
+        .expect("a C compiler");
+    assert!(
+        cc.status.success(),
+        "{}",
+        String::from_utf8_lossy(&cc.stderr)
+    );
+    let summary = dir.join("s.json");
+    let daemon = Command::new(daemon_bin())
+        .args([
+            "--mode",
+            "lockstep",
+            "--controller",
+            "external",
+            "--transport",
+            &format!("socketcan:{iface}"),
+            "--steps",
+            STEPS,
+            "--quiet",
+            "--wait-timeout-s",
+            "20",
+        ])
+        .arg("--control-socket")
+        .arg(dir.join("a.sock"))
+        .arg("--summary-json")
+        .arg(&summary)
+        .spawn()
+        .expect("rotorhild starts");
+    let firmware = Command::new(&exe)
+        .arg(&iface)
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("firmware starts");
+    let d = daemon.wait_with_output().expect("daemon exits");
+    let f = firmware.wait_with_output().expect("firmware exits");
+    assert!(
+        d.status.success() && f.status.success(),
+        "{}",
+        String::from_utf8_lossy(&f.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("JSON");
+    assert_eq!(v["late_commands"], 0);
+    assert_eq!(
+        v["touchdown_contacts"], 0,
+        "the rotor touched down: {}",
+        v["sensors"]
+    );
+    std::fs::remove_dir_all(dir).ok();
+}

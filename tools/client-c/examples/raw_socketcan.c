@@ -1,0 +1,78 @@
+/* A controller firmware that speaks raw SocketCAN, with no rotorhil library at all: it reads
+ * the CAN FD sensor frame (id 0x110, config/rotorhil.dbc) and answers with the CAN FD command
+ * frame (id 0x210). The control law is a plain PD on the AMB sensor with a one-step
+ * difference, which is enough to levitate the rig (it is not Table VII's controller, so its run
+ * differs from controller B's).
+ *
+ *   cc -O2 -o raw_socketcan raw_socketcan.c && ./raw_socketcan vcan0
+ */
+#include <linux/can.h>
+#include <linux/can/raw.h>
+#include <net/if.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <string.h>
+#include <sys/ioctl.h>
+#include <sys/socket.h>
+#include <sys/time.h>
+#include <unistd.h>
+
+#define ID_SENSOR_FD 0x110
+#define ID_COMMAND_FD 0x210
+#define PROTOCOL_VERSION 1
+#define STATUS_FINAL 4
+
+static double f64_at(const uint8_t *d, int at) { double v; memcpy(&v, d + at, 8); return v; }
+static uint32_t u32_at(const uint8_t *d, int at) { uint32_t v; memcpy(&v, d + at, 4); return v; }
+static uint16_t u16_at(const uint8_t *d, int at) { uint16_t v; memcpy(&v, d + at, 2); return v; }
+
+int main(int argc, char **argv) {
+    const char *iface = argc > 1 ? argv[1] : "vcan0";
+    int s = socket(PF_CAN, SOCK_RAW, CAN_RAW);
+    if (s < 0) { perror("socket"); return 1; }
+    int on = 1;
+    if (setsockopt(s, SOL_CAN_RAW, CAN_RAW_FD_FRAMES, &on, sizeof on) < 0) { perror("CAN_RAW_FD_FRAMES"); return 1; }
+    struct can_filter filter = { .can_id = ID_SENSOR_FD, .can_mask = CAN_SFF_MASK };
+    setsockopt(s, SOL_CAN_RAW, CAN_RAW_FILTER, &filter, sizeof filter);
+    struct timeval tv = { .tv_sec = 30, .tv_usec = 0 };
+    setsockopt(s, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+    struct ifreq ifr;
+    memset(&ifr, 0, sizeof ifr);
+    strncpy(ifr.ifr_name, iface, IFNAMSIZ - 1);
+    if (ioctl(s, SIOCGIFINDEX, &ifr) < 0) { perror(iface); return 1; }
+    struct sockaddr_can addr = { .can_family = AF_CAN, .can_ifindex = ifr.ifr_ifindex };
+    if (bind(s, (struct sockaddr *)&addr, sizeof addr) < 0) { perror("bind"); return 1; }
+
+    /* PD in SI: 8800 A/m and 20 A·s/m (controller B's gains without its filters). */
+    const double kp = 8800.0, kd = 20.0, dt = 50e-6, limit = 2.5;
+    double last_x = 0.0, last_y = 0.0;
+    long answered = 0;
+    for (;;) {
+        struct canfd_frame f;
+        ssize_t n = read(s, &f, sizeof f);
+        if (n < 0) { fprintf(stderr, "raw_socketcan.c: no sensor frame for 30 s\n"); return 1; }
+        if (n != CANFD_MTU || (f.can_id & CAN_SFF_MASK) != ID_SENSOR_FD || f.len < 64) continue;
+        if (f.data[6] != PROTOCOL_VERSION) continue;
+        if (u16_at(f.data, 4) & STATUS_FINAL) break;
+        uint32_t step = u32_at(f.data, 0);
+        double x = f64_at(f.data, 8), y = f64_at(f.data, 16);
+        double ix = -(kp * x + kd * (x - last_x) / dt), iy = -(kp * y + kd * (y - last_y) / dt);
+        last_x = x; last_y = y;
+        ix = ix > limit ? limit : (ix < -limit ? -limit : ix);
+        iy = iy > limit ? limit : (iy < -limit ? -limit : iy);
+        struct canfd_frame c;
+        memset(&c, 0, sizeof c);
+        c.can_id = ID_COMMAND_FD;
+        c.len = 24;
+        c.flags = CANFD_BRS;
+        memcpy(c.data, &step, 4);
+        c.data[4] = PROTOCOL_VERSION;
+        memcpy(c.data + 8, &ix, 8);
+        memcpy(c.data + 16, &iy, 8);
+        if (write(s, &c, CANFD_MTU) != CANFD_MTU) { perror("write"); return 1; }
+        answered++;
+    }
+    fprintf(stderr, "raw_socketcan.c: answered %ld frames\n", answered);
+    close(s);
+    return 0;
+}
