@@ -83,7 +83,7 @@ if [[ -z $kernel || -z $moddir ]]; then
     for root in "$cache" ""; do
         for k in $(ls -1 "$root"/boot/vmlinuz-* 2>/dev/null | sort -rV); do
             v=${k##*/vmlinuz-}
-            if [[ -d $root/lib/modules/$v ]] && find "$root/lib/modules/$v" -name 'vcan.ko*' 2>/dev/null | grep -q .; then
+            if [[ -d $root/lib/modules/$v && -n $(find "$root/lib/modules/$v" -name 'vcan.ko*' -print -quit 2>/dev/null) ]]; then
                 kernel=${kernel:-$k}; moddir=${moddir:-$root/lib/modules/$v}; found=1; break 2
             fi
         done
@@ -136,6 +136,7 @@ fi
 order=()
 resolve() { # name [chain]
     local n=${1//-/_} chain=${2:-} d deps
+    local -a deps_a
     [[ -n ${seen[$n]:-} ]] && return 0
     seen[$n]=1
     if [[ -z ${modpath[$n]:-} ]]; then
@@ -238,9 +239,15 @@ cat /run/err >/dev/ttyS2 & p2=$!
 msg "vcan0 up, running the command at $(cut -d' ' -f1 /proc/uptime)s"
 env -i /bin/chroot $R "$(cat /bash.path)" /run/vcan-vm/job.sh </dev/null >/run/out 2>/run/err
 rc=$?
-wait $p1 $p2
 echo "$rc" >$R/run/vcan-vm/rc
 msg "command finished at $(cut -d' ' -f1 /proc/uptime)s"
+# Drain the output pumps; a leftover background process holding stdout open gets 5 s.
+i=0
+while [ $i -lt 50 ] && { kill -0 $p1 2>/dev/null || kill -0 $p2 2>/dev/null; }; do
+    sleep 0.1; i=$((i + 1))
+done
+[ $i -ge 50 ] && msg "output still open 5 s after the command exited (a leftover process?); cut off"
+kill $p1 $p2 2>/dev/null
 echo "VCAN_VM_EXIT=$rc"
 off
 INIT
@@ -255,7 +262,9 @@ cwd=$(pwd -P)
 {
     echo "# vcan-vm job: run by $host_bash inside the VM's chroot"
     while IFS= read -r name; do
-        case $name in PWD|OLDPWD|SHLVL|_) continue ;; esac
+        case $name in
+            PWD|OLDPWD|SHLVL|_|BASHOPTS|SHELLOPTS|BASH_*|EUID|UID|PPID|GROUPS) continue ;;
+        esac
         printf 'export %s=%q\n' "$name" "${!name}"
     done < <(compgen -e)
     echo "export ROTORHIL_VCAN=vcan0 VCAN_VM=1"
@@ -335,6 +344,9 @@ if [[ ! -f $work/started ]]; then
     say "error: the command did not start in the VM (exit code $rc)"
     [[ $rc -eq 0 ]] && exit 125
     exit "$rc"
+fi
+if grep -q 'output still open' "$tmp/console.log" 2>/dev/null; then
+    say "warning: the command's output was still held open by a leftover process 5 s after it exited; the rest was cut off"
 fi
 if [[ $qrc -ne 0 ]]; then
     say "warning: qemu exited with status $qrc after the command finished"

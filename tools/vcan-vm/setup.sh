@@ -97,8 +97,8 @@ kimg=$(ls "$new"/boot/vmlinuz-* 2>/dev/null | head -n 1)
 [[ -n $kimg ]] || die "$kpkg has no /boot/vmlinuz-*"
 kver=${kimg##*/vmlinuz-}
 [[ -d $new/lib/modules/$kver ]] || die "$kpkg has no /lib/modules/$kver"
-find "$new/lib/modules/$kver" -name 'vcan.ko*' | grep -q . || die "$kpkg ships no vcan module"
-rm -rf "$new/usr" "$new/etc"
+[[ -n $(find "$new/lib/modules/$kver" -name 'vcan.ko*' -print -quit) ]] || die "$kpkg ships no vcan module"
+rm -rf "${new:?}/usr" "${new:?}/etc"
 printf '%s %s\n' "$kpkg" "$kver" >"$new/.complete"
 rm -rf "$cache.old"
 [[ -e $cache ]] && mv "$cache" "$cache.old"

@@ -120,12 +120,6 @@ impl Client {
 }
 
 fn run(args: &Args) -> anyhow::Result<()> {
-    if args.transport != "iceoryx2" {
-        bail!(
-            "--transport {}: only iceoryx2 is available so far",
-            args.transport
-        );
-    }
     let rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
     let spec = ControllerSpec::resolve(&args.controller).context("loading the controller")?;
     let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
@@ -138,6 +132,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
         prefix: args.iceoryx2_prefix.clone(),
     };
     let mut client = Client::open(&args.transport, &endpoint, args.busy_poll, &rig)?;
+    // Scripts and tests start the daemon once this line is out (CAN has no connection to wait on).
+    eprintln!("rotorhil-ctrl: ready on {}", args.transport);
     let timeout = Duration::from_secs_f64(args.timeout_s.max(0.001));
     let (mut frames, mut gaps, mut last): (u64, u64, Option<u64>) = (0, 0, None);
     loop {

@@ -31,6 +31,46 @@ fn scratch(name: &str) -> PathBuf {
     d
 }
 
+/// Starts `rotorhil-ctrl` and waits for its "ready" line, so the daemon's first frame is not
+/// sent before the controller listens (CAN has no connection to wait on). Returns the child
+/// and a thread that collects the rest of its stderr.
+fn ready_ctrl(args: &[&str]) -> (std::process::Child, std::thread::JoinHandle<String>) {
+    use std::io::BufRead;
+    let mut child = Command::new(ctrl_bin())
+        .args(args)
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("rotorhil-ctrl starts");
+    let mut lines = std::io::BufReader::new(child.stderr.take().expect("stderr"));
+    let mut line = String::new();
+    while !line.contains("ready") {
+        line.clear();
+        assert!(
+            lines.read_line(&mut line).expect("read") > 0,
+            "rotorhil-ctrl ended before it was ready"
+        );
+    }
+    let rest = std::thread::spawn(move || {
+        let mut all = String::new();
+        let _ = std::io::Read::read_to_string(&mut lines, &mut all);
+        all
+    });
+    (child, rest)
+}
+
+/// Waits until the daemon's control socket exists: by then its transport is open.
+fn wait_for(path: &std::path::Path) {
+    let start = std::time::Instant::now();
+    while !path.exists() {
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(120),
+            "{} never appeared",
+            path.display()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
 fn digest_of(stdout: &[u8]) -> String {
     let text = String::from_utf8_lossy(stdout).to_string();
     text.split("sensor_digest ")
@@ -47,6 +87,15 @@ const STEPS: &str = "2000";
 fn over_can_fd_a_controller_process_gives_the_internal_digest() {
     let iface = vcan();
     let dir = scratch("fd");
+    let transport = format!("can:{iface}");
+    let (mut ctrl, ctrl_err) = ready_ctrl(&[
+        "--transport",
+        &transport,
+        "--controller",
+        "B",
+        "--timeout-s",
+        "120",
+    ]);
     let daemon = Command::new(daemon_bin())
         .args([
             "--mode",
@@ -59,32 +108,24 @@ fn over_can_fd_a_controller_process_gives_the_internal_digest() {
             STEPS,
             "--quiet",
             "--wait-timeout-s",
-            "20",
+            "60",
         ])
         .arg("--control-socket")
         .arg(dir.join("a.sock"))
         .stdout(Stdio::piped())
         .spawn()
         .expect("rotorhild starts");
-    let ctrl = Command::new(ctrl_bin())
-        .args([
-            "--transport",
-            &format!("can:{iface}"),
-            "--controller",
-            "B",
-            "--timeout-s",
-            "30",
-        ])
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("rotorhil-ctrl starts");
     let d = daemon.wait_with_output().expect("daemon exits");
-    let c = ctrl.wait_with_output().expect("ctrl exits");
+    let c = ctrl.wait().expect("ctrl exits");
+    let err = ctrl_err.join().expect("stderr");
     assert!(
-        d.status.success() && c.status.success(),
-        "daemon {:?} ctrl {}",
-        d.status,
-        String::from_utf8_lossy(&c.stderr)
+        d.status.success() && c.success(),
+        "daemon {:?} ctrl {err}",
+        d.status
+    );
+    assert!(
+        err.contains(&format!("answered {STEPS} frames (0 gaps")),
+        "{err}"
     );
     let internal = Command::new(daemon_bin())
         .args([
@@ -137,7 +178,7 @@ fn garbage_frames_on_the_bus_are_counted_and_the_loop_goes_on() {
         .arg(&summary)
         .spawn()
         .expect("rotorhild starts");
-    std::thread::sleep(std::time::Duration::from_millis(300));
+    wait_for(&dir.join("a.sock"));
     let s = socketcan::CanSocket::open(&iface).expect("raw CAN socket");
     let id = |raw| Id::Standard(StandardId::new(raw).expect("11-bit id"));
     for i in 0..100u16 {
