@@ -256,7 +256,8 @@ impl CommandSource for DaemonCan {
                 self.peer_lost = true;
                 return;
             }
-            std::thread::sleep(Duration::from_micros(20));
+            // Spin politely: a blocking read would need the socket switched per call.
+            std::thread::yield_now();
         }
     }
 }
@@ -333,7 +334,8 @@ impl ControllerCan {
             if start.elapsed() >= timeout {
                 return None;
             }
-            std::thread::sleep(Duration::from_micros(20));
+            // Spin politely: a blocking read would need the socket switched per call.
+            std::thread::yield_now();
         }
     }
 

@@ -37,12 +37,37 @@ struct Args {
     /// Internal: the echo side busy-polls.
     #[arg(long, hide = true)]
     busy: bool,
+    /// Measure over SocketCAN on this interface instead (e.g. vcan0, inside tools/vcan-vm).
+    #[arg(long)]
+    can: Option<String>,
+    /// Internal: run as the bare CAN echo side on this interface.
+    #[arg(long, hide = true)]
+    can_pong: Option<String>,
 }
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     if let Some(prefix) = &args.pong {
         return pong(prefix, args.busy);
+    }
+    if let Some(iface) = &args.can_pong {
+        return can_pong(iface);
+    }
+    if let Some(iface) = &args.can {
+        let bare = can_bare_ping(iface, args.iterations)?;
+        let ours = can_round_trip(iface, args.iterations)?;
+        println!(
+            "round trip over SocketCAN ({iface}, CAN FD), {} iterations each",
+            args.iterations
+        );
+        print_line("bare raw-socket ping-pong (64 B out, 24 B back)", &bare);
+        print_line("rotorhil sensor→controller→command", &ours);
+        println!(
+            "  ratio rotorhil/bare: p50 {:.2}x  p99 {:.2}x",
+            ours.value_at_quantile(0.5) as f64 / bare.value_at_quantile(0.5).max(1) as f64,
+            ours.value_at_quantile(0.99) as f64 / bare.value_at_quantile(0.99).max(1) as f64
+        );
+        return Ok(());
     }
     println!(
         "round trip over iceoryx2, {} iterations each, this machine ({} CPUs)",
@@ -308,5 +333,119 @@ fn rotorhil_round_trip(iterations: u64, busy: bool) -> anyhow::Result<Histogram<
         }
     }
     transport.publish_final(&SensorReadings::default());
+    Ok(h)
+}
+
+fn fd_socket(iface: &str) -> anyhow::Result<socketcan::CanFdSocket> {
+    use socketcan::Socket;
+    socketcan::CanFdSocket::open(iface).with_context(|| format!("opening {iface}"))
+}
+
+fn fd_frame(id: u16, data: &[u8]) -> socketcan::CanFdFrame {
+    use socketcan::EmbeddedFrame;
+    let id = socketcan::Id::Standard(socketcan::StandardId::new(id).expect("11-bit id"));
+    socketcan::CanFdFrame::new(id, data).expect("an FD payload")
+}
+
+/// The bare CAN echo: every 64-byte frame of id 0x110 answered with a 24-byte 0x210 frame
+/// carrying its first 8 bytes.
+fn can_pong(iface: &str) -> anyhow::Result<()> {
+    use socketcan::{EmbeddedFrame, Socket, SocketOptions};
+    let s = fd_socket(iface)?;
+    s.set_filters(&[socketcan::CanFilter::new(0x110, 0x7ff)])?;
+    s.set_read_timeout(Duration::from_secs(5))?;
+    while let Ok(f) = s.read_frame() {
+        let mut back = [0u8; 24];
+        back[..8].copy_from_slice(&f.data()[..8]);
+        s.write_frame(&fd_frame(0x210, &back))?;
+    }
+    Ok(())
+}
+
+fn can_bare_ping(iface: &str, iterations: u64) -> anyhow::Result<Histogram<u64>> {
+    use socketcan::{EmbeddedFrame, Socket, SocketOptions};
+    let s = fd_socket(iface)?;
+    s.set_filters(&[socketcan::CanFilter::new(0x210, 0x7ff)])?;
+    s.set_read_timeout(Duration::from_millis(500))?;
+    let _child = KillOnDrop(
+        Command::new(std::env::current_exe()?)
+            .args(["--can-pong", iface])
+            .spawn()?,
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let mut h = histogram();
+    for k in 0..iterations + 100 {
+        let mut out = [0u8; 64];
+        out[..8].copy_from_slice(&k.to_le_bytes());
+        let t0 = now_ns();
+        s.write_frame(&fd_frame(0x110, &out))?;
+        loop {
+            let f = s.read_frame().context("no echo")?;
+            if f.data()[..8] == k.to_le_bytes() {
+                break;
+            }
+        }
+        if k >= 100 {
+            h.saturating_record(now_ns() - t0);
+        }
+    }
+    Ok(h)
+}
+
+fn can_round_trip(iface: &str, iterations: u64) -> anyhow::Result<Histogram<u64>> {
+    use std::io::BufRead;
+    let mut transport = rotorhil_socketcan::DaemonCan::open(
+        iface,
+        rotorhil_socketcan::Layout::Fd,
+        1,
+        Duration::from_secs(2),
+    )?;
+    let ctrl = std::env::current_exe()?.with_file_name("rotorhil-ctrl");
+    let mut child = Command::new(&ctrl)
+        .args([
+            "--controller",
+            "B",
+            "--transport",
+            &format!("can:{iface}"),
+            "--timeout-s",
+            "5",
+        ])
+        .stderr(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("starting {}", ctrl.display()))?;
+    let mut lines = std::io::BufReader::new(child.stderr.take().expect("stderr"));
+    let mut line = String::new();
+    while !line.contains("ready") {
+        line.clear();
+        if lines.read_line(&mut line)? == 0 {
+            bail!("rotorhil-ctrl ended before it was ready");
+        }
+    }
+    let _child = KillOnDrop(child);
+    let mut sink = CommandSink::new(0, 2.5);
+    let mut h = histogram();
+    for k in 0..iterations + 100 {
+        let r = SensorReadings {
+            step: k,
+            time_ns: k * 50_000,
+            amb_enabled: true,
+            ..SensorReadings::default()
+        };
+        let t0 = now_ns();
+        sink.published(k);
+        transport.on_frame(&r, &mut sink);
+        if !sink.has_answer(k) {
+            transport.await_answer(k, &mut sink);
+        }
+        let t1 = now_ns();
+        if !sink.has_answer(k) {
+            bail!("no answer to step {k} over CAN");
+        }
+        let _ = sink.command_for(k);
+        if k >= 100 {
+            h.saturating_record(t1 - t0);
+        }
+    }
+    transport.publish_final(iterations + 100);
     Ok(h)
 }
