@@ -9,7 +9,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use rotorhil_protocol::{CommandFrame, SensorFrame, PROTOCOL_VERSION};
 
-use crate::{iox, node, Endpoint, OpenError, BUFFER};
+use crate::{iox, node, Endpoint, OpenError, Services};
 
 /// Errors of a controller client.
 #[derive(Debug, thiserror::Error)]
@@ -38,43 +38,24 @@ impl ControllerClient {
     /// Opens (or creates, if the daemon is not up yet) the services of `endpoint`.
     pub fn open(endpoint: &Endpoint, name: &str, busy_poll: bool) -> Result<Self, ClientError> {
         let node = node(endpoint, name)?;
-        let service =
-            |leaf: &str| ServiceName::new(&endpoint.service(leaf)).map_err(iox("service name"));
-        let sensors = node
-            .service_builder(&service("sensors")?)
-            .publish_subscribe::<SensorFrame>()
-            .enable_safe_overflow(true)
-            .subscriber_max_buffer_size(BUFFER)
-            .history_size(0)
-            .open_or_create()
-            .map_err(iox("sensor service"))?
+        let services = Services::open(&node, endpoint)?;
+        let sensors = services
+            .sensors
             .subscriber_builder()
             .create()
             .map_err(iox("sensor subscriber"))?;
-        let commands = node
-            .service_builder(&service("commands")?)
-            .publish_subscribe::<CommandFrame>()
-            .enable_safe_overflow(true)
-            .subscriber_max_buffer_size(BUFFER)
-            .history_size(0)
-            .open_or_create()
-            .map_err(iox("command service"))?
+        let commands = services
+            .commands
             .publisher_builder()
             .create()
             .map_err(iox("command publisher"))?;
-        let sensors_ready = node
-            .service_builder(&service("sensors-ready")?)
-            .event()
-            .open_or_create()
-            .map_err(iox("sensors-ready event"))?
+        let sensors_ready = services
+            .sensors_ready
             .listener_builder()
             .create()
             .map_err(iox("sensors-ready listener"))?;
-        let commands_ready = node
-            .service_builder(&service("commands-ready")?)
-            .event()
-            .open_or_create()
-            .map_err(iox("commands-ready event"))?
+        let commands_ready = services
+            .commands_ready
             .notifier_builder()
             .create()
             .map_err(iox("commands-ready notifier"))?;

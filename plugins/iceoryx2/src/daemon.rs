@@ -17,7 +17,7 @@ use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::CommandSource;
 use rotorhil_rt::realtime::now_ns;
 
-use crate::{iox, node, Endpoint, OpenError, BUFFER};
+use crate::{iox, node, Endpoint, OpenError, Services};
 
 /// What the transport saw, beyond what the command sink counts.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -69,48 +69,28 @@ impl DaemonTransport {
         wait_timeout: Duration,
     ) -> Result<Self, OpenError> {
         let node = node(endpoint, "rotorhild")?;
-        let name =
-            |leaf: &str| ServiceName::new(&endpoint.service(leaf)).map_err(iox("service name"));
-        let sensor_service = node
-            .service_builder(&name("sensors")?)
-            .publish_subscribe::<SensorFrame>()
-            .enable_safe_overflow(true)
-            .subscriber_max_buffer_size(BUFFER)
-            .history_size(0)
-            .open_or_create()
-            .map_err(iox("sensor service"))?;
-        let sensors = sensor_service
+        let services = Services::open(&node, endpoint)?;
+        let sensors = services
+            .sensors
             .publisher_builder()
             .create()
             .map_err(iox("sensor publisher"))?;
-        let command_service = node
-            .service_builder(&name("commands")?)
-            .publish_subscribe::<CommandFrame>()
-            .enable_safe_overflow(true)
-            .subscriber_max_buffer_size(BUFFER)
-            .history_size(0)
-            .open_or_create()
-            .map_err(iox("command service"))?;
-        let commands = command_service
+        let commands = services
+            .commands
             .subscriber_builder()
             .create()
             .map_err(iox("command subscriber"))?;
-        let sensors_ready = node
-            .service_builder(&name("sensors-ready")?)
-            .event()
-            .open_or_create()
-            .map_err(iox("sensors-ready event"))?
+        let sensors_ready = services
+            .sensors_ready
             .notifier_builder()
             .create()
             .map_err(iox("sensors-ready notifier"))?;
-        let commands_ready = node
-            .service_builder(&name("commands-ready")?)
-            .event()
-            .open_or_create()
-            .map_err(iox("commands-ready event"))?
+        let commands_ready = services
+            .commands_ready
             .listener_builder()
             .create()
             .map_err(iox("commands-ready listener"))?;
+        let (sensor_service, command_service) = (services.sensors, services.commands);
         Ok(DaemonTransport {
             sensor_service,
             command_service,

@@ -76,6 +76,58 @@ pub(crate) fn node(endpoint: &Endpoint, name: &str) -> Result<Node<ipc::Service>
     Ok(node)
 }
 
+/// The four services of an endpoint, opened (or created) with the one set of settings both
+/// ends must agree on.
+pub(crate) struct Services {
+    pub sensors: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        ipc::Service,
+        SensorFrame,
+        (),
+    >,
+    pub commands: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        ipc::Service,
+        CommandFrame,
+        (),
+    >,
+    pub sensors_ready: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+    pub commands_ready: iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+}
+
+impl Services {
+    pub fn open(node: &Node<ipc::Service>, endpoint: &Endpoint) -> Result<Self, OpenError> {
+        let name =
+            |leaf: &str| ServiceName::new(&endpoint.service(leaf)).map_err(iox("service name"));
+        Ok(Services {
+            sensors: node
+                .service_builder(&name("sensors")?)
+                .publish_subscribe::<SensorFrame>()
+                .enable_safe_overflow(true)
+                .subscriber_max_buffer_size(BUFFER)
+                .history_size(0)
+                .open_or_create()
+                .map_err(iox("sensor service"))?,
+            commands: node
+                .service_builder(&name("commands")?)
+                .publish_subscribe::<CommandFrame>()
+                .enable_safe_overflow(true)
+                .subscriber_max_buffer_size(BUFFER)
+                .history_size(0)
+                .open_or_create()
+                .map_err(iox("command service"))?,
+            sensors_ready: node
+                .service_builder(&name("sensors-ready")?)
+                .event()
+                .open_or_create()
+                .map_err(iox("sensors-ready event"))?,
+            commands_ready: node
+                .service_builder(&name("commands-ready")?)
+                .event()
+                .open_or_create()
+                .map_err(iox("commands-ready event"))?,
+        })
+    }
+}
+
 /// Subscriber buffer of both streams: a controller a few steps behind still gets every frame,
 /// and a burst of several commands per step (retries, garbage) is seen and counted whole.
 pub(crate) const BUFFER: usize = 16;
