@@ -14,3 +14,4 @@ pub mod histograms;
 pub mod lockstep;
 pub mod realtime;
 pub mod stats;
+pub mod wire;

@@ -9,10 +9,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use rotorhil_plant::plant::{Command, SensorReadings};
-use rotorhil_protocol::{
-    CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_AMB_ENABLED, STATUS_FINAL,
-    STATUS_IN_CONTACT,
-};
+use rotorhil_protocol::{CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL};
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::CommandSource;
 use rotorhil_rt::realtime::now_ns;
@@ -128,33 +125,7 @@ impl DaemonTransport {
     pub fn publish(&mut self, r: &SensorReadings, extra_status: u16) {
         let t0 = now_ns();
         self.publish_ns[(r.step % 64) as usize] = (r.step, t0);
-        let mut status = extra_status;
-        if r.amb_enabled {
-            status |= STATUS_AMB_ENABLED;
-        }
-        if r.in_contact {
-            status |= STATUS_IN_CONTACT;
-        }
-        let frame = SensorFrame {
-            version: PROTOCOL_VERSION,
-            status,
-            reserved: 0,
-            step: r.step,
-            sim_time_ns: r.time_ns,
-            publish_monotonic_ns: t0,
-            amb_x_m: r.amb_x.value_m,
-            amb_y_m: r.amb_y.value_m,
-            disk_x_m: r.disk_x.value_m,
-            disk_y_m: r.disk_y.value_m,
-            amb_x_code: r.amb_x.code,
-            amb_y_code: r.amb_y.code,
-            disk_x_code: r.disk_x.code,
-            disk_y_code: r.disk_y.code,
-            coil_current_x_a: r.coil_current_x_a,
-            coil_current_y_a: r.coil_current_y_a,
-            speed_rad_per_s: r.speed_rad_per_s,
-            rotor_angle_rad: r.rotor_angle_rad,
-        };
+        let frame = rotorhil_rt::wire::sensor_frame(r, extra_status, t0);
         match self.sensors.send_copy(frame) {
             Ok(_) => self.counters.frames_published += 1,
             Err(_) => self.counters.publish_failures += 1,

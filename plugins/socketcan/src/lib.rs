@@ -11,10 +11,7 @@ use std::time::{Duration, Instant};
 
 use rotorhil_plant::plant::{Command, SensorReadings};
 use rotorhil_protocol::can::{self, CanPayload};
-use rotorhil_protocol::{
-    CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_AMB_ENABLED, STATUS_FINAL,
-    STATUS_IN_CONTACT,
-};
+use rotorhil_protocol::{CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL};
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::CommandSource;
 use socketcan::{
@@ -151,32 +148,7 @@ impl DaemonCan {
 
     /// Sends the frame(s) of a step; `extra_status` may carry [`STATUS_FINAL`].
     pub fn publish(&mut self, r: &SensorReadings, extra_status: u16) {
-        let mut status = extra_status;
-        if r.amb_enabled {
-            status |= STATUS_AMB_ENABLED;
-        }
-        if r.in_contact {
-            status |= STATUS_IN_CONTACT;
-        }
-        let f = SensorFrame {
-            version: PROTOCOL_VERSION,
-            status,
-            step: r.step,
-            sim_time_ns: r.time_ns,
-            amb_x_m: r.amb_x.value_m,
-            amb_y_m: r.amb_y.value_m,
-            disk_x_m: r.disk_x.value_m,
-            disk_y_m: r.disk_y.value_m,
-            amb_x_code: r.amb_x.code,
-            amb_y_code: r.amb_y.code,
-            disk_x_code: r.disk_x.code,
-            disk_y_code: r.disk_y.code,
-            coil_current_x_a: r.coil_current_x_a,
-            coil_current_y_a: r.coil_current_y_a,
-            speed_rad_per_s: r.speed_rad_per_s,
-            rotor_angle_rad: r.rotor_angle_rad,
-            ..SensorFrame::default()
-        };
+        let f = rotorhil_rt::wire::sensor_frame(r, extra_status, 0);
         let mut send = |p: &CanPayload, fd| {
             if write(&self.socket, p, fd) {
                 self.counters.frames_sent += 1;
