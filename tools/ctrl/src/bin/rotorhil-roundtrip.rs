@@ -60,7 +60,7 @@ fn main() -> anyhow::Result<()> {
             "round trip over SocketCAN ({iface}, CAN FD), {} iterations each",
             args.iterations
         );
-        print_line("bare raw-socket ping-pong (64 B out, 24 B back)", &bare);
+        print_line("bare raw-socket ping-pong, polling (64 B / 24 B)", &bare);
         print_line("rotorhil sensor→controller→command", &ours);
         println!(
             "  ratio rotorhil/bare: p50 {:.2}x  p99 {:.2}x",
@@ -348,16 +348,24 @@ fn fd_frame(id: u16, data: &[u8]) -> socketcan::CanFdFrame {
 }
 
 /// The bare CAN echo: every 64-byte frame of id 0x110 answered with a 24-byte 0x210 frame
-/// carrying its first 8 bytes.
+/// carrying its first 8 bytes. It polls a non-blocking socket and yields, exactly as
+/// rotorhil's CAN ends do, so the two measurements wait the same way.
 fn can_pong(iface: &str) -> anyhow::Result<()> {
     use socketcan::{EmbeddedFrame, Socket, SocketOptions};
     let s = fd_socket(iface)?;
     s.set_filters(&[socketcan::CanFilter::new(0x110, 0x7ff)])?;
-    s.set_read_timeout(Duration::from_secs(5))?;
-    while let Ok(f) = s.read_frame() {
-        let mut back = [0u8; 24];
-        back[..8].copy_from_slice(&f.data()[..8]);
-        s.write_frame(&fd_frame(0x210, &back))?;
+    s.set_nonblocking(true)?;
+    let mut idle = Instant::now();
+    while idle.elapsed() < Duration::from_secs(5) {
+        match s.read_frame() {
+            Ok(f) => {
+                let mut back = [0u8; 24];
+                back[..8].copy_from_slice(&f.data()[..8]);
+                s.write_frame(&fd_frame(0x210, &back))?;
+                idle = Instant::now();
+            }
+            Err(_) => std::thread::yield_now(),
+        }
     }
     Ok(())
 }
@@ -366,7 +374,7 @@ fn can_bare_ping(iface: &str, iterations: u64) -> anyhow::Result<Histogram<u64>>
     use socketcan::{EmbeddedFrame, Socket, SocketOptions};
     let s = fd_socket(iface)?;
     s.set_filters(&[socketcan::CanFilter::new(0x210, 0x7ff)])?;
-    s.set_read_timeout(Duration::from_millis(500))?;
+    s.set_nonblocking(true)?;
     let _child = KillOnDrop(
         Command::new(std::env::current_exe()?)
             .args(["--can-pong", iface])
@@ -379,10 +387,13 @@ fn can_bare_ping(iface: &str, iterations: u64) -> anyhow::Result<Histogram<u64>>
         out[..8].copy_from_slice(&k.to_le_bytes());
         let t0 = now_ns();
         s.write_frame(&fd_frame(0x110, &out))?;
+        let start = Instant::now();
         loop {
-            let f = s.read_frame().context("no echo")?;
-            if f.data()[..8] == k.to_le_bytes() {
-                break;
+            match s.read_frame() {
+                Ok(f) if f.data()[..8] == k.to_le_bytes() => break,
+                Ok(_) => {}
+                Err(_) if start.elapsed() > Duration::from_secs(2) => bail!("no echo of {k}"),
+                Err(_) => std::thread::yield_now(),
             }
         }
         if k >= 100 {
