@@ -81,6 +81,18 @@ fn sleep_until_ns(deadline_ns: u64) {
     );
 }
 
+/// Sleeps to `spin_ns` before `deadline_ns`, spins the rest, and returns the wake time. Both
+/// the daemon's loop and the bare loop wait through here, so they are compared like for like.
+fn wait_for(deadline_ns: u64, spin_ns: u64) -> u64 {
+    sleep_until_ns(deadline_ns.saturating_sub(spin_ns));
+    let mut woke = now_ns();
+    while woke < deadline_ns {
+        std::hint::spin_loop();
+        woke = now_ns();
+    }
+    woke
+}
+
 /// Applies what it can of the RT set-up to the calling thread.
 pub fn setup_current_thread(options: &RealtimeOptions) -> SetupReport {
     let mut report = SetupReport::default();
@@ -195,12 +207,7 @@ pub fn run_realtime(
             break;
         }
         let deadline = start + k * period;
-        sleep_until_ns(deadline.saturating_sub(options.spin_ns));
-        let mut woke = now_ns();
-        while woke < deadline {
-            std::hint::spin_loop();
-            woke = now_ns();
-        }
+        let woke = wait_for(deadline, options.spin_ns);
         let lateness = woke - deadline;
         histograms.record(Metric::WakeLateness, lateness);
         if lateness > period {
@@ -249,12 +256,7 @@ pub fn run_bare_loop(
     let mut counters = RealtimeCounters::default();
     for k in 0..steps {
         let deadline = start + k * period;
-        sleep_until_ns(deadline.saturating_sub(options.spin_ns));
-        let mut woke = now_ns();
-        while woke < deadline {
-            std::hint::spin_loop();
-            woke = now_ns();
-        }
+        let woke = wait_for(deadline, options.spin_ns);
         let lateness = woke - deadline;
         histograms.record(Metric::WakeLateness, lateness);
         histograms.maybe_rotate(woke.saturating_sub(start));

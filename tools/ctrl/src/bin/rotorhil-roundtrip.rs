@@ -280,6 +280,40 @@ fn bare_ping(iterations: u64, busy: bool) -> anyhow::Result<Histogram<u64>> {
     Ok(h)
 }
 
+/// The real path, timed: publish frame k through `transport` (the daemon's end), wait for the
+/// answer to k; `warmup` round trips first, not recorded.
+fn measure(
+    transport: &mut dyn CommandSource,
+    iterations: u64,
+    warmup: u64,
+) -> anyhow::Result<Histogram<u64>> {
+    let mut sink = CommandSink::new(0, 2.5);
+    let mut h = histogram();
+    for k in 0..iterations + warmup {
+        let r = SensorReadings {
+            step: k,
+            time_ns: k * 50_000,
+            amb_enabled: true,
+            ..SensorReadings::default()
+        };
+        let t0 = now_ns();
+        sink.published(k);
+        transport.on_frame(&r, &mut sink);
+        if !sink.has_answer(k) {
+            transport.await_answer(k, &mut sink);
+        }
+        let t1 = now_ns();
+        if !sink.has_answer(k) {
+            bail!("no answer to step {k}");
+        }
+        let _ = sink.command_for(k);
+        if k >= warmup {
+            h.saturating_record(t1 - t0);
+        }
+    }
+    Ok(h)
+}
+
 fn rotorhil_round_trip(iterations: u64, busy: bool) -> anyhow::Result<Histogram<u64>> {
     let p = prefix(if busy { "rb" } else { "re" });
     let endpoint = Endpoint {
@@ -308,30 +342,7 @@ fn rotorhil_round_trip(iterations: u64, busy: bool) -> anyhow::Result<Histogram<
     if !transport.wait_for_controller(Duration::from_secs(10)) {
         bail!("rotorhil-ctrl did not connect");
     }
-    let mut sink = CommandSink::new(0, 2.5);
-    let mut h = histogram();
-    for k in 0..iterations + 1000 {
-        let r = SensorReadings {
-            step: k,
-            time_ns: k * 50_000,
-            amb_enabled: true,
-            ..SensorReadings::default()
-        };
-        let t0 = now_ns();
-        sink.published(k);
-        transport.on_frame(&r, &mut sink);
-        if !sink.has_answer(k) {
-            transport.await_answer(k, &mut sink);
-        }
-        let t1 = now_ns();
-        if !sink.has_answer(k) {
-            bail!("no answer to step {k}");
-        }
-        let _ = sink.command_for(k);
-        if k >= 1000 {
-            h.saturating_record(t1 - t0);
-        }
-    }
+    let h = measure(&mut transport, iterations, 1000)?;
     transport.publish_final(&SensorReadings::default());
     Ok(h)
 }
@@ -433,30 +444,7 @@ fn can_round_trip(iface: &str, iterations: u64) -> anyhow::Result<Histogram<u64>
         }
     }
     let _child = KillOnDrop(child);
-    let mut sink = CommandSink::new(0, 2.5);
-    let mut h = histogram();
-    for k in 0..iterations + 100 {
-        let r = SensorReadings {
-            step: k,
-            time_ns: k * 50_000,
-            amb_enabled: true,
-            ..SensorReadings::default()
-        };
-        let t0 = now_ns();
-        sink.published(k);
-        transport.on_frame(&r, &mut sink);
-        if !sink.has_answer(k) {
-            transport.await_answer(k, &mut sink);
-        }
-        let t1 = now_ns();
-        if !sink.has_answer(k) {
-            bail!("no answer to step {k} over CAN");
-        }
-        let _ = sink.command_for(k);
-        if k >= 100 {
-            h.saturating_record(t1 - t0);
-        }
-    }
+    let h = measure(&mut transport, iterations, 100)?;
     transport.publish_final(iterations + 100);
     Ok(h)
 }
