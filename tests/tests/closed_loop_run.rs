@@ -19,6 +19,7 @@ fn options(steps: u64, events: Vec<ScheduledEvent>) -> LockstepOptions {
         events,
         max_current_a: 2.5,
         safe_action: None,
+        answer_stride_steps: 1,
     }
 }
 

@@ -64,6 +64,7 @@ fn the_step_loop_does_not_allocate_over_100_000_steps() {
         events,
         max_current_a: 2.5,
         safe_action: None,
+        answer_stride_steps: 1,
     };
     let (mut first, mut last) = (None, 0);
     let out = run_lockstep(&plant, &mut state, &mut ctl, &options, &mut |r, _| {

@@ -94,7 +94,7 @@ pub struct Args {
     /// Only measure the pacing: a bare loop that sleeps to the same deadlines and does no work.
     #[arg(long)]
     pub bare_loop: bool,
-    /// Transport to an external controller: iceoryx2, or socketcan:IFACE[,classic][,divider=N]
+    /// Transport to an external controller: iceoryx2, or socketcan:IFACE[,classic|,packed=N][,divider=N]
     /// (CAN FD by default; classic CAN with scaled integers; a sensor frame every N steps, for
     /// real buses in real time).
     #[arg(long, default_value = "iceoryx2")]

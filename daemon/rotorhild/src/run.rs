@@ -89,7 +89,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         ControllerChoice::External => {
             if args.transport != "iceoryx2" {
                 bail!(
-                    "--transport {}: expected iceoryx2 or socketcan:IFACE[,classic][,divider=N]",
+                    "--transport {}: expected iceoryx2 or socketcan:IFACE[,classic|,packed=N][,divider=N]",
                     args.transport
                 );
             }
@@ -140,6 +140,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         input_delay_steps: args.input_delay_steps,
         events: Vec::new(),
         max_current_a: max_current,
+        answer_stride_steps: source.answer_stride_steps(),
         safe_action: match rig.spec.daemon.missing_command_action {
             rotorhil_plant::rig::MissingCommandAction::Hold => None,
             rotorhil_plant::rig::MissingCommandAction::Zero => Some((
@@ -279,7 +280,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The SocketCAN source of `--transport socketcan:IFACE[,classic][,divider=N]`, with the bus
+/// The SocketCAN source of `--transport socketcan:IFACE[,classic|,packed=N][,divider=N]`, with the bus
 /// load the configured bit rates would see reported (a warning above 70 %).
 fn can_source(args: &Args, spec: &str, rig: &Rig) -> anyhow::Result<(Source, String)> {
     use rotorhil_socketcan::{bus_load, BitRates, DaemonCan, Layout};
@@ -288,25 +289,45 @@ fn can_source(args: &Args, spec: &str, rig: &Rig) -> anyhow::Result<(Source, Str
         .next()
         .filter(|s| !s.is_empty())
         .ok_or_else(|| anyhow::anyhow!("--transport socketcan:IFACE needs an interface name"))?;
-    let (mut layout, mut divider) = (Layout::Fd, 1u64);
+    let (mut layout, mut divider, mut packed) = (Layout::Fd, None, None);
+    let whole = |p: &str, n: &str, range: std::ops::RangeInclusive<u64>| {
+        n.parse().ok().filter(|d| range.contains(d)).ok_or_else(|| {
+            anyhow::anyhow!(
+                "`{p}` in --transport: expected a whole number from {} to {}",
+                range.start(),
+                range.end()
+            )
+        })
+    };
     for p in parts {
         if p == "classic" {
             layout = Layout::Classic;
         } else if let Some(n) = p.strip_prefix("divider=") {
-            divider = n.parse().ok().filter(|&d| d >= 1).ok_or_else(|| {
-                anyhow::anyhow!("`divider={n}` in --transport: expected a whole number >= 1")
-            })?;
+            divider = Some(whole(p, n, 1..=u64::MAX)?);
+        } else if let Some(n) = p.strip_prefix("packed=") {
+            packed = Some(whole(p, n, 1..=7)?);
         } else {
             bail!(
-                "`{p}` in --transport {}: expected classic or divider=N",
+                "`{p}` in --transport {}: expected classic, packed=N or divider=N",
                 args.transport
             );
         }
     }
-    ensure!(
-        divider == 1 || args.mode == Mode::Realtime,
-        "divider={divider}: a lockstep run answers every step, so it publishes every step (divider=1)"
-    );
+    let divider = match (packed, divider) {
+        (Some(_), Some(_)) => bail!(
+            "--transport {}: packed=N already sends a frame every N steps; drop divider=",
+            args.transport
+        ),
+        (Some(_), None) if layout == Layout::Classic => bail!(
+            "--transport {}: packing is CAN FD only; drop classic or packed=",
+            args.transport
+        ),
+        (Some(n), None) => {
+            layout = Layout::Packed;
+            n
+        }
+        (None, d) => d.unwrap_or(1),
+    };
     ensure!(
         args.wait_timeout_s.is_finite() && args.wait_timeout_s > 0.0,
         "--wait-timeout-s {} must be a positive number",

@@ -40,6 +40,14 @@ impl Source {
         }
     }
 
+    /// Steps between two published frames, and so between two answers.
+    pub fn answer_stride_steps(&self) -> u64 {
+        match self {
+            Source::Can(t) => t.answer_stride_steps(),
+            Source::Internal(_) | Source::Iceoryx2(_) => 1,
+        }
+    }
+
     /// The transport's counters, for the summary.
     pub fn transport_counters(&self) -> Option<TransportSummary> {
         match self {

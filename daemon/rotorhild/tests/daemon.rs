@@ -118,6 +118,26 @@ fn bad_arguments_are_refused_with_the_value() {
         .expect("runs");
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("ten"));
+    // CAN transport options are checked before any socket is opened (this host has no CAN).
+    for (transport, named) in [
+        ("socketcan:vcan0,packed=9", "packed=9"),
+        ("socketcan:vcan0,packed=0", "packed=0"),
+        ("socketcan:vcan0,packed=4,divider=2", "drop divider"),
+        ("socketcan:vcan0,classic,packed=2", "CAN FD only"),
+        ("socketcan:vcan0,divider=x", "divider=x"),
+        ("socketcan:vcan0,turbo", "turbo"),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_rotorhild"))
+            .args(["--controller", "external", "--transport", transport])
+            .args(["--steps", "1", "--quiet"])
+            .output()
+            .expect("runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(named),
+            "{transport}: {err}"
+        );
+    }
 }
 
 #[test]

@@ -21,6 +21,7 @@ fn bench_lockstep(c: &mut Criterion) {
         events: Vec::new(),
         max_current_a: 2.5,
         safe_action: None,
+        answer_stride_steps: 1,
     };
     let mut state = plant.initial_state(2000.0 * std::f64::consts::TAU / 60.0);
     let mut stepper = Stepper::new(&plant, &options);

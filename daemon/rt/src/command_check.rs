@@ -3,6 +3,13 @@
 //! step not yet published (future) or too old to be used (stale) is rejected with a counted
 //! reason; a step whose answer is missing is counted late. In every such case the last good
 //! command is held, so bad input never reaches the plant and never stops the loop.
+//!
+//! With an answer stride `n` (a CAN publish divider or sample packing: the controller sees a
+//! frame every `n` steps), only the published steps `0, n, 2n, …` are answered. Step `k`
+//! applies a fresh answer when `k − d` is one of them and holds it for the `n − 1` steps after;
+//! only a missing answer to a published step counts late, so a divided run that keeps up counts
+//! none. The safe-action limit stays in steps: `n` held steps after a missing answer are `n`
+//! missing steps.
 
 use rotorhil_plant::plant::Command;
 use serde::Serialize;
@@ -43,6 +50,8 @@ const EMPTY: Slot = Slot {
 pub struct CommandSink {
     slots: [Slot; SLOTS],
     delay: u64,
+    /// Only steps that are multiples of this are published, so only they are answered.
+    stride: u64,
     max_abs_current_a: f64,
     /// The newest step published (answers beyond it are from the future).
     published: u64,
@@ -63,6 +72,7 @@ impl CommandSink {
         CommandSink {
             slots: [EMPTY; SLOTS],
             delay,
+            stride: 1,
             max_abs_current_a,
             published: 0,
             last_good: Command::default(),
@@ -81,14 +91,27 @@ impl CommandSink {
         self
     }
 
+    /// Only every `stride`-th step is published and answered (see the module docs).
+    pub fn with_answer_stride(mut self, stride: u64) -> Self {
+        self.stride = stride.max(1);
+        self
+    }
+
+    /// The input delay `d` (steps).
+    pub fn delay(&self) -> u64 {
+        self.delay
+    }
+
     /// The loop has published the frame of `step`.
     pub fn published(&mut self, step: u64) {
         self.published = step;
     }
 
-    /// The step whose answer step `k` applies, if any (none before the first `d` steps).
+    /// The step whose fresh answer step `k` applies, if any: none before the first `d` steps,
+    /// and none where `k − d` was not published (a stride holds the last answer).
     pub fn needed_for(&self, k: u64) -> Option<u64> {
         k.checked_sub(self.delay)
+            .filter(|n| n.is_multiple_of(self.stride))
     }
 
     /// Whether the answer to `step` has arrived (valid or rejected).
@@ -125,23 +148,36 @@ impl CommandSink {
     /// The command step `k` applies: the answer to `k − d` if it came and was good, else the
     /// last good one (a missing answer is counted late; a rejected one was counted already).
     pub fn command_for(&mut self, k: u64) -> Command {
-        let Some(needed) = self.needed_for(k) else {
+        if k < self.delay {
             return Command::default();
+        }
+        let Some(needed) = self.needed_for(k) else {
+            // Between two answers of a stride: hold, still missing if the last one was.
+            if self.missing_in_a_row > 0 {
+                return self.missing();
+            }
+            return self.last_good;
         };
         let slot = self.slots[(needed % SLOTS as u64) as usize];
         if slot.step != needed {
             self.late += 1;
-            self.missing_in_a_row += 1;
-            if let Some((limit, safe)) = self.safe_action {
-                if self.missing_in_a_row > limit {
-                    self.safe_action_steps += 1;
-                    return safe;
-                }
-            }
+            return self.missing();
         } else {
             self.missing_in_a_row = 0;
             if let Some(c) = slot.command {
                 self.last_good = c;
+            }
+        }
+        self.last_good
+    }
+
+    /// One more step without a fresh answer: the safe action past its limit, else the hold.
+    fn missing(&mut self) -> Command {
+        self.missing_in_a_row += 1;
+        if let Some((limit, safe)) = self.safe_action {
+            if self.missing_in_a_row > limit {
+                self.safe_action_steps += 1;
+                return safe;
             }
         }
         self.last_good
@@ -181,6 +217,38 @@ mod tests {
         s.submit(7, cmd(0.1));
         s.published(8);
         assert_eq!(s.command_for(8), cmd(0.1));
+    }
+
+    #[test]
+    fn a_stride_answers_only_published_steps_and_counts_none_late_that_kept_up() {
+        let mut s = CommandSink::new(1, 2.5)
+            .with_answer_stride(4)
+            .with_safe_action(6, Command::default());
+        let mut applied = Vec::new();
+        for k in 0..12u64 {
+            s.published(k);
+            if k.is_multiple_of(4) && k < 8 {
+                s.submit(k, cmd(0.1 * (k / 4 + 1) as f64));
+            }
+            applied.push(s.command_for(k).current_x_a);
+        }
+        // Step 1 applies the answer to 0 and holds it to step 4; step 5 the answer to 4; the
+        // answer to 8 never comes: late once, held 6 steps (9–14), then the safe action.
+        let expect = [0.0, 0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.2, 0.2, 0.2, 0.2, 0.2];
+        assert_eq!(applied, expect);
+        assert_eq!(s.late, 1);
+        for k in 12..17 {
+            s.published(k);
+            applied.push(s.command_for(k).current_x_a);
+        }
+        assert_eq!(
+            &applied[12..],
+            &[0.2, 0.2, 0.2, 0.0, 0.0],
+            "safe after 6 missing steps"
+        );
+        assert_eq!((s.late, s.safe_action_steps), (2, 2));
+        assert_eq!(s.needed_for(13), Some(12));
+        assert_eq!(s.needed_for(14), None);
     }
 
     fn cmd(x: f64) -> Command {

@@ -103,6 +103,8 @@ pub struct LockstepOptions {
     pub max_current_a: f64,
     /// After this many missing commands in a row, apply this one instead of holding.
     pub safe_action: Option<(u64, Command)>,
+    /// Only every n-th step is published and answered (a CAN divider or sample packing).
+    pub answer_stride_steps: u64,
 }
 
 /// The body of one step, shared by every pacing mode: due events, sensors, digest and
@@ -140,7 +142,8 @@ impl<'p> Stepper<'p> {
                 let sink = CommandSink::new(
                     options.input_delay_steps.min(MAX_INPUT_DELAY_STEPS) as u64,
                     options.max_current_a,
-                );
+                )
+                .with_answer_stride(options.answer_stride_steps);
                 match options.safe_action {
                     Some((limit, c)) => sink.with_safe_action(limit, c),
                     None => sink,
@@ -227,7 +230,7 @@ impl<'p> Stepper<'p> {
 
     /// The input delay `d` in steps.
     pub fn input_delay_steps(&self) -> u64 {
-        self.sink.needed_for(u64::MAX).map_or(0, |n| u64::MAX - n)
+        self.sink.delay()
     }
 
     /// The run's outcome.

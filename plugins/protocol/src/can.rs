@@ -10,6 +10,10 @@
 //!   and scaled 16-bit integers (currents in 0.1 mA, speed in 0.25 rpm), which fit a 1 Mbit/s
 //!   bus at a divided rate; currents are quantised, so such a run differs in the last bits.
 //!
+//! - **CAN FD, packed** (`0x111`, 64 bytes): for a real bus that cannot carry a frame per
+//!   step, the raw ADC codes of the last `n ≤ 7` steps (AMB and disk, x and y) in one frame
+//!   sent every `n` steps; the controller filters all `n` samples and answers the newest.
+//!
 //! Steps travel truncated (32 bits on FD, 16 on classic) and are widened again next to the
 //! receiver's own step by [`widen_step`].
 
@@ -19,6 +23,10 @@ use crate::{CommandFrame, SensorFrame, PROTOCOL_VERSION};
 pub const ID_SENSOR_FD: u16 = 0x110;
 /// Command frame, CAN FD, 24 bytes.
 pub const ID_COMMAND_FD: u16 = 0x210;
+/// The last few steps' sensor codes in one frame, CAN FD.
+pub const ID_SENSOR_PACKED_FD: u16 = 0x111;
+/// The most samples a packed frame holds: 8 header bytes plus 8 per sample in 64.
+pub const MAX_PACKED_SAMPLES: usize = 7;
 /// AMB sensor codes, classic CAN.
 pub const ID_SENSOR_AMB: u16 = 0x100;
 /// Disk probe codes, classic CAN.
@@ -73,6 +81,8 @@ pub enum DecodeError {
     },
     /// Another protocol version.
     WrongVersion { id: u16, version: u8 },
+    /// A packed frame claiming no samples or more than fit.
+    BadCount { id: u16, count: usize },
 }
 
 fn u16_at(d: &[u8], at: usize) -> u16 {
@@ -173,6 +183,100 @@ pub fn decode_sensor_fd(d: &[u8], reference_step: u64) -> Result<SensorFrame, De
         coil_current_y_a: f64_at(d, 48),
         speed_rad_per_s: f64_at(d, 56),
         ..SensorFrame::default()
+    })
+}
+
+/// One step's raw converter codes in a packed frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PackedSample {
+    pub amb_x_code: i16,
+    pub amb_y_code: i16,
+    pub disk_x_code: i16,
+    pub disk_y_code: i16,
+}
+
+impl PackedSample {
+    /// The codes of a sensor frame, saturated to 16 bits.
+    pub fn of(f: &SensorFrame) -> Self {
+        let c = |v: i32| v.clamp(i16::MIN.into(), i16::MAX.into()) as i16;
+        PackedSample {
+            amb_x_code: c(f.amb_x_code),
+            amb_y_code: c(f.amb_y_code),
+            disk_x_code: c(f.disk_x_code),
+            disk_y_code: c(f.disk_y_code),
+        }
+    }
+}
+
+/// A packed sensor frame: the samples of steps `step − count + 1 ..= step`, oldest first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PackedSensors {
+    /// The newest sample's step.
+    pub step: u64,
+    pub status: u16,
+    pub count: usize,
+    pub samples: [PackedSample; MAX_PACKED_SAMPLES],
+}
+
+impl PackedSensors {
+    /// The samples that are present, oldest first.
+    pub fn samples(&self) -> &[PackedSample] {
+        &self.samples[..self.count]
+    }
+}
+
+/// Packs `samples` (oldest first, at most [`MAX_PACKED_SAMPLES`]; extra ones are ignored) whose
+/// newest is of `step` into one CAN FD payload. Unused sample slots are zero.
+pub fn encode_sensor_packed(step: u64, status: u16, samples: &[PackedSample]) -> CanPayload {
+    let n = samples.len().min(MAX_PACKED_SAMPLES);
+    let mut p = CanPayload::new(ID_SENSOR_PACKED_FD, 64);
+    p.put(0, &(step as u32).to_le_bytes());
+    p.put(4, &status.to_le_bytes());
+    p.data[6] = PROTOCOL_VERSION as u8;
+    p.data[7] = n as u8;
+    for (i, s) in samples[..n].iter().enumerate() {
+        let at = 8 + 8 * i;
+        p.put(at, &s.amb_x_code.to_le_bytes());
+        p.put(at + 2, &s.amb_y_code.to_le_bytes());
+        p.put(at + 4, &s.disk_x_code.to_le_bytes());
+        p.put(at + 6, &s.disk_y_code.to_le_bytes());
+    }
+    p
+}
+
+/// Decodes a packed payload; `reference_step` widens the step. A count of 0 or above
+/// [`MAX_PACKED_SAMPLES`] is refused as too short for what it claims.
+pub fn decode_sensor_packed(d: &[u8], reference_step: u64) -> Result<PackedSensors, DecodeError> {
+    need(ID_SENSOR_PACKED_FD, d, 8)?;
+    if u16::from(d[6]) != PROTOCOL_VERSION {
+        return Err(DecodeError::WrongVersion {
+            id: ID_SENSOR_PACKED_FD,
+            version: d[6],
+        });
+    }
+    let count = usize::from(d[7]);
+    if count == 0 || count > MAX_PACKED_SAMPLES {
+        return Err(DecodeError::BadCount {
+            id: ID_SENSOR_PACKED_FD,
+            count,
+        });
+    }
+    need(ID_SENSOR_PACKED_FD, d, 8 + 8 * count)?;
+    let mut samples = [PackedSample::default(); MAX_PACKED_SAMPLES];
+    for (i, s) in samples[..count].iter_mut().enumerate() {
+        let at = 8 + 8 * i;
+        *s = PackedSample {
+            amb_x_code: i16_at(d, at),
+            amb_y_code: i16_at(d, at + 2),
+            disk_x_code: i16_at(d, at + 4),
+            disk_y_code: i16_at(d, at + 6),
+        };
+    }
+    Ok(PackedSensors {
+        step: widen_step(u64::from(u32_at(d, 0)), 32, reference_step),
+        status: u16_at(d, 4),
+        count,
+        samples,
     })
 }
 
@@ -351,6 +455,41 @@ mod tests {
             (back.current_y_a + 3.2768).abs() < 1e-12,
             "saturates at the i16 range"
         );
+    }
+
+    #[test]
+    fn packed_samples_round_trip_and_bad_counts_are_refused() {
+        let mut samples = [PackedSample::default(); 5];
+        for (i, s) in (0i16..).zip(samples.iter_mut()) {
+            *s = PackedSample {
+                amb_x_code: 100 * i - 32_767,
+                amb_y_code: -7 * i,
+                disk_x_code: 32_767 - i,
+                disk_y_code: i,
+            };
+        }
+        let p = encode_sensor_packed(70_004, 2, &samples);
+        assert_eq!(p.len, 64);
+        let d = decode_sensor_packed(p.bytes(), 70_000).expect("decodes");
+        assert_eq!((d.step, d.status, d.samples()), (70_004, 2, &samples[..]));
+        let mut bad = p;
+        bad.data[7] = 8;
+        assert_eq!(
+            decode_sensor_packed(bad.bytes(), 0),
+            Err(DecodeError::BadCount {
+                id: ID_SENSOR_PACKED_FD,
+                count: 8
+            })
+        );
+        assert!(matches!(
+            decode_sensor_packed(&p.bytes()[..40], 0),
+            Err(DecodeError::TooShort { expected: 48, .. })
+        ));
+        let f = SensorFrame {
+            amb_x_code: 40_000,
+            ..SensorFrame::default()
+        };
+        assert_eq!(PackedSample::of(&f).amb_x_code, i16::MAX, "saturates");
     }
 
     #[test]

@@ -153,6 +153,35 @@ fn the_dbc_decodes_what_the_codec_encodes() {
             ("speed", 2000.0, 1e-9),
         ],
     );
+    let samples: Vec<PackedSample> = (0..MAX_PACKED_SAMPLES as i16)
+        .map(|i| PackedSample {
+            amb_x_code: 41 + i,
+            amb_y_code: -115 - i,
+            disk_x_code: 655 * i,
+            disk_y_code: -13_107 + i,
+        })
+        .collect();
+    let mut expected: Vec<(String, f64, f64)> = vec![
+        ("step".into(), f.step as f64, 0.0),
+        ("status".into(), 3.0, 0.0),
+        ("version".into(), 1.0, 0.0),
+        ("count".into(), MAX_PACKED_SAMPLES as f64, 0.0),
+    ];
+    for (i, s) in samples.iter().enumerate() {
+        for (name, code) in [
+            ("amb_x", s.amb_x_code),
+            ("amb_y", s.amb_y_code),
+            ("disk_x", s.disk_x_code),
+            ("disk_y", s.disk_y_code),
+        ] {
+            expected.push((format!("s{i}_{name}"), f64::from(code) * LSB_M, q));
+        }
+    }
+    let expected: Vec<(&str, f64, f64)> = expected
+        .iter()
+        .map(|(n, v, t)| (n.as_str(), *v, *t))
+        .collect();
+    check(&dbc, &encode_sensor_packed(f.step, 3, &samples), &expected);
     let c = CommandFrame::new(70_001, 0.5678, -0.25, 0);
     check(
         &dbc,
@@ -180,6 +209,7 @@ fn the_dbc_decodes_what_the_codec_encodes() {
         ids,
         vec![
             ID_SENSOR_FD,
+            ID_SENSOR_PACKED_FD,
             ID_COMMAND_FD,
             ID_SENSOR_AMB,
             ID_SENSOR_DISK,

@@ -3,14 +3,16 @@
 //! (three 8-byte frames per published step, scaled integers).
 //!
 //! Sockets are non-blocking with id filters, error frames are received and counted, and a
-//! publish-rate divider lets a real bus keep up: 20 kHz does not fit classic CAN at 1 Mbit/s
-//! (~7–9 k frames/s). vcan has no bitrate, so [`bus_load`] computes what the configured one
+//! publish-rate divider or sample packing lets a real bus keep up: 20 kHz does not fit classic
+//! CAN at 1 Mbit/s (~7–9 k frames/s). A divider `n` sends every `n`-th sample; packing `n`
+//! sends, every `n` steps, the codes of all `n` samples since the last frame, so a controller
+//! still filters at the full rate and answers at `1/n` of it. vcan has no bitrate, so [`bus_load`] computes what the configured one
 //! would see, and the daemon reports it (with a warning above 70 %).
 
 use std::time::{Duration, Instant};
 
 use rotorhil_plant::plant::{Command, SensorReadings};
-use rotorhil_protocol::can::{self, CanPayload};
+use rotorhil_protocol::can::{self, CanPayload, PackedSample, MAX_PACKED_SAMPLES};
 use rotorhil_protocol::{CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL};
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::CommandSource;
@@ -26,11 +28,16 @@ pub enum Layout {
     Fd,
     /// Classic CAN: three 8-byte sensor frames, one 8-byte command, scaled integers.
     Classic,
+    /// CAN FD: the converter codes of the last `n` steps in one 64-byte frame every `n` steps
+    /// (`n` = the divider), the 24-byte command.
+    Packed,
 }
 
 /// Errors of opening or using a CAN interface.
 #[derive(Debug, thiserror::Error)]
 pub enum CanError {
+    #[error("packing {samples} samples per frame: a CAN FD frame holds 1 to 7")]
+    Packing { samples: u64 },
     #[error("CAN interface {iface}: {what}: {source}")]
     Io {
         iface: String,
@@ -51,7 +58,7 @@ pub struct BitRates {
 pub fn bus_load(layout: Layout, divider: u64, step_s: f64, rates: BitRates) -> f64 {
     let fd = layout == Layout::Fd;
     let per_step = match layout {
-        Layout::Fd => {
+        Layout::Fd | Layout::Packed => {
             can::frame_time_s(64, true, rates.nominal_bit_per_s, rates.data_bit_per_s)
                 + can::frame_time_s(24, true, rates.nominal_bit_per_s, rates.data_bit_per_s)
         }
@@ -125,25 +132,39 @@ pub struct DaemonCan {
     divider: u64,
     wait_timeout: Duration,
     peer_lost: bool,
+    /// Packed layout: the samples since the last packed frame.
+    pending: [PackedSample; MAX_PACKED_SAMPLES],
+    pending_count: usize,
     pub counters: CanCounters,
 }
 
 impl DaemonCan {
-    /// Opens `iface`, receiving only command ids (and error frames).
+    /// Opens `iface`, receiving only command ids (and error frames). The packed layout takes a
+    /// divider of 1 to [`MAX_PACKED_SAMPLES`] (the samples per frame).
     pub fn open(
         iface: &str,
         layout: Layout,
         divider: u64,
         wait_timeout: Duration,
     ) -> Result<Self, CanError> {
+        if layout == Layout::Packed && !(1..=MAX_PACKED_SAMPLES as u64).contains(&divider) {
+            return Err(CanError::Packing { samples: divider });
+        }
         Ok(DaemonCan {
             socket: open(iface, &[can::ID_COMMAND_FD, can::ID_COMMAND])?,
             layout,
             divider: divider.max(1),
             wait_timeout,
             peer_lost: false,
+            pending: [PackedSample::default(); MAX_PACKED_SAMPLES],
+            pending_count: 0,
             counters: CanCounters::default(),
         })
+    }
+
+    /// Steps between two sensor frames, and so between two expected answers.
+    pub fn answer_stride_steps(&self) -> u64 {
+        self.divider
     }
 
     /// Sends the frame(s) of a step; `extra_status` may carry [`STATUS_FINAL`].
@@ -158,6 +179,19 @@ impl DaemonCan {
         };
         match self.layout {
             Layout::Fd => send(&can::encode_sensor_fd(&f), true),
+            Layout::Packed => {
+                if self.pending_count == 0 {
+                    self.pending[0] = PackedSample::of(&f);
+                    self.pending_count = 1;
+                }
+                let p = can::encode_sensor_packed(
+                    f.step,
+                    f.status,
+                    &self.pending[..self.pending_count],
+                );
+                self.pending_count = 0;
+                send(&p, true);
+            }
             Layout::Classic => {
                 for p in can::encode_sensor_classic(&f) {
                     send(&p, false);
@@ -209,6 +243,16 @@ impl DaemonCan {
 
 impl CommandSource for DaemonCan {
     fn on_frame(&mut self, r: &SensorReadings, sink: &mut CommandSink) {
+        if self.layout == Layout::Packed {
+            let f = rotorhil_rt::wire::sensor_frame(r, 0, 0);
+            // Full only if a frame was skipped; then the oldest sample gives way.
+            if self.pending_count == MAX_PACKED_SAMPLES {
+                self.pending.copy_within(1.., 0);
+                self.pending_count -= 1;
+            }
+            self.pending[self.pending_count] = PackedSample::of(&f);
+            self.pending_count += 1;
+        }
         if r.step.is_multiple_of(self.divider) {
             self.publish(r, 0);
         }
@@ -239,6 +283,8 @@ pub struct ControllerCan {
     socket: CanFdSocket,
     layout: Layout,
     last_step: u64,
+    /// The samples of the last packed frame, oldest first.
+    packed: can::PackedSensors,
     pub counters: CanCounters,
 }
 
@@ -249,6 +295,7 @@ impl ControllerCan {
                 iface,
                 &[
                     can::ID_SENSOR_FD,
+                    can::ID_SENSOR_PACKED_FD,
                     can::ID_SENSOR_AMB,
                     can::ID_SENSOR_DISK,
                     can::ID_SENSOR_COIL,
@@ -256,13 +303,26 @@ impl ControllerCan {
             )?,
             layout,
             last_step: 0,
+            packed: can::PackedSensors {
+                step: 0,
+                status: 0,
+                count: 0,
+                samples: [PackedSample::default(); MAX_PACKED_SAMPLES],
+            },
             counters: CanCounters::default(),
         })
     }
 
+    /// After [`Self::next_frame`] returned a packed frame: its samples, oldest first (the
+    /// returned frame holds the newest).
+    pub fn packed_samples(&self) -> &[PackedSample] {
+        self.packed.samples()
+    }
+
     /// The next sensor frame, waiting up to `timeout`. On classic CAN only the AMB frame is
     /// read (it carries what a controller needs, with the status and version; values are
-    /// `code × lsb_m`); the disk and coil frames are for loggers.
+    /// `code × lsb_m`); the disk and coil frames are for loggers. A packed frame returns its
+    /// newest sample (`code × lsb_m`), and [`Self::packed_samples`] has them all.
     pub fn next_frame(&mut self, timeout: Duration, lsb_m: f64) -> Option<SensorFrame> {
         let start = Instant::now();
         loop {
@@ -279,6 +339,30 @@ impl ControllerCan {
                 let got = match (self.layout, id) {
                     (Layout::Fd, can::ID_SENSOR_FD) => {
                         can::decode_sensor_fd(d, self.last_step).ok()
+                    }
+                    (Layout::Packed, can::ID_SENSOR_PACKED_FD) => {
+                        match can::decode_sensor_packed(d, self.last_step) {
+                            Ok(p) => {
+                                self.packed = p;
+                                let newest = p.samples()[p.count - 1];
+                                Some(SensorFrame {
+                                    version: PROTOCOL_VERSION,
+                                    status: p.status,
+                                    step: p.step,
+                                    amb_x_code: i32::from(newest.amb_x_code),
+                                    amb_y_code: i32::from(newest.amb_y_code),
+                                    disk_x_code: i32::from(newest.disk_x_code),
+                                    disk_y_code: i32::from(newest.disk_y_code),
+                                    amb_x_m: f64::from(newest.amb_x_code) * lsb_m,
+                                    amb_y_m: f64::from(newest.amb_y_code) * lsb_m,
+                                    ..SensorFrame::default()
+                                })
+                            }
+                            Err(_) => {
+                                self.counters.bad_frames += 1;
+                                None
+                            }
+                        }
                     }
                     (Layout::Classic, can::ID_SENSOR_AMB) if d.len() >= 8 => {
                         let step16 = u16::from_le_bytes([d[0], d[1]]);
@@ -315,7 +399,7 @@ impl ControllerCan {
     pub fn send(&mut self, answers_step: u64, current_x_a: f64, current_y_a: f64) -> bool {
         let c = CommandFrame::new(answers_step, current_x_a, current_y_a, 0);
         let (p, fd) = match self.layout {
-            Layout::Fd => (can::encode_command_fd(&c), true),
+            Layout::Fd | Layout::Packed => (can::encode_command_fd(&c), true),
             Layout::Classic => (can::encode_command_classic(&c), false),
         };
         let ok = write(&self.socket, &p, fd);

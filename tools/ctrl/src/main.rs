@@ -19,7 +19,8 @@ use rotorhil_plant::rig::Rig;
     about = "The reference AMB controller as a separate process, over iceoryx2"
 )]
 struct Args {
-    /// Transport to the daemon: iceoryx2, or can:IFACE[,classic] (CAN FD by default).
+    /// Transport to the daemon: iceoryx2, or can:IFACE[,classic|,packed] (CAN FD by default;
+    /// packed: the daemon runs with `packed=N`, and every sample of a frame is filtered).
     #[arg(long, default_value = "iceoryx2")]
     transport: String,
     /// Controller: A, B (Table VII, built in) or a controller file.
@@ -71,14 +72,17 @@ impl Client {
             ));
         }
         let Some(spec) = transport.strip_prefix("can:") else {
-            bail!("--transport {transport}: expected iceoryx2 or can:IFACE[,classic]");
+            bail!("--transport {transport}: expected iceoryx2 or can:IFACE[,classic|,packed]");
         };
         let mut parts = spec.split(',');
         let iface = parts.next().unwrap_or_default();
         let layout = match parts.next() {
             None => rotorhil_socketcan::Layout::Fd,
             Some("classic") => rotorhil_socketcan::Layout::Classic,
-            Some(other) => bail!("`{other}` in --transport {transport}: expected classic"),
+            Some("packed") => rotorhil_socketcan::Layout::Packed,
+            Some(other) => {
+                bail!("`{other}` in --transport {transport}: expected classic or packed")
+            }
         };
         let s = &rig.spec.sensors.amb;
         let lsb_m = 2.0 * s.adc_range_m / 2f64.powi(s.adc_bits as i32);
@@ -111,6 +115,23 @@ impl Client {
         }
     }
 
+    /// The samples a packed CAN frame carried before its newest one (the frame holds the
+    /// newest), as displacements; empty on other layouts.
+    fn earlier_samples(&self, out: &mut Vec<(f64, f64)>) {
+        out.clear();
+        if let Client::Can(c, lsb) = self {
+            let s = c.packed_samples();
+            if let Some((_, earlier)) = s.split_last() {
+                out.extend(earlier.iter().map(|p| {
+                    (
+                        f64::from(p.amb_x_code) * *lsb,
+                        f64::from(p.amb_y_code) * *lsb,
+                    )
+                }));
+            }
+        }
+    }
+
     fn wrong_version(&self) -> u64 {
         match self {
             Client::Iceoryx2(c) => c.wrong_version,
@@ -136,6 +157,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     eprintln!("rotorhil-ctrl: ready on {}", args.transport);
     let timeout = Duration::from_secs_f64(args.timeout_s.max(0.001));
     let (mut frames, mut gaps, mut last): (u64, u64, Option<u64>) = (0, 0, None);
+    let mut earlier = Vec::with_capacity(8);
     loop {
         let Some(frame) = client.next_frame(timeout)? else {
             bail!(
@@ -151,12 +173,18 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 // A frame seen already (or older): the controller steps once per sample.
                 continue;
             }
-            if frame.step != l + 1 {
+            client.earlier_samples(&mut earlier);
+            if frame.step != l + 1 + earlier.len() as u64 {
                 gaps += 1;
             }
         }
         last = Some(frame.step);
         frames += 1;
+        // A packed frame: the controller filters every sample, and answers the newest.
+        client.earlier_samples(&mut earlier);
+        for &(x, y) in &earlier {
+            controller.step(x, y);
+        }
         let (ix, iy) = controller.step(frame.amb_x_m, frame.amb_y_m);
         client.send(frame.step, ix, iy)?;
     }

@@ -263,3 +263,81 @@ fn a_c_firmware_speaking_raw_socketcan_levitates_the_rotor() {
     );
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn packed_samples_every_fourth_step_levitate_with_no_late_answer() {
+    // `packed=4`: a frame every 4 steps with the codes of all 4 samples since the last; the
+    // controller filters all of them and answers the newest, and the daemon expects (and waits
+    // in lockstep for) an answer to every 4th step only: none may count late.
+    let iface = vcan();
+    let dir = scratch("packed");
+    let summary = dir.join("s.json");
+    let (mut ctrl, ctrl_err) = ready_ctrl(&[
+        "--transport",
+        &format!("can:{iface},packed"),
+        "--timeout-s",
+        "120",
+    ]);
+    let d = Command::new(daemon_bin())
+        .args([
+            "--mode",
+            "lockstep",
+            "--controller",
+            "external",
+            "--transport",
+            &format!("socketcan:{iface},packed=4"),
+            "--steps",
+            STEPS,
+            "--quiet",
+            "--wait-timeout-s",
+            "60",
+        ])
+        .arg("--control-socket")
+        .arg(dir.join("a.sock"))
+        .arg("--summary-json")
+        .arg(&summary)
+        .status()
+        .expect("rotorhild runs");
+    let c = ctrl.wait().expect("ctrl exits");
+    let err = ctrl_err.join().expect("stderr");
+    assert!(d.success() && c.success(), "daemon {d:?} ctrl {err}");
+    let published = STEPS.parse::<u64>().expect("steps").div_ceil(4);
+    assert!(
+        err.contains(&format!("answered {published} frames (0 gaps")),
+        "{err}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("JSON");
+    assert_eq!(v["late_commands"], 0, "{v}");
+    assert_eq!(
+        v["transport"]["frames_published"],
+        published + 1,
+        "and the final frame"
+    );
+    assert_eq!(v["transport"]["commands_received"], published);
+    // The same lift-off with the controller in-process every step: a 4-step hold barely
+    // changes a 30 Hz loop, so the AMB sensor's rms stays within 10 % of it.
+    let internal_summary = dir.join("internal.json");
+    let internal = Command::new(daemon_bin())
+        .args(["--mode", "lockstep", "--steps", STEPS, "--quiet"])
+        .arg("--control-socket")
+        .arg(dir.join("b.sock"))
+        .arg("--summary-json")
+        .arg(&internal_summary)
+        .status()
+        .expect("runs");
+    assert!(internal.success());
+    let w: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&internal_summary).expect("summary"))
+            .expect("JSON");
+    for axis in ["amb_sensor_x", "amb_sensor_y"] {
+        let packed = v["sensors"][axis]["rms_m"].as_f64().expect("rms");
+        let every_step = w["sensors"][axis]["rms_m"].as_f64().expect("rms");
+        assert!(
+            (packed / every_step - 1.0).abs() < 0.1,
+            "{axis}: rms {packed} m packed, {every_step} m every step"
+        );
+    }
+    std::fs::remove_dir_all(dir).ok();
+}
