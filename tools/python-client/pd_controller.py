@@ -1,0 +1,205 @@
+#!/usr/bin/env python3
+"""An example controller for ``rotorhild``: a discrete PD on the AMB sensor, in Python.
+
+Per axis, at every sensor frame k with the AMB displacement x_k (m):
+
+    v_k = (x_k - x_{k-1}) / T                  backward difference, T = the rig's step
+    d_k = d_{k-1} + a (v_k - d_{k-1})          first-order low-pass, a = T / (T + 1/(2π f_d))
+    I_k = clip(-(K_P x_k + K_D d_k + S_k), ±I_max)   the control current answering frame k
+    S_{k+1} = S_k + K_I x_k T                  y only, and only while I_k is not clipped
+
+with the sign convention of the daemon's own controllers (``config/controller-b.toml``: the
+current command is −G times the displacement, negative feedback). The default gains are the
+thesis' PD (controller A, Table VII) in its units times the total gain K_t = 1e-4:
+K_P = 70 A/µm · K_t = 7000 A/m and K_D = 0.2 A·s/µm · K_t = 20 A·s/m, on both axes.
+
+The PD alone leaves the rotor's weight to the proportional term: on the RK-4 rig the AMB sensor
+then sits about 128 µm low (peaks of 186 µm) against the 0.2 mm touchdown clearance. So, like
+the thesis' controllers (section 4.4), y has an integral term for the weight, by default
+K_I = 2e5 A/(m·s) (the thesis' 1e3 A/(m·s) takes seconds to lift the rotor); it removes the sag
+within about 0.1 s. ``--ki-y-a-per-m-s 0`` gives the plain PD.
+
+Run the daemon and this, in either order::
+
+    rotorhild --mode lockstep --controller external --transport iceoryx2 --steps 20000 &
+    python3 tools/python-client/pd_controller.py
+
+It answers every frame and exits 0 on the daemon's final frame (1 if no frame comes for
+``--timeout`` seconds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import rotorhil_client as rh  # noqa: E402
+
+
+class PdAxis:
+    """One axis of the discrete PD, with an optional integral term (state: the last
+    displacement, the filtered rate and the integral)."""
+
+    def __init__(
+        self,
+        kp: float,
+        kd: float,
+        step_s: float,
+        rate_lowpass_hz: float,
+        limit: float,
+        ki: float = 0.0,
+    ):
+        self.kp = kp
+        self.kd = kd
+        self.ki = ki
+        self.integral = 0.0
+        self.step_s = step_s
+        self.limit = limit
+        if rate_lowpass_hz > 0.0:
+            tau = 1.0 / (2.0 * math.pi * rate_lowpass_hz)
+            self.alpha = step_s / (step_s + tau)
+        else:
+            self.alpha = 1.0  # no filter: the raw backward difference
+        self.last_x: float | None = None
+        self.rate = 0.0
+
+    def step(self, x: float) -> float:
+        """The control current (A) for the displacement ``x`` (m)."""
+        if not math.isfinite(x):
+            x = 0.0 if self.last_x is None else self.last_x
+        if self.last_x is not None:
+            raw = (x - self.last_x) / self.step_s
+            self.rate += self.alpha * (raw - self.rate)
+        self.last_x = x
+        pd = self.kp * x + self.kd * self.rate
+        current = -(pd + self.integral)
+        if abs(current) < self.limit:
+            # Anti-windup: integrate only while the output is not saturated.
+            self.integral += self.ki * x * self.step_s
+        return max(-self.limit, min(self.limit, current))
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        description="A discrete PD on the AMB sensor, as an external controller of rotorhild "
+        "over iceoryx2 " + rh.ICEORYX2_VERSION,
+    )
+    p.add_argument("--rig", default=rh.DEFAULT_RIG, help="rig name (rig.name; default %(default)s)")
+    p.add_argument(
+        "--prefix",
+        default=rh.DEFAULT_PREFIX,
+        help="iceoryx2 prefix, the daemon's --iceoryx2-prefix (default %(default)s)",
+    )
+    p.add_argument(
+        "--kp-a-per-m",
+        type=float,
+        default=7000.0,
+        help="proportional gain K_P (A/m; default %(default)s = 70 A/um x K_t 1e-4)",
+    )
+    p.add_argument(
+        "--kd-a-s-per-m",
+        type=float,
+        default=20.0,
+        help="derivative gain K_D (A s/m; default %(default)s = 0.2 A s/um x K_t 1e-4)",
+    )
+    p.add_argument(
+        "--ki-y-a-per-m-s",
+        type=float,
+        default=2.0e5,
+        help="integral gain on y only, for the rotor's weight (A/(m s); 0: plain PD; "
+        "default %(default)s)",
+    )
+    p.add_argument(
+        "--rate-lowpass-hz",
+        type=float,
+        default=1500.0,
+        help="corner of the low-pass on the derivative (Hz; 0: none; default %(default)s)",
+    )
+    p.add_argument(
+        "--step-ns",
+        type=int,
+        default=50_000,
+        help="the rig's step, rig.time_step_ns (ns; default %(default)s)",
+    )
+    p.add_argument(
+        "--max-current-a",
+        type=float,
+        default=2.5,
+        help="control-current limit, amplifier limit - bias (A; default %(default)s)",
+    )
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="answer at most this many frames, then exit (default: until the final frame)",
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=10.0,
+        help="give up when no frame comes for this long (s; default %(default)s)",
+    )
+    p.add_argument(
+        "--busy-poll", action="store_true", help="spin instead of blocking on the sensor event"
+    )
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    step_s = args.step_ns * 1e-9
+    axes = [
+        PdAxis(
+            args.kp_a_per_m,
+            args.kd_a_s_per_m,
+            step_s,
+            args.rate_lowpass_hz,
+            args.max_current_a,
+            ki,
+        )
+        for ki in (0.0, args.ki_y_a_per_m_s)
+    ]
+    peak = 0.0
+
+    def control(frame: rh.SensorFrame) -> tuple[float, float]:
+        nonlocal peak
+        peak = max(peak, abs(frame.amb_x_m), abs(frame.amb_y_m))
+        return axes[0].step(frame.amb_x_m), axes[1].step(frame.amb_y_m)
+
+    try:
+        client = rh.ControllerClient(
+            rig=args.rig, prefix=args.prefix, name="rotorhil-pd-py", busy_poll=args.busy_poll
+        )
+    except rh.ClientError as e:
+        print(f"pd_controller: error: {e}", file=sys.stderr)
+        return 1
+    with client:
+        # Scripts and tests may start the daemon once this line is out.
+        print(f"pd_controller: ready on rotorhil/{args.rig} (prefix {args.prefix})", file=sys.stderr)
+        start = time.monotonic()
+        try:
+            stats = rh.run_controller(client, control, args.timeout, args.steps)
+        except KeyboardInterrupt:
+            print("pd_controller: interrupted", file=sys.stderr)
+            return 130
+        wall = time.monotonic() - start
+    print(
+        f"pd_controller: answered {stats.frames} frames ({stats.gaps} gaps, "
+        f"{client.wrong_version} of a wrong version, {stats.in_contact} in touchdown contact) "
+        f"in {wall:.2f} s; peak AMB displacement {peak * 1e6:.1f} um; "
+        f"final frame {'seen' if stats.final else 'not seen'}; protocol v{rh.PROTOCOL_VERSION}",
+        file=sys.stderr,
+    )
+    if not stats.final and (args.steps is None or stats.frames < args.steps):
+        print(f"pd_controller: error: no sensor frame for {args.timeout} s", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
