@@ -21,4 +21,5 @@ pub mod rig;
 pub mod rotor;
 pub mod rotor_file;
 pub mod step_lti;
+pub mod tune;
 pub mod unbalance;

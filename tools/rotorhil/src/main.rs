@@ -4,9 +4,11 @@
 mod bode_cmd;
 mod campbell_cmd;
 mod ctl_cmd;
+mod heatmap;
 mod model_args;
 mod modes_cmd;
 mod plot;
+mod tune_cmd;
 
 use std::io::Write;
 use std::process::ExitCode;
@@ -17,7 +19,7 @@ use clap::{Parser, Subcommand};
 #[command(
     name = "rotorhil",
     version,
-    about = "Analysis of the rotorhil rig: modes, Campbell diagram, frequency response"
+    about = "Analysis of the rotorhil rig: modes, Campbell diagram, frequency response, tuning"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -34,6 +36,8 @@ enum Command {
     Bode(bode_cmd::BodeArgs),
     /// Talk to a running rotorhild: speed, unbalance, AMB on/off, stats.
     Ctl(ctl_cmd::CtlArgs),
+    /// Cost-function PD tuning over a K_P x K_D grid (thesis chapter 4).
+    Tune(tune_cmd::TuneArgs),
 }
 
 fn main() -> ExitCode {
@@ -44,6 +48,7 @@ fn main() -> ExitCode {
         Command::Campbell(args) => campbell_cmd::run(&mut out, &args),
         Command::Bode(args) => bode_cmd::run(&mut out, &args),
         Command::Ctl(args) => ctl_cmd::run(&mut out, &args),
+        Command::Tune(args) => tune_cmd::run(&mut out, &args),
     };
     // Whatever was produced is printed even on error; a closed pipe (`| head`) is not an error.
     let _ = std::io::stdout().write_all(out.as_bytes());
