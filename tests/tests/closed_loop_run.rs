@@ -1,16 +1,16 @@
 //! The stepped plant in lockstep with the reference controller, against the frequency domain,
 //! the modes, energy conservation, and the touchdown bearing.
 
-use nalgebra::{Complex, DMatrix, DVector};
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::controller_spec::ControllerSpec;
-use rotorhil_plant::discrete::DiscretePlant;
-use rotorhil_plant::lti::{Lti, Signal};
+use rotorhil_plant::lti::Lti;
 use rotorhil_plant::mechanical::{Axis, Location, MechanicalModel, Supports};
 use rotorhil_plant::modes::modes;
 use rotorhil_plant::plant::{Plant, PlantState, SensorReadings};
 use rotorhil_rt::lockstep::{run_lockstep, Event, LockstepOptions, ScheduledEvent};
-use rotorhil_tests::{ideal_sensor_rig, internal_controller, sine_amplitude};
+use rotorhil_tests::{
+    discrete_unbalance_response, ideal_sensor_rig, internal_controller, sine_amplitude,
+};
 
 fn options(steps: u64, events: Vec<ScheduledEvent>) -> LockstepOptions {
     LockstepOptions {
@@ -21,53 +21,6 @@ fn options(steps: u64, events: Vec<ScheduledEvent>) -> LockstepOptions {
         safe_action: None,
         answer_stride_steps: 1,
     }
-}
-
-fn c(v: f64) -> Complex<f64> {
-    Complex::new(v, 0.0)
-}
-
-/// Steady-state unbalance response of the discrete closed loop (plant ZOH at the speed, the
-/// controller's own discrete G(z), one step of input delay), at the AMB sensor and the disk.
-fn discrete_unbalance_response(
-    rig: &rotorhil_plant::rig::Rig,
-    plant: &Plant,
-    controller: &rotorhil_rt::lockstep::InternalController,
-    rpm: f64,
-) -> [f64; 4] {
-    let mech = MechanicalModel::finite_element(rig, Supports::Supported, false).expect("fe");
-    let lti = Lti::for_step(&mech, rig, true).expect("step lti");
-    let omega = rpm * RAD_PER_S_PER_RPM;
-    let d = DiscretePlant::zoh(&lti, omega, plant.step_s);
-    let f_hz = omega / std::f64::consts::TAU;
-    let n = d.phi.nrows();
-    let z = Complex::from_polar(1.0, omega * plant.step_s);
-    let kx = controller.0.x.frequency_response(f_hz);
-    let ky = controller.0.y.frequency_response(f_hz);
-    // u = −G(z) z⁻¹ y_sensor per axis.
-    let g = [
-        Complex::new(-kx.re, -kx.im) / z,
-        Complex::new(-ky.re, -ky.im) / z,
-    ];
-    let idx = |s| d.input_index(s).expect("input");
-    let out = |s| d.output_index(s).expect("output");
-    let mut m = DMatrix::<Complex<f64>>::identity(n, n) * z - d.phi.map(c);
-    for (k, axis) in [Axis::X, Axis::Y].into_iter().enumerate() {
-        let gamma_u = d.gamma.column(idx(Signal::AmbCurrent(axis))).map(c);
-        let c_s = d.c.row(out(Signal::AmbSensor(axis))).map(c);
-        m -= gamma_u * c_s * g[k];
-    }
-    let me = rig.spec.unbalance.magnitude_kg_m * omega * omega;
-    let f = d.gamma.column(idx(Signal::DiskForce(Axis::X))).map(c) * c(me)
-        + d.gamma.column(idx(Signal::DiskForce(Axis::Y))).map(c) * Complex::new(0.0, -me);
-    let x: DVector<Complex<f64>> = m.lu().solve(&f).expect("regular");
-    let amp = |s| (d.c.row(out(s)).map(c) * &x)[0].norm();
-    [
-        amp(Signal::AmbSensor(Axis::X)),
-        amp(Signal::AmbSensor(Axis::Y)),
-        amp(Signal::DiskProbe(Axis::X)),
-        amp(Signal::DiskProbe(Axis::Y)),
-    ]
 }
 
 #[test]

@@ -14,4 +14,5 @@ pub mod histograms;
 pub mod lockstep;
 pub mod realtime;
 pub mod stats;
+pub mod unbalance_run;
 pub mod wire;

@@ -8,6 +8,7 @@ mod heatmap;
 mod model_args;
 mod modes_cmd;
 mod plot;
+mod simulate_cmd;
 mod tune_cmd;
 
 use std::io::Write;
@@ -38,6 +39,8 @@ enum Command {
     Ctl(ctl_cmd::CtlArgs),
     /// Cost-function PD tuning over a K_P x K_D grid (thesis chapter 4).
     Tune(tune_cmd::TuneArgs),
+    /// Unbalance runs on the daemon's plant: orbits, time responses, Table VIII cost, run-up.
+    Simulate(simulate_cmd::SimulateArgs),
 }
 
 fn main() -> ExitCode {
@@ -49,6 +52,7 @@ fn main() -> ExitCode {
         Command::Bode(args) => bode_cmd::run(&mut out, &args),
         Command::Ctl(args) => ctl_cmd::run(&mut out, &args),
         Command::Tune(args) => tune_cmd::run(&mut out, &args),
+        Command::Simulate(args) => simulate_cmd::run(&mut out, &args),
     };
     // Whatever was produced is printed even on error; a closed pipe (`| head`) is not an error.
     let _ = std::io::stdout().write_all(out.as_bytes());

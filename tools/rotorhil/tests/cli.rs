@@ -161,3 +161,38 @@ fn bad_arguments_fail_with_a_clear_message() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--max-rpm -5"));
 }
+
+#[test]
+fn simulate_repeats_its_json_and_writes_its_plots() {
+    let dir = scratch("simulate");
+    let args = [
+        "simulate",
+        "--speeds",
+        "1000,2000",
+        "--settle-s",
+        "0.5",
+        "--run-up-to-rpm",
+        "2500",
+        "--accel-rpm-per-s",
+        "1000",
+        "--json",
+    ];
+    let a = rotorhil(&args);
+    assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
+    let mut with_svg = args.to_vec();
+    let svg_dir = dir.to_str().expect("utf-8 path");
+    with_svg.extend(["--svg", svg_dir]);
+    let b = rotorhil(&with_svg);
+    assert_eq!(a.stdout, b.stdout, "the same run twice, bit for bit");
+    let v: serde_json::Value = serde_json::from_slice(&a.stdout).expect("JSON");
+    assert_eq!(v["runs"].as_array().expect("runs").len(), 2);
+    assert!(v["runs"][1]["cost_x"].as_f64().expect("J") > 0.0);
+    for f in ["orbit-2000rpm.svg", "time-1000rpm.svg", "run-up.svg"] {
+        let text = std::fs::read_to_string(dir.join(f)).expect(f);
+        assert!(text.starts_with("<svg"), "{f}");
+    }
+    let bad = rotorhil(&["simulate", "--speeds", "1000,99999"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("99999"));
+    std::fs::remove_dir_all(dir).ok();
+}
