@@ -10,6 +10,7 @@
 //! {"cmd":"set_speed","speed_rpm":3000,"accel_rpm_per_s":500}
 //! {"cmd":"set_unbalance","magnitude_kg_m":2.3e-5,"phase_deg":0}
 //! {"cmd":"amb","enabled":false}
+//! {"cmd":"inject","axis":"x","amplitude_a":0.05,"frequency_hz":120}
 //! {"cmd":"stats"}
 //! ```
 
@@ -25,7 +26,7 @@ use crossbeam_channel::{bounded, Receiver, Sender};
 use rotorhil_plant::plant::{PlantState, SensorReadings};
 use serde::{Deserialize, Serialize};
 
-use crate::lockstep::{Event, Stepper};
+use crate::lockstep::{CurrentAxis, Event, Stepper};
 
 /// One request line.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -43,6 +44,12 @@ pub enum Request {
     },
     Amb {
         enabled: bool,
+    },
+    /// A sine current on top of one axis's command (amplitude 0 stops it).
+    Inject {
+        axis: CurrentAxis,
+        amplitude_a: f64,
+        frequency_hz: f64,
     },
     /// A struct variant, not a unit one, so serde refuses extra fields here too.
     Stats {},
@@ -125,10 +132,29 @@ pub fn parse_request(line: &str, max_speed_rpm: f64) -> Result<Request, String> 
                 return Err(format!("phase_deg = {phase_deg}: expected a finite number"));
             }
         }
+        Request::Inject {
+            amplitude_a,
+            frequency_hz,
+            ..
+        } => {
+            if !(amplitude_a.is_finite() && (0.0..=MAX_INJECTION_A).contains(&amplitude_a)) {
+                return Err(format!(
+                    "amplitude_a = {amplitude_a}: expected 0 to {MAX_INJECTION_A} A"
+                ));
+            }
+            if !(frequency_hz.is_finite() && frequency_hz >= 0.0) {
+                return Err(format!(
+                    "frequency_hz = {frequency_hz}: expected a finite number >= 0"
+                ));
+            }
+        }
         Request::Amb { .. } | Request::Stats {} => {}
     }
     Ok(req)
 }
+
+/// The largest injected current the API takes (A): the amplifier's whole control range.
+pub const MAX_INJECTION_A: f64 = 2.5;
 
 /// The loop's side: drained once per step, never blocking.
 pub struct ControlPort {
@@ -309,6 +335,15 @@ impl Worker {
                 phase_deg,
             },
             Request::Amb { enabled } => Event::AmbEnabled { enabled },
+            Request::Inject {
+                axis,
+                amplitude_a,
+                frequency_hz,
+            } => Event::InjectSine {
+                axis,
+                amplitude_a,
+                frequency_hz,
+            },
         };
         self.next_id += 1;
         let id = self.next_id;
@@ -361,5 +396,35 @@ mod tests {
             .contains("bad request"));
         assert!(parse_request("not json", 15000.0).is_err());
         assert!(parse_request(r#"{"cmd":"stats","extra":1}"#, 15000.0).is_err());
+        assert_eq!(
+            parse_request(
+                r#"{"cmd":"inject","axis":"y","amplitude_a":0.1,"frequency_hz":120}"#,
+                15000.0
+            ),
+            Ok(Request::Inject {
+                axis: CurrentAxis::Y,
+                amplitude_a: 0.1,
+                frequency_hz: 120.0
+            })
+        );
+        for (bad, named) in [
+            (
+                r#"{"cmd":"inject","axis":"x","amplitude_a":9,"frequency_hz":1}"#,
+                "amplitude_a = 9",
+            ),
+            (
+                r#"{"cmd":"inject","axis":"x","amplitude_a":0.1,"frequency_hz":-5}"#,
+                "frequency_hz = -5",
+            ),
+            (
+                r#"{"cmd":"inject","axis":"z","amplitude_a":0.1,"frequency_hz":5}"#,
+                "bad request",
+            ),
+        ] {
+            assert!(
+                parse_request(bad, 15000.0).unwrap_err().contains(named),
+                "{bad}"
+            );
+        }
     }
 }

@@ -13,6 +13,7 @@ pub mod histogram_log;
 pub mod histograms;
 pub mod lockstep;
 pub mod realtime;
+pub mod sine_sweep;
 pub mod stats;
 pub mod unbalance_run;
 pub mod wire;

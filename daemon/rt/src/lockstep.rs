@@ -4,7 +4,7 @@
 //! the command is zero. As fast as the controller allows, and deterministic.
 
 use rotorhil_plant::plant::{Command, Plant, PlantState, SensorReadings};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::command_check::{CommandSink, Rejections};
 use crate::digest::SensorDigest;
@@ -65,6 +65,31 @@ pub enum Event {
     AmbEnabled { enabled: bool },
     /// Replace the disk unbalance.
     SetUnbalance { magnitude_kg_m: f64, phase_deg: f64 },
+    /// Add `amplitude_a · sin(2π f (k − k₀) T)` to one axis's current command from this step
+    /// `k₀` on, like the rig analyser's sine sweep (amplitude 0 stops it). The phase is of the
+    /// integer step count, so the run stays bit-reproducible.
+    InjectSine {
+        axis: CurrentAxis,
+        amplitude_a: f64,
+        frequency_hz: f64,
+    },
+}
+
+/// An axis of the AMB's current command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CurrentAxis {
+    X,
+    Y,
+}
+
+/// The sine being injected: axis, amplitude, phase advance per step, first step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Injection {
+    axis: CurrentAxis,
+    amplitude_a: f64,
+    radians_per_step: f64,
+    start_step: u64,
 }
 
 /// An event and the step at whose start it applies.
@@ -123,6 +148,10 @@ pub struct Stepper<'p> {
     stats: RunStats,
     steps: u64,
     unlogged_events: u64,
+    injection: Option<Injection>,
+    /// The current injected at the last step, and the command it was added to.
+    last_injected_a: f64,
+    last_applied: Command,
 }
 
 /// Control-API events a run can log (beyond its scheduled ones) without allocating.
@@ -153,6 +182,39 @@ impl<'p> Stepper<'p> {
             digest: SensorDigest::new(),
             stats: RunStats::default(),
             steps: 0,
+            injection: None,
+            last_injected_a: 0.0,
+            last_applied: Command::default(),
+        }
+    }
+
+    /// Applies `event` to the plant state, or, for an injection, to the loop.
+    fn apply(&mut self, state: &mut PlantState, event: &Event) {
+        match *event {
+            Event::InjectSine {
+                axis,
+                amplitude_a,
+                frequency_hz,
+            } => {
+                self.injection = (amplitude_a != 0.0).then_some(Injection {
+                    axis,
+                    amplitude_a,
+                    radians_per_step: std::f64::consts::TAU * frequency_hz * self.plant.step_s,
+                    start_step: state.step,
+                });
+            }
+            _ => apply_event(self.plant, state, event),
+        }
+    }
+
+    /// The current injected at step `k` on top of the command (0 without an injection).
+    fn injected_at(&self, k: u64) -> (CurrentAxis, f64) {
+        match self.injection {
+            Some(i) => (
+                i.axis,
+                i.amplitude_a * (i.radians_per_step * (k - i.start_step) as f64).sin(),
+            ),
+            None => (CurrentAxis::X, 0.0),
         }
     }
 
@@ -169,7 +231,7 @@ impl<'p> Stepper<'p> {
                 step: state.step,
                 event: self.events[self.next_event].event,
             };
-            apply_event(self.plant, state, &e.event);
+            self.apply(state, &e.event);
             self.applied_events.push(e);
             self.next_event += 1;
         }
@@ -187,7 +249,14 @@ impl<'p> Stepper<'p> {
                 }
             }
         }
-        let applied = self.sink.command_for(k);
+        let mut applied = self.sink.command_for(k);
+        let (axis, w) = self.injected_at(k);
+        match axis {
+            CurrentAxis::X => applied.current_x_a += w,
+            CurrentAxis::Y => applied.current_y_a += w,
+        }
+        self.last_injected_a = w;
+        self.last_applied = applied;
         self.plant.step(state, &applied);
         self.steps += 1;
         readings
@@ -196,7 +265,7 @@ impl<'p> Stepper<'p> {
     /// Applies `event` now, at the boundary before the next step, and logs it with that step.
     /// The log has a fixed capacity so this never allocates; entries past it are counted.
     pub fn apply_now(&mut self, state: &mut PlantState, event: Event) -> u64 {
-        apply_event(self.plant, state, &event);
+        self.apply(state, &event);
         if self.applied_events.len() < self.applied_events.capacity() {
             self.applied_events.push(ScheduledEvent {
                 step: state.step,
@@ -206,6 +275,12 @@ impl<'p> Stepper<'p> {
             self.unlogged_events += 1;
         }
         state.step
+    }
+
+    /// The command the last step applied (the controller's answer plus any injection) and the
+    /// injected part of it (A).
+    pub fn last_applied(&self) -> (Command, f64) {
+        (self.last_applied, self.last_injected_a)
     }
 
     /// Statistics so far (rms computed).
@@ -264,7 +339,8 @@ pub fn run_lockstep(
     stepper.finish(state)
 }
 
-/// Applies one event to the plant state.
+/// Applies one event to the plant state (an injection is the [`Stepper`]'s, and does nothing
+/// here).
 pub fn apply_event(plant: &Plant, state: &mut PlantState, event: &Event) {
     let rpm = rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
     match *event {
@@ -282,5 +358,6 @@ pub fn apply_event(plant: &Plant, state: &mut PlantState, event: &Event) {
                 phase_rad: phase_deg.to_radians(),
             }
         }
+        Event::InjectSine { .. } => {}
     }
 }

@@ -42,6 +42,14 @@ pub enum CtlRequest {
         #[arg(value_parser = ["on", "off"])]
         state: String,
     },
+    /// Inject a sine current on top of one axis's command (amplitude 0 stops it), as the rig
+    /// analyser does for a sine sweep; `rotorhil sweep` reads the response off a recording.
+    Inject {
+        #[arg(value_parser = ["x", "y"])]
+        axis: String,
+        amplitude_a: f64,
+        frequency_hz: f64,
+    },
     /// Send one JSON request line as it is.
     Raw { json: String },
 }
@@ -71,6 +79,13 @@ pub fn run(out: &mut String, args: &CtlArgs) -> anyhow::Result<()> {
             serde_json::json!({"cmd": "set_unbalance", "magnitude_kg_m": magnitude_kg_m, "phase_deg": phase_deg})
         }
         CtlRequest::Amb { state } => serde_json::json!({"cmd": "amb", "enabled": state == "on"}),
+        CtlRequest::Inject {
+            axis,
+            amplitude_a,
+            frequency_hz,
+        } => {
+            serde_json::json!({"cmd": "inject", "axis": axis, "amplitude_a": amplitude_a, "frequency_hz": frequency_hz})
+        }
         CtlRequest::Raw { json } => {
             serde_json::from_str(json).with_context(|| format!("`{json}` is not JSON"))?
         }

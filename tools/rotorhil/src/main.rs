@@ -9,6 +9,7 @@ mod model_args;
 mod modes_cmd;
 mod plot;
 mod simulate_cmd;
+mod sweep_cmd;
 mod tune_cmd;
 
 use std::io::Write;
@@ -41,6 +42,8 @@ enum Command {
     Tune(tune_cmd::TuneArgs),
     /// Unbalance runs on the daemon's plant: orbits, time responses, Table VIII cost, run-up.
     Simulate(simulate_cmd::SimulateArgs),
+    /// Stepped-sine identification on the daemon's loop, beside the model (figs. 2.12, 5.1).
+    Sweep(sweep_cmd::SweepArgs),
 }
 
 fn main() -> ExitCode {
@@ -53,6 +56,7 @@ fn main() -> ExitCode {
         Command::Ctl(args) => ctl_cmd::run(&mut out, &args),
         Command::Tune(args) => tune_cmd::run(&mut out, &args),
         Command::Simulate(args) => simulate_cmd::run(&mut out, &args),
+        Command::Sweep(args) => sweep_cmd::run(&mut out, &args),
     };
     // Whatever was produced is printed even on error; a closed pipe (`| head`) is not an error.
     let _ = std::io::stdout().write_all(out.as_bytes());

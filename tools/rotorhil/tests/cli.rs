@@ -196,3 +196,35 @@ fn simulate_repeats_its_json_and_writes_its_plots() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("99999"));
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn sweep_json_follows_the_model_and_bad_ranges_are_refused() {
+    let out = rotorhil(&[
+        "sweep",
+        "--points",
+        "4",
+        "--from-hz",
+        "20",
+        "--to-hz",
+        "400",
+        "--settle-s",
+        "0.5",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let points = v["points"].as_array().expect("points");
+    assert_eq!(points.len(), 4);
+    for p in points {
+        let err_db =
+            p["measured_db"].as_f64().expect("dB") - p["model_discrete_db"].as_f64().expect("dB");
+        assert!(err_db.abs() < 1.0, "{p}");
+    }
+    let bad = rotorhil(&["sweep", "--to-hz", "12000"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("12000"));
+}

@@ -1,0 +1,204 @@
+//! Stepped-sine identification, like the rig's MBScope analyser (thesis figs. 2.12, 5.1, 5.2):
+//! the loop injects a sine current on top of the controller's command ([`Event::InjectSine`]),
+//! one frequency after another, and the response is read off the recorded signals by a
+//! single-bin DFT over a whole number of periods after the transient has settled.
+//!
+//! Two responses come from the same run: the **closed loop** `y / w` (AMB sensor per injected
+//! current) and the **open loop** `y / u` (sensor per applied command, controller plus
+//! injection), which is the plant measured while levitated. Each frequency is nudged so the
+//! window holds a whole number of periods of the 20 kHz step exactly (bin-exact DFT, no
+//! leakage); the frequency used is reported.
+//!
+//! [`discrete_loop_response`] gives the same two responses of the model the loop steps (the
+//! ZOH plant at the speed, the controller's discrete `G(z)`, one step of input delay), for the
+//! check that the sweep recovers it.
+
+use nalgebra::{Complex, DMatrix, DVector};
+use rotorhil_controller::Controller;
+use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
+use rotorhil_plant::discrete::DiscretePlant;
+use rotorhil_plant::lti::{Lti, LtiError, Signal};
+use rotorhil_plant::mechanical::{Axis, MechanicalModel, Supports};
+use rotorhil_plant::plant::Plant;
+use rotorhil_plant::rig::Rig;
+use serde::Serialize;
+
+use crate::lockstep::{CurrentAxis, Event, InternalController, LockstepOptions, Stepper};
+
+/// What to inject and how long to wait and measure at each frequency.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepSettings {
+    pub axis: CurrentAxis,
+    pub amplitude_a: f64,
+    pub frequencies_hz: Vec<f64>,
+    pub speed_rpm: f64,
+    /// Settling time after each change of frequency (s).
+    pub settle_s: f64,
+    /// Shortest measurement window (s); it is also at least 10 periods.
+    pub measure_s: f64,
+    pub max_current_a: f64,
+    /// Keep the disk unbalance while rotating (its 1× response then disturbs the
+    /// measurement, as on the rig); `false` removes it for the sweep.
+    pub keep_unbalance: bool,
+}
+
+/// One measured point.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SweepPoint {
+    /// The frequency used (a whole number of periods in the window).
+    pub frequency_hz: f64,
+    /// Sensor per injected current (m/A).
+    #[serde(serialize_with = "complex")]
+    pub closed_loop: Complex<f64>,
+    /// Sensor per applied command (m/A).
+    #[serde(serialize_with = "complex")]
+    pub open_loop: Complex<f64>,
+}
+
+fn complex<S: serde::Serializer>(c: &Complex<f64>, s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeStruct;
+    let mut st = s.serialize_struct("Complex", 4)?;
+    st.serialize_field("re", &c.re)?;
+    st.serialize_field("im", &c.im)?;
+    st.serialize_field("magnitude_db", &(20.0 * c.norm().log10()))?;
+    st.serialize_field("phase_deg", &c.arg().to_degrees())?;
+    st.end()
+}
+
+/// `(window steps, periods)` for a frequency: at least `min_steps` and 10 periods, with
+/// `periods / (steps · T)` as close to `f` as whole numbers allow.
+fn window(frequency_hz: f64, step_s: f64, min_steps: u64) -> (u64, u64) {
+    let steps_per_period = 1.0 / (frequency_hz * step_s);
+    let periods = ((min_steps as f64 / steps_per_period).ceil() as u64).max(10);
+    let steps = (periods as f64 * steps_per_period).round() as u64;
+    (steps.max(1), periods)
+}
+
+/// Runs the sweep on `plant` with `controller` in the loop, as the daemon steps it.
+pub fn run_sweep(plant: &Plant, controller: Controller, s: &SweepSettings) -> Vec<SweepPoint> {
+    let options = LockstepOptions {
+        steps: u64::MAX,
+        input_delay_steps: 1,
+        events: Vec::new(),
+        max_current_a: s.max_current_a,
+        safe_action: None,
+        answer_stride_steps: 1,
+    };
+    let mut stepper = Stepper::new(plant, &options);
+    let mut state = plant.initial_state(s.speed_rpm * RAD_PER_S_PER_RPM);
+    let mut source = InternalController(controller);
+    if !s.keep_unbalance {
+        stepper.apply_now(
+            &mut state,
+            Event::SetUnbalance {
+                magnitude_kg_m: 0.0,
+                phase_deg: 0.0,
+            },
+        );
+    }
+    let settle = (s.settle_s / plant.step_s).round() as u64;
+    let min_steps = (s.measure_s / plant.step_s).round() as u64;
+    let mut out = Vec::with_capacity(s.frequencies_hz.len());
+    for &f in &s.frequencies_hz {
+        let (n, periods) = window(f, plant.step_s, min_steps);
+        let f_used = periods as f64 / (n as f64 * plant.step_s);
+        // Start on a whole period, so the sine starts at phase 0 after the settling time.
+        stepper.apply_now(
+            &mut state,
+            Event::InjectSine {
+                axis: s.axis,
+                amplitude_a: s.amplitude_a,
+                frequency_hz: f_used,
+            },
+        );
+        for _ in 0..settle {
+            stepper.tick(&mut state, &mut source, &mut |_, _| {});
+        }
+        let zero = Complex::new(0.0f64, 0.0);
+        let (mut y, mut u, mut w) = (zero, zero, zero);
+        let step_angle = std::f64::consts::TAU * periods as f64 / n as f64;
+        for j in 0..n {
+            let r = stepper.tick(&mut state, &mut source, &mut |_, _| {});
+            let (applied, injected) = stepper.last_applied();
+            let (sensor, command) = match s.axis {
+                CurrentAxis::X => (r.amb_x.value_m, applied.current_x_a),
+                CurrentAxis::Y => (r.amb_y.value_m, applied.current_y_a),
+            };
+            let e = Complex::from_polar(1.0, -step_angle * j as f64);
+            y += e * sensor;
+            u += e * command;
+            w += e * injected;
+        }
+        out.push(SweepPoint {
+            frequency_hz: f_used,
+            closed_loop: y / w,
+            open_loop: y / u,
+        });
+    }
+    stepper.apply_now(
+        &mut state,
+        Event::InjectSine {
+            axis: s.axis,
+            amplitude_a: 0.0,
+            frequency_hz: 0.0,
+        },
+    );
+    out
+}
+
+/// The loop the daemon steps, as a model: the linear-AMB step model of the rig by exact ZOH at
+/// one speed, each axis closed by the controller's discrete `G(z)` with one step of delay,
+/// `u = w − G z⁻¹ y`.
+pub struct DiscreteLoopModel {
+    plant: DiscretePlant,
+    controller: Controller,
+}
+
+impl DiscreteLoopModel {
+    pub fn new(rig: &Rig, controller: &Controller, speed_rpm: f64) -> Result<Self, LtiError> {
+        let mech = MechanicalModel::finite_element(rig, Supports::Supported, false)?;
+        let lti = Lti::for_step(&mech, rig, true)?;
+        let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
+        Ok(DiscreteLoopModel {
+            plant: DiscretePlant::zoh(&lti, speed_rpm * RAD_PER_S_PER_RPM, step_s),
+            controller: *controller,
+        })
+    }
+
+    /// The closed-loop (`y/w`) and open-loop (`y/u`) responses on `axis` at `frequency_hz`.
+    pub fn response(
+        &self,
+        axis: CurrentAxis,
+        frequency_hz: f64,
+    ) -> Result<(Complex<f64>, Complex<f64>), LtiError> {
+        let d = &self.plant;
+        let z = Complex::from_polar(1.0, std::f64::consts::TAU * frequency_hz * d.step_s);
+        let c = |v: f64| Complex::new(v, 0.0);
+        let n = d.phi.nrows();
+        let mut m = DMatrix::<Complex<f64>>::identity(n, n) * z - d.phi.map(c);
+        let mut loops = Vec::new();
+        for (a, g) in [
+            (Axis::X, self.controller.x.frequency_response(frequency_hz)),
+            (Axis::Y, self.controller.y.frequency_response(frequency_hz)),
+        ] {
+            let gamma = d.gamma.column(d.input_index(Signal::AmbCurrent(a))?).map(c);
+            let sensor = d.c.row(d.output_index(Signal::AmbSensor(a))?).map(c);
+            let g = Complex::new(g.re, g.im) / z;
+            m += &gamma * &sensor * g;
+            loops.push((gamma, sensor, g));
+        }
+        let k = match axis {
+            CurrentAxis::X => 0,
+            CurrentAxis::Y => 1,
+        };
+        let (gamma, sensor, g) = &loops[k];
+        let Some(x): Option<DVector<Complex<f64>>> = m.lu().solve(gamma) else {
+            // A pole exactly on the unit circle at this frequency.
+            let inf = Complex::new(f64::INFINITY, 0.0);
+            return Ok((inf, inf));
+        };
+        let y = (sensor * x)[0];
+        let u = Complex::new(1.0, 0.0) - g * y;
+        Ok((y, y / u))
+    }
+}

@@ -1,0 +1,333 @@
+//! `rotorhil sweep`: stepped-sine identification on the daemon's loop, like the rig's MBScope
+//! analyser (`rotorhil_rt::sine_sweep`), plotted beside the model's `rotorhil bode` curve.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use nalgebra::Complex;
+use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
+use rotorhil_plant::controller_spec::ControllerSpec;
+use rotorhil_plant::lti::{Lti, Signal};
+use rotorhil_plant::mechanical::{Axis as PlaneAxis, MechanicalModel, Supports};
+use rotorhil_plant::plant::Plant;
+use rotorhil_plant::rig::Rig;
+use rotorhil_rt::controller_bridge::reference_controller;
+use rotorhil_rt::lockstep::CurrentAxis;
+use rotorhil_rt::sine_sweep::{run_sweep, DiscreteLoopModel, SweepPoint, SweepSettings};
+use serde::Serialize;
+
+use crate::plot::{write_svg, Axis, Figure, Panel, Series, SeriesStyle};
+
+/// Which response to print and plot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LoopChoice {
+    /// AMB sensor per injected current (figs. 5.1, 5.2).
+    Closed,
+    /// AMB sensor per applied command: the plant, measured while levitated (fig. 2.12).
+    Open,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct SweepArgs {
+    /// Rig file (default: the built-in config/rk4-amb.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Controller in the loop: A, B (built in) or a controller file.
+    #[arg(long, default_value = "B")]
+    pub controller: String,
+    /// Which response to print and plot (both are measured).
+    #[arg(long = "loop", value_enum, default_value_t = LoopChoice::Closed)]
+    pub loop_choice: LoopChoice,
+    /// Axis to inject on and measure.
+    #[arg(long, value_parser = ["x", "y"], default_value = "x")]
+    pub axis: String,
+    /// Injected amplitude (A).
+    #[arg(long, default_value_t = 0.1)]
+    pub amplitude_a: f64,
+    #[arg(long, default_value_t = 10.0)]
+    pub from_hz: f64,
+    #[arg(long, default_value_t = 800.0)]
+    pub to_hz: f64,
+    /// Number of log-spaced frequencies.
+    #[arg(long, default_value_t = 30)]
+    pub points: usize,
+    /// Rotor speed (rpm).
+    #[arg(long, default_value_t = 0.0)]
+    pub speed_rpm: f64,
+    /// Settling time after each change of frequency (s).
+    #[arg(long, default_value_t = 1.0)]
+    pub settle_s: f64,
+    /// Shortest measurement window (s; at least 10 periods).
+    #[arg(long, default_value_t = 0.1)]
+    pub measure_s: f64,
+    /// Keep the disk unbalance while rotating (its 1× response disturbs the measurement).
+    #[arg(long)]
+    pub keep_unbalance: bool,
+    /// Write the points as CSV.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Draw measured beside model as an SVG Bode plot.
+    #[arg(long, value_name = "FILE")]
+    pub svg: Option<PathBuf>,
+}
+
+/// One line of output: measured, the discrete loop's model, and the continuous model.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Row {
+    pub frequency_hz: f64,
+    pub measured_db: f64,
+    pub measured_phase_deg: f64,
+    pub model_discrete_db: f64,
+    pub model_discrete_phase_deg: f64,
+    pub model_continuous_db: f64,
+    pub model_continuous_phase_deg: f64,
+}
+
+fn db(c: Complex<f64>) -> f64 {
+    20.0 * c.norm().log10()
+}
+
+fn deg(c: Complex<f64>) -> f64 {
+    c.arg().to_degrees()
+}
+
+pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.from_hz.is_finite()
+            && args.from_hz > 0.0
+            && args.to_hz.is_finite()
+            && args.to_hz > args.from_hz,
+        "expected 0 < --from-hz < --to-hz, got {} and {}",
+        args.from_hz,
+        args.to_hz
+    );
+    anyhow::ensure!(
+        args.points >= 2,
+        "--points {} must be at least 2",
+        args.points
+    );
+    for (name, v) in [
+        ("--amplitude-a", args.amplitude_a),
+        ("--settle-s", args.settle_s),
+        ("--measure-s", args.measure_s),
+    ] {
+        anyhow::ensure!(v.is_finite() && v > 0.0, "{name} {v} must be positive");
+    }
+    let rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
+    let nyquist = 0.5e9 / rig.spec.rig.time_step_ns as f64;
+    anyhow::ensure!(
+        args.to_hz < nyquist,
+        "--to-hz {} is at or above the loop's Nyquist frequency {nyquist} Hz",
+        args.to_hz
+    );
+    let max_rpm = rig.spec.plant.max_speed_rpm;
+    anyhow::ensure!(
+        args.speed_rpm.is_finite() && (0.0..=max_rpm).contains(&args.speed_rpm),
+        "--speed-rpm {} is outside 0 to {max_rpm} rpm",
+        args.speed_rpm
+    );
+    let spec = ControllerSpec::resolve(&args.controller).context("loading the controller")?;
+    let plant = Plant::new(&rig, false).context("building the plant")?;
+    let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let controller = reference_controller(&spec, plant.step_s, max_current)
+        .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
+    let (axis, plane) = if args.axis == "y" {
+        (CurrentAxis::Y, PlaneAxis::Y)
+    } else {
+        (CurrentAxis::X, PlaneAxis::X)
+    };
+    let ratio = (args.to_hz / args.from_hz).powf(1.0 / (args.points - 1) as f64);
+    let frequencies: Vec<f64> = (0..args.points)
+        .map(|k| args.from_hz * ratio.powi(k as i32))
+        .collect();
+    let points: Vec<SweepPoint> = run_sweep(
+        &plant,
+        controller,
+        &SweepSettings {
+            axis,
+            amplitude_a: args.amplitude_a,
+            frequencies_hz: frequencies,
+            speed_rpm: args.speed_rpm,
+            settle_s: args.settle_s,
+            measure_s: args.measure_s,
+            max_current_a: max_current,
+            keep_unbalance: args.keep_unbalance,
+        },
+    );
+    let mech = MechanicalModel::finite_element(&rig, Supports::Supported, false)?;
+    let continuous = match args.loop_choice {
+        LoopChoice::Closed => Lti::closed_loop(&mech, &rig, &spec)?,
+        LoopChoice::Open => Lti::open_loop(&mech, &rig)?,
+    };
+    let discrete = DiscreteLoopModel::new(&rig, &controller, args.speed_rpm)?;
+    let model_at = |f: f64| -> anyhow::Result<Complex<f64>> {
+        let (closed, open) = discrete.response(axis, f)?;
+        Ok(match args.loop_choice {
+            LoopChoice::Closed => closed,
+            LoopChoice::Open => open,
+        })
+    };
+    let freqs: Vec<f64> = points.iter().map(|p| p.frequency_hz).collect();
+    let omega = args.speed_rpm * RAD_PER_S_PER_RPM;
+    let cont = continuous.frequency_response(
+        Signal::AmbCurrent(plane),
+        Signal::AmbSensor(plane),
+        omega,
+        &freqs,
+    )?;
+    // The model curves of the plot, dense.
+    let dense: Vec<f64> = (0..400)
+        .map(|k| args.from_hz * (args.to_hz / args.from_hz).powf(k as f64 / 399.0))
+        .collect();
+    let dense_cont = continuous.frequency_response(
+        Signal::AmbCurrent(plane),
+        Signal::AmbSensor(plane),
+        omega,
+        &dense,
+    )?;
+    let mut curves = Vec::with_capacity(dense.len());
+    for (&f, c) in dense.iter().zip(dense_cont) {
+        curves.push((f, model_at(f)?, c));
+    }
+    let mut rows = Vec::with_capacity(points.len());
+    for (p, c) in points.iter().zip(cont) {
+        let model = model_at(p.frequency_hz)?;
+        let measured = match args.loop_choice {
+            LoopChoice::Closed => p.closed_loop,
+            LoopChoice::Open => p.open_loop,
+        };
+        rows.push(Row {
+            frequency_hz: p.frequency_hz,
+            measured_db: db(measured),
+            measured_phase_deg: deg(measured),
+            model_discrete_db: db(model),
+            model_discrete_phase_deg: deg(model),
+            model_continuous_db: db(c),
+            model_continuous_phase_deg: deg(c),
+        });
+    }
+    let what = match args.loop_choice {
+        LoopChoice::Closed => "closed loop, AMB sensor / injected current",
+        LoopChoice::Open => "open loop, AMB sensor / applied command",
+    };
+    if let Some(path) = &args.csv {
+        let mut csv = String::from("frequency_hz,measured_db,measured_phase_deg,model_discrete_db,model_discrete_phase_deg,model_continuous_db,model_continuous_phase_deg\n");
+        for r in &rows {
+            writeln!(
+                csv,
+                "{},{},{},{},{},{},{}",
+                r.frequency_hz,
+                r.measured_db,
+                r.measured_phase_deg,
+                r.model_discrete_db,
+                r.model_discrete_phase_deg,
+                r.model_continuous_db,
+                r.model_continuous_phase_deg
+            )?;
+        }
+        std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(path) = &args.svg {
+        write_svg(&figure(&rows, &curves, &spec.name, what, args), path)?;
+    }
+    if args.json {
+        let v = serde_json::json!({
+            "controller": spec.name,
+            "loop": args.loop_choice,
+            "axis": args.axis,
+            "speed_rpm": args.speed_rpm,
+            "amplitude_a": args.amplitude_a,
+            "unit": "dB re 1 m/A",
+            "points": rows,
+        });
+        out.push_str(&serde_json::to_string_pretty(&v)?);
+        out.push('\n');
+        return Ok(());
+    }
+    writeln!(
+        out,
+        "rotorhil sweep: {what} ({}), controller {}, {} A on {}, {} rpm; dB re 1 m/A",
+        args.axis, spec.name, args.amplitude_a, args.axis, args.speed_rpm
+    )?;
+    writeln!(
+        out,
+        "{:>10} {:>10} {:>9} {:>10} {:>9} {:>10} {:>9}",
+        "Hz", "measured", "deg", "discrete", "deg", "continuous", "deg"
+    )?;
+    for r in &rows {
+        writeln!(
+            out,
+            "{:>10.3} {:>10.3} {:>9.2} {:>10.3} {:>9.2} {:>10.3} {:>9.2}",
+            r.frequency_hz,
+            r.measured_db,
+            r.measured_phase_deg,
+            r.model_discrete_db,
+            r.model_discrete_phase_deg,
+            r.model_continuous_db,
+            r.model_continuous_phase_deg
+        )?;
+    }
+    Ok(())
+}
+
+/// A model curve point: frequency, discrete-loop and continuous responses.
+type Curve = (f64, Complex<f64>, Complex<f64>);
+
+fn figure(
+    rows: &[Row],
+    curves: &[Curve],
+    controller: &str,
+    what: &str,
+    args: &SweepArgs,
+) -> Figure {
+    let series = |label: &str, style, f: fn(&Row) -> f64| Series {
+        label: label.to_owned(),
+        points: rows.iter().map(|r| (r.frequency_hz, f(r))).collect(),
+        style,
+    };
+    let curve = |label: &str, style, f: fn(&Curve) -> f64| Series {
+        label: label.to_owned(),
+        points: curves.iter().map(|c| (c.0, f(c))).collect(),
+        style,
+    };
+    let axis = |label: &str, log| Axis {
+        label: label.to_owned(),
+        log,
+        range: None,
+    };
+    Figure {
+        title: format!(
+            "Sine sweep, {what}, controller {controller}, {} rpm",
+            args.speed_rpm
+        ),
+        x: axis("Frequency [Hz]", true),
+        panels: vec![
+            Panel {
+                y: axis("Magnitude [dB re 1 m/A]", false),
+                series: vec![
+                    series("sweep (measured)", SeriesStyle::Markers, |r| r.measured_db),
+                    curve("model, discrete loop", SeriesStyle::Line, |c| db(c.1)),
+                    curve(
+                        "model, continuous (rotorhil bode)",
+                        SeriesStyle::Dashed,
+                        |c| db(c.2),
+                    ),
+                ],
+            },
+            Panel {
+                y: axis("Phase [deg]", false),
+                series: vec![
+                    series("", SeriesStyle::Markers, |r| r.measured_phase_deg),
+                    curve("", SeriesStyle::Line, |c| deg(c.1)),
+                    curve("", SeriesStyle::Dashed, |c| deg(c.2)),
+                ],
+            },
+        ],
+    }
+}
