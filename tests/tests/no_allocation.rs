@@ -1,31 +1,38 @@
 //! The step loop allocates nothing: a counting global allocator, read between the first and
-//! the last frame of a 100 000-step lockstep run with the internal controller (the run's own
-//! set-up before the first frame is not part of the loop).
+//! the last frame of a 100 000-step lockstep run with the internal controller and a recorder
+//! (the run's own set-up before the first frame is not part of the loop). The count is of the
+//! loop's thread only: the recorder's writer thread serialises to JSON and may allocate.
 #![allow(unsafe_code)] // A global allocator is unsafe by nature; it only counts and forwards.
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::cell::Cell;
 
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
-use rotorhil_plant::plant::Plant;
-use rotorhil_rt::lockstep::{run_lockstep, Event, LockstepOptions, ScheduledEvent};
+use rotorhil_plant::plant::{Command, Plant};
+use rotorhil_rt::lockstep::{run_lockstep, CurrentAxis, Event, LockstepOptions, ScheduledEvent};
 use rotorhil_tests::internal_controller;
 
 struct Counting;
 
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
 
 // SAFETY: every call is forwarded unchanged to the system allocator.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -57,7 +64,30 @@ fn the_step_loop_does_not_allocate_over_100_000_steps() {
             step: 50_000,
             event: Event::AmbEnabled { enabled: true },
         },
+        ScheduledEvent {
+            step: 60_000,
+            event: Event::InjectSine {
+                axis: CurrentAxis::X,
+                amplitude_a: 0.05,
+                frequency_hz: 120.0,
+            },
+        },
     ];
+    let file = std::env::temp_dir().join(format!("rotorhil-noalloc-{}.mcap", std::process::id()));
+    let info = rotorhil_record::RunInfo {
+        format: rotorhil_record::FORMAT.to_owned(),
+        rig_source: rig.source.clone(),
+        rig_fingerprint: rotorhil_record::rig_fingerprint(&rig),
+        plant: plant.description.clone(),
+        step_ns: rig.spec.rig.time_step_ns,
+        speed_rpm: 1000.0,
+        input_delay_steps: 1,
+        controller: "internal:B".to_owned(),
+        mode: "lockstep".to_owned(),
+        state_count: plant.state_count(),
+    };
+    let (mut port, recorder) = rotorhil_record::start(&file, &info).expect("recording");
+    port.set_blocking(true);
     let options = LockstepOptions {
         steps: 100_001,
         input_delay_steps: 1,
@@ -67,14 +97,20 @@ fn the_step_loop_does_not_allocate_over_100_000_steps() {
         answer_stride_steps: 1,
     };
     let (mut first, mut last) = (None, 0);
-    let out = run_lockstep(&plant, &mut state, &mut ctl, &options, &mut |r, _| {
-        let n = ALLOCATIONS.load(Ordering::Relaxed);
+    let out = run_lockstep(&plant, &mut state, &mut ctl, &options, &mut |r, s| {
+        port.push(r, Command::default(), (CurrentAxis::X, 0.0), s.x.as_slice());
+        let n = ALLOCATIONS.with(Cell::get);
         if r.step == 0 {
             first = Some(n);
         }
         last = n;
     });
     let first = first.expect("a first frame");
+    let recorded = recorder
+        .finish(port, &out.applied_events, &out.sensor_digest)
+        .expect("recording finishes");
+    std::fs::remove_file(&file).ok();
+    assert_eq!((recorded.steps_recorded, recorded.steps_lost), (100_001, 0));
     assert!(
         out.touchdown_contacts >= 1,
         "the drop should have reached the touchdown bearing"

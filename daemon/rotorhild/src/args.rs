@@ -123,4 +123,12 @@ pub struct Args {
     /// No live status line.
     #[arg(long)]
     pub quiet: bool,
+    /// Record every step's sensor frame, command and plant state to this MCAP file (written off
+    /// the real-time thread; any step it could not keep is counted and reported).
+    #[arg(long, value_name = "FILE", conflicts_with = "replay")]
+    pub record: Option<PathBuf>,
+    /// Re-run a recording's command stream (and events) on the plant and check that it gives
+    /// the recorded sensor stream bit for bit; exits non-zero at the first difference.
+    #[arg(long, value_name = "FILE")]
+    pub replay: Option<PathBuf>,
 }

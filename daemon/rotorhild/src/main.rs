@@ -2,6 +2,7 @@
 //! with a controller or on real-time deadlines, and reports what it measured.
 
 mod args;
+mod replay;
 mod run;
 mod source;
 mod status;

@@ -32,6 +32,9 @@ use crate::summary::{Latency, Summary};
 const STATUS_EVERY_STEPS: u64 = 5_000;
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
+    if let Some(path) = &args.replay {
+        return crate::replay::run(args, path);
+    }
     ensure!(
         args.speed_rpm.is_finite() && args.speed_rpm >= 0.0,
         "--speed-rpm {} must be a finite number >= 0",
@@ -151,6 +154,27 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     let mut state = plant.initial_state(args.speed_rpm * RAD_PER_S_PER_RPM);
     let mut stepper = Stepper::new(&plant, &options);
+    let recording = match &args.record {
+        Some(path) => {
+            let info = rotorhil_record::RunInfo {
+                format: rotorhil_record::FORMAT.to_owned(),
+                rig_source: rig.source.clone(),
+                rig_fingerprint: rotorhil_record::rig_fingerprint(&rig),
+                plant: plant.description.clone(),
+                step_ns,
+                speed_rpm: args.speed_rpm,
+                input_delay_steps: stepper.input_delay_steps(),
+                controller: controller_name.clone(),
+                mode: format!("{:?}", args.mode).to_lowercase(),
+                state_count: plant.state_count(),
+            };
+            let (mut port, recorder) = rotorhil_record::start(path, &info)
+                .with_context(|| format!("starting the recording {}", path.display()))?;
+            port.set_blocking(args.mode == Mode::Lockstep);
+            Some((std::cell::RefCell::new(port), recorder))
+        }
+        None => None,
+    };
     let (tx, rx) = crossbeam_channel::bounded::<Status>(4);
     let (latency_tx, latency_rx) = crossbeam_channel::bounded(1);
     let interval_ns = (rig.spec.daemon.histogram_interval_s * 1e9) as u64;
@@ -167,6 +191,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let (control, port) = ControlServer::start(&socket, rig.spec.plant.max_speed_rpm)
         .with_context(|| format!("starting the control API on {}", socket.display()))?;
     let links = LoopLinks {
+        observer: recording
+            .as_ref()
+            .map(|(port, _)| port as &std::cell::RefCell<dyn rotorhil_rt::realtime::StepObserver>),
         status: Some(&tx),
         control: Some(&port),
         status_every: STATUS_EVERY_STEPS,
@@ -242,6 +269,26 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     let rejected = stepper.rejections();
     let outcome = stepper.finish(&state);
+    let recording = match recording {
+        Some((port, recorder)) => {
+            let r = recorder
+                .finish(
+                    port.into_inner(),
+                    &outcome.applied_events,
+                    &outcome.sensor_digest,
+                )
+                .context("finishing the recording")?;
+            if r.steps_lost > 0 {
+                warnings.push(format!(
+                    "the recording lost {} of {} steps (the writer fell behind)",
+                    r.steps_lost,
+                    r.steps_lost + r.steps_recorded
+                ));
+            }
+            Some(r)
+        }
+        None => None,
+    };
     let sim_time_s = (done_steps * step_ns) as f64 * 1e-9;
     let summary = Summary {
         mode: format!("{:?}", args.mode).to_lowercase(),
@@ -270,6 +317,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         sensor_digest: outcome.sensor_digest.clone(),
         events: outcome.applied_events.clone(),
         warnings,
+        recording,
         peak_rss_bytes: crate::summary::peak_rss_bytes(),
     };
     print_summary(&summary);
@@ -402,6 +450,16 @@ fn print_summary(s: &Summary) {
         "  peak resident memory {:.1} MB",
         s.peak_rss_bytes as f64 / 1e6
     );
+    if let Some(r) = &s.recording {
+        println!(
+            "  recording: {} steps ({} lost), {} messages, {:.1} MB ({:.2} MB per simulated second)",
+            r.steps_recorded,
+            r.steps_lost,
+            r.messages,
+            r.bytes as f64 / 1e6,
+            if s.sim_time_s > 0.0 { r.bytes as f64 / 1e6 / s.sim_time_s } else { 0.0 }
+        );
+    }
     println!(
         "  rejected commands {}; sensor_digest {}",
         s.rejected_commands.total(),

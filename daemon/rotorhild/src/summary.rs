@@ -86,6 +86,8 @@ pub struct Summary {
     pub sensor_digest: String,
     pub events: Vec<ScheduledEvent>,
     pub warnings: Vec<String>,
+    /// With `--record`: steps written and lost, messages, file size.
+    pub recording: Option<rotorhil_record::RecordingOutcome>,
     /// Peak resident memory of the daemon (VmHWM), bytes; 0 where /proc is not available.
     pub peak_rss_bytes: u64,
 }

@@ -208,3 +208,131 @@ fn control_api_changes_take_effect_at_logged_steps_and_bad_lines_are_counted() {
     assert!(!socket.exists(), "the socket is removed at exit");
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn a_recorded_realtime_run_with_live_changes_replays_bit_for_bit() {
+    use std::io::{BufRead, BufReader, Write};
+    use std::os::unix::net::UnixStream;
+    // Real time, so the control-API changes land at whatever step the clock gives: the replay
+    // must take them from the recording, at those steps, with the recorded commands.
+    let dir = scratch("record");
+    let socket = dir.join("ctl.sock");
+    let file = dir.join("run.mcap");
+    let summary = dir.join("s.json");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_rotorhild"))
+        .args([
+            "--mode",
+            "realtime",
+            "--duration",
+            "1500ms",
+            "--quiet",
+            "--fifo-priority",
+            "0",
+        ])
+        .arg("--control-socket")
+        .arg(&socket)
+        .arg("--record")
+        .arg(&file)
+        .arg("--summary-json")
+        .arg(&summary)
+        .spawn()
+        .expect("starts");
+    let stream = (0..300)
+        .find_map(|_| {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+            UnixStream::connect(&socket).ok()
+        })
+        .expect("the daemon's socket comes up");
+    let mut reader = BufReader::new(stream.try_clone().expect("clone"));
+    let mut writer = stream;
+    for line in [
+        r#"{"cmd":"inject","axis":"x","amplitude_a":0.05,"frequency_hz":120}"#,
+        r#"{"cmd":"set_speed","speed_rpm":2500,"accel_rpm_per_s":3000}"#,
+    ] {
+        writeln!(writer, "{line}").expect("send");
+        let mut reply = String::new();
+        reader.read_line(&mut reply).expect("reply");
+        assert!(reply.contains("\"ok\":true"), "{line}: {reply}");
+    }
+    assert!(child.wait().expect("exits").success());
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("JSON");
+    assert_eq!(s["recording"]["steps_lost"], 0, "{}", s["recording"]);
+    assert_eq!(s["recording"]["steps_recorded"], s["steps"]);
+    assert_eq!(s["events"].as_array().expect("events").len(), 2);
+    let replay_summary = dir.join("replay.json");
+    let replay = run(&["--replay", file.to_str().expect("utf8")], &replay_summary);
+    assert_eq!(replay["identical"], true, "{replay}");
+    assert_eq!(replay["sensor_digest"], s["sensor_digest"]);
+    assert_eq!(replay["steps"], s["steps"]);
+
+    // The same file cut short, with bytes overwritten, or not MCAP at all: a clear error each.
+    let bytes = std::fs::read(&file).expect("recording");
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).expect("write");
+    let mut damaged = bytes.clone();
+    let middle = damaged.len() / 2;
+    damaged[middle..middle + 64].fill(0);
+    let corrupt = dir.join("corrupt.mcap");
+    std::fs::write(&corrupt, &damaged).expect("write");
+    let text = dir.join("text.mcap");
+    std::fs::write(&text, "not a recording\n").expect("write");
+    for (path, says) in [
+        (&cut, "truncated"),
+        (&corrupt, "corrupt"),
+        (&text, "not an MCAP file"),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_rotorhild"))
+            .arg("--replay")
+            .arg(path)
+            .output()
+            .expect("runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{}: {err}", path.display());
+        assert!(
+            err.contains(says) && err.contains(&path.display().to_string()),
+            "{err}"
+        );
+    }
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn a_replay_on_another_rig_is_refused_before_it_starts() {
+    let dir = scratch("rig");
+    let file = dir.join("run.mcap");
+    run(
+        &[
+            "--mode",
+            "lockstep",
+            "--steps",
+            "200",
+            "--record",
+            file.to_str().expect("utf8"),
+        ],
+        &dir.join("s.json"),
+    );
+    let rig = dir.join("rig.toml");
+    // The built-in rig with another unbalance, its rotor file beside it.
+    let other = include_str!("../../../config/rk4-amb.toml")
+        .replace("magnitude_kg_m = 2.3e-5", "magnitude_kg_m = 2.4e-5");
+    std::fs::write(&rig, other).expect("rig");
+    std::fs::write(
+        dir.join("rk4-rotor.txt"),
+        include_str!("../../../config/rk4-rotor.txt"),
+    )
+    .expect("rotor");
+    let out = Command::new(env!("CARGO_BIN_EXE_rotorhild"))
+        .arg("--replay")
+        .arg(&file)
+        .arg("--config")
+        .arg(&rig)
+        .output()
+        .expect("runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("fingerprint"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}

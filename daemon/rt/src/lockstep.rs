@@ -53,7 +53,7 @@ impl CommandSource for InternalController {
 }
 
 /// A change that takes effect at a step boundary.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum Event {
     /// Ramp to a speed at an acceleration (0 jumps).
@@ -93,7 +93,7 @@ struct Injection {
 }
 
 /// An event and the step at whose start it applies.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ScheduledEvent {
     pub step: u64,
     #[serde(flatten)]
@@ -149,9 +149,9 @@ pub struct Stepper<'p> {
     steps: u64,
     unlogged_events: u64,
     injection: Option<Injection>,
-    /// The current injected at the last step, and the command it was added to.
-    last_injected_a: f64,
-    last_applied: Command,
+    /// The last step's command (before injection) and what was injected on which axis.
+    last_command: Command,
+    last_injection: (CurrentAxis, f64),
 }
 
 /// Control-API events a run can log (beyond its scheduled ones) without allocating.
@@ -183,8 +183,8 @@ impl<'p> Stepper<'p> {
             stats: RunStats::default(),
             steps: 0,
             injection: None,
-            last_injected_a: 0.0,
-            last_applied: Command::default(),
+            last_command: Command::default(),
+            last_injection: (CurrentAxis::X, 0.0),
         }
     }
 
@@ -249,15 +249,11 @@ impl<'p> Stepper<'p> {
                 }
             }
         }
-        let mut applied = self.sink.command_for(k);
-        let (axis, w) = self.injected_at(k);
-        match axis {
-            CurrentAxis::X => applied.current_x_a += w,
-            CurrentAxis::Y => applied.current_y_a += w,
-        }
-        self.last_injected_a = w;
-        self.last_applied = applied;
-        self.plant.step(state, &applied);
+        let command = self.sink.command_for(k);
+        let injection = self.injected_at(k);
+        self.last_command = command;
+        self.last_injection = injection;
+        self.plant.step(state, &with_injection(command, injection));
         self.steps += 1;
         readings
     }
@@ -277,10 +273,11 @@ impl<'p> Stepper<'p> {
         state.step
     }
 
-    /// The command the last step applied (the controller's answer plus any injection) and the
-    /// injected part of it (A).
-    pub fn last_applied(&self) -> (Command, f64) {
-        (self.last_applied, self.last_injected_a)
+    /// The last step's command as the sink gave it (the controller's answer, held or safe),
+    /// and the current injected on top of it on which axis (A); the plant got
+    /// [`with_injection`] of the two.
+    pub fn last_command(&self) -> (Command, (CurrentAxis, f64)) {
+        (self.last_command, self.last_injection)
     }
 
     /// Statistics so far (rms computed).
@@ -337,6 +334,15 @@ pub fn run_lockstep(
         stepper.tick(state, source, observe);
     }
     stepper.finish(state)
+}
+
+/// The command a step applies: `command` with the injected current added on its axis.
+pub fn with_injection(mut command: Command, (axis, w): (CurrentAxis, f64)) -> Command {
+    match axis {
+        CurrentAxis::X => command.current_x_a += w,
+        CurrentAxis::Y => command.current_y_a += w,
+    }
+    command
 }
 
 /// Applies one event to the plant state (an injection is the [`Stepper`]'s, and does nothing

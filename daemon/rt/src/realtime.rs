@@ -140,8 +140,16 @@ pub fn setup_current_thread(options: &RealtimeOptions) -> SetupReport {
     report
 }
 
+/// Sees every step after it was stepped (a recorder): must neither block nor allocate.
+pub trait StepObserver {
+    /// `readings` were sensed at the start of the step; `state` is after it.
+    fn stepped(&mut self, readings: &SensorReadings, stepper: &Stepper<'_>, state: &PlantState);
+}
+
 /// The loop's links to the other threads, each optional and none blocking.
 pub struct LoopLinks<'a> {
+    /// Sees every step (a recorder); a `RefCell` because the links are shared by reference.
+    pub observer: Option<&'a std::cell::RefCell<dyn StepObserver + 'a>>,
     /// Receives a snapshot every `status_every` steps (dropped if the receiver is behind).
     pub status: Option<&'a crossbeam_channel::Sender<Status>>,
     /// The control API: serviced at every step boundary, fed snapshots for `stats`.
@@ -168,6 +176,9 @@ impl LoopLinks<'_> {
         missed: u64,
         wall_ns: u64,
     ) {
+        if let Some(o) = self.observer {
+            o.borrow_mut().stepped(readings, stepper, state);
+        }
         if self.status_every == 0 || !k.is_multiple_of(self.status_every) {
             return;
         }

@@ -23,7 +23,9 @@ use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
 use serde::Serialize;
 
-use crate::lockstep::{CurrentAxis, Event, InternalController, LockstepOptions, Stepper};
+use crate::lockstep::{
+    with_injection, CurrentAxis, Event, InternalController, LockstepOptions, Stepper,
+};
 
 /// What to inject and how long to wait and measure at each frequency.
 #[derive(Debug, Clone, PartialEq)]
@@ -119,7 +121,9 @@ pub fn run_sweep(plant: &Plant, controller: Controller, s: &SweepSettings) -> Ve
         let step_angle = std::f64::consts::TAU * periods as f64 / n as f64;
         for j in 0..n {
             let r = stepper.tick(&mut state, &mut source, &mut |_, _| {});
-            let (applied, injected) = stepper.last_applied();
+            let (command, injection) = stepper.last_command();
+            let applied = with_injection(command, injection);
+            let injected = injection.1;
             let (sensor, command) = match s.axis {
                 CurrentAxis::X => (r.amb_x.value_m, applied.current_x_a),
                 CurrentAxis::Y => (r.amb_y.value_m, applied.current_y_a),

@@ -4,6 +4,7 @@
 mod bode_cmd;
 mod campbell_cmd;
 mod ctl_cmd;
+mod export_cmd;
 mod heatmap;
 mod model_args;
 mod modes_cmd;
@@ -44,6 +45,8 @@ enum Command {
     Simulate(simulate_cmd::SimulateArgs),
     /// Stepped-sine identification on the daemon's loop, beside the model (figs. 2.12, 5.1).
     Sweep(sweep_cmd::SweepArgs),
+    /// A recording (rotorhild --record) as CSV.
+    Export(export_cmd::ExportArgs),
 }
 
 fn main() -> ExitCode {
@@ -57,6 +60,7 @@ fn main() -> ExitCode {
         Command::Tune(args) => tune_cmd::run(&mut out, &args),
         Command::Simulate(args) => simulate_cmd::run(&mut out, &args),
         Command::Sweep(args) => sweep_cmd::run(&mut out, &args),
+        Command::Export(args) => export_cmd::run(&mut out, &args),
     };
     // Whatever was produced is printed even on error; a closed pipe (`| head`) is not an error.
     let _ = std::io::stdout().write_all(out.as_bytes());

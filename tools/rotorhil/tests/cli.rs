@@ -228,3 +228,68 @@ fn sweep_json_follows_the_model_and_bad_ranges_are_refused() {
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("12000"));
 }
+
+#[test]
+fn export_writes_a_csv_row_per_recorded_step_with_exact_values() {
+    use rotorhil_plant::plant::{Command, Sample, SensorReadings};
+    use rotorhil_rt::lockstep::CurrentAxis;
+    let dir = scratch("export");
+    let file = dir.join("r.mcap");
+    let info = rotorhil_record::RunInfo {
+        format: rotorhil_record::FORMAT.to_owned(),
+        rig_source: "test".to_owned(),
+        rig_fingerprint: "0".repeat(64),
+        plant: "test".to_owned(),
+        step_ns: 50_000,
+        speed_rpm: 0.0,
+        input_delay_steps: 1,
+        controller: "none".to_owned(),
+        mode: "lockstep".to_owned(),
+        state_count: 2,
+    };
+    let (mut port, recorder) = rotorhil_record::start(&file, &info).expect("starts");
+    for k in 0..5u64 {
+        let r = SensorReadings {
+            step: k,
+            time_ns: k * 50_000,
+            amb_x: Sample {
+                code: k as i32,
+                value_m: 0.1 + k as f64 * 1e-7,
+            },
+            ..SensorReadings::default()
+        };
+        let c = Command {
+            current_x_a: 1.0 / 3.0,
+            current_y_a: -0.0,
+        };
+        port.push(&r, c, (CurrentAxis::Y, 0.25), &[k as f64, -1.5]);
+    }
+    let outcome = recorder.finish(port, &[], "digest").expect("finishes");
+    assert_eq!((outcome.steps_recorded, outcome.steps_lost), (5, 0));
+    let out = rotorhil(&["export", file.to_str().expect("utf8"), "--csv", "--state"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).expect("utf-8");
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 6, "a header and 5 rows");
+    assert!(
+        lines[0].ends_with("injected_axis,injected_a,x0,x1"),
+        "{}",
+        lines[0]
+    );
+    let row: Vec<&str> = lines[4].split(',').collect();
+    assert_eq!(row[0], "3");
+    assert_eq!(
+        row[2].parse::<f64>().expect("amb_x").to_bits(),
+        (0.1 + 3.0 * 1e-7f64).to_bits()
+    );
+    assert_eq!(
+        row[16].parse::<f64>().expect("command").to_bits(),
+        (1.0f64 / 3.0).to_bits()
+    );
+    assert_eq!(&row[18..], &["y", "0.25", "3", "-1.5"]);
+    std::fs::remove_dir_all(dir).ok();
+}

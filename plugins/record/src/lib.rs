@@ -1,0 +1,56 @@
+//! rotorhil recordings: every step's sensor frame, the command the step applied and the plant
+//! state, in an MCAP file that Foxglove and PlotJuggler open (JSON messages with JSON schemas,
+//! zstd chunks, log time = simulated time).
+//!
+//! The real-time side ([`RecordPort`]) only copies a step into a preallocated batch and swaps
+//! full batches with a writer thread over bounded channels: no allocation, no lock, no I/O.
+//! When the writer falls behind and no empty batch is left, the step is dropped and counted,
+//! and the count is written into the file and reported: nothing is lost silently.
+//!
+//! Topics: `/rotorhil/sensors`, `/rotorhil/command`, `/rotorhil/state`; metadata records
+//! `rotorhil.run` (at the start: rig, fingerprint, step, speed, delay) and
+//! `rotorhil.summary` (at the end: steps, losses, events, the sensor digest). [`read`] reads a
+//! file back for replay and export, with a clear error for a truncated or corrupt one.
+
+mod messages;
+mod reader;
+mod writer;
+
+pub use messages::{CommandMsg, RunInfo, SensorMsg, StateMsg, Summary, FORMAT};
+pub use reader::{read, Recording};
+pub use writer::{start, RecordPort, Recorder, RecordingOutcome};
+
+/// A fingerprint of a rig as parsed (its spec and rotor, every value exact): a replay on
+/// another rig could not give the same bits, so it is refused up front.
+pub fn rig_fingerprint(rig: &rotorhil_plant::rig::Rig) -> String {
+    let text = format!("{:?}\n{:?}", rig.spec, rig.rotor);
+    blake3::hash(text.as_bytes()).to_hex().to_string()
+}
+
+/// Errors of writing or reading a recording, each naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error("{path}: {what}: {source}")]
+    Io {
+        path: String,
+        what: &'static str,
+        source: std::io::Error,
+    },
+    #[error("{path}: {what}: {source}")]
+    Mcap {
+        path: String,
+        what: &'static str,
+        source: mcap::McapError,
+    },
+    #[error("{path}: {message}")]
+    Content { path: String, message: String },
+}
+
+impl RecordError {
+    fn content(path: &str, message: impl Into<String>) -> Self {
+        RecordError::Content {
+            path: path.to_owned(),
+            message: message.into(),
+        }
+    }
+}
