@@ -6,8 +6,15 @@
 //!   `rotorhil-ctrl` (controller B) in a child process answering it: sensor → controller →
 //!   command.
 //!
-//! Each in two flavours: busy-poll, and blocking on the iceoryx2 event (the WaitSet path).
-//! The ratio rotorhil / bare is the transport's own overhead.
+//! Each in two flavours: busy-poll, and blocking on the iceoryx2 event. Both sides of both
+//! measurements wait the same way: `Listener::timed_wait` (1 ms on the daemon's end, 10 ms on
+//! the echo's), a blocking `recvfrom` on the listener's unix datagram socket. The ratio
+//! rotorhil / bare is the transport's own overhead.
+//!
+//! The event-wait figures depend on where the scheduler puts the two processes: on one CPU a
+//! wake-up is a local context switch (~8 µs a round trip on a 2-vCPU VM); on two, each one
+//! wakes a halted vCPU (~50–80 µs). `--pin same|split` fixes the placement for both
+//! measurements, so runs compare like for like.
 
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -20,7 +27,7 @@ use rotorhil_iceoryx2::{CommandFrame, DaemonTransport, Endpoint, SensorFrame};
 use rotorhil_plant::plant::SensorReadings;
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::CommandSource;
-use rotorhil_rt::realtime::now_ns;
+use rotorhil_rt::realtime::{now_ns, OverrunPolicy, RealtimeOptions};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -43,6 +50,13 @@ struct Args {
     /// Internal: run as the bare CAN echo side on this interface.
     #[arg(long, hide = true)]
     can_pong: Option<String>,
+    /// Measure one flavour only: `busy` (busy-poll) or `event` (event wait).
+    #[arg(long, value_parser = ["busy", "event"])]
+    only: Option<String>,
+    /// Pin this process to CPU 0 and the echo / controller process to CPU 0 (`same`) or CPU 1
+    /// (`split`). Busy-poll on one CPU is meaningless: use it with `--only event`.
+    #[arg(long, value_parser = ["same", "split"])]
+    pin: Option<String>,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -69,15 +83,30 @@ fn main() -> anyhow::Result<()> {
         );
         return Ok(());
     }
+    let pin = match args.pin.as_deref() {
+        Some("same") => Some(Pin { own: 0, child: 0 }),
+        Some("split") => Some(Pin { own: 0, child: 1 }),
+        _ => None,
+    };
+    if let Some(p) = pin {
+        p.cpu(p.own)?;
+    }
     println!(
-        "round trip over iceoryx2, {} iterations each, this machine ({} CPUs)",
+        "round trip over iceoryx2, {} iterations each, this machine ({} CPUs){}",
         args.iterations,
-        std::thread::available_parallelism().map_or(0, |n| n.get())
+        std::thread::available_parallelism().map_or(0, |n| n.get()),
+        pin.map_or(String::new(), |p| format!(
+            ", pinned: this process on CPU {}, the other on CPU {}",
+            p.own, p.child
+        ))
     );
     for busy in [true, false] {
+        if args.only.as_deref().is_some_and(|o| (o == "busy") != busy) {
+            continue;
+        }
         let flavour = if busy { "busy-poll" } else { "event wait" };
-        let bare = bare_ping(args.iterations, busy)?;
-        let ours = rotorhil_round_trip(args.iterations, busy)?;
+        let bare = bare_ping(args.iterations, busy, pin)?;
+        let ours = rotorhil_round_trip(args.iterations, busy, pin)?;
         print_line(&format!("bare ping-pong, {flavour}"), &bare);
         print_line(
             &format!("rotorhil sensor→controller→command, {flavour}"),
@@ -109,6 +138,42 @@ fn print_line(name: &str, h: &Histogram<u64>) {
 
 fn prefix(tag: &str) -> String {
     format!("rtbench{}{tag}", std::process::id())
+}
+
+/// CPUs of this process and of the process it measures against.
+#[derive(Debug, Clone, Copy)]
+struct Pin {
+    own: usize,
+    child: usize,
+}
+
+impl Pin {
+    fn cpu(&self, cpu: usize) -> anyhow::Result<()> {
+        let report = rotorhil_rt::realtime::setup_current_thread(&RealtimeOptions {
+            period_ns: 0,
+            spin_ns: 0,
+            fifo_priority: None,
+            cpu: Some(cpu),
+            lock_memory: false,
+            overrun: OverrunPolicy::CountAndContinue,
+            max_steps: None,
+        });
+        match report.warnings.iter().find(|w| w.contains("CPU")) {
+            Some(w) => bail!("--pin: {w}"),
+            None => Ok(()),
+        }
+    }
+
+    /// Spawns `cmd` on the child's CPU (a child inherits the affinity of the thread that forks it).
+    fn spawn(pin: Option<Pin>, cmd: &mut Command) -> anyhow::Result<Child> {
+        let Some(p) = pin else {
+            return Ok(cmd.spawn()?);
+        };
+        p.cpu(p.child)?;
+        let child = cmd.spawn();
+        p.cpu(p.own)?;
+        Ok(child?)
+    }
 }
 
 struct KillOnDrop(Child);
@@ -225,12 +290,13 @@ fn pong(prefix: &str, busy: bool) -> anyhow::Result<()> {
             return Ok(());
         }
         if !busy {
+            // As `ControllerClient::next_frame` waits.
             let _ = ping_ready.timed_wait(|_| {}, Duration::from_millis(10));
         }
     }
 }
 
-fn bare_ping(iterations: u64, busy: bool) -> anyhow::Result<Histogram<u64>> {
+fn bare_ping(iterations: u64, busy: bool, pin: Option<Pin>) -> anyhow::Result<Histogram<u64>> {
     let p = prefix(if busy { "bb" } else { "be" });
     let ports = bare_ports(&p)?;
     let mut cmd = Command::new(std::env::current_exe()?);
@@ -238,7 +304,7 @@ fn bare_ping(iterations: u64, busy: bool) -> anyhow::Result<Histogram<u64>> {
     if busy {
         cmd.arg("--busy");
     }
-    let _child = KillOnDrop(cmd.spawn().context("starting the echo process")?);
+    let _child = KillOnDrop(Pin::spawn(pin, &mut cmd).context("starting the echo process")?);
     let mut h = histogram();
     // Warm up until the echo answers, then measure.
     let deadline = Instant::now() + Duration::from_secs(10);
@@ -265,9 +331,10 @@ fn bare_ping(iterations: u64, busy: bool) -> anyhow::Result<Histogram<u64>> {
                 continue;
             }
             if !busy {
+                // As the daemon's `await_answer` waits.
                 let _ = ports
                     .pong_ready
-                    .timed_wait(|_| {}, Duration::from_millis(10));
+                    .timed_wait(|_| {}, Duration::from_millis(1));
             }
         }
         let t1 = now_ns();
@@ -314,7 +381,11 @@ fn measure(
     Ok(h)
 }
 
-fn rotorhil_round_trip(iterations: u64, busy: bool) -> anyhow::Result<Histogram<u64>> {
+fn rotorhil_round_trip(
+    iterations: u64,
+    busy: bool,
+    pin: Option<Pin>,
+) -> anyhow::Result<Histogram<u64>> {
     let p = prefix(if busy { "rb" } else { "re" });
     let endpoint = Endpoint {
         rig: "rk4".into(),
@@ -336,8 +407,7 @@ fn rotorhil_round_trip(iterations: u64, busy: bool) -> anyhow::Result<Histogram<
         cmd.arg("--busy-poll");
     }
     let _child = KillOnDrop(
-        cmd.spawn()
-            .with_context(|| format!("starting {}", ctrl.display()))?,
+        Pin::spawn(pin, &mut cmd).with_context(|| format!("starting {}", ctrl.display()))?,
     );
     if !transport.wait_for_controller(Duration::from_secs(10)) {
         bail!("rotorhil-ctrl did not connect");
