@@ -6,6 +6,7 @@ mod campbell_cmd;
 mod ctl_cmd;
 mod export_cmd;
 mod heatmap;
+mod latency_cmd;
 mod model_args;
 mod modes_cmd;
 mod plot;
@@ -47,6 +48,8 @@ enum Command {
     Sweep(sweep_cmd::SweepArgs),
     /// A recording (rotorhild --record) as CSV.
     Export(export_cmd::ExportArgs),
+    /// Latency percentiles and distribution plots from rotorhild's .hlog files.
+    Latency(latency_cmd::LatencyArgs),
 }
 
 fn main() -> ExitCode {
@@ -61,6 +64,7 @@ fn main() -> ExitCode {
         Command::Simulate(args) => simulate_cmd::run(&mut out, &args),
         Command::Sweep(args) => sweep_cmd::run(&mut out, &args),
         Command::Export(args) => export_cmd::run(&mut out, &args),
+        Command::Latency(args) => latency_cmd::run(&mut out, &args),
     };
     // Whatever was produced is printed even on error; a closed pipe (`| head`) is not an error.
     let _ = std::io::stdout().write_all(out.as_bytes());
