@@ -127,6 +127,14 @@ pub struct Args {
     /// the real-time thread; any step it could not keep is counted and reported).
     #[arg(long, value_name = "FILE", conflicts_with = "replay")]
     pub record: Option<PathBuf>,
+    /// Stepped-sine injection like the rig's analyser, AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS
+    /// (e.g. x:0.1:10:800:30): log-spaced frequencies from step 0, `--sweep-dwell-s` each, on
+    /// top of the controller's command. Record it and read it with `rotorhil sweep --recording`.
+    #[arg(long, value_name = "SPEC")]
+    pub sine_sweep: Option<String>,
+    /// Time at each sweep frequency (s): the first half settles, the second is measured.
+    #[arg(long, default_value_t = 1.2)]
+    pub sweep_dwell_s: f64,
     /// Re-run a recording's command stream (and events) on the plant and check that it gives
     /// the recorded sensor stream bit for bit; exits non-zero at the first difference.
     #[arg(long, value_name = "FILE")]

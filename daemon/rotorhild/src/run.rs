@@ -68,9 +68,16 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         },
         max_steps: None,
     };
-    let steps = args.steps.or(args
-        .duration
-        .map(|d| d.as_nanos().div_ceil(u128::from(step_ns)) as u64));
+    let sweep_events = match &args.sine_sweep {
+        Some(spec) => sine_sweep_events(spec, args.sweep_dwell_s, step_ns)?,
+        None => Vec::new(),
+    };
+    let steps = args
+        .steps
+        .or(args
+            .duration
+            .map(|d| d.as_nanos().div_ceil(u128::from(step_ns)) as u64))
+        .or(sweep_events.last().map(|e| e.step + 1));
     if args.bare_loop {
         return bare_loop(args, &rt_options, steps.unwrap_or(20_000 * 10));
     }
@@ -141,7 +148,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let options = LockstepOptions {
         steps: steps.unwrap_or(u64::MAX),
         input_delay_steps: args.input_delay_steps,
-        events: Vec::new(),
+        events: sweep_events,
         max_current_a: max_current,
         answer_stride_steps: source.answer_stride_steps(),
         safe_action: match rig.spec.daemon.missing_command_action {
@@ -409,6 +416,67 @@ fn can_source(args: &Args, spec: &str, rig: &Rig) -> anyhow::Result<(Source, Str
             "external:socketcan:{iface} ({layout:?}, divider {divider}, bus load {:.0} %)",
             load * 100.0
         ),
+    ))
+}
+
+/// `--sine-sweep AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS` as scheduled injection events.
+fn sine_sweep_events(
+    spec: &str,
+    dwell_s: f64,
+    step_ns: u64,
+) -> anyhow::Result<Vec<rotorhil_rt::lockstep::ScheduledEvent>> {
+    use rotorhil_rt::lockstep::CurrentAxis;
+    let parts: Vec<&str> = spec.split(':').collect();
+    let [axis, amplitude, from, to, points] = parts.as_slice() else {
+        bail!("--sine-sweep {spec}: expected AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS, e.g. x:0.1:10:800:30");
+    };
+    let axis = match *axis {
+        "x" => CurrentAxis::X,
+        "y" => CurrentAxis::Y,
+        other => bail!("--sine-sweep {spec}: axis `{other}` is not x or y"),
+    };
+    let num = |name: &str, t: &str| -> anyhow::Result<f64> {
+        t.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite() && *v > 0.0)
+            .ok_or_else(|| {
+                anyhow::anyhow!("--sine-sweep {spec}: {name} `{t}` is not a positive number")
+            })
+    };
+    let (amplitude, from, to) = (
+        num("amplitude", amplitude)?,
+        num("FROM_HZ", from)?,
+        num("TO_HZ", to)?,
+    );
+    let nyquist = 0.5e9 / step_ns as f64;
+    ensure!(
+        amplitude <= rotorhil_rt::control::MAX_INJECTION_A,
+        "--sine-sweep {spec}: amplitude {amplitude} A is above {} A",
+        rotorhil_rt::control::MAX_INJECTION_A
+    );
+    ensure!(
+        from <= to && to < nyquist,
+        "--sine-sweep {spec}: expected FROM_HZ <= TO_HZ < {nyquist} Hz (the loop's Nyquist frequency)"
+    );
+    let points: usize = points
+        .parse()
+        .ok()
+        .filter(|p| (1..=10_000).contains(p))
+        .ok_or_else(|| {
+            anyhow::anyhow!("--sine-sweep {spec}: POINTS `{points}` is not 1 to 10000")
+        })?;
+    ensure!(
+        dwell_s.is_finite() && dwell_s > 0.0,
+        "--sweep-dwell-s {dwell_s} must be positive"
+    );
+    let dwell_steps = ((dwell_s * 1e9) / step_ns as f64).round().max(20.0) as u64;
+    Ok(rotorhil_rt::sine_sweep::schedule(
+        axis,
+        amplitude,
+        from,
+        to,
+        points,
+        dwell_steps,
     ))
 }
 

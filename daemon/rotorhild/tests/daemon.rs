@@ -118,6 +118,23 @@ fn bad_arguments_are_refused_with_the_value() {
         .expect("runs");
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("ten"));
+    for (sweep, named) in [
+        ("z:0.1:10:800:30", "axis `z`"),
+        ("x:9:10:800:30", "amplitude 9"),
+        ("x:0.1:10:12000:30", "Nyquist"),
+        ("x:0.1:10:800", "AXIS:AMPLITUDE_A"),
+        ("x:0.1:10:800:0", "POINTS `0`"),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_rotorhild"))
+            .args(["--mode", "lockstep", "--quiet", "--sine-sweep", sweep])
+            .output()
+            .expect("runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(named),
+            "{sweep}: {err}"
+        );
+    }
     // CAN transport options are checked before any socket is opened (this host has no CAN).
     for (transport, named) in [
         ("socketcan:vcan0,packed=9", "packed=9"),

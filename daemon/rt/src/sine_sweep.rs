@@ -206,3 +206,103 @@ impl DiscreteLoopModel {
         Ok((y, y / u))
     }
 }
+
+/// The steps of a stepped-sine schedule: `points` log-spaced frequencies from `from_hz` to
+/// `to_hz`, `dwell_steps` each, from step 0, then the injection off. For the daemon's
+/// `--sine-sweep`; [`analyse`] reads the response back off its recording.
+pub fn schedule(
+    axis: CurrentAxis,
+    amplitude_a: f64,
+    from_hz: f64,
+    to_hz: f64,
+    points: usize,
+    dwell_steps: u64,
+) -> Vec<crate::lockstep::ScheduledEvent> {
+    let ratio = if points > 1 {
+        (to_hz / from_hz).powf(1.0 / (points - 1) as f64)
+    } else {
+        1.0
+    };
+    let mut events: Vec<crate::lockstep::ScheduledEvent> = (0..points)
+        .map(|i| crate::lockstep::ScheduledEvent {
+            step: i as u64 * dwell_steps,
+            event: Event::InjectSine {
+                axis,
+                amplitude_a,
+                frequency_hz: from_hz * ratio.powi(i as i32),
+            },
+        })
+        .collect();
+    events.push(crate::lockstep::ScheduledEvent {
+        step: points as u64 * dwell_steps,
+        event: Event::InjectSine {
+            axis,
+            amplitude_a: 0.0,
+            frequency_hz: 0.0,
+        },
+    });
+    events
+}
+
+/// The responses in recorded signals (indexed by step): for each injection on `axis` in
+/// `events`, the second half of its span (the first half lets the transient settle) is fitted
+/// at its frequency ([`crate::unbalance_run::fit_phasor`], exact over any window), giving
+/// `y/w` and `y/u` as [`run_sweep`] does. Spans shorter than 10 steps are skipped.
+pub fn analyse(
+    sensor_m: &[f64],
+    applied_a: &[f64],
+    injected_a: &[f64],
+    events: &[crate::lockstep::ScheduledEvent],
+    axis: CurrentAxis,
+    step_s: f64,
+) -> Vec<SweepPoint> {
+    use crate::unbalance_run::fit_phasor;
+    let n = sensor_m.len().min(applied_a.len()).min(injected_a.len()) as u64;
+    let starts: Vec<u64> = events
+        .iter()
+        .filter(|e| matches!(e.event, Event::InjectSine { .. }))
+        .map(|e| e.step)
+        .collect();
+    let mut out = Vec::new();
+    for e in events {
+        let Event::InjectSine {
+            axis: a,
+            amplitude_a,
+            frequency_hz,
+        } = e.event
+        else {
+            continue;
+        };
+        if a != axis || amplitude_a == 0.0 || frequency_hz <= 0.0 {
+            continue;
+        }
+        let end = starts
+            .iter()
+            .copied()
+            .filter(|&s| s > e.step)
+            .min()
+            .unwrap_or(n)
+            .min(n);
+        let begin = e.step + (end.saturating_sub(e.step)) / 2;
+        if end <= begin + 10 {
+            continue;
+        }
+        let omega = std::f64::consts::TAU * frequency_hz;
+        let series = |v: &[f64]| -> Vec<(f64, f64)> {
+            (begin..end)
+                .map(|k| ((k - e.step) as f64 * step_s, v[k as usize]))
+                .collect()
+        };
+        let (y, u, w) = (
+            fit_phasor(&series(sensor_m), omega),
+            fit_phasor(&series(applied_a), omega),
+            fit_phasor(&series(injected_a), omega),
+        );
+        out.push(SweepPoint {
+            frequency_hz,
+            closed_loop: y / w,
+            open_loop: y / u,
+        });
+    }
+    out
+}

@@ -98,8 +98,10 @@ fn options(steps: u64, events: Vec<ScheduledEvent>, max_current_a: f64) -> Locks
 }
 
 /// Least-squares fit of `c₀ + c₁ t + a cos(Ωt) + b sin(Ωt)` (the trend absorbs a slow drift,
-/// such as an integrator still pulling the rotor up against gravity).
-pub fn fit_harmonic(samples: &[(f64, f64)], omega_rad_per_s: f64) -> Harmonic {
+/// such as an integrator still pulling the rotor up against gravity), as the phasor
+/// `P = a − j b` (so the signal is `Re(P e^{jΩt})` plus the trend); NaN where the fit is
+/// singular. Exact for a sinusoid over any window, whole number of periods or not.
+pub fn fit_phasor(samples: &[(f64, f64)], omega_rad_per_s: f64) -> nalgebra::Complex<f64> {
     let mut ata = nalgebra::Matrix4::<f64>::zeros();
     let mut atb = nalgebra::Vector4::<f64>::zeros();
     for &(t, v) in samples {
@@ -109,14 +111,18 @@ pub fn fit_harmonic(samples: &[(f64, f64)], omega_rad_per_s: f64) -> Harmonic {
         atb += row * v;
     }
     match ata.lu().solve(&atb) {
-        Some(p) => Harmonic {
-            amplitude_m: p[2].hypot(p[3]),
-            phase_deg: p[3].atan2(p[2]).to_degrees(),
-        },
-        None => Harmonic {
-            amplitude_m: f64::NAN,
-            phase_deg: f64::NAN,
-        },
+        Some(p) => nalgebra::Complex::new(p[2], -p[3]),
+        None => nalgebra::Complex::new(f64::NAN, f64::NAN),
+    }
+}
+
+/// The 1× harmonic of `samples` at `omega_rad_per_s` ([`fit_phasor`]).
+pub fn fit_harmonic(samples: &[(f64, f64)], omega_rad_per_s: f64) -> Harmonic {
+    let p = fit_phasor(samples, omega_rad_per_s);
+    let (a, b) = (p.re, -p.im);
+    Harmonic {
+        amplitude_m: a.hypot(b),
+        phase_deg: b.atan2(a).to_degrees(),
     }
 }
 

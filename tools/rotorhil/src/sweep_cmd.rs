@@ -66,6 +66,10 @@ pub struct SweepArgs {
     /// Keep the disk unbalance while rotating (its 1× response disturbs the measurement).
     #[arg(long)]
     pub keep_unbalance: bool,
+    /// Read the response off a recording (`rotorhild --sine-sweep … --record FILE`) instead
+    /// of running the sweep; its injections give the frequencies, its speed the model's speed.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub recording: Option<PathBuf>,
     /// Write the points as CSV.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
@@ -146,26 +150,37 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
     let frequencies: Vec<f64> = (0..args.points)
         .map(|k| args.from_hz * ratio.powi(k as i32))
         .collect();
-    let points: Vec<SweepPoint> = run_sweep(
-        &plant,
-        controller,
-        &SweepSettings {
-            axis,
-            amplitude_a: args.amplitude_a,
-            frequencies_hz: frequencies,
-            speed_rpm: args.speed_rpm,
-            settle_s: args.settle_s,
-            measure_s: args.measure_s,
-            max_current_a: max_current,
-            keep_unbalance: args.keep_unbalance,
-        },
+    let (points, speed_rpm): (Vec<SweepPoint>, f64) = match &args.recording {
+        Some(path) => (from_recording(path, axis)?, recorded_speed(path)?),
+        None => (
+            run_sweep(
+                &plant,
+                controller,
+                &SweepSettings {
+                    axis,
+                    amplitude_a: args.amplitude_a,
+                    frequencies_hz: frequencies,
+                    speed_rpm: args.speed_rpm,
+                    settle_s: args.settle_s,
+                    measure_s: args.measure_s,
+                    max_current_a: max_current,
+                    keep_unbalance: args.keep_unbalance,
+                },
+            ),
+            args.speed_rpm,
+        ),
+    };
+    anyhow::ensure!(
+        !points.is_empty(),
+        "no sine injection on axis {} to measure (record a run with rotorhild --sine-sweep)",
+        args.axis
     );
     let mech = MechanicalModel::finite_element(&rig, Supports::Supported, false)?;
     let continuous = match args.loop_choice {
         LoopChoice::Closed => Lti::closed_loop(&mech, &rig, &spec)?,
         LoopChoice::Open => Lti::open_loop(&mech, &rig)?,
     };
-    let discrete = DiscreteLoopModel::new(&rig, &controller, args.speed_rpm)?;
+    let discrete = DiscreteLoopModel::new(&rig, &controller, speed_rpm)?;
     let model_at = |f: f64| -> anyhow::Result<Complex<f64>> {
         let (closed, open) = discrete.response(axis, f)?;
         Ok(match args.loop_choice {
@@ -174,16 +189,21 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
         })
     };
     let freqs: Vec<f64> = points.iter().map(|p| p.frequency_hz).collect();
-    let omega = args.speed_rpm * RAD_PER_S_PER_RPM;
+    let omega = speed_rpm * RAD_PER_S_PER_RPM;
     let cont = continuous.frequency_response(
         Signal::AmbCurrent(plane),
         Signal::AmbSensor(plane),
         omega,
         &freqs,
     )?;
-    // The model curves of the plot, dense.
+    // The model curves of the plot, dense over the measured range.
+    let (lo, hi) = (
+        freqs[0].min(freqs[freqs.len() - 1]),
+        freqs[0].max(freqs[freqs.len() - 1]),
+    );
+    let hi = if hi > lo { hi } else { lo * 1.01 };
     let dense: Vec<f64> = (0..400)
-        .map(|k| args.from_hz * (args.to_hz / args.from_hz).powf(k as f64 / 399.0))
+        .map(|k| lo * (hi / lo).powf(k as f64 / 399.0))
         .collect();
     let dense_cont = continuous.frequency_response(
         Signal::AmbCurrent(plane),
@@ -278,6 +298,52 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
 
 /// A model curve point: frequency, discrete-loop and continuous responses.
 type Curve = (f64, Complex<f64>, Complex<f64>);
+
+fn recorded_speed(path: &std::path::Path) -> anyhow::Result<f64> {
+    Ok(rotorhil_record::read(path, false)?.info.speed_rpm)
+}
+
+/// The sweep points of a recording's injections on `axis`.
+fn from_recording(path: &std::path::Path, axis: CurrentAxis) -> anyhow::Result<Vec<SweepPoint>> {
+    let rec = rotorhil_record::read(path, false)?;
+    anyhow::ensure!(
+        rec.summary.steps_lost == 0,
+        "{}: the recording lost {} steps; the fit needs every step",
+        path.display(),
+        rec.summary.steps_lost
+    );
+    let on_axis = |x: f64, y: f64| if axis == CurrentAxis::X { x } else { y };
+    let sensor: Vec<f64> = rec
+        .sensors
+        .iter()
+        .map(|s| on_axis(s.amb_x_m, s.amb_y_m))
+        .collect();
+    let injected: Vec<f64> = rec
+        .commands
+        .iter()
+        .map(|c| {
+            if c.injected_axis == axis {
+                c.injected_a
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let applied: Vec<f64> = rec
+        .commands
+        .iter()
+        .zip(&injected)
+        .map(|(c, w)| on_axis(c.current_x_a, c.current_y_a) + w)
+        .collect();
+    Ok(rotorhil_rt::sine_sweep::analyse(
+        &sensor,
+        &applied,
+        &injected,
+        &rec.summary.events,
+        axis,
+        rec.info.step_ns as f64 * 1e-9,
+    ))
+}
 
 fn figure(
     rows: &[Row],

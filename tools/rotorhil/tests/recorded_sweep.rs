@@ -1,0 +1,62 @@
+//! The analyser workflow end to end: `rotorhild --sine-sweep … --record` injects on top of the
+//! controller, and `rotorhil sweep --recording` reads the response off the recorded signals.
+//! On the built-in rig (sensor noise and a 16-bit converter included) it must follow the
+//! daemon loop's own model within 1 dB / 5° over 10–800 Hz.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+#[test]
+fn a_recorded_daemon_sweep_gives_the_model_response() {
+    let daemon = PathBuf::from(env!("CARGO_BIN_EXE_rotorhil")).with_file_name("rotorhild");
+    assert!(
+        daemon.exists(),
+        "{} is missing: build the workspace first",
+        daemon.display()
+    );
+    let dir = std::env::temp_dir().join(format!("rotorhil-recsweep-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let file = dir.join("sweep.mcap");
+    let out = Command::new(&daemon)
+        .args(["--mode", "lockstep", "--speed-rpm", "0", "--quiet"])
+        .args(["--sine-sweep", "y:0.2:10:800:8", "--sweep-dwell-s", "0.8"])
+        .arg("--record")
+        .arg(&file)
+        .arg("--control-socket")
+        .arg(dir.join("c.sock"))
+        .output()
+        .expect("rotorhild runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_rotorhil"))
+        .args(["sweep", "--axis", "y", "--json", "--recording"])
+        .arg(&file)
+        .output()
+        .expect("rotorhil runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let points = v["points"].as_array().expect("points");
+    assert_eq!(points.len(), 8);
+    for p in points {
+        let db =
+            p["measured_db"].as_f64().expect("dB") - p["model_discrete_db"].as_f64().expect("dB");
+        let mut deg = p["measured_phase_deg"].as_f64().expect("deg")
+            - p["model_discrete_phase_deg"].as_f64().expect("deg");
+        deg = (deg + 540.0).rem_euclid(360.0) - 180.0;
+        assert!(db.abs() < 1.0 && deg.abs() < 5.0, "{p}: {db} dB, {deg}°");
+    }
+    let f0 = points[0]["frequency_hz"].as_f64().expect("Hz");
+    let f7 = points[7]["frequency_hz"].as_f64().expect("Hz");
+    assert!(
+        (f0 - 10.0).abs() < 1e-9 && (f7 - 800.0).abs() < 1e-6,
+        "{f0} … {f7}"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
