@@ -61,6 +61,20 @@ pub struct Percentiles {
     pub max: u64,
 }
 
+impl Percentiles {
+    /// The percentiles of `h`: the summary's and `rotorhil latency report`'s, so the two agree.
+    pub fn of(h: &Histogram<u64>) -> Self {
+        Percentiles {
+            count: h.len(),
+            p50: h.value_at_quantile(0.5),
+            p90: h.value_at_quantile(0.9),
+            p99: h.value_at_quantile(0.99),
+            p999: h.value_at_quantile(0.999),
+            max: h.max(),
+        }
+    }
+}
+
 impl Default for Histograms {
     fn default() -> Self {
         Self::new()
@@ -89,15 +103,7 @@ impl Histograms {
 
     /// Percentiles of a metric.
     pub fn percentiles(&self, metric: Metric) -> Percentiles {
-        let h = self.get(metric);
-        Percentiles {
-            count: h.len(),
-            p50: h.value_at_quantile(0.5),
-            p90: h.value_at_quantile(0.9),
-            p99: h.value_at_quantile(0.99),
-            p999: h.value_at_quantile(0.999),
-            max: h.max(),
-        }
+        Percentiles::of(self.get(metric))
     }
 
     /// Adds every metric of `other` (same bounds, so it never fails).

@@ -14,6 +14,7 @@ use clap::{Args, Subcommand};
 use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
 use hdrhistogram::serialization::Deserializer;
 use hdrhistogram::Histogram;
+use rotorhil_rt::histograms::Percentiles;
 use serde::Serialize;
 
 use crate::plot::{write_svg, Axis, Figure, Panel, Series, SeriesStyle};
@@ -48,15 +49,12 @@ pub enum LatencyCommand {
     },
 }
 
-/// The percentiles of one metric, in its own unit (ns, or steps for `command_age_steps`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+/// The percentiles of one metric, in its own unit (ns, or steps for `command_age_steps`),
+/// computed as the daemon's summary computes them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct MetricPercentiles {
-    pub count: u64,
-    pub p50: u64,
-    pub p90: u64,
-    pub p99: u64,
-    pub p999: u64,
-    pub max: u64,
+    #[serde(flatten)]
+    pub percentiles: Percentiles,
     pub intervals: u64,
 }
 
@@ -69,14 +67,8 @@ pub struct Metric {
 
 impl Metric {
     fn percentiles(&self) -> MetricPercentiles {
-        let h = &self.histogram;
         MetricPercentiles {
-            count: h.len(),
-            p50: h.value_at_quantile(0.5),
-            p90: h.value_at_quantile(0.9),
-            p99: h.value_at_quantile(0.99),
-            p999: h.value_at_quantile(0.999),
-            max: h.max(),
+            percentiles: Percentiles::of(&self.histogram),
             intervals: self.intervals,
         }
     }
@@ -191,6 +183,7 @@ fn fmt(v: u64, scale: f64) -> String {
 
 fn row(out: &mut String, label: &str, name: &str, p: &MetricPercentiles) -> std::fmt::Result {
     let (u, s) = unit(name);
+    let p = &p.percentiles;
     writeln!(
         out,
         "{label:<34} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {u}",
@@ -349,7 +342,7 @@ pub fn run(out: &mut String, args: &LatencyArgs) -> anyhow::Result<()> {
             for (m, n) in &pairs {
                 row(out, &format!("{} (A)", m.name), &m.name, &m.percentiles())?;
                 row(out, &format!("{} (B)", n.name), &n.name, &n.percentiles())?;
-                let (pa, pb) = (m.percentiles(), n.percentiles());
+                let (pa, pb) = (m.percentiles().percentiles, n.percentiles().percentiles);
                 let ratio = |x: u64, y: u64| {
                     if pa.count == 0 || pb.count == 0 || x == 0 {
                         "-".to_owned()
