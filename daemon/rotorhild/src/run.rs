@@ -220,13 +220,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 let t1 = now_ns();
                 histograms.record(Metric::StepCompute, t1 - t0);
                 histograms.record(Metric::CommandAge, args.input_delay_steps as u64);
-                let (latency, send) = source.latency_sample();
-                if let Some(v) = latency {
-                    histograms.record(Metric::CommandLatency, v);
-                }
-                if let Some(v) = send {
-                    histograms.record(Metric::TransportSend, v);
-                }
+                histograms.record_sample(&source.latency_sample());
                 histograms.maybe_rotate(t1.saturating_sub(t_start));
                 k += 1;
                 links.after_step(
@@ -487,6 +481,7 @@ fn latency(h: &Histograms) -> Latency {
         command_latency_ns: h.percentiles(Metric::CommandLatency),
         command_age_steps: h.percentiles(Metric::CommandAge),
         transport_send_ns: h.percentiles(Metric::TransportSend),
+        controller_response_ns: h.percentiles(Metric::ControllerResponse),
     }
 }
 

@@ -75,7 +75,7 @@ impl CommandSource for Source {
         }
     }
 
-    fn latency_sample(&mut self) -> (Option<u64>, Option<u64>) {
+    fn latency_sample(&mut self) -> rotorhil_rt::lockstep::LatencySample {
         match self {
             Source::Internal(c) => c.latency_sample(),
             Source::Iceoryx2(t) => t.latency_sample(),

@@ -15,6 +15,7 @@ pub struct Latency {
     pub command_latency_ns: Percentiles,
     pub command_age_steps: Percentiles,
     pub transport_send_ns: Percentiles,
+    pub controller_response_ns: Percentiles,
 }
 
 /// What the transport to an external controller saw.

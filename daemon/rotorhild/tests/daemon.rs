@@ -88,6 +88,7 @@ fn lockstep_runs_repeat_and_realtime_equals_lockstep_with_delay_one() {
         "command_latency_ns",
         "command_age_steps",
         "transport_send_ns",
+        "controller_response_ns",
     ] {
         assert!(dir.join("h").join(format!("{m}.hlog")).exists(), "{m}.hlog");
     }

@@ -86,6 +86,19 @@ impl HistogramRecorder {
         self.active.record(metric, value);
     }
 
+    /// Records a transport's figures of one step.
+    pub fn record_sample(&mut self, s: &crate::lockstep::LatencySample) {
+        for (metric, value) in [
+            (Metric::CommandLatency, s.command_latency_ns),
+            (Metric::TransportSend, s.transport_send_ns),
+            (Metric::ControllerResponse, s.controller_response_ns),
+        ] {
+            if let Some(v) = value {
+                self.active.record(metric, v);
+            }
+        }
+    }
+
     /// Swaps the set when the interval is over; `now_ns` counts from the run's start.
     pub fn maybe_rotate(&mut self, now_ns: u64) {
         if now_ns.saturating_sub(self.interval_start_ns) < self.interval_ns {

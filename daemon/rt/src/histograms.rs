@@ -21,15 +21,21 @@ pub enum Metric {
     CommandAge,
     /// Time to hand the sensor frame to the transport, ns.
     TransportSend,
+    /// Sensor publish to the controller's own send time (the command frame's
+    /// `send_monotonic_ns`, the same `CLOCK_MONOTONIC`), ns: the controller's response alone,
+    /// not delayed by the daemon noticing the command (which, in lockstep with d = 1, it does
+    /// only after its own next step).
+    ControllerResponse,
 }
 
 impl Metric {
-    pub const ALL: [Metric; 5] = [
+    pub const ALL: [Metric; 6] = [
         Metric::StepCompute,
         Metric::WakeLateness,
         Metric::CommandLatency,
         Metric::CommandAge,
         Metric::TransportSend,
+        Metric::ControllerResponse,
     ];
 
     /// File and JSON name.
@@ -40,6 +46,7 @@ impl Metric {
             Metric::CommandLatency => "command_latency_ns",
             Metric::CommandAge => "command_age_steps",
             Metric::TransportSend => "transport_send_ns",
+            Metric::ControllerResponse => "controller_response_ns",
         }
     }
 }
@@ -47,7 +54,7 @@ impl Metric {
 /// All metrics of a run.
 #[derive(Debug, Clone)]
 pub struct Histograms {
-    pub h: [Histogram<u64>; 5],
+    pub h: [Histogram<u64>; 6],
 }
 
 /// Percentiles of one metric.
@@ -87,7 +94,7 @@ impl Histograms {
         let h =
             || Histogram::<u64>::new_with_bounds(1, MAX_VALUE, 3).expect("static bounds are valid");
         Histograms {
-            h: [h(), h(), h(), h(), h()],
+            h: [h(), h(), h(), h(), h(), h()],
         }
     }
 

@@ -24,11 +24,21 @@ pub trait CommandSource {
     /// (the peer is gone); the step then counts it late. In-process sources answer at once.
     fn await_answer(&mut self, _step: u64, _sink: &mut CommandSink) {}
 
-    /// For the histograms, once per step: the newest command latency (sensor publish →
-    /// command arrival, ns) and the time the sensor publish took (ns), where there are any.
-    fn latency_sample(&mut self) -> (Option<u64>, Option<u64>) {
-        (None, None)
+    /// For the histograms, once per step: what the transport measured since the last call.
+    fn latency_sample(&mut self) -> LatencySample {
+        LatencySample::default()
     }
+}
+
+/// A transport's latency figures of one step (ns), each where there is one.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LatencySample {
+    /// Sensor publish → command arrival, as the daemon noticed it.
+    pub command_latency_ns: Option<u64>,
+    /// The sensor publish itself.
+    pub transport_send_ns: Option<u64>,
+    /// Sensor publish → the controller's send time stamped in the command.
+    pub controller_response_ns: Option<u64>,
 }
 
 /// The reference controller run in-process on the AMB sensor readings.

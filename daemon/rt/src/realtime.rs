@@ -233,13 +233,7 @@ pub fn run_realtime(
         let t1 = now_ns();
         histograms.record(Metric::StepCompute, t1 - t0);
         histograms.record(Metric::CommandAge, stepper.input_delay_steps());
-        let (latency, send) = source.latency_sample();
-        if let Some(v) = latency {
-            histograms.record(Metric::CommandLatency, v);
-        }
-        if let Some(v) = send {
-            histograms.record(Metric::TransportSend, v);
-        }
+        histograms.record_sample(&source.latency_sample());
         histograms.maybe_rotate(t1.saturating_sub(start));
         k += 1;
         counters.steps = k;

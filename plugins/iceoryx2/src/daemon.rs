@@ -49,6 +49,8 @@ pub struct DaemonTransport {
     pub counters: TransportCounters,
     /// Sensor publish → command arrival of the newest answer (ns), for the histograms.
     pub last_command_latency_ns: Option<u64>,
+    /// Sensor publish → the controller's stamped send time of the newest answer (ns).
+    pub last_controller_response_ns: Option<u64>,
     /// Time the newest publish took (ns).
     pub last_send_ns: u64,
     /// The controller missed a wait: stop waiting for it until it answers again.
@@ -100,6 +102,7 @@ impl DaemonTransport {
             wait_timeout,
             counters: TransportCounters::default(),
             last_command_latency_ns: None,
+            last_controller_response_ns: None,
             last_send_ns: 0,
             peer_lost: false,
             publish_ns: [(u64::MAX, 0); 64],
@@ -151,6 +154,10 @@ impl DaemonTransport {
             let (step, published) = self.publish_ns[(c.answers_step % 64) as usize];
             if step == c.answers_step {
                 self.last_command_latency_ns = Some(now_ns().saturating_sub(published));
+                // 0: the controller does not stamp its commands.
+                if c.send_monotonic_ns >= published {
+                    self.last_controller_response_ns = Some(c.send_monotonic_ns - published);
+                }
             }
             sink.submit(
                 c.answers_step,
@@ -200,7 +207,11 @@ impl CommandSource for DaemonTransport {
         }
     }
 
-    fn latency_sample(&mut self) -> (Option<u64>, Option<u64>) {
-        (self.last_command_latency_ns.take(), Some(self.last_send_ns))
+    fn latency_sample(&mut self) -> rotorhil_rt::lockstep::LatencySample {
+        rotorhil_rt::lockstep::LatencySample {
+            command_latency_ns: self.last_command_latency_ns.take(),
+            transport_send_ns: Some(self.last_send_ns),
+            controller_response_ns: self.last_controller_response_ns.take(),
+        }
     }
 }

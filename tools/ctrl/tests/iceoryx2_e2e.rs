@@ -136,6 +136,22 @@ fn a_controller_process_over_shared_memory_gives_the_internal_digest() {
     // The answer to the last frame may arrive after the daemon has stopped listening.
     let received = s["transport"]["commands_received"].as_u64().expect("count");
     assert!((19_999..=20_000).contains(&received), "received {received}");
+    // The controller stamps its sends: its response time is sampled with the arrival (the
+    // newest answer a step drained), and it can only be shorter than the arrival the daemon
+    // notices (after its own next step).
+    let (response, arrival) = (
+        &s["latency"]["controller_response_ns"],
+        &s["latency"]["command_latency_ns"],
+    );
+    assert_eq!(response["count"], arrival["count"], "{response} {arrival}");
+    assert!(
+        response["count"].as_u64().expect("count") >= 5_000,
+        "{response}"
+    );
+    assert!(
+        response["p50"].as_u64().expect("p50") <= arrival["p50"].as_u64().expect("p50"),
+        "{response} {arrival}"
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 
