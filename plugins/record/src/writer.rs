@@ -167,7 +167,10 @@ pub fn start(path: &Path, info: &RunInfo) -> Result<(RecordPort, Recorder), Reco
         source,
     })?;
     let mut writer = WriteOptions::new()
+        // Level 1: on these JSON messages it is both the fastest and (measured) the smallest of
+        // levels 1, 3 (the default), 6 and 12.
         .compression(Some(mcap::Compression::Zstd))
+        .compression_level(1)
         .profile("")
         .library(concat!("rotorhil ", env!("CARGO_PKG_VERSION")))
         .create(BufWriter::new(file))
