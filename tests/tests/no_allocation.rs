@@ -107,7 +107,12 @@ fn the_step_loop_does_not_allocate_over_100_000_steps() {
     });
     let first = first.expect("a first frame");
     let recorded = recorder
-        .finish(port, &out.applied_events, &out.sensor_digest)
+        .finish(
+            port,
+            &out.applied_events,
+            out.unlogged_events,
+            &out.sensor_digest,
+        )
         .expect("recording finishes");
     std::fs::remove_file(&file).ok();
     assert_eq!((recorded.steps_recorded, recorded.steps_lost), (100_001, 0));

@@ -49,6 +49,12 @@ pub fn run(args: &Args, path: &Path) -> anyhow::Result<()> {
         path.display(),
         rec.summary.steps_lost
     );
+    ensure!(
+        rec.summary.unlogged_events == 0,
+        "{}: {} events of the run were applied after its event log was full, so a replay cannot re-apply them",
+        path.display(),
+        rec.summary.unlogged_events
+    );
     let rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
     let fingerprint = rotorhil_record::rig_fingerprint(&rig);
     if fingerprint != rec.info.rig_fingerprint {

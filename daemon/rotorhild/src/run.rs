@@ -272,21 +272,28 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let outcome = stepper.finish(&state);
     let recording = match recording {
         Some((port, recorder)) => {
-            let r = recorder
-                .finish(
-                    port.into_inner(),
-                    &outcome.applied_events,
-                    &outcome.sensor_digest,
-                )
-                .context("finishing the recording")?;
-            if r.steps_lost > 0 {
-                warnings.push(format!(
-                    "the recording lost {} of {} steps (the writer fell behind)",
-                    r.steps_lost,
-                    r.steps_lost + r.steps_recorded
-                ));
+            // A failed recording is reported, not allowed to take the run's summary with it.
+            match recorder.finish(
+                port.into_inner(),
+                &outcome.applied_events,
+                outcome.unlogged_events,
+                &outcome.sensor_digest,
+            ) {
+                Ok(r) => {
+                    if r.steps_lost > 0 {
+                        warnings.push(format!(
+                            "the recording lost {} of {} steps (the writer fell behind)",
+                            r.steps_lost,
+                            r.steps_lost + r.steps_recorded
+                        ));
+                    }
+                    Some(r)
+                }
+                Err(e) => {
+                    warnings.push(format!("the recording failed: {e}"));
+                    None
+                }
             }
-            Some(r)
         }
         None => None,
     };

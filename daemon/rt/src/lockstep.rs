@@ -242,7 +242,7 @@ impl<'p> Stepper<'p> {
                 event: self.events[self.next_event].event,
             };
             self.apply(state, &e.event);
-            self.applied_events.push(e);
+            self.log(e);
             self.next_event += 1;
         }
         let k = state.step;
@@ -272,14 +272,10 @@ impl<'p> Stepper<'p> {
     /// The log has a fixed capacity so this never allocates; entries past it are counted.
     pub fn apply_now(&mut self, state: &mut PlantState, event: Event) -> u64 {
         self.apply(state, &event);
-        if self.applied_events.len() < self.applied_events.capacity() {
-            self.applied_events.push(ScheduledEvent {
-                step: state.step,
-                event,
-            });
-        } else {
-            self.unlogged_events += 1;
-        }
+        self.log(ScheduledEvent {
+            step: state.step,
+            event,
+        });
         state.step
     }
 
@@ -288,6 +284,16 @@ impl<'p> Stepper<'p> {
     /// [`with_injection`] of the two.
     pub fn last_command(&self) -> (Command, (CurrentAxis, f64)) {
         (self.last_command, self.last_injection)
+    }
+
+    /// Logs an applied event; past the log's fixed capacity it is only counted (never a
+    /// reallocation on the loop's thread).
+    fn log(&mut self, e: ScheduledEvent) {
+        if self.applied_events.len() < self.applied_events.capacity() {
+            self.applied_events.push(e);
+        } else {
+            self.unlogged_events += 1;
+        }
     }
 
     /// Statistics so far (rms computed).

@@ -109,12 +109,19 @@ impl CommandMsg {
     }
 }
 
-/// The plant's linear state at the start of a step (`[q, q̇, i_x, i_y]`, modal for the
-/// reduced model).
+/// The plant's linear state after step `step` (at `t_{step+1}`; `[q, q̇, i_x, i_y]`, modal for
+/// the reduced model). A value that is not finite (a diverged plant) reads back as NaN.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StateMsg {
     pub step: u64,
+    #[serde(deserialize_with = "nullable_f64s")]
     pub x: Vec<f64>,
+}
+
+/// JSON has no NaN or infinity (serde_json writes `null`): read `null` as NaN.
+fn nullable_f64s<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    let v: Vec<Option<f64>> = Deserialize::deserialize(d)?;
+    Ok(v.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect())
 }
 
 /// What a run was, written at its start (metadata `rotorhil.run`).
@@ -145,6 +152,10 @@ pub struct Summary {
     pub steps_lost: u64,
     pub sensor_digest: String,
     pub events: Vec<ScheduledEvent>,
+    /// Events applied after the run's event log was full (not in `events`): a replay cannot
+    /// re-apply them, so it refuses such a recording.
+    #[serde(default)]
+    pub unlogged_events: u64,
 }
 
 fn number() -> serde_json::Value {

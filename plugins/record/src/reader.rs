@@ -132,12 +132,30 @@ pub fn read(path: &Path, with_state: bool) -> Result<Recording, RecordError> {
             commands.iter().map(|m: &CommandMsg| m.step).collect(),
         ),
     ] {
-        if let Some((i, s)) = steps.iter().enumerate().find(|(i, s)| **s != *i as u64) {
+        // Steps rise one by one, or, where the writer lost steps, with gaps that add up to no
+        // more than the losses the summary counts.
+        let mut missing = 0u64;
+        for (i, pair) in steps.windows(2).enumerate() {
+            if pair[1] <= pair[0] {
+                return Err(RecordError::content(
+                    &name,
+                    format!(
+                        "{what} message {} (step {}) is not after step {}",
+                        i + 1,
+                        pair[1],
+                        pair[0]
+                    ),
+                ));
+            }
+            missing += pair[1] - pair[0] - 1;
+        }
+        missing += steps.first().copied().unwrap_or(0);
+        if missing > summary.steps_lost {
             return Err(RecordError::content(
                 &name,
                 format!(
-                    "{what} messages skip from step {} to step {s}",
-                    i.saturating_sub(1)
+                    "{missing} steps are missing from the {what} messages, but the summary counts {} lost",
+                    summary.steps_lost
                 ),
             ));
         }
@@ -151,6 +169,12 @@ pub fn read(path: &Path, with_state: bool) -> Result<Recording, RecordError> {
                 ),
             ));
         }
+    }
+    if sensors.iter().zip(&commands).any(|(s, c)| s.step != c.step) {
+        return Err(RecordError::content(
+            &name,
+            "the sensor and command messages are not of the same steps",
+        ));
     }
     Ok(Recording {
         info,

@@ -57,8 +57,8 @@ pub struct RecordPort {
 }
 
 impl RecordPort {
-    /// Records one step: its frame, the sink's command, the injection, and the plant state at
-    /// the start of the step (`state.len()` must be the run's state count).
+    /// Records one step: its frame, the sink's command, the injection, and the plant state
+    /// after the step (`state.len()` must be the run's state count).
     pub fn push(
         &mut self,
         readings: &SensorReadings,
@@ -106,8 +106,16 @@ impl RecordPort {
         next.steps.clear();
         next.states.clear();
         let full = std::mem::replace(&mut self.current, next);
-        // The channel holds the whole pool, so this never finds it full.
-        self.full.try_send(full).is_ok()
+        // The channel holds the whole pool, so it is never full; it fails only when the writer
+        // has stopped (an I/O error), and then the batch's steps are lost, and counted so.
+        // The writer polls rather than blocks, so this never takes the channel's waker lock
+        // or wakes a thread.
+        if let Err(e) = self.full.try_send(full) {
+            let lost = e.into_inner().steps.len() as u64;
+            self.recorded -= lost;
+            self.lost += lost;
+        }
+        true
     }
 }
 
@@ -229,7 +237,17 @@ fn write_batches(
     let mut buf = Vec::with_capacity(4096);
     let mut messages = 0u64;
     let mut sequence = 0u32;
-    while let Ok(batch) = full.recv() {
+    // Polled, never `recv`: a blocked receiver would make the real-time side's `try_send` lock
+    // the channel's waker and wake this thread (a futex call) at every batch.
+    loop {
+        let batch = match full.try_recv() {
+            Ok(b) => b,
+            Err(crossbeam_channel::TryRecvError::Empty) => {
+                std::thread::sleep(std::time::Duration::from_millis(2));
+                continue;
+            }
+            Err(crossbeam_channel::TryRecvError::Disconnected) => break,
+        };
         let n = if batch.steps.is_empty() {
             0
         } else {
@@ -275,6 +293,7 @@ impl Recorder {
         self,
         mut port: RecordPort,
         events: &[ScheduledEvent],
+        unlogged_events: u64,
         sensor_digest: &str,
     ) -> Result<RecordingOutcome, RecordError> {
         let last = std::mem::replace(&mut port.current, Batch::new(0));
@@ -291,6 +310,7 @@ impl Recorder {
             steps_lost: lost,
             sensor_digest: sensor_digest.to_owned(),
             events: events.to_vec(),
+            unlogged_events,
         };
         t.writer
             .write_metadata(&Metadata {

@@ -264,7 +264,7 @@ fn export_writes_a_csv_row_per_recorded_step_with_exact_values() {
         };
         port.push(&r, c, (CurrentAxis::Y, 0.25), &[k as f64, -1.5]);
     }
-    let outcome = recorder.finish(port, &[], "digest").expect("finishes");
+    let outcome = recorder.finish(port, &[], 0, "digest").expect("finishes");
     assert_eq!((outcome.steps_recorded, outcome.steps_lost), (5, 0));
     let out = rotorhil(&["export", file.to_str().expect("utf8"), "--csv", "--state"]);
     assert!(
