@@ -4,8 +4,11 @@
  * difference, which is enough to levitate the rig (it is not Table VII's controller, so its run
  * differs from controller B's).
  *
- *   cc -O2 -o raw_socketcan raw_socketcan.c && ./raw_socketcan vcan0
+ *   cc -O2 -o raw_socketcan raw_socketcan.c && ./raw_socketcan vcan0 [TIMEOUT_S]
+ *
+ * It gives up when no sensor frame comes for TIMEOUT_S seconds (default 30).
  */
+#include <stdlib.h>
 #include <linux/can.h>
 #include <linux/can/raw.h>
 #include <net/if.h>
@@ -34,7 +37,9 @@ int main(int argc, char **argv) {
     if (setsockopt(s, SOL_CAN_RAW, CAN_RAW_FD_FRAMES, &on, sizeof on) < 0) { perror("CAN_RAW_FD_FRAMES"); return 1; }
     struct can_filter filter = { .can_id = ID_SENSOR_FD, .can_mask = CAN_SFF_MASK };
     setsockopt(s, SOL_CAN_RAW, CAN_RAW_FILTER, &filter, sizeof filter);
-    struct timeval tv = { .tv_sec = 30, .tv_usec = 0 };
+    long timeout_s = argc > 2 ? strtol(argv[2], NULL, 10) : 30;
+    if (timeout_s <= 0) { fprintf(stderr, "raw_socketcan.c: TIMEOUT_S must be a positive number of seconds\n"); return 1; }
+    struct timeval tv = { .tv_sec = timeout_s, .tv_usec = 0 };
     setsockopt(s, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
     struct ifreq ifr;
     memset(&ifr, 0, sizeof ifr);
@@ -42,6 +47,8 @@ int main(int argc, char **argv) {
     if (ioctl(s, SIOCGIFINDEX, &ifr) < 0) { perror(iface); return 1; }
     struct sockaddr_can addr = { .can_family = AF_CAN, .can_ifindex = ifr.ifr_ifindex };
     if (bind(s, (struct sockaddr *)&addr, sizeof addr) < 0) { perror("bind"); return 1; }
+    /* CAN has no connection: a script starts the daemon once this line is out. */
+    fprintf(stderr, "raw_socketcan.c: ready on %s\n", iface);
 
     /* PD in SI: 8800 A/m and 20 A·s/m (controller B's gains without its filters). */
     const double kp = 8800.0, kd = 20.0, dt = 50e-6, limit = 2.5;
@@ -50,7 +57,7 @@ int main(int argc, char **argv) {
     for (;;) {
         struct canfd_frame f;
         ssize_t n = read(s, &f, sizeof f);
-        if (n < 0) { fprintf(stderr, "raw_socketcan.c: no sensor frame for 30 s\n"); return 1; }
+        if (n < 0) { fprintf(stderr, "raw_socketcan.c: no sensor frame for %ld s\n", timeout_s); return 1; }
         if (n != CANFD_MTU || (f.can_id & CAN_SFF_MASK) != ID_SENSOR_FD || f.len < 64) continue;
         if (f.data[6] != PROTOCOL_VERSION) continue;
         if (u16_at(f.data, 4) & STATUS_FINAL) break;

@@ -35,19 +35,26 @@ fn scratch(name: &str) -> PathBuf {
 /// sent before the controller listens (CAN has no connection to wait on). Returns the child
 /// and a thread that collects the rest of its stderr.
 fn ready_ctrl(args: &[&str]) -> (std::process::Child, std::thread::JoinHandle<String>) {
+    let mut c = Command::new(ctrl_bin());
+    c.args(args);
+    ready_child(c)
+}
+
+/// Starts a controller process and waits for the "ready" line it prints on stderr once its
+/// socket is bound, returning it and a thread that collects the rest of its stderr.
+fn ready_child(mut command: Command) -> (std::process::Child, std::thread::JoinHandle<String>) {
     use std::io::BufRead;
-    let mut child = Command::new(ctrl_bin())
-        .args(args)
+    let mut child = command
         .stderr(Stdio::piped())
         .spawn()
-        .expect("rotorhil-ctrl starts");
+        .expect("the controller process starts");
     let mut lines = std::io::BufReader::new(child.stderr.take().expect("stderr"));
     let mut line = String::new();
     while !line.contains("ready") {
         line.clear();
         assert!(
             lines.read_line(&mut line).expect("read") > 0,
-            "rotorhil-ctrl ended before it was ready"
+            "the controller process ended before it was ready"
         );
     }
     let rest = std::thread::spawn(move || {
@@ -221,7 +228,13 @@ fn a_c_firmware_speaking_raw_socketcan_levitates_the_rotor() {
         String::from_utf8_lossy(&cc.stderr)
     );
     let summary = dir.join("s.json");
-    let daemon = Command::new(daemon_bin())
+    // The firmware first: a frame sent before it listens would be lost (CAN has no connection).
+    // It waits up to 120 s: the daemon's start-up (the speed grid's matrix exponentials) takes
+    // about 35 s in the emulated VM.
+    let mut firmware = Command::new(&exe);
+    firmware.args([iface.as_str(), "120"]);
+    let (mut firmware, firmware_err) = ready_child(firmware);
+    let d = Command::new(daemon_bin())
         .args([
             "--mode",
             "lockstep",
@@ -239,20 +252,11 @@ fn a_c_firmware_speaking_raw_socketcan_levitates_the_rotor() {
         .arg(dir.join("a.sock"))
         .arg("--summary-json")
         .arg(&summary)
-        .spawn()
-        .expect("rotorhild starts");
-    let firmware = Command::new(&exe)
-        .arg(&iface)
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("firmware starts");
-    let d = daemon.wait_with_output().expect("daemon exits");
-    let f = firmware.wait_with_output().expect("firmware exits");
-    assert!(
-        d.status.success() && f.status.success(),
-        "{}",
-        String::from_utf8_lossy(&f.stderr)
-    );
+        .status()
+        .expect("rotorhild runs");
+    let f = firmware.wait().expect("firmware exits");
+    let err = firmware_err.join().expect("stderr");
+    assert!(d.success() && f.success(), "daemon {d:?}, firmware {err}");
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("JSON");
     assert_eq!(v["late_commands"], 0);
