@@ -195,7 +195,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         .control_socket
         .clone()
         .unwrap_or_else(|| rig.spec.daemon.control_socket_path.clone());
-    let (control, port) = ControlServer::start(&socket, rig.spec.plant.max_speed_rpm)
+    let limits = rotorhil_rt::control::Limits {
+        max_speed_rpm: rig.spec.plant.max_speed_rpm,
+        max_injection_hz: 0.5e9 / step_ns as f64,
+    };
+    let (control, port) = ControlServer::start(&socket, limits)
         .with_context(|| format!("starting the control API on {}", socket.display()))?;
     let links = LoopLinks {
         observer: recording

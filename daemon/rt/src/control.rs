@@ -101,7 +101,16 @@ impl Snapshot {
 }
 
 /// Checks a request line; the error says what was wrong with which value.
-pub fn parse_request(line: &str, max_speed_rpm: f64) -> Result<Request, String> {
+/// What the rig allows a request to ask for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    pub max_speed_rpm: f64,
+    /// The loop's Nyquist frequency: a faster sine would alias.
+    pub max_injection_hz: f64,
+}
+
+pub fn parse_request(line: &str, limits: &Limits) -> Result<Request, String> {
+    let max_speed_rpm = limits.max_speed_rpm;
     let req: Request = serde_json::from_str(line).map_err(|e| format!("bad request: {e}"))?;
     match req {
         Request::SetSpeed {
@@ -142,9 +151,13 @@ pub fn parse_request(line: &str, max_speed_rpm: f64) -> Result<Request, String> 
                     "amplitude_a = {amplitude_a}: expected 0 to {MAX_INJECTION_A} A"
                 ));
             }
-            if !(frequency_hz.is_finite() && frequency_hz >= 0.0) {
+            if !(frequency_hz.is_finite()
+                && frequency_hz >= 0.0
+                && frequency_hz < limits.max_injection_hz)
+            {
                 return Err(format!(
-                    "frequency_hz = {frequency_hz}: expected a finite number >= 0"
+                    "frequency_hz = {frequency_hz}: expected 0 to below {} Hz (the loop's Nyquist frequency)",
+                    limits.max_injection_hz
                 ));
             }
         }
@@ -189,7 +202,7 @@ pub struct ControlServer {
 impl ControlServer {
     /// Binds `path` (removing a stale socket left by a crashed run), sets mode 0600 and starts
     /// serving. Returns the server and the loop's port.
-    pub fn start(path: &Path, max_speed_rpm: f64) -> std::io::Result<(ControlServer, ControlPort)> {
+    pub fn start(path: &Path, limits: Limits) -> std::io::Result<(ControlServer, ControlPort)> {
         if path.exists() {
             // A socket nobody answers on is a leftover; a live one belongs to another daemon.
             if UnixStream::connect(path).is_ok() {
@@ -217,7 +230,7 @@ impl ControlServer {
             next_id: 0,
             rejected: Arc::clone(&rejected),
             stop: Arc::clone(&stop),
-            max_speed_rpm,
+            limits,
         };
         let handle = std::thread::Builder::new()
             .name("rotorhil-control".into())
@@ -257,7 +270,7 @@ struct Worker {
     next_id: u64,
     rejected: Arc<AtomicU64>,
     stop: Arc<AtomicBool>,
-    max_speed_rpm: f64,
+    limits: Limits,
 }
 
 impl Worker {
@@ -309,7 +322,7 @@ impl Worker {
         while let Ok(s) = self.snapshots.try_recv() {
             self.latest = s;
         }
-        let request = match parse_request(line, self.max_speed_rpm) {
+        let request = match parse_request(line, &self.limits) {
             Ok(r) => r,
             Err(e) => {
                 self.rejected.fetch_add(1, Ordering::Relaxed);
@@ -369,37 +382,42 @@ impl Worker {
 mod tests {
     use super::*;
 
+    const LIMITS: Limits = Limits {
+        max_speed_rpm: 15000.0,
+        max_injection_hz: 10_000.0,
+    };
+
     #[test]
     fn requests_are_checked_value_by_value() {
         assert_eq!(
-            parse_request(r#"{"cmd":"amb","enabled":false}"#, 15000.0),
+            parse_request(r#"{"cmd":"amb","enabled":false}"#, &LIMITS),
             Ok(Request::Amb { enabled: false })
         );
         assert!(
-            parse_request(r#"{"cmd":"set_speed","speed_rpm":20000}"#, 15000.0)
+            parse_request(r#"{"cmd":"set_speed","speed_rpm":20000}"#, &LIMITS)
                 .unwrap_err()
                 .contains("speed_rpm = 20000")
         );
         assert!(parse_request(
             r#"{"cmd":"set_speed","speed_rpm":1000,"accel_rpm_per_s":-1}"#,
-            15000.0
+            &LIMITS
         )
         .unwrap_err()
         .contains("accel_rpm_per_s = -1"));
         assert!(
-            parse_request(r#"{"cmd":"set_unbalance","magnitude_kg_m":-1}"#, 15000.0)
+            parse_request(r#"{"cmd":"set_unbalance","magnitude_kg_m":-1}"#, &LIMITS)
                 .unwrap_err()
                 .contains("magnitude_kg_m")
         );
-        assert!(parse_request(r#"{"cmd":"warp"}"#, 15000.0)
+        assert!(parse_request(r#"{"cmd":"warp"}"#, &LIMITS)
             .unwrap_err()
             .contains("bad request"));
-        assert!(parse_request("not json", 15000.0).is_err());
-        assert!(parse_request(r#"{"cmd":"stats","extra":1}"#, 15000.0).is_err());
+        assert!(parse_request("not json", &LIMITS).is_err());
+        assert!(parse_request(r#"{"cmd":"stats","extra":1}"#, &LIMITS).is_err());
         assert_eq!(
             parse_request(
                 r#"{"cmd":"inject","axis":"y","amplitude_a":0.1,"frequency_hz":120}"#,
-                15000.0
+                &LIMITS
             ),
             Ok(Request::Inject {
                 axis: CurrentAxis::Y,
@@ -420,9 +438,13 @@ mod tests {
                 r#"{"cmd":"inject","axis":"z","amplitude_a":0.1,"frequency_hz":5}"#,
                 "bad request",
             ),
+            (
+                r#"{"cmd":"inject","axis":"x","amplitude_a":0.1,"frequency_hz":10000}"#,
+                "Nyquist",
+            ),
         ] {
             assert!(
-                parse_request(bad, 15000.0).unwrap_err().contains(named),
+                parse_request(bad, &LIMITS).unwrap_err().contains(named),
                 "{bad}"
             );
         }
