@@ -1,24 +1,10 @@
 //! `rotorhil latency` on interval logs written by the daemon: the report's percentiles equal
 //! the daemon's own summary (both add up the same intervals), and compare pairs the metrics.
 
-use std::path::PathBuf;
 use std::process::Command;
 
-fn daemon() -> PathBuf {
-    let p = PathBuf::from(env!("CARGO_BIN_EXE_rotorhil")).with_file_name("rotorhild");
-    assert!(
-        p.exists(),
-        "{} is missing: build the workspace first (cargo test --workspace does)",
-        p.display()
-    );
-    p
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("rotorhil-latency-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
-}
+mod common;
+use common::{daemon, scratch};
 
 fn daemon_run(dir: &std::path::Path, extra: &[&str]) -> serde_json::Value {
     let summary = dir.join("s.json");

@@ -3,7 +3,8 @@
 //! every message, the metadata. Without the module it skips with a message, except under CI
 //! (`CI` set), where it fails; `.ci/run` installs it.
 
-use std::path::PathBuf;
+mod common;
+
 use std::process::Command;
 
 fn python_has_mcap() -> Result<(), String> {
@@ -27,14 +28,8 @@ fn the_reference_mcap_reader_reads_a_daemon_recording() {
         eprintln!("skipped: the python mcap reader is not installed ({why})");
         return;
     }
-    let daemon = PathBuf::from(env!("CARGO_BIN_EXE_rotorhil")).with_file_name("rotorhild");
-    assert!(
-        daemon.exists(),
-        "{} is missing: build the workspace first",
-        daemon.display()
-    );
-    let dir = std::env::temp_dir().join(format!("rotorhil-mcap-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
+    let daemon = common::daemon();
+    let dir = common::scratch("mcap");
     let file = dir.join("r.mcap");
     let out = Command::new(&daemon)
         .args(["--mode", "lockstep", "--steps", "300", "--quiet"])

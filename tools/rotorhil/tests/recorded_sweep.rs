@@ -3,19 +3,14 @@
 //! On the built-in rig (sensor noise and a 16-bit converter included) it must follow the
 //! daemon loop's own model within 1 dB / 5° over 10–800 Hz.
 
-use std::path::PathBuf;
+mod common;
+
 use std::process::Command;
 
 #[test]
 fn a_recorded_daemon_sweep_gives_the_model_response() {
-    let daemon = PathBuf::from(env!("CARGO_BIN_EXE_rotorhil")).with_file_name("rotorhild");
-    assert!(
-        daemon.exists(),
-        "{} is missing: build the workspace first",
-        daemon.display()
-    );
-    let dir = std::env::temp_dir().join(format!("rotorhil-recsweep-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
+    let daemon = common::daemon();
+    let dir = common::scratch("recsweep");
     let file = dir.join("sweep.mcap");
     let out = Command::new(&daemon)
         .args(["--mode", "lockstep", "--speed-rpm", "0", "--quiet"])
