@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::{Parser, ValueEnum};
+use rotorhil_rt::cli_values::{number_in, seconds_in};
 
 /// How the loop is paced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -38,8 +39,69 @@ impl std::str::FromStr for ControllerChoice {
     }
 }
 
+/// The longest run `--duration` and `--steps` accept: a year of simulated time, far beyond any
+/// bench run, and far from where step counts × step times overflow.
+pub const MAX_RUN: Duration = Duration::from_secs(366 * 86_400);
+/// Steps `--steps` accepts: a year at 20 kHz.
+pub const MAX_STEPS: u64 = 366 * 86_400 * 20_000;
+
 fn parse_duration(s: &str) -> Result<Duration, String> {
-    humantime::parse_duration(s).map_err(|e| format!("`{s}`: {e} (examples: 10s, 500ms, 2m)"))
+    let d = humantime::parse_duration(s)
+        .map_err(|e| format!("`{s}`: {e} (examples: 10s, 500ms, 2m)"))?;
+    if d.is_zero() {
+        return Err(format!("`{s}` is zero: a run needs at least one step"));
+    }
+    if d > MAX_RUN {
+        return Err(format!(
+            "`{s}` is longer than {} days",
+            MAX_RUN.as_secs() / 86_400
+        ));
+    }
+    Ok(d)
+}
+
+fn parse_steps(s: &str) -> Result<u64, String> {
+    let n: u64 = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a whole number of steps"))?;
+    if !(1..=MAX_STEPS).contains(&n) {
+        return Err(format!(
+            "{n} is outside 1 to {MAX_STEPS} steps (a year at 20 kHz)"
+        ));
+    }
+    Ok(n)
+}
+
+/// Every float-seconds flag goes through one checked parser (see `rotorhil_rt::cli_values`).
+fn wait_timeout_s(s: &str) -> Result<f64, String> {
+    seconds_in(s, 0.000_1..=86_400.0)
+}
+
+fn connect_timeout_s(s: &str) -> Result<f64, String> {
+    seconds_in(s, 0.0..=86_400.0)
+}
+
+fn sweep_dwell_s(s: &str) -> Result<f64, String> {
+    seconds_in(s, 0.001..=3_600.0)
+}
+
+fn speed_rpm(s: &str) -> Result<f64, String> {
+    number_in(s, 0.0..=1e6, "rpm")
+}
+
+fn bitrate(s: &str) -> Result<f64, String> {
+    number_in(s, 1e3..=1e8, "bit/s")
+}
+
+fn cpu(s: &str) -> Result<usize, String> {
+    // CPU_SETSIZE: a larger index would overrun the affinity mask.
+    let n: usize = s
+        .parse()
+        .map_err(|_| format!("`{s}` is not a CPU number"))?;
+    if n >= 1024 {
+        return Err(format!("{n} is outside CPUs 0 to 1023"));
+    }
+    Ok(n)
 }
 
 #[derive(Debug, Clone, Parser)]
@@ -59,13 +121,13 @@ pub struct Args {
     #[arg(long, default_value = "internal:B")]
     pub controller: ControllerChoice,
     /// Rotor speed (rpm).
-    #[arg(long, default_value_t = 2000.0)]
+    #[arg(long, default_value_t = 2000.0, value_parser = speed_rpm)]
     pub speed_rpm: f64,
     /// Run for this simulated time (e.g. 10s, 500ms).
     #[arg(long, value_parser = parse_duration, conflicts_with = "steps")]
     pub duration: Option<Duration>,
     /// Run for this many steps.
-    #[arg(long)]
+    #[arg(long, value_parser = parse_steps)]
     pub steps: Option<u64>,
     /// Steps between a sensor frame and the step its command is applied to (lockstep).
     #[arg(long, default_value_t = 1)]
@@ -77,13 +139,13 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     pub summary_json: Option<PathBuf>,
     /// SCHED_FIFO priority of the real-time loop (0 keeps SCHED_OTHER).
-    #[arg(long, default_value_t = 80)]
+    #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(u8).range(0..=99))]
     pub fifo_priority: u8,
     /// CPU to pin the real-time loop to.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = cpu)]
     pub cpu: usize,
     /// Wake this many µs before each deadline and spin the rest.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(0..=1_000_000))]
     pub spin_us: u64,
     /// Do not lock memory.
     #[arg(long)]
@@ -100,9 +162,9 @@ pub struct Args {
     #[arg(long, default_value = "iceoryx2")]
     pub transport: String,
     /// Bit rates for the CAN bus-load estimate (vcan has none): nominal and data phase.
-    #[arg(long, default_value_t = 1_000_000.0)]
+    #[arg(long, default_value_t = 1_000_000.0, value_parser = bitrate)]
     pub can_bitrate: f64,
-    #[arg(long, default_value_t = 5_000_000.0)]
+    #[arg(long, default_value_t = 5_000_000.0, value_parser = bitrate)]
     pub can_data_bitrate: f64,
     /// iceoryx2 prefix: daemon and controllers must use the same; parallel runs use their own.
     #[arg(long, default_value = "rotorhil")]
@@ -112,10 +174,10 @@ pub struct Args {
     pub busy_poll: bool,
     /// Lockstep: stop waiting for an external controller's answer after this long (s); the
     /// step goes on with the last good command and the answer counts late.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = wait_timeout_s)]
     pub wait_timeout_s: f64,
     /// Wait this long for an external controller to connect before the first step (s).
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = connect_timeout_s)]
     pub connect_timeout_s: f64,
     /// Control-API socket (default: the rig's daemon.control_socket_path).
     #[arg(long, value_name = "PATH")]
@@ -133,7 +195,7 @@ pub struct Args {
     #[arg(long, value_name = "SPEC")]
     pub sine_sweep: Option<String>,
     /// Time at each sweep frequency (s): the first half settles, the second is measured.
-    #[arg(long, default_value_t = 1.2)]
+    #[arg(long, default_value_t = 1.2, value_parser = sweep_dwell_s)]
     pub sweep_dwell_s: f64,
     /// Re-run a recording's command stream (and events) on the plant and check that it gives
     /// the recorded sensor stream bit for bit; exits non-zero at the first difference.

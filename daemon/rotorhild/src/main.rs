@@ -2,8 +2,13 @@
 //! with a controller or on real-time deadlines, and reports what it measured.
 
 mod args;
+mod exit;
+mod lockstep_loop;
+mod outputs;
+mod print;
 mod replay;
 mod run;
+mod signals;
 mod source;
 mod status;
 mod summary;
@@ -15,7 +20,7 @@ use clap::Parser;
 fn main() -> ExitCode {
     let args = args::Args::parse();
     match run::run(&args) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(ended) => ended.code(),
         Err(e) => {
             eprintln!("rotorhild: error: {e:#}");
             ExitCode::FAILURE

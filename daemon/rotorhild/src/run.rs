@@ -1,6 +1,6 @@
 //! Wiring: rig → plant, controller, pacing, then the summary.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -15,36 +15,36 @@ use rotorhil_rt::control::ControlServer;
 use rotorhil_rt::controller_bridge::reference_controller;
 use rotorhil_rt::histogram_log;
 use rotorhil_rt::histograms::{Histograms, Metric};
-use rotorhil_rt::lockstep::{
-    CommandSource, InternalController, LockstepOptions, Stepper, MAX_INPUT_DELAY_STEPS,
-};
+use rotorhil_rt::lockstep::{InternalController, LockstepOptions, Stepper, MAX_INPUT_DELAY_STEPS};
 
 use crate::source::Source;
 use rotorhil_rt::realtime::{
-    now_ns, run_bare_loop, run_realtime, setup_current_thread, LoopLinks, OverrunPolicy,
-    RealtimeOptions, Status,
+    run_bare_loop, run_realtime, setup_current_thread, LoopLinks, OverrunPolicy, RealtimeOptions,
+    Status,
 };
 
 use crate::args::{Args, ControllerChoice, Mode};
-use crate::summary::{Latency, Summary};
+use crate::exit::Ended;
+use crate::signals::StopSignals;
+use crate::summary::{Latency, RejectedCommands, Summary};
+use rotorhil_rt::cli_values::duration_s;
 
 /// Steps between two status snapshots (0.25 s of simulated time at 50 µs).
 const STATUS_EVERY_STEPS: u64 = 5_000;
 
-pub fn run(args: &Args) -> anyhow::Result<()> {
+pub fn run(args: &Args) -> anyhow::Result<Ended> {
     if let Some(path) = &args.replay {
-        return crate::replay::run(args, path);
+        crate::replay::run(args, path)?;
+        return Ok(Ended::Completed);
     }
-    ensure!(
-        args.speed_rpm.is_finite() && args.speed_rpm >= 0.0,
-        "--speed-rpm {} must be a finite number >= 0",
-        args.speed_rpm
-    );
+    // First, so a stop signal at any later point ends the run cleanly instead of killing it.
+    let signals = StopSignals::install()?;
     ensure!(
         args.input_delay_steps <= MAX_INPUT_DELAY_STEPS,
         "--input-delay-steps {} is above the maximum {MAX_INPUT_DELAY_STEPS}",
         args.input_delay_steps
     );
+    crate::outputs::check_summary_path(args.summary_json.as_deref())?;
     let rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
     ensure!(
         args.speed_rpm <= rig.spec.plant.max_speed_rpm,
@@ -78,8 +78,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             .duration
             .map(|d| d.as_nanos().div_ceil(u128::from(step_ns)) as u64))
         .or(sweep_events.last().map(|e| e.step + 1));
+    // Simulated time in ns must fit a u64 (584 years; the flags allow one).
+    ensure!(
+        steps.is_none_or(|n| n.checked_mul(step_ns).is_some()),
+        "--steps/--duration: {} steps of {step_ns} ns overflow the simulated clock",
+        steps.unwrap_or(0)
+    );
     if args.bare_loop {
-        return bare_loop(args, &rt_options, steps.unwrap_or(20_000 * 10));
+        bare_loop(args, &rt_options, steps.unwrap_or(20_000 * 10))?;
+        return Ok(Ended::Completed);
     }
     let plant = Plant::new(&rig, false).context("building the plant")?;
     let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
@@ -103,21 +110,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                     args.transport
                 );
             }
-            ensure!(
-                args.wait_timeout_s.is_finite() && args.wait_timeout_s > 0.0,
-                "--wait-timeout-s {} must be a positive number",
-                args.wait_timeout_s
-            );
             let endpoint = Endpoint {
                 rig: rig.spec.rig.name.clone(),
                 prefix: args.iceoryx2_prefix.clone(),
             };
-            let t = DaemonTransport::open(
-                &endpoint,
-                args.busy_poll,
-                std::time::Duration::from_secs_f64(args.wait_timeout_s),
-            )
-            .context("opening the iceoryx2 transport")?;
+            let t =
+                DaemonTransport::open(&endpoint, args.busy_poll, duration_s(args.wait_timeout_s))
+                    .context("opening the iceoryx2 transport")?;
             (
                 Source::Iceoryx2(t),
                 format!(
@@ -129,9 +128,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     };
 
-    if !source.wait_for_peer(std::time::Duration::from_secs_f64(
-        args.connect_timeout_s.max(0.0),
-    )) {
+    if !wait_for_peer(&source, args.connect_timeout_s, &signals) {
         bail!(
             "no controller connected over {} within {} s (start rotorhil-ctrl with --iceoryx2-prefix {})",
             args.transport,
@@ -139,12 +136,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             args.iceoryx2_prefix
         );
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = Arc::clone(&stop);
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
-            .context("installing the Ctrl-C handler")?;
-    }
+    let stop = Arc::clone(&signals.stop);
     let options = LockstepOptions {
         steps: steps.unwrap_or(u64::MAX),
         input_delay_steps: args.input_delay_steps,
@@ -175,10 +167,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 mode: format!("{:?}", args.mode).to_lowercase(),
                 state_count: plant.state_count(),
             };
-            let (mut port, recorder) = rotorhil_record::start(path, &info)
-                .with_context(|| format!("starting the recording {}", path.display()))?;
-            port.set_blocking(args.mode == Mode::Lockstep);
-            Some((std::cell::RefCell::new(port), recorder))
+            Some(crate::outputs::start_recording(
+                path,
+                &info,
+                args.mode == Mode::Lockstep,
+            )?)
         }
         None => None,
     };
@@ -187,7 +180,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let interval_ns = (rig.spec.daemon.histogram_interval_s * 1e9) as u64;
     let (mut histograms, hlog_writer) =
         histogram_log::start(args.histograms.as_deref(), interval_ns, Some(latency_tx))
-            .context("starting the histogram writer")?;
+            .context("starting the histogram writer (--histograms)")?;
     let printer = (!args.quiet)
         .then(|| std::thread::spawn(move || crate::status::print_status(rx, latency_rx, step_ns)));
 
@@ -209,33 +202,22 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         control: Some(&port),
         status_every: STATUS_EVERY_STEPS,
         stop: &stop,
+        window_max_m2: std::cell::Cell::new((0.0, 0.0)),
     };
     let mut warnings = Vec::new();
     let started = Instant::now();
-    let t_start = now_ns();
     let (done_steps, missed) = match args.mode {
         Mode::Lockstep => {
             let limit = steps.unwrap_or(u64::MAX);
-            let mut k = 0;
-            while k < limit && !(k.is_multiple_of(1024) && stop.load(Ordering::Relaxed)) {
-                links.before_step(&mut stepper, &mut state);
-                let t0 = now_ns();
-                let r = stepper.tick(&mut state, &mut source, &mut |_, _| {});
-                let t1 = now_ns();
-                histograms.record(Metric::StepCompute, t1 - t0);
-                histograms.record(Metric::CommandAge, args.input_delay_steps as u64);
-                histograms.record_sample(&source.latency_sample());
-                histograms.maybe_rotate(t1.saturating_sub(t_start));
-                k += 1;
-                links.after_step(
-                    k,
-                    &r,
-                    &state,
-                    &stepper,
-                    0,
-                    started.elapsed().as_nanos() as u64,
-                );
-            }
+            let k = crate::lockstep_loop::run(
+                limit,
+                &mut stepper,
+                &mut state,
+                &mut source,
+                &mut histograms,
+                &links,
+                started,
+            );
             (k, 0)
         }
         Mode::Realtime => {
@@ -260,12 +242,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             (c.steps, c.missed_deadlines)
         }
     };
+    // The run is over (its steps, or a signal): finish everything, each output on its own.
     source.finish(state.step);
     let wall_time_s = started.elapsed().as_secs_f64();
     histograms.finish(started.elapsed().as_nanos() as u64);
-    let totals = hlog_writer
-        .join()
-        .with_context(|| format!("writing the histograms to {:?}", args.histograms))?;
+    let log = hlog_writer.join();
     drop(tx);
     let control_rejected = control.rejected_lines.load(Ordering::Relaxed);
     drop(control);
@@ -274,38 +255,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     }
     let rejected = stepper.rejections();
     let outcome = stepper.finish(&state);
-    let recording = match recording {
-        Some((port, recorder)) => {
-            // A failed recording is reported, not allowed to take the run's summary with it.
-            match recorder.finish(
-                port.into_inner(),
-                &outcome.applied_events,
-                outcome.unlogged_events,
-                &outcome.sensor_digest,
-            ) {
-                Ok(r) => {
-                    if r.steps_lost > 0 {
-                        warnings.push(format!(
-                            "the recording lost {} of {} steps (the writer fell behind)",
-                            r.steps_lost,
-                            r.steps_lost + r.steps_recorded
-                        ));
-                    }
-                    Some(r)
-                }
-                Err(e) => {
-                    warnings.push(format!("the recording failed: {e}"));
-                    None
-                }
-            }
-        }
-        None => None,
-    };
+    let recording = recording.map(|r| crate::outputs::finish_recording(r, &outcome));
     let sim_time_s = (done_steps * step_ns) as f64 * 1e-9;
-    let summary = Summary {
+    let transport = source.transport_counters();
+    let mut summary = Summary {
         mode: format!("{:?}", args.mode).to_lowercase(),
         controller: controller_name,
-        transport: source.transport_counters(),
+        transport,
         plant: plant.description.clone(),
         speed_rpm: args.speed_rpm,
         step_ns,
@@ -320,24 +276,50 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         missed_deadlines: missed,
         late_commands: outcome.late_commands,
         safe_action_steps: outcome.safe_action_steps,
-        rejected_commands: rejected,
+        rejected_commands: RejectedCommands::new(rejected, transport.as_ref()),
         rejected_control_lines: control_rejected,
         touchdown_contacts: outcome.touchdown_contacts,
         peak_coil_current_a: outcome.stats.peak_coil_current_a,
         sensors: outcome.stats,
-        latency: latency(&totals),
+        latency: latency(&log.totals),
         sensor_digest: outcome.sensor_digest.clone(),
         events: outcome.applied_events.clone(),
-        warnings,
+        warnings: Vec::new(),
+        stopped_by_signal: signals.name().map(str::to_owned),
         recording,
+        histograms: crate::outputs::histogram_logs(args.histograms.as_deref(), &log),
         peak_rss_bytes: crate::summary::peak_rss_bytes(),
     };
-    print_summary(&summary);
+    warnings.extend(summary.derived_warnings());
+    summary.warnings = warnings;
+    crate::print::print_summary(&summary);
+    let mut ended = if summary.output_failed() {
+        Ended::OutputFailed
+    } else {
+        Ended::Completed
+    };
     if let Some(path) = &args.summary_json {
-        std::fs::write(path, serde_json::to_string_pretty(&summary)? + "\n")
-            .with_context(|| format!("writing {}", path.display()))?;
+        if let Err(e) = crate::outputs::write_summary_json(path, &summary) {
+            eprintln!("rotorhild: error: {e:#} (the summary above is complete)");
+            ended = Ended::OutputFailed;
+        }
     }
-    Ok(())
+    Ok(ended)
+}
+
+/// Waits for an external controller in short slices, so a stop signal is not held up by a
+/// long `--connect-timeout-s`.
+fn wait_for_peer(source: &Source, timeout_s: f64, signals: &StopSignals) -> bool {
+    let deadline = Instant::now() + duration_s(timeout_s);
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if source.wait_for_peer(left.min(std::time::Duration::from_millis(100))) {
+            return true;
+        }
+        if left.is_zero() || signals.stopped() {
+            return false;
+        }
+    }
 }
 
 /// The SocketCAN source of `--transport socketcan:IFACE[,classic|,packed=N][,divider=N]`, with the bus
@@ -388,11 +370,6 @@ fn can_source(args: &Args, spec: &str, rig: &Rig) -> anyhow::Result<(Source, Str
         }
         (None, d) => d.unwrap_or(1),
     };
-    ensure!(
-        args.wait_timeout_s.is_finite() && args.wait_timeout_s > 0.0,
-        "--wait-timeout-s {} must be a positive number",
-        args.wait_timeout_s
-    );
     let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
     let rates = BitRates {
         nominal_bit_per_s: args.can_bitrate,
@@ -408,13 +385,8 @@ fn can_source(args: &Args, spec: &str, rig: &Rig) -> anyhow::Result<(Source, Str
     if load > 0.7 {
         eprintln!("rotorhild: warning: a real bus at these bit rates would be {:.0} % loaded (above 70 %); raise the divider", load * 100.0);
     }
-    let t = DaemonCan::open(
-        iface,
-        layout,
-        divider,
-        std::time::Duration::from_secs_f64(args.wait_timeout_s),
-    )
-    .context("opening the CAN interface")?;
+    let t = DaemonCan::open(iface, layout, divider, duration_s(args.wait_timeout_s))
+        .context("opening the CAN interface")?;
     Ok((
         Source::Can(t),
         format!(
@@ -470,10 +442,6 @@ fn sine_sweep_events(
         .ok_or_else(|| {
             anyhow::anyhow!("--sine-sweep {spec}: POINTS `{points}` is not 1 to 10000")
         })?;
-    ensure!(
-        dwell_s.is_finite() && dwell_s > 0.0,
-        "--sweep-dwell-s {dwell_s} must be positive"
-    );
     let dwell_steps = ((dwell_s * 1e9) / step_ns as f64).round().max(20.0) as u64;
     Ok(rotorhil_rt::sine_sweep::schedule(
         axis,
@@ -496,51 +464,6 @@ fn latency(h: &Histograms) -> Latency {
     }
 }
 
-fn print_summary(s: &Summary) {
-    println!("rotorhild: {} steps ({:.3} s simulated) in {:.3} s wall: {:.1}x real time, mode {}, controller {}", s.steps, s.sim_time_s, s.wall_time_s, s.realtime_factor, s.mode, s.controller);
-    println!("  plant: {}", s.plant);
-    println!(
-        "  AMB sensor max |x| {:.3} µm |y| {:.3} µm; disk max |x| {:.3} µm |y| {:.3} µm; peak coil current {:.3} A; touchdown contacts {}",
-        s.sensors.amb_sensor_x.max_abs_m * 1e6,
-        s.sensors.amb_sensor_y.max_abs_m * 1e6,
-        s.sensors.disk_probe_x.max_abs_m * 1e6,
-        s.sensors.disk_probe_y.max_abs_m * 1e6,
-        s.peak_coil_current_a,
-        s.touchdown_contacts
-    );
-    let p = &s.latency.step_compute_ns;
-    println!(
-        "  step compute p50 {} ns p99 {} ns max {} ns",
-        p.p50, p.p99, p.max
-    );
-    if s.mode == "realtime" {
-        let w = &s.latency.wake_lateness_ns;
-        println!(
-            "  wake lateness p50 {} ns p99 {} ns max {} ns; missed deadlines {}",
-            w.p50, w.p99, w.max, s.missed_deadlines
-        );
-    }
-    println!(
-        "  peak resident memory {:.1} MB",
-        s.peak_rss_bytes as f64 / 1e6
-    );
-    if let Some(r) = &s.recording {
-        println!(
-            "  recording: {} steps ({} lost), {} messages, {:.1} MB ({:.2} MB per simulated second)",
-            r.steps_recorded,
-            r.steps_lost,
-            r.messages,
-            r.bytes as f64 / 1e6,
-            if s.sim_time_s > 0.0 { r.bytes as f64 / 1e6 / s.sim_time_s } else { 0.0 }
-        );
-    }
-    println!(
-        "  rejected commands {}; sensor_digest {}",
-        s.rejected_commands.total(),
-        s.sensor_digest
-    );
-}
-
 fn bare_loop(args: &Args, options: &RealtimeOptions, steps: u64) -> anyhow::Result<()> {
     let report = setup_current_thread(options);
     for w in &report.warnings {
@@ -550,8 +473,11 @@ fn bare_loop(args: &Args, options: &RealtimeOptions, steps: u64) -> anyhow::Resu
         histogram_log::start(args.histograms.as_deref(), 1_000_000_000, None)?;
     let c = run_bare_loop(options, steps, &mut recorder);
     recorder.finish(c.wall_ns);
-    let h = writer.join()?;
-    let w = h.percentiles(Metric::WakeLateness);
+    let log = writer.join();
+    if let Some(e) = &log.error {
+        bail!("writing the histograms: {e}");
+    }
+    let w = log.totals.percentiles(Metric::WakeLateness);
     println!(
         "bare loop: {} deadlines of {} ns in {:.3} s: wake lateness p50 {} ns p90 {} ns p99 {} ns p99.9 {} ns max {} ns; missed {} ({:.3} %)",
         c.steps,

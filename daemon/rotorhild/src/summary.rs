@@ -59,6 +59,37 @@ impl From<rotorhil_socketcan::CanCounters> for TransportSummary {
     }
 }
 
+/// Commands the loop refused: the command checks' counts, and frames of another protocol
+/// version (counted by the transport, refused all the same).
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct RejectedCommands {
+    #[serde(flatten)]
+    pub checks: Rejections,
+    pub wrong_version: u64,
+    pub total: u64,
+}
+
+impl RejectedCommands {
+    pub fn new(checks: Rejections, transport: Option<&TransportSummary>) -> Self {
+        let wrong_version = transport.map_or(0, |t| t.wrong_version);
+        RejectedCommands {
+            checks,
+            wrong_version,
+            total: checks.total() + wrong_version,
+        }
+    }
+}
+
+/// How the `--histograms` logs fared (the summary's percentiles come from the in-memory
+/// totals, so they are complete either way).
+#[derive(Debug, Clone, Serialize)]
+pub struct HistogramLogs {
+    pub dir: String,
+    pub intervals_written: u64,
+    pub intervals_lost: u64,
+    pub error: Option<String>,
+}
+
 /// Everything a run reports.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
@@ -77,7 +108,7 @@ pub struct Summary {
     pub late_commands: u64,
     /// Steps that applied the rig's missing-command action instead of holding.
     pub safe_action_steps: u64,
-    pub rejected_commands: Rejections,
+    pub rejected_commands: RejectedCommands,
     /// Control-API lines refused (bad JSON, unknown command, out-of-range value).
     pub rejected_control_lines: u64,
     pub touchdown_contacts: u64,
@@ -87,8 +118,13 @@ pub struct Summary {
     pub sensor_digest: String,
     pub events: Vec<ScheduledEvent>,
     pub warnings: Vec<String>,
-    /// With `--record`: steps written and lost, messages, file size.
+    /// The signal that ended the run (`SIGTERM`, `SIGHUP`, `SIGINT`), if one did.
+    pub stopped_by_signal: Option<String>,
+    /// With `--record` (never null then): steps written and lost, messages, file size, and the
+    /// error if writing failed.
     pub recording: Option<rotorhil_record::RecordingOutcome>,
+    /// With `--histograms`: intervals written and lost, and the error if writing failed.
+    pub histograms: Option<HistogramLogs>,
     /// Peak resident memory of the daemon (VmHWM), bytes; 0 where /proc is not available.
     pub peak_rss_bytes: u64,
 }
@@ -104,4 +140,73 @@ pub fn peak_rss_bytes() -> u64 {
                 .and_then(|kb| kb.parse::<u64>().ok())
         })
         .map_or(0, |kb| kb * 1024)
+}
+
+impl Summary {
+    /// Warnings a reader of the summary must not miss: anything that means the run did not go
+    /// as configured (commands missing or refused, the rotor touching down, an output lost).
+    pub fn derived_warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        if self.safe_action_steps > 0 {
+            w.push(format!(
+                "{} steps applied the safe action (zero current) because commands were missing",
+                self.safe_action_steps
+            ));
+        }
+        if self.touchdown_contacts > 0 {
+            w.push(format!(
+                "{} touchdown contacts: the rotor touched its retainer bearings",
+                self.touchdown_contacts
+            ));
+        }
+        if self.late_commands > 0 {
+            w.push(format!(
+                "{} of {} steps had no fresh command in time (late)",
+                self.late_commands, self.steps
+            ));
+        }
+        if let Some(t) = &self.transport {
+            if t.wait_timeouts > 0 {
+                w.push(format!(
+                    "{} lockstep waits for the controller timed out",
+                    t.wait_timeouts
+                ));
+            }
+        }
+        if self.rejected_commands.total > 0 {
+            w.push(format!(
+                "{} commands were rejected (see rejected_commands)",
+                self.rejected_commands.total
+            ));
+        }
+        if let Some(r) = &self.recording {
+            if let Some(e) = &r.error {
+                w.push(format!(
+                    "the recording failed: {e}; {} steps ({} batches) lost",
+                    r.steps_lost, r.batches_lost
+                ));
+            } else if r.steps_lost > 0 {
+                w.push(format!(
+                    "the recording lost {} of {} steps (the writer fell behind)",
+                    r.steps_lost,
+                    r.steps_lost + r.steps_recorded
+                ));
+            }
+        }
+        if let Some(h) = &self.histograms {
+            if let Some(e) = &h.error {
+                w.push(format!(
+                    "the histogram logs failed: {e}; {} intervals not written",
+                    h.intervals_lost
+                ));
+            }
+        }
+        w
+    }
+
+    /// True when an output the run was asked for could not be written whole.
+    pub fn output_failed(&self) -> bool {
+        self.recording.as_ref().is_some_and(|r| r.error.is_some())
+            || self.histograms.as_ref().is_some_and(|h| h.error.is_some())
+    }
 }

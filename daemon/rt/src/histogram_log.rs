@@ -46,10 +46,24 @@ pub struct HistogramRecorder {
 
 /// The writer's side: join it at the end for the totals.
 pub struct HistogramWriter {
-    handle: std::thread::JoinHandle<std::io::Result<Histograms>>,
+    handle: std::thread::JoinHandle<LogOutcome>,
 }
 
-/// Starts the writer (writing `.hlog` files into `dir` when given) and returns both sides.
+/// What the writer did: the run's totals always (the summary's percentiles come from them,
+/// so a full disk under `--histograms` does not cost the summary), and how the files fared.
+#[derive(Debug, Clone)]
+pub struct LogOutcome {
+    pub totals: Histograms,
+    /// Intervals appended to every `.hlog`, and intervals not written after a failure.
+    pub intervals_written: u64,
+    pub intervals_lost: u64,
+    /// The first write error (naming the file); the files stop growing from there on.
+    pub error: Option<String>,
+}
+
+/// Starts the writer and returns both sides. With `dir`, the directory (0700) and one `.hlog`
+/// per metric (0600) are created here, before the run, so a refused path (a symlink, another
+/// user's file) fails at once; writing happens on the writer thread.
 pub fn start(
     dir: Option<&Path>,
     interval_ns: u64,
@@ -60,13 +74,18 @@ pub fn start(
     for _ in 0..POOL - 1 {
         let _ = spare_tx.send(Box::new(Histograms::new()));
     }
-    let dir = dir.map(Path::to_path_buf);
-    if let Some(d) = &dir {
-        std::fs::create_dir_all(d)?;
+    let mut files = Vec::new();
+    if let Some(d) = dir {
+        crate::output_file::create_dir(d)?;
+        for m in Metric::ALL {
+            let path = d.join(format!("{}.hlog", m.name()));
+            let file = crate::output_file::create(&path)?;
+            files.push((path, BufWriter::new(file)));
+        }
     }
     let handle = std::thread::Builder::new()
         .name("rotorhil-hlog".into())
-        .spawn(move || write_intervals(dir, full_rx, spare_tx, latest))?;
+        .spawn(move || write_intervals(files, full_rx, spare_tx, latest))?;
     Ok((
         HistogramRecorder {
             active: Box::new(Histograms::new()),
@@ -130,37 +149,37 @@ impl HistogramRecorder {
 }
 
 impl HistogramWriter {
-    /// Waits for the writer and returns the run's totals.
-    pub fn join(self) -> std::io::Result<Histograms> {
-        self.handle
-            .join()
-            .map_err(|_| std::io::Error::other("the histogram writer panicked"))?
+    /// Waits for the writer: the run's totals and how writing the files went.
+    pub fn join(self) -> LogOutcome {
+        self.handle.join().unwrap_or_else(|_| LogOutcome {
+            totals: Histograms::new(),
+            intervals_written: 0,
+            intervals_lost: 0,
+            error: Some("the histogram writer panicked".to_owned()),
+        })
     }
 }
 
 fn write_intervals(
-    dir: Option<PathBuf>,
+    mut files: Vec<(PathBuf, BufWriter<File>)>,
     full: Receiver<Interval>,
     spares: Sender<Box<Histograms>>,
     latest: Option<Sender<IntervalLatency>>,
-) -> std::io::Result<Histograms> {
+) -> LogOutcome {
     let mut totals = Histograms::new();
-    let mut files = Vec::new();
-    if let Some(d) = &dir {
-        for m in Metric::ALL {
-            files.push(BufWriter::new(File::create(
-                d.join(format!("{}.hlog", m.name())),
-            )?));
-        }
-    }
+    let (mut written, mut lost) = (0u64, 0u64);
+    let mut error: Option<String> = None;
+    let paths: Vec<PathBuf> = files.iter().map(|(p, _)| p.clone()).collect();
+    let fail = |i: usize, e: &dyn std::fmt::Display| format!("{}: {e}", paths[i].display());
     let mut serializers: Vec<V2DeflateSerializer> =
         files.iter().map(|_| V2DeflateSerializer::new()).collect();
     let base = SystemTime::now();
     let mut writers = Vec::new();
-    for ((file, ser), m) in files
+    for (i, (((_, file), ser), m)) in files
         .iter_mut()
         .zip(serializers.iter_mut())
         .zip(Metric::ALL)
+        .enumerate()
     {
         let w = IntervalLogWriterBuilder::new()
             .add_comment(&format!(
@@ -174,20 +193,40 @@ fn write_intervals(
             ))
             .with_start_time(base)
             .with_base_time(base)
-            .begin_log_with(file, ser)?;
-        writers.push(w);
+            .begin_log_with(file, ser);
+        match w {
+            Ok(w) => writers.push(w),
+            Err(e) => {
+                error.get_or_insert_with(|| fail(i, &e));
+                break;
+            }
+        }
     }
+    let logging = !paths.is_empty();
     for mut interval in full {
         let h = &mut interval.histograms;
-        for (w, m) in writers.iter_mut().zip(Metric::ALL) {
-            w.write_histogram(
-                h.get(m),
-                Duration::from_nanos(interval.start_ns),
-                Duration::from_nanos(interval.end_ns.saturating_sub(interval.start_ns)),
-                Tag::new(m.name()),
-            )
-            .map_err(|e| std::io::Error::other(format!("{e}")))?;
+        if logging && error.is_none() {
+            for (i, (w, m)) in writers.iter_mut().zip(Metric::ALL).enumerate() {
+                let r = w.write_histogram(
+                    h.get(m),
+                    Duration::from_nanos(interval.start_ns),
+                    Duration::from_nanos(interval.end_ns.saturating_sub(interval.start_ns)),
+                    Tag::new(m.name()),
+                );
+                if let Err(e) = r {
+                    error = Some(fail(i, &e));
+                    break;
+                }
+            }
         }
+        if logging {
+            if error.is_none() {
+                written += 1;
+            } else {
+                lost += 1;
+            }
+        }
+        // Totals and the status line go on whatever the files do.
         totals.add(h);
         if let Some(tx) = &latest {
             let _ = tx.try_send(IntervalLatency {
@@ -200,8 +239,20 @@ fn write_intervals(
         let _ = spares.try_send(interval.histograms);
     }
     drop(writers);
-    for f in &mut files {
-        f.flush()?;
+    for (i, (_, f)) in files.iter_mut().enumerate() {
+        if let Err(e) = f.flush().and_then(|()| f.get_ref().sync_all()) {
+            if error.is_none() {
+                // The last buffered intervals did not reach the disk.
+                error = Some(fail(i, &e));
+                lost += 1;
+                written = written.saturating_sub(1);
+            }
+        }
     }
-    Ok(totals)
+    LogOutcome {
+        totals,
+        intervals_written: written,
+        intervals_lost: lost,
+        error,
+    }
 }

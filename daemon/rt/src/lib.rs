@@ -5,6 +5,7 @@
 //!
 //! The plant itself stays in `rotorhil-plant`; nothing here reaches inside its step.
 
+pub mod cli_values;
 pub mod command_check;
 pub mod control;
 pub mod controller_bridge;
@@ -12,6 +13,7 @@ pub mod digest;
 pub mod histogram_log;
 pub mod histograms;
 pub mod lockstep;
+pub mod output_file;
 pub mod realtime;
 pub mod sine_sweep;
 pub mod stats;

@@ -53,6 +53,8 @@ pub struct Status {
     pub readings: SensorReadings,
     pub missed_deadlines: u64,
     pub wall_ns: u64,
+    /// Largest AMB-sensor and disk-probe |r| (m) over the steps since the previous snapshot.
+    pub window_max_m: (f64, f64),
 }
 
 /// Counters of a real-time run.
@@ -156,6 +158,8 @@ pub struct LoopLinks<'a> {
     pub control: Option<&'a ControlPort>,
     pub status_every: u64,
     pub stop: &'a AtomicBool,
+    /// Largest squared AMB and disk |r| since the last snapshot (for [`Status::window_max_m`]).
+    pub window_max_m2: std::cell::Cell<(f64, f64)>,
 }
 
 impl LoopLinks<'_> {
@@ -179,14 +183,22 @@ impl LoopLinks<'_> {
         if let Some(o) = self.observer {
             o.borrow_mut().stepped(readings, stepper, state);
         }
+        let r = readings;
+        let (amb, disk) = self.window_max_m2.get();
+        self.window_max_m2.set((
+            amb.max(r.amb_x.value_m * r.amb_x.value_m + r.amb_y.value_m * r.amb_y.value_m),
+            disk.max(r.disk_x.value_m * r.disk_x.value_m + r.disk_y.value_m * r.disk_y.value_m),
+        ));
         if self.status_every == 0 || !k.is_multiple_of(self.status_every) {
             return;
         }
         if let Some(tx) = self.status {
+            let (amb, disk) = self.window_max_m2.replace((0.0, 0.0));
             let _ = tx.try_send(Status {
                 readings: *readings,
                 missed_deadlines: missed,
                 wall_ns,
+                window_max_m: (amb.sqrt(), disk.sqrt()),
             });
         }
         if let Some(c) = self.control {

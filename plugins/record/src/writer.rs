@@ -139,23 +139,39 @@ struct StateRef<'a> {
 }
 
 struct Thread {
-    writer: Writer<BufWriter<File>>,
+    /// None once a write failed: the file is abandoned (it cannot get its footer).
+    writer: Option<Writer<BufWriter<File>>>,
     messages: u64,
+    /// Steps of batches written whole, and steps/batches the writer could not write.
+    steps_written: u64,
+    steps_lost: u64,
+    batches_lost: u64,
+    error: Option<String>,
 }
 
 /// The writer side: joins the thread and closes the file.
 pub struct Recorder {
     path: String,
-    handle: JoinHandle<Result<Thread, RecordError>>,
+    handle: JoinHandle<Thread>,
 }
 
-/// What a finished recording holds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+/// What a finished recording holds, and what it lost: a recording that failed (a full disk)
+/// still reports here, with the error and the counts, so the run's summary says what is
+/// missing instead of `null`.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct RecordingOutcome {
+    /// Steps in batches the writer wrote whole (after a failure, some of them may sit in the
+    /// chunk that could not be written: at most this many are in the file).
     pub steps_recorded: u64,
+    /// Steps not in the file: dropped on the real-time side (no free batch), or in batches
+    /// the writer could not write after a failure.
     pub steps_lost: u64,
+    /// Batches of up to 2048 steps that the writer could not write.
+    pub batches_lost: u64,
     pub messages: u64,
     pub bytes: u64,
+    /// The first error (naming the file), if writing failed; the file then has no footer.
+    pub error: Option<String>,
 }
 
 fn mcap_err<'a>(path: &'a str, what: &'static str) -> impl Fn(mcap::McapError) -> RecordError + 'a {
@@ -169,7 +185,7 @@ fn mcap_err<'a>(path: &'a str, what: &'static str) -> impl Fn(mcap::McapError) -
 /// Creates `path`, writes the run's metadata and starts the writer thread.
 pub fn start(path: &Path, info: &RunInfo) -> Result<(RecordPort, Recorder), RecordError> {
     let name = path.display().to_string();
-    let file = File::create(path).map_err(|source| RecordError::Io {
+    let file = rotorhil_rt::output_file::create(path).map_err(|source| RecordError::Io {
         path: name.clone(),
         what: "creating the recording",
         source,
@@ -228,14 +244,21 @@ pub fn start(path: &Path, info: &RunInfo) -> Result<(RecordPort, Recorder), Reco
 }
 
 fn write_batches(
-    mut writer: Writer<BufWriter<File>>,
+    writer: Writer<BufWriter<File>>,
     [sensors, command, state]: [u16; 3],
     full: Receiver<Batch>,
     empty: Sender<Batch>,
     path: &str,
-) -> Result<Thread, RecordError> {
+) -> Thread {
+    let mut t = Thread {
+        writer: Some(writer),
+        messages: 0,
+        steps_written: 0,
+        steps_lost: 0,
+        batches_lost: 0,
+        error: None,
+    };
     let mut buf = Vec::with_capacity(4096);
-    let mut messages = 0u64;
     let mut sequence = 0u32;
     // Polled, never `recv`: a blocked receiver would make the real-time side's `try_send` lock
     // the channel's waker and wake this thread (a futex call) at every batch.
@@ -248,89 +271,177 @@ fn write_batches(
             }
             Err(crossbeam_channel::TryRecvError::Disconnected) => break,
         };
-        let n = if batch.steps.is_empty() {
-            0
-        } else {
-            batch.states.len() / batch.steps.len()
+        // After a failure the batches keep coming back to the pool (the run goes on, and in
+        // lockstep the port would otherwise wait forever); their steps are counted lost.
+        let written = match t.writer.as_mut() {
+            Some(w) => write_batch(
+                w,
+                &batch,
+                [sensors, command, state],
+                &mut sequence,
+                &mut buf,
+            ),
+            None => Ok(0),
         };
-        for (i, s) in batch.steps.iter().enumerate() {
-            let step = s.readings.step;
-            let x = &batch.states[i * n..(i + 1) * n];
-            for channel in [sensors, command, state] {
-                buf.clear();
-                let written = if channel == sensors {
-                    serde_json::to_writer(&mut buf, &SensorMsg::from(&s.readings))
-                } else if channel == command {
-                    serde_json::to_writer(&mut buf, &CommandMsg::new(step, s.command, s.injection))
-                } else {
-                    serde_json::to_writer(&mut buf, &StateRef { step, x })
-                };
-                written.expect("messages serialise to a Vec");
-                writer
-                    .write_to_known_channel(
-                        &MessageHeader {
-                            channel_id: channel,
-                            sequence,
-                            log_time: s.readings.time_ns,
-                            publish_time: s.readings.time_ns,
-                        },
-                        &buf,
-                    )
-                    .map_err(mcap_err(path, "writing a message"))?;
-                messages += 1;
+        match written {
+            Ok(m) if t.writer.is_some() => {
+                t.messages += m;
+                t.steps_written += batch.steps.len() as u64;
             }
-            sequence = sequence.wrapping_add(1);
+            Ok(_) => {
+                t.steps_lost += batch.steps.len() as u64;
+                t.batches_lost += u64::from(!batch.steps.is_empty());
+            }
+            Err(e) => {
+                t.error = Some(format!("{path}: writing a message: {e}"));
+                // Dropped without its footer: `Writer`'s drop ignores the error.
+                t.writer = None;
+                t.steps_lost += batch.steps.len() as u64;
+                t.batches_lost += 1;
+            }
         }
         let _ = empty.try_send(batch);
     }
-    Ok(Thread { writer, messages })
+    t
+}
+
+/// Writes one batch's messages; returns how many.
+fn write_batch(
+    writer: &mut Writer<BufWriter<File>>,
+    batch: &Batch,
+    [sensors, command, state]: [u16; 3],
+    sequence: &mut u32,
+    buf: &mut Vec<u8>,
+) -> Result<u64, mcap::McapError> {
+    let n = if batch.steps.is_empty() {
+        0
+    } else {
+        batch.states.len() / batch.steps.len()
+    };
+    let mut messages = 0;
+    for (i, s) in batch.steps.iter().enumerate() {
+        let step = s.readings.step;
+        let x = &batch.states[i * n..(i + 1) * n];
+        for channel in [sensors, command, state] {
+            buf.clear();
+            let written = if channel == sensors {
+                serde_json::to_writer(&mut *buf, &SensorMsg::from(&s.readings))
+            } else if channel == command {
+                serde_json::to_writer(&mut *buf, &CommandMsg::new(step, s.command, s.injection))
+            } else {
+                serde_json::to_writer(&mut *buf, &StateRef { step, x })
+            };
+            written.expect("messages serialise to a Vec");
+            writer.write_to_known_channel(
+                &MessageHeader {
+                    channel_id: channel,
+                    sequence: *sequence,
+                    log_time: s.readings.time_ns,
+                    publish_time: s.readings.time_ns,
+                },
+                buf,
+            )?;
+            messages += 1;
+        }
+        *sequence = sequence.wrapping_add(1);
+    }
+    Ok(messages)
 }
 
 impl Recorder {
     /// Flushes what `port` still holds, waits for the writer, writes the summary (steps, losses,
-    /// events, digest) and closes the file.
+    /// events, digest) and closes the file; an error is returned as `Err` (see
+    /// [`Recorder::finish_reporting`] for the counts that go with it).
     pub fn finish(
+        self,
+        port: RecordPort,
+        events: &[ScheduledEvent],
+        unlogged_events: u64,
+        sensor_digest: &str,
+    ) -> Result<RecordingOutcome, RecordError> {
+        let path = self.path.clone();
+        let outcome = self.finish_reporting(port, events, unlogged_events, sensor_digest);
+        match &outcome.error {
+            None => Ok(outcome),
+            Some(e) => Err(RecordError::content(&path, e.clone())),
+        }
+    }
+
+    /// Like [`Recorder::finish`], but never fails: a failed recording comes back with its
+    /// error and what it lost, for the run's summary.
+    pub fn finish_reporting(
         self,
         mut port: RecordPort,
         events: &[ScheduledEvent],
         unlogged_events: u64,
         sensor_digest: &str,
-    ) -> Result<RecordingOutcome, RecordError> {
+    ) -> RecordingOutcome {
         let last = std::mem::replace(&mut port.current, Batch::new(0));
         // Blocking is fine now: the run is over.
         let _ = port.full.send(last);
-        let (recorded, lost) = (port.recorded, port.lost);
+        let (handed_over, dropped) = (port.recorded, port.lost);
         drop(port);
-        let mut t = self
-            .handle
-            .join()
-            .map_err(|_| RecordError::content(&self.path, "the recording thread panicked"))??;
-        let summary = Summary {
-            steps_recorded: recorded,
-            steps_lost: lost,
-            sensor_digest: sensor_digest.to_owned(),
-            events: events.to_vec(),
-            unlogged_events,
-        };
-        t.writer
-            .write_metadata(&Metadata {
-                name: "rotorhil.summary".to_owned(),
-                metadata: BTreeMap::from([(
-                    "json".to_owned(),
-                    serde_json::to_string(&summary).expect("Summary serialises"),
-                )]),
-            })
-            .map_err(mcap_err(&self.path, "writing the summary"))?;
-        t.writer
-            .finish()
-            .map_err(mcap_err(&self.path, "finishing the MCAP file"))?;
-        drop(t.writer);
+        let mut t = self.handle.join().unwrap_or_else(|_| Thread {
+            writer: None,
+            messages: 0,
+            steps_written: 0,
+            steps_lost: handed_over,
+            batches_lost: 0,
+            error: Some(format!("{}: the recording thread panicked", self.path)),
+        });
+        let lost = dropped + t.steps_lost;
+        if let Some(mut writer) = t.writer.take() {
+            let summary = Summary {
+                steps_recorded: t.steps_written,
+                steps_lost: lost,
+                sensor_digest: sensor_digest.to_owned(),
+                events: events.to_vec(),
+                unlogged_events,
+            };
+            let closed = writer
+                .write_metadata(&Metadata {
+                    name: "rotorhil.summary".to_owned(),
+                    metadata: BTreeMap::from([(
+                        "json".to_owned(),
+                        serde_json::to_string(&summary).expect("Summary serialises"),
+                    )]),
+                })
+                .map_err(mcap_err(&self.path, "writing the summary"))
+                .and_then(|()| {
+                    writer
+                        .finish()
+                        .map(|_| ())
+                        .map_err(mcap_err(&self.path, "finishing the MCAP file"))
+                })
+                .and_then(|()| {
+                    // Flushed and synced here, so a full disk shows as an error, not as a
+                    // file that silently lacks its end.
+                    let file = writer
+                        .into_inner()
+                        .into_inner()
+                        .map_err(|e| RecordError::Io {
+                            path: self.path.clone(),
+                            what: "flushing the recording",
+                            source: e.into_error(),
+                        })?;
+                    file.sync_all().map_err(|source| RecordError::Io {
+                        path: self.path.clone(),
+                        what: "syncing the recording",
+                        source,
+                    })
+                });
+            if let Err(e) = closed {
+                t.error = Some(e.to_string());
+            }
+        }
         let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
-        Ok(RecordingOutcome {
-            steps_recorded: recorded,
+        RecordingOutcome {
+            steps_recorded: t.steps_written,
             steps_lost: lost,
+            batches_lost: t.batches_lost,
             messages: t.messages,
             bytes,
-        })
+            error: t.error,
+        }
     }
 }

@@ -1,0 +1,48 @@
+//! The lockstep loop: no clock, each step waits for its command; as fast as the controller
+//! answers. Stops after `limit` steps or when `links.stop` is set (checked every 1024 steps,
+//! a few ms at most, so a stop signal ends the run at a step boundary).
+
+use std::time::Instant;
+
+use rotorhil_plant::plant::PlantState;
+use rotorhil_rt::histogram_log::HistogramRecorder;
+use rotorhil_rt::histograms::Metric;
+use rotorhil_rt::lockstep::{CommandSource, Stepper};
+use rotorhil_rt::realtime::{now_ns, LoopLinks};
+
+use crate::source::Source;
+
+/// Runs up to `limit` steps; returns the steps done.
+pub fn run(
+    limit: u64,
+    stepper: &mut Stepper<'_>,
+    state: &mut PlantState,
+    source: &mut Source,
+    histograms: &mut HistogramRecorder,
+    links: &LoopLinks<'_>,
+    started: Instant,
+) -> u64 {
+    use std::sync::atomic::Ordering;
+    let t_start = now_ns();
+    let mut k = 0;
+    while k < limit && !(k.is_multiple_of(1024) && links.stop.load(Ordering::Relaxed)) {
+        links.before_step(stepper, state);
+        let t0 = now_ns();
+        let r = stepper.tick(state, source, &mut |_, _| {});
+        let t1 = now_ns();
+        histograms.record(Metric::StepCompute, t1 - t0);
+        histograms.record(Metric::CommandAge, stepper.input_delay_steps());
+        histograms.record_sample(&source.latency_sample());
+        histograms.maybe_rotate(t1.saturating_sub(t_start));
+        k += 1;
+        links.after_step(
+            k,
+            &r,
+            state,
+            stepper,
+            0,
+            started.elapsed().as_nanos() as u64,
+        );
+    }
+    k
+}

@@ -1,0 +1,113 @@
+//! The terminal summary: what an operator reads when the run ends, so everything that says
+//! the run did not go as configured (late or refused commands, safe-action steps, wait
+//! timeouts, touchdowns, lost outputs) is on it, not only in the JSON.
+
+use std::io::Write;
+
+use crate::summary::Summary;
+
+/// Prints the summary on stdout (errors writing it are ignored: stdout may be closed).
+pub fn print_summary(s: &Summary) {
+    let mut out = Vec::new();
+    let _ = write_summary(&mut out, s);
+    let _ = std::io::stdout().write_all(&out);
+    let _ = std::io::stdout().flush();
+}
+
+/// The summary's lines.
+pub fn write_summary(out: &mut impl Write, s: &Summary) -> std::io::Result<()> {
+    writeln!(out, "rotorhild: {} steps ({:.3} s simulated) in {:.3} s wall: {:.1}x real time, mode {}, controller {}", s.steps, s.sim_time_s, s.wall_time_s, s.realtime_factor, s.mode, s.controller)?;
+    if let Some(sig) = &s.stopped_by_signal {
+        writeln!(out, "  stopped by {sig}")?;
+    }
+    writeln!(out, "  plant: {}", s.plant)?;
+    writeln!(
+        out,
+        "  AMB sensor max |x| {:.3} µm |y| {:.3} µm; disk max |x| {:.3} µm |y| {:.3} µm; peak coil current {:.3} A; touchdown contacts {}",
+        s.sensors.amb_sensor_x.max_abs_m * 1e6,
+        s.sensors.amb_sensor_y.max_abs_m * 1e6,
+        s.sensors.disk_probe_x.max_abs_m * 1e6,
+        s.sensors.disk_probe_y.max_abs_m * 1e6,
+        s.peak_coil_current_a,
+        s.touchdown_contacts
+    )?;
+    let p = &s.latency.step_compute_ns;
+    writeln!(
+        out,
+        "  step compute p50 {} ns p99 {} ns max {} ns",
+        p.p50, p.p99, p.max
+    )?;
+    if s.mode == "realtime" {
+        let w = &s.latency.wake_lateness_ns;
+        writeln!(
+            out,
+            "  wake lateness p50 {} ns p99 {} ns max {} ns; missed deadlines {}",
+            w.p50, w.p99, w.max, s.missed_deadlines
+        )?;
+    }
+    writeln!(
+        out,
+        "  late commands {}; safe-action steps {}; wait timeouts {}",
+        s.late_commands,
+        s.safe_action_steps,
+        s.transport.map_or(0, |t| t.wait_timeouts)
+    )?;
+    if let Some(t) = &s.transport {
+        writeln!(
+            out,
+            "  transport: {} frames published ({} failed), {} commands received, {} wrong version, {} error frames, {} bad frames",
+            t.frames_published,
+            t.publish_failures,
+            t.commands_received,
+            t.wrong_version,
+            t.error_frames,
+            t.bad_frames
+        )?;
+    }
+    writeln!(
+        out,
+        "  peak resident memory {:.1} MB",
+        s.peak_rss_bytes as f64 / 1e6
+    )?;
+    if let Some(r) = &s.recording {
+        writeln!(
+            out,
+            "  recording: {} steps ({} lost, {} batches lost), {} messages, {:.1} MB ({:.2} MB per simulated second)",
+            r.steps_recorded,
+            r.steps_lost,
+            r.batches_lost,
+            r.messages,
+            r.bytes as f64 / 1e6,
+            if s.sim_time_s > 0.0 { r.bytes as f64 / 1e6 / s.sim_time_s } else { 0.0 }
+        )?;
+        if let Some(e) = &r.error {
+            writeln!(out, "  recording FAILED: {e}")?;
+        }
+    }
+    if let Some(h) = &s.histograms {
+        writeln!(
+            out,
+            "  histograms: {} intervals written to {} ({} lost)",
+            h.intervals_written, h.dir, h.intervals_lost
+        )?;
+        if let Some(e) = &h.error {
+            writeln!(out, "  histograms FAILED: {e}")?;
+        }
+    }
+    let r = &s.rejected_commands;
+    writeln!(
+        out,
+        "  rejected commands {} (not finite {}, out of range {}, future step {}, stale step {}, wrong version {}); sensor_digest {}",
+        r.total,
+        r.checks.not_finite,
+        r.checks.out_of_range,
+        r.checks.future_step,
+        r.checks.stale_step,
+        r.wrong_version,
+        s.sensor_digest
+    )?;
+    for w in &s.warnings {
+        writeln!(out, "  warning: {w}")?;
+    }
+    Ok(())
+}
