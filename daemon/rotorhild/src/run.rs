@@ -129,6 +129,9 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     };
 
     if !wait_for_peer(&source, args.connect_timeout_s, &signals) {
+        if let Some(sig) = signals.name() {
+            bail!("stopped by {sig} while waiting for the controller to connect (no run)");
+        }
         bail!(
             "no controller connected over {} within {} s (start rotorhil-ctrl with --iceoryx2-prefix {})",
             args.transport,

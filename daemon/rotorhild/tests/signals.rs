@@ -1,0 +1,68 @@
+//! SIGTERM, SIGHUP and SIGINT end a run like the end of `--duration`: exit 0, the summary
+//! printed and written, every `.hlog` complete, the recording finished (readable), the control
+//! socket removed.
+
+mod support;
+
+use std::time::Duration;
+
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
+use support::*;
+
+fn stopped_by(signal: Signal, mode: &str) {
+    let dir = scratch(&format!("signal-{signal}-{mode}"));
+    let (sum, rec, hist, sock) = (
+        dir.join("summary.json"),
+        dir.join("run.mcap"),
+        dir.join("hist"),
+        dir.join("control.sock"),
+    );
+    let mut child = spawn_in(
+        &dir,
+        &[
+            "--mode",
+            mode,
+            "--controller",
+            "internal:B",
+            "--record",
+            rec.to_str().expect("utf8"),
+            "--histograms",
+            hist.to_str().expect("utf8"),
+            "--summary-json",
+            sum.to_str().expect("utf8"),
+        ],
+    );
+    // The socket appears just before the loop starts; then let it run for about a second.
+    wait_for_file(&sock, Duration::from_secs(60), &mut child);
+    std::thread::sleep(Duration::from_secs(1));
+    kill(Pid::from_raw(child.id() as i32), signal).expect("signal sent");
+    let status = wait_bounded(&mut child, Duration::from_secs(120), "after the signal");
+    let out = child.wait_with_output().expect("output");
+    assert_eq!(status.code(), Some(0), "{signal} in {mode}: {}", stderr(&out));
+    let s = summary(&sum);
+    assert_eq!(s["stopped_by_signal"], signal.as_str(), "{s}");
+    let steps = s["steps"].as_u64().expect("steps");
+    assert!(steps > 0);
+    assert!(stdout(&out).contains(&format!("stopped by {}", signal.as_str())));
+    assert_hlogs_complete(&hist);
+    assert_recording_complete(&rec, steps);
+    assert!(!sock.exists(), "the control socket was left behind");
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn sigterm_ends_a_realtime_run_with_every_output_complete() {
+    stopped_by(Signal::SIGTERM, "realtime");
+}
+
+#[test]
+fn sighup_ends_a_lockstep_run_with_every_output_complete() {
+    stopped_by(Signal::SIGHUP, "lockstep");
+}
+
+#[test]
+fn sigterm_and_sigint_end_a_lockstep_run_with_every_output_complete() {
+    stopped_by(Signal::SIGTERM, "lockstep");
+    stopped_by(Signal::SIGINT, "lockstep");
+}
