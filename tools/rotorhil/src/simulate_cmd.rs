@@ -28,10 +28,10 @@ pub struct SimulateArgs {
     #[arg(long, value_delimiter = ',', default_value = "1000,1600,2000,2500")]
     pub speeds: Vec<f64>,
     /// Time to reach steady state at each speed (s).
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = |t: &str| rotorhil_rt::cli_values::seconds_in(t, 0.001..=3600.0))]
     pub settle_s: f64,
     /// Steady-state window recorded and costed (s; Table VIII: 100 ms).
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, value_parser = |t: &str| rotorhil_rt::cli_values::seconds_in(t, 0.001..=600.0))]
     pub record_s: f64,
     /// Keep gravity (the thesis's simulations, on the linear model, had none; see the README).
     #[arg(long)]
@@ -40,7 +40,7 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 3000.0)]
     pub run_up_to_rpm: f64,
     /// Run-up acceleration (rpm/s).
-    #[arg(long, default_value_t = 200.0)]
+    #[arg(long, default_value_t = 200.0, value_parser = |t: &str| rotorhil_rt::cli_values::number_in(t, 1.0..=1e6, "rpm/s"))]
     pub accel_rpm_per_s: f64,
     /// Cost weights of eq. 4.4 (x in µm, current in A).
     #[arg(long, default_value_t = 1.0)]

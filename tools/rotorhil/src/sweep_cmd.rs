@@ -58,10 +58,10 @@ pub struct SweepArgs {
     #[arg(long, default_value_t = 0.0)]
     pub speed_rpm: f64,
     /// Settling time after each change of frequency (s).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = |t: &str| rotorhil_rt::cli_values::seconds_in(t, 0.001..=3600.0))]
     pub settle_s: f64,
     /// Shortest measurement window (s; at least 10 periods).
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, value_parser = |t: &str| rotorhil_rt::cli_values::seconds_in(t, 0.001..=600.0))]
     pub measure_s: f64,
     /// Keep the disk unbalance while rotating (its 1× response disturbs the measurement).
     #[arg(long)]
