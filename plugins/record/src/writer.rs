@@ -293,7 +293,7 @@ fn write_batches(
                 t.batches_lost += u64::from(!batch.steps.is_empty());
             }
             Err(e) => {
-                t.error = Some(format!("{path}: writing a message: {e}"));
+                t.error = Some(format!("{path}: writing a message: {}", chain(&e)));
                 // Dropped without its footer: `Writer`'s drop ignores the error.
                 t.writer = None;
                 t.steps_lost += batch.steps.len() as u64;
@@ -303,6 +303,21 @@ fn write_batches(
         let _ = empty.try_send(batch);
     }
     t
+}
+
+/// An error with its causes (`McapError` alone does not show the OS error, e.g. ENOSPC).
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let c_text = c.to_string();
+        if !text.contains(&c_text) {
+            text.push_str(": ");
+            text.push_str(&c_text);
+        }
+        cause = c.source();
+    }
+    text
 }
 
 /// Writes one batch's messages; returns how many.
@@ -431,7 +446,7 @@ impl Recorder {
                     })
                 });
             if let Err(e) = closed {
-                t.error = Some(e.to_string());
+                t.error = Some(chain(&e));
             }
         }
         let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
