@@ -210,3 +210,33 @@ impl Summary {
             || self.histograms.as_ref().is_some_and(|h| h.error.is_some())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrong_version_frames_count_as_rejected_commands() {
+        let checks = Rejections {
+            not_finite: 1,
+            out_of_range: 1,
+            future_step: 1,
+            stale_step: 1,
+        };
+        let t = TransportSummary {
+            frames_published: 10,
+            publish_failures: 0,
+            commands_received: 10,
+            wrong_version: 2,
+            wait_timeouts: 0,
+            error_frames: 0,
+            bad_frames: 0,
+        };
+        let r = RejectedCommands::new(checks, Some(&t));
+        assert_eq!((r.wrong_version, r.total), (2, 6));
+        assert_eq!(RejectedCommands::new(checks, None).total, 4);
+        let json = serde_json::to_value(r).expect("json");
+        assert_eq!(json["stale_step"], 1);
+        assert_eq!(json["wrong_version"], 2);
+    }
+}
