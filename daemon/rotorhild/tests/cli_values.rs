@@ -36,7 +36,10 @@ fn absurd_numbers_are_refused_naming_the_flag() {
         let out = run_in(&dir, args);
         let err = stderr(&out);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains(flag), "{args:?}: the message does not name {flag}: {err}");
+        assert!(
+            err.contains(flag),
+            "{args:?}: the message does not name {flag}: {err}"
+        );
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
     std::fs::remove_dir_all(dir).ok();
@@ -49,7 +52,14 @@ fn an_external_run_with_an_infinite_wait_is_refused_not_a_panic() {
     let dir = scratch("cli-external");
     let out = run_in(
         &dir,
-        &["--controller", "external", "--mode", "lockstep", "--connect-timeout-s", "inf"],
+        &[
+            "--controller",
+            "external",
+            "--mode",
+            "lockstep",
+            "--connect-timeout-s",
+            "inf",
+        ],
     );
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     std::fs::remove_dir_all(dir).ok();

@@ -41,7 +41,8 @@ impl FullDisk {
         while f.write_all(&block).is_ok() {}
         if free > 0 {
             let len = f.metadata().expect("filler").len();
-            f.set_len(len.saturating_sub(free as u64)).expect("make room");
+            f.set_len(len.saturating_sub(free as u64))
+                .expect("make room");
         }
         Some(FullDisk {
             dir: dir.to_path_buf(),
@@ -56,7 +57,13 @@ impl Drop for FullDisk {
 }
 
 fn paths(dir: &Path, full: &Path, which: &str) -> [PathBuf; 3] {
-    let on = |name: &str, disk: &str| if which == disk { full.join(name) } else { dir.join(name) };
+    let on = |name: &str, disk: &str| {
+        if which == disk {
+            full.join(name)
+        } else {
+            dir.join(name)
+        }
+    };
     [
         on("run.mcap", "record"),
         on("hist", "histograms"),
@@ -98,12 +105,19 @@ fn a_recording_on_a_full_disk_counts_its_losses_and_the_rest_is_written() {
     assert_eq!(out.status.code(), Some(4), "{}", stderr(&out));
     let s = summary(&sum);
     let r = &s["recording"];
-    assert!(r["error"].as_str().is_some_and(|e| e.contains("No space")), "{r}");
+    assert!(
+        r["error"].as_str().is_some_and(|e| e.contains("No space")),
+        "{r}"
+    );
     assert!(r["steps_lost"].as_u64().expect("lost") > 0, "{r}");
     assert!(r["batches_lost"].as_u64().expect("batches") > 0, "{r}");
     let warnings = s["warnings"].to_string();
     assert!(warnings.contains("the recording failed"), "{warnings}");
-    assert!(stdout(&out).contains("recording FAILED"), "{}", stdout(&out));
+    assert!(
+        stdout(&out).contains("recording FAILED"),
+        "{}",
+        stdout(&out)
+    );
     assert_hlogs_complete(&hist);
     std::fs::remove_dir_all(dir).ok();
 }
@@ -119,7 +133,11 @@ fn histograms_on_a_full_disk_keep_the_summary_and_a_healthy_recording() {
     // The percentiles come from the in-memory totals: complete despite the logs.
     assert_eq!(s["latency"]["step_compute_ns"]["count"], 20000);
     assert_recording_complete(&rec, 20000);
-    assert!(stdout(&out).contains("histograms FAILED"), "{}", stdout(&out));
+    assert!(
+        stdout(&out).contains("histograms FAILED"),
+        "{}",
+        stdout(&out)
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -129,8 +147,16 @@ fn a_summary_on_a_full_disk_keeps_the_terminal_summary_and_the_other_outputs() {
         return;
     };
     assert_eq!(out.status.code(), Some(4), "{}", stderr(&out));
-    assert!(stdout(&out).contains("rotorhild: 20000 steps"), "{}", stdout(&out));
-    assert!(stderr(&out).contains("writing the summary"), "{}", stderr(&out));
+    assert!(
+        stdout(&out).contains("rotorhild: 20000 steps"),
+        "{}",
+        stdout(&out)
+    );
+    assert!(
+        stderr(&out).contains("writing the summary"),
+        "{}",
+        stderr(&out)
+    );
     assert_recording_complete(&rec, 20000);
     assert_hlogs_complete(&hist);
     std::fs::remove_dir_all(dir).ok();

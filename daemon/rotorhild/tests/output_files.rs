@@ -24,8 +24,14 @@ fn a_symlink_at_any_output_path_is_refused_and_its_target_unchanged() {
     let cases: Vec<(Vec<&str>, &str)> = vec![
         (vec!["--record", l], "--record"),
         (vec!["--summary-json", l], "--summary-json"),
-        (vec!["--histograms", hist.to_str().expect("utf8")], "--histograms (a .hlog)"),
-        (vec!["--histograms", dir_link.to_str().expect("utf8")], "--histograms (the dir)"),
+        (
+            vec!["--histograms", hist.to_str().expect("utf8")],
+            "--histograms (a .hlog)",
+        ),
+        (
+            vec!["--histograms", dir_link.to_str().expect("utf8")],
+            "--histograms (the dir)",
+        ),
     ];
     for (extra, what) in cases {
         let mut args = base.to_vec();
@@ -87,7 +93,14 @@ fn another_users_file_is_never_written() {
     std::os::unix::fs::chown(&theirs, Some(65534), Some(65534)).expect("chown");
     let out = run_in(
         &dir,
-        &["--mode", "lockstep", "--steps", "100", "--summary-json", theirs.to_str().expect("utf8")],
+        &[
+            "--mode",
+            "lockstep",
+            "--steps",
+            "100",
+            "--summary-json",
+            theirs.to_str().expect("utf8"),
+        ],
     );
     let err = stderr(&out);
     assert_eq!(out.status.code(), Some(1), "{err}");

@@ -39,7 +39,12 @@ fn stopped_by(signal: Signal, mode: &str) {
     kill(Pid::from_raw(child.id() as i32), signal).expect("signal sent");
     let status = wait_bounded(&mut child, Duration::from_secs(120), "after the signal");
     let out = child.wait_with_output().expect("output");
-    assert_eq!(status.code(), Some(0), "{signal} in {mode}: {}", stderr(&out));
+    assert_eq!(
+        status.code(),
+        Some(0),
+        "{signal} in {mode}: {}",
+        stderr(&out)
+    );
     let s = summary(&sum);
     assert_eq!(s["stopped_by_signal"], signal.as_str(), "{s}");
     let steps = s["steps"].as_u64().expect("steps");

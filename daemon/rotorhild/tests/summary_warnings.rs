@@ -26,8 +26,11 @@ fn touchdowns_of_a_weak_controller_are_a_warning_and_printed() {
     let dir = scratch("warn-touchdown");
     // Controller A with a twentieth of its stiffness and no integral: the rotor sags onto its
     // retainer bearings under gravity.
-    let a = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/controller-a.toml"))
-        .expect("controller A");
+    let a = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/controller-a.toml"
+    ))
+    .expect("controller A");
     let weak = a
         .replace("kp_a_per_um = 70.0", "kp_a_per_um = 2.0")
         .replace("ki_a_per_um_s = 10.0", "ki_a_per_um_s = 0.0")
@@ -54,10 +57,20 @@ fn touchdowns_of_a_weak_controller_are_a_warning_and_printed() {
     let contacts = s["touchdown_contacts"].as_u64().expect("contacts");
     assert!(contacts > 0, "the weak controller held the rotor: {s}");
     let w = warnings(&s);
-    assert!(w.iter().any(|w| w.contains(&format!("{contacts} touchdown contacts"))), "{w:?}");
+    assert!(
+        w.iter()
+            .any(|w| w.contains(&format!("{contacts} touchdown contacts"))),
+        "{w:?}"
+    );
     let text = stdout(&out);
-    assert!(text.contains("late commands 0; safe-action steps 0; wait timeouts 0"), "{text}");
-    assert!(text.contains("warning: ") && text.contains("touchdown contacts"), "{text}");
+    assert!(
+        text.contains("late commands 0; safe-action steps 0; wait timeouts 0"),
+        "{text}"
+    );
+    assert!(
+        text.contains("warning: ") && text.contains("touchdown contacts"),
+        "{text}"
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -67,7 +80,14 @@ fn a_healthy_run_has_no_warnings() {
     let sum = dir.join("s.json");
     let out = run_in(
         &dir,
-        &["--mode", "lockstep", "--steps", "4000", "--summary-json", sum.to_str().expect("utf8")],
+        &[
+            "--mode",
+            "lockstep",
+            "--steps",
+            "4000",
+            "--summary-json",
+            sum.to_str().expect("utf8"),
+        ],
     );
     assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!(warnings(&summary(&sum)), Vec::<String>::new());
@@ -85,7 +105,10 @@ fn controller_binary() -> Option<PathBuf> {
         "{} is missing (cargo test --workspace builds it)",
         p.display()
     );
-    eprintln!("skipped: {} is not built (run cargo build -p rotorhil-ctrl)", p.display());
+    eprintln!(
+        "skipped: {} is not built (run cargo build -p rotorhil-ctrl)",
+        p.display()
+    );
     None
 }
 
@@ -138,12 +161,22 @@ fn a_stalled_controller_gives_late_and_timeout_warnings_and_transport_lines() {
     let safe = s["safe_action_steps"].as_u64().expect("safe");
     assert!(timeouts > 0 && late > 0, "the stall did not show: {s}");
     let w = warnings(&s);
-    assert!(w.iter().any(|w| w.contains("waits for the controller timed out")), "{w:?}");
+    assert!(
+        w.iter()
+            .any(|w| w.contains("waits for the controller timed out")),
+        "{w:?}"
+    );
     assert!(w.iter().any(|w| w.contains("late")), "{w:?}");
-    assert_eq!(safe > 0, w.iter().any(|w| w.contains("safe action")), "{w:?}");
+    assert_eq!(
+        safe > 0,
+        w.iter().any(|w| w.contains("safe action")),
+        "{w:?}"
+    );
     let text = stdout(&out);
     assert!(
-        text.contains(&format!("late commands {late}; safe-action steps {safe}; wait timeouts {timeouts}")),
+        text.contains(&format!(
+            "late commands {late}; safe-action steps {safe}; wait timeouts {timeouts}"
+        )),
         "{text}"
     );
     assert!(text.contains("  transport: "), "{text}");

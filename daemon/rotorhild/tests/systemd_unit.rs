@@ -7,7 +7,10 @@ use std::process::Command;
 
 use support::*;
 
-const UNIT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/rotorhild.service");
+const UNIT: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../config/rotorhild.service"
+);
 
 fn unit() -> String {
     std::fs::read_to_string(UNIT).expect("config/rotorhild.service")
@@ -23,7 +26,11 @@ fn exec_start(unit: &str) -> Vec<String> {
 
 #[test]
 fn systemd_analyze_accepts_the_unit() {
-    if Command::new("systemd-analyze").arg("--version").output().is_err() {
+    if Command::new("systemd-analyze")
+        .arg("--version")
+        .output()
+        .is_err()
+    {
         eprintln!("skipped: systemd-analyze is not installed");
         return;
     }
@@ -41,7 +48,10 @@ fn systemd_analyze_accepts_the_unit() {
     let err = stderr(&out);
     assert!(out.status.success(), "{err}");
     // Unknown or misspelt keys are only warnings for systemd: refuse them here.
-    assert!(!err.contains("rotorhild.service"), "systemd-analyze warned: {err}");
+    assert!(
+        !err.contains("rotorhild.service"),
+        "systemd-analyze warned: {err}"
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 

@@ -8,7 +8,10 @@ fn absurd_seconds_are_refused_naming_the_flag() {
     for (args, flag) in [
         (["simulate", "--settle-s", "1e300"], "--settle-s"),
         (["simulate", "--record-s", "inf"], "--record-s"),
-        (["simulate", "--accel-rpm-per-s", "1e-300"], "--accel-rpm-per-s"),
+        (
+            ["simulate", "--accel-rpm-per-s", "1e-300"],
+            "--accel-rpm-per-s",
+        ),
         (["sweep", "--settle-s", "NaN"], "--settle-s"),
         (["sweep", "--measure-s", "1e300"], "--measure-s"),
     ] {

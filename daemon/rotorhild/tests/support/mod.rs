@@ -63,14 +63,18 @@ pub fn wait_for_file(path: &Path, limit: Duration, child: &mut Child) {
         if let Some(s) = child.try_wait().expect("try_wait") {
             panic!("rotorhild ended ({s}) before {} appeared", path.display());
         }
-        assert!(Instant::now() < deadline, "{} never appeared", path.display());
+        assert!(
+            Instant::now() < deadline,
+            "{} never appeared",
+            path.display()
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
 }
 
 pub fn summary(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path)
-        .unwrap_or_else(|e| panic!("summary {}: {e}", path.display()));
+    let text =
+        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("summary {}: {e}", path.display()));
     serde_json::from_str(&text).expect("summary is JSON")
 }
 
@@ -109,7 +113,11 @@ pub fn assert_recording_complete(path: &Path, steps: u64) {
 
 pub fn mode_of(path: &Path) -> u32 {
     use std::os::unix::fs::PermissionsExt;
-    std::fs::metadata(path).expect("metadata").permissions().mode() & 0o777
+    std::fs::metadata(path)
+        .expect("metadata")
+        .permissions()
+        .mode()
+        & 0o777
 }
 
 pub fn stderr(o: &Output) -> String {
