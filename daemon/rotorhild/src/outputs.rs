@@ -63,6 +63,14 @@ pub fn histogram_logs(dir: Option<&Path>, log: &LogOutcome) -> Option<HistogramL
 pub fn check_summary_path(path: Option<&Path>) -> anyhow::Result<()> {
     if let Some(p) = path {
         rotorhil_rt::output_file::check(p).context("--summary-json")?;
+        if let Some(d) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            anyhow::ensure!(
+                d.is_dir(),
+                "--summary-json {}: the directory {} does not exist",
+                p.display(),
+                d.display()
+            );
+        }
     }
     Ok(())
 }

@@ -108,3 +108,29 @@ fn another_users_file_is_never_written() {
     assert_eq!(std::fs::read_to_string(&theirs).expect("file"), "theirs");
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn a_summary_into_a_missing_directory_is_refused_before_the_run() {
+    let dir = scratch("missing-dir");
+    let sum = dir.join("no-such-dir").join("s.json");
+    let out = run_in(
+        &dir,
+        &[
+            "--mode",
+            "lockstep",
+            "--steps",
+            "100",
+            "--summary-json",
+            sum.to_str().expect("utf8"),
+        ],
+    );
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("does not exist"), "{err}");
+    assert!(
+        !stdout(&out).contains("steps ("),
+        "the run started: {}",
+        stdout(&out)
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
