@@ -37,8 +37,6 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         crate::replay::run(args, path)?;
         return Ok(Ended::Completed);
     }
-    // First, so a stop signal at any later point ends the run cleanly instead of killing it.
-    let signals = StopSignals::install()?;
     ensure!(
         args.input_delay_steps <= MAX_INPUT_DELAY_STEPS,
         "--input-delay-steps {} is above the maximum {MAX_INPUT_DELAY_STEPS}",
@@ -88,6 +86,9 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         bare_loop(args, &rt_options, steps.unwrap_or(20_000 * 10))?;
         return Ok(Ended::Completed);
     }
+    // Before anything the run must finish (the bare loop above has nothing to finish and keeps
+    // the default: a signal ends it), so a stop signal from here on ends the run cleanly.
+    let signals = StopSignals::install()?;
     let plant = Plant::new(&rig, false).context("building the plant")?;
     let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
     let (mut source, controller_name) = match &args.controller {
