@@ -33,7 +33,7 @@ pub enum ControllerError {
         source_name: String,
         key: String,
         value: f64,
-        expected: &'static str,
+        expected: String,
     },
 }
 
@@ -144,7 +144,8 @@ impl ControllerSpec {
 
     /// Loads a controller file from disk.
     pub fn load(path: &Path) -> Result<Self, ControllerError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ControllerError::Io {
+        let text = crate::bounded_read::read_text(path, crate::bounded_read::MAX_TOML_FILE_BYTES)
+            .map_err(|source| ControllerError::Io {
             path: path.to_owned(),
             source,
         })?;
@@ -168,45 +169,83 @@ impl ControllerSpec {
         }
     }
 
+    /// Every number with its range: the gains as written and, after the total gain, within
+    /// the reference controller's limits ([`rotorhil_controller::MAX_KP_A_PER_M`], …); the
+    /// filters within the frequencies and damping ratios its sections are tested stable for.
     fn validate(&self, source_name: &str) -> Result<(), ControllerError> {
-        let bad = |key: String, value: f64, expected| ControllerError::Invalid {
+        use crate::bounds::{Bounds, Num};
+        let bad = |key: String, value: f64, expected: String| ControllerError::Invalid {
             source_name: source_name.to_owned(),
             key,
             value,
             expected,
         };
-        if !(self.total_gain.is_finite() && self.total_gain > 0.0) {
-            return Err(bad(
-                "total_gain".into(),
-                self.total_gain,
-                "expected a finite number > 0",
-            ));
-        }
+        let total = Bounds::above(
+            0.0,
+            1e3,
+            "the thesis's total gain K_t scales the quoted A/µm gains; Table VII uses 1e-4",
+        );
+        total
+            .check(self.total_gain)
+            .map_err(|e| bad("total_gain".into(), self.total_gain, e))?;
+        let frequency = Bounds::closed(
+            rotorhil_controller::MIN_FILTER_HZ,
+            1e6,
+            "Hz: the sections are tested stable from 0.1 Hz; it must also lie below the loop's \
+             Nyquist frequency, checked when the controller is discretised",
+        );
+        let (z_min, z_max) = rotorhil_controller::DAMPING_RATIO_RANGE;
+        let damping = Bounds::closed(
+            z_min,
+            z_max,
+            "the damping ratios every discrete section is tested stable for",
+        );
+        let k = self.total_gain * MICROMETRES_PER_METRE;
         for (axis, c) in [("x", &self.x), ("y", &self.y)] {
-            let checks = [
-                ("kp_a_per_um", c.kp_a_per_um, false),
-                ("kd_a_s_per_um", c.kd_a_s_per_um, false),
-                ("ki_a_per_um_s", c.ki_a_per_um_s, false),
-                ("lowpass_hz", c.lowpass_hz, true),
-                ("lowpass_damping_ratio", c.lowpass_damping_ratio, true),
-                ("notch_hz", c.notch_hz, true),
-                ("notch_damping_ratio", c.notch_damping_ratio, true),
+            let gains = [
+                (
+                    "kp_a_per_um",
+                    c.kp_a_per_um,
+                    rotorhil_controller::MAX_KP_A_PER_M,
+                    "A/m",
+                ),
+                (
+                    "kd_a_s_per_um",
+                    c.kd_a_s_per_um,
+                    rotorhil_controller::MAX_KD_A_S_PER_M,
+                    "A·s/m",
+                ),
+                (
+                    "ki_a_per_um_s",
+                    c.ki_a_per_um_s,
+                    rotorhil_controller::MAX_KI_A_PER_M_S,
+                    "A/(m·s)",
+                ),
             ];
-            for (key, value, strictly_positive) in checks {
-                let ok = value.is_finite()
-                    && if strictly_positive {
-                        value > 0.0
-                    } else {
-                        value >= 0.0
-                    };
-                if !ok {
-                    let expected = if strictly_positive {
-                        "expected a finite number > 0"
-                    } else {
-                        "expected a finite number >= 0"
-                    };
-                    return Err(bad(format!("{axis}.{key}"), value, expected));
+            for (key, value, max_si, unit) in gains {
+                if !(value.is_finite() && value >= 0.0 && value * k <= max_si) {
+                    return Err(bad(
+                        format!("{axis}.{key}"),
+                        value,
+                        format!(
+                            "expected a finite number >= 0 with {key} × total_gain × 1e6 <= {} \
+                             {unit} (a larger gain saturates any amplifier at a displacement \
+                             below any probe's resolution)",
+                            Num(max_si)
+                        ),
+                    ));
                 }
+            }
+            let filters = [
+                ("lowpass_hz", c.lowpass_hz, frequency),
+                ("lowpass_damping_ratio", c.lowpass_damping_ratio, damping),
+                ("notch_hz", c.notch_hz, frequency),
+                ("notch_damping_ratio", c.notch_damping_ratio, damping),
+            ];
+            for (key, value, bounds) in filters {
+                bounds
+                    .check(value)
+                    .map_err(|e| bad(format!("{axis}.{key}"), value, e))?;
             }
         }
         Ok(())

@@ -9,6 +9,8 @@
 
 pub mod balance;
 pub mod beam;
+pub mod bounded_read;
+pub mod bounds;
 pub mod campbell;
 pub mod controller_spec;
 pub mod discrete;

@@ -83,9 +83,12 @@ impl SpeedGrid {
     /// The grid cell and blend weight of a speed (clamped to the grid).
     fn locate(&self, speed_rad_per_s: f64) -> (usize, f64) {
         let last = self.phi.len() - 1;
-        let s = (speed_rad_per_s / self.step_rad_per_s).clamp(0.0, last as f64);
+        let s = clamp_no_panic(speed_rad_per_s / self.step_rad_per_s, 0.0, last as f64);
+        // A NaN speed reads as the grid's first cell (`NaN as usize` is 0); the NaN then shows
+        // in the state, where the loop detects it.
         let i = (s.floor() as usize).min(last);
-        (i, s - i as f64)
+        let w = s - i as f64;
+        (i, if w > 0.0 && i < last { w } else { 0.0 })
     }
 
     /// `next = Φ(Ω) x + Γ(Ω) u`, blending the two neighbouring grid speeds (no allocation).
@@ -308,7 +311,11 @@ impl Plant {
         PlantState {
             step: 0,
             x: DVector::zeros(n),
-            rotor: RotorAngle::new(speed_rad_per_s.clamp(0.0, self.max_speed_rad_per_s)),
+            rotor: RotorAngle::new(clamp_no_panic(
+                speed_rad_per_s,
+                0.0,
+                self.max_speed_rad_per_s,
+            )),
             ramp: None,
             amb_enabled: true,
             unbalance: self.initial_unbalance,
@@ -335,7 +342,7 @@ impl Plant {
         let rng = &mut state.rng;
         SensorReadings {
             step: state.step,
-            time_ns: state.step * self.step_ns,
+            time_ns: state.step.wrapping_mul(self.step_ns),
             amb_x: sample(amb, y[output::AMB_X], rng),
             amb_y: sample(amb, y[output::AMB_Y], rng),
             disk_x: sample(disk, y[output::DISK_X], rng),
@@ -431,7 +438,7 @@ impl Plant {
     /// Starts a ramp to `target_rad_per_s` (clamped to `[0, max]`) at `|accel|`; an
     /// acceleration of 0 or infinity jumps to the target at once.
     pub fn set_speed(&self, state: &mut PlantState, target_rad_per_s: f64, accel_rad_per_s2: f64) {
-        let target = target_rad_per_s.clamp(0.0, self.max_speed_rad_per_s);
+        let target = clamp_no_panic(target_rad_per_s, 0.0, self.max_speed_rad_per_s);
         let a = accel_rad_per_s2.abs();
         if a == 0.0 || !a.is_finite() {
             state.rotor.speed_rad_per_s = target;
@@ -514,9 +521,13 @@ impl Plant {
             let headroom_v =
                 (self.supply_v - self.resistance_ohm * (self.bias_a + before.abs())).max(0.0);
             let max_delta = headroom_v / self.inductance_h * self.step_s;
-            let i = state.x[k]
-                .clamp(before - max_delta, before + max_delta)
-                .clamp(-self.max_control_current_a, self.max_control_current_a);
+            // `f64::clamp` panics on NaN bounds (a NaN current, or `inf − inf`): never here.
+            let slewed = clamp_no_panic(state.x[k], before - max_delta, before + max_delta);
+            let i = clamp_no_panic(
+                slewed,
+                -self.max_control_current_a,
+                self.max_control_current_a,
+            );
             state.x[k] = i;
         }
     }
@@ -529,16 +540,31 @@ fn sample(sensor: &Sensor, displacement_m: f64, rng: &mut ChaCha8Rng) -> Sample 
     } else {
         0.0
     };
-    let v = (sensor.gain * displacement_m + sensor.offset_m + noise)
-        .clamp(-sensor.adc_range_m, sensor.adc_range_m);
+    let v = clamp_no_panic(
+        sensor.gain * displacement_m + sensor.offset_m + noise,
+        -sensor.adc_range_m,
+        sensor.adc_range_m,
+    );
     let lsb = 2.0 * sensor.adc_range_m / (2.0f64).powi(sensor.adc_bits as i32);
     let max_code = (1i64 << (sensor.adc_bits - 1)) - 1;
-    let code = (v / lsb)
-        .round()
-        .clamp(-(max_code as f64) - 1.0, max_code as f64) as i32;
+    // `as i32` saturates and maps NaN to 0: a non-finite displacement reads as code 0.
+    let code = clamp_no_panic((v / lsb).round(), -(max_code as f64) - 1.0, max_code as f64) as i32;
     Sample {
         code,
         value_m: f64::from(code) * lsb,
+    }
+}
+
+/// `v` limited to `[lo, hi]` like `f64::clamp`, but never panicking: a NaN `v` stays NaN (so the
+/// loop's finiteness check sees it) and a NaN or crossed bound leaves `v` unlimited on that
+/// side. For ordinary values the result is `f64::clamp`'s, bit for bit.
+fn clamp_no_panic(v: f64, lo: f64, hi: f64) -> f64 {
+    if v < lo {
+        lo
+    } else if v > hi {
+        hi
+    } else {
+        v
     }
 }
 
@@ -606,5 +632,35 @@ mod tests {
         assert_eq!(r.code, 10);
         assert_eq!(sample(&s, 1.0, &mut rng).code, 32767);
         assert_eq!(sample(&s, -1.0, &mut rng).code, -32768);
+    }
+
+    #[test]
+    fn step_never_panics_on_a_non_finite_state() {
+        // Was: `f64::clamp` with NaN bounds in the amplifier limit panicked (issue 9, item 1).
+        let rig = Rig::builtin().expect("rig");
+        let plant = Plant::new(&rig, false).expect("plant");
+        let n = plant.state_count();
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e308] {
+            for k in [0, n / 2, n - 2, n - 1] {
+                let mut state = plant.initial_state(1000.0);
+                state.x[k] = bad;
+                let command = Command {
+                    current_x_a: bad,
+                    current_y_a: -bad,
+                };
+                for _ in 0..3 {
+                    let _ = plant.sense(&mut state);
+                    plant.step(&mut state, &command);
+                }
+            }
+            let mut state = plant.initial_state(bad);
+            plant.set_speed(&mut state, bad, bad);
+            state.unbalance.magnitude_kg_m = bad;
+            state.rotor.speed_rad_per_s = bad;
+            for _ in 0..3 {
+                let _ = plant.sense(&mut state);
+                plant.step(&mut state, &Command::default());
+            }
+        }
     }
 }

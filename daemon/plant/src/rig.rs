@@ -5,7 +5,12 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use crate::bounds::Bounds;
 use crate::rotor_file::{self, RotorFileError, RotorSpec};
+
+/// Most speed-grid points a rig may ask for (see [`RigSpec::validate`]): about 180 MB of ZOH
+/// matrices for the reduced model.
+pub const MAX_SPEED_GRID_POINTS: u64 = 10_000;
 
 /// The built-in rig file, compiled in so every command works without `--config`.
 pub const BUILTIN_RIG_TOML: &str = include_str!("../../../config/rk4-amb.toml");
@@ -228,44 +233,6 @@ pub struct Rig {
     pub rotor: RotorSpec,
 }
 
-/// What a valid value of one key looks like.
-#[derive(Clone, Copy)]
-enum Range {
-    Positive,
-    NonNegative,
-    Negative,
-    Finite,
-    Fraction,
-    Open01,
-}
-
-impl Range {
-    fn check(self, v: f64) -> Result<(), &'static str> {
-        let ok = v.is_finite()
-            && match self {
-                Range::Positive => v > 0.0,
-                Range::NonNegative => v >= 0.0,
-                Range::Negative => v < 0.0,
-                Range::Finite => true,
-                Range::Fraction => (0.0..1.0).contains(&v),
-                Range::Open01 => v > 0.0 && v < 0.5,
-            };
-        if ok {
-            return Ok(());
-        }
-        Err(match self {
-            Range::Positive => "expected a finite number > 0",
-            Range::NonNegative => "expected a finite number >= 0",
-            Range::Negative => {
-                "expected a finite number < 0 (an AMB's position stiffness is negative)"
-            }
-            Range::Finite => "expected a finite number",
-            Range::Fraction => "expected a finite number in [0, 1)",
-            Range::Open01 => "expected a finite number in (0, 0.5)",
-        })
-    }
-}
-
 impl RigSpec {
     /// Parses a rig file's text; `source_name` is used in every error.
     pub fn parse(text: &str, source_name: &str) -> Result<Self, RigError> {
@@ -278,198 +245,16 @@ impl RigSpec {
     }
 
     /// Checks every value's range (station numbers are checked against the rotor in
-    /// [`Rig::from_parts`]).
+    /// [`Rig::from_parts`]). Each range is physical (see [`RigSpec::number_bounds`]), so that a
+    /// rig that passes gives finite plant matrices.
     pub fn validate(&self, source_name: &str) -> Result<(), RigError> {
-        use Range::*;
         let s = self;
-        let numbers: [(&'static str, f64, Range); 37] = [
-            ("rig.poisson_ratio", s.rig.poisson_ratio, Open01),
-            ("rig.gravity_m_per_s2", s.rig.gravity_m_per_s2, NonNegative),
-            (
-                "reduction.mode_cutoff_hz",
-                s.reduction.mode_cutoff_hz,
-                Positive,
-            ),
-            (
-                "shaft_damping.modal_damping_ratio",
-                s.shaft_damping.modal_damping_ratio,
-                Fraction,
-            ),
-            (
-                "bushing.stiffness_x_n_per_m",
-                s.bushing.stiffness_x_n_per_m,
-                NonNegative,
-            ),
-            (
-                "bushing.stiffness_y_n_per_m",
-                s.bushing.stiffness_y_n_per_m,
-                NonNegative,
-            ),
-            (
-                "bushing.damping_x_n_s_per_m",
-                s.bushing.damping_x_n_s_per_m,
-                NonNegative,
-            ),
-            (
-                "bushing.damping_y_n_s_per_m",
-                s.bushing.damping_y_n_s_per_m,
-                NonNegative,
-            ),
-            (
-                "amb.current_stiffness_n_per_a",
-                s.amb.current_stiffness_n_per_a,
-                Positive,
-            ),
-            (
-                "amb.position_stiffness_n_per_m",
-                s.amb.position_stiffness_n_per_m,
-                Negative,
-            ),
-            ("amb.pole_area_m2", s.amb.pole_area_m2, Positive),
-            ("amb.nominal_gap_m", s.amb.nominal_gap_m, Positive),
-            ("amb.pole_angle_deg", s.amb.pole_angle_deg, Finite),
-            ("amb.bias_current_a", s.amb.bias_current_a, Positive),
-            (
-                "amb.saturation_current_a",
-                s.amb.saturation_current_a,
-                Positive,
-            ),
-            ("amplifier.bandwidth_hz", s.amplifier.bandwidth_hz, Positive),
-            (
-                "amplifier.coil_resistance_ohm",
-                s.amplifier.coil_resistance_ohm,
-                Positive,
-            ),
-            (
-                "amplifier.coil_inductance_h",
-                s.amplifier.coil_inductance_h,
-                Positive,
-            ),
-            (
-                "amplifier.supply_voltage_v",
-                s.amplifier.supply_voltage_v,
-                Positive,
-            ),
-            (
-                "amplifier.current_limit_a",
-                s.amplifier.current_limit_a,
-                Positive,
-            ),
-            ("sensors.amb.gain", s.sensors.amb.gain, Finite),
-            ("sensors.amb.offset_m", s.sensors.amb.offset_m, Finite),
-            (
-                "sensors.amb.noise_rms_m",
-                s.sensors.amb.noise_rms_m,
-                NonNegative,
-            ),
-            (
-                "sensors.amb.adc_range_m",
-                s.sensors.amb.adc_range_m,
-                Positive,
-            ),
-            ("sensors.disk.gain", s.sensors.disk.gain, Finite),
-            ("sensors.disk.offset_m", s.sensors.disk.offset_m, Finite),
-            (
-                "sensors.disk.noise_rms_m",
-                s.sensors.disk.noise_rms_m,
-                NonNegative,
-            ),
-            (
-                "sensors.disk.adc_range_m",
-                s.sensors.disk.adc_range_m,
-                Positive,
-            ),
-            (
-                "touchdown.radial_clearance_m",
-                s.touchdown.radial_clearance_m,
-                Positive,
-            ),
-            (
-                "touchdown.contact_stiffness_n_per_m",
-                s.touchdown.contact_stiffness_n_per_m,
-                Positive,
-            ),
-            (
-                "touchdown.contact_damping_n_s_per_m",
-                s.touchdown.contact_damping_n_s_per_m,
-                NonNegative,
-            ),
-            (
-                "touchdown.friction_coefficient",
-                s.touchdown.friction_coefficient,
-                NonNegative,
-            ),
-            (
-                "unbalance.magnitude_kg_m",
-                s.unbalance.magnitude_kg_m,
-                NonNegative,
-            ),
-            ("unbalance.phase_deg", s.unbalance.phase_deg, Finite),
-            (
-                "three_mass.left_mass_kg",
-                s.three_mass.left_mass_kg,
-                Positive,
-            ),
-            (
-                "three_mass.middle_mass_kg",
-                s.three_mass.middle_mass_kg,
-                Positive,
-            ),
-            (
-                "three_mass.right_mass_kg",
-                s.three_mass.right_mass_kg,
-                Positive,
-            ),
-        ];
-        let more: [(&'static str, f64, Range); 9] = [
-            (
-                "daemon.histogram_interval_s",
-                s.daemon.histogram_interval_s,
-                Positive,
-            ),
-            ("plant.max_speed_rpm", s.plant.max_speed_rpm, Positive),
-            (
-                "plant.speed_grid_step_rpm",
-                s.plant.speed_grid_step_rpm,
-                Positive,
-            ),
-            (
-                "three_mass.bushing_stiffness_n_per_m",
-                s.three_mass.bushing_stiffness_n_per_m,
-                NonNegative,
-            ),
-            (
-                "three_mass.bushing_damping_n_s_per_m",
-                s.three_mass.bushing_damping_n_s_per_m,
-                NonNegative,
-            ),
-            (
-                "three_mass.left_shaft_stiffness_n_per_m",
-                s.three_mass.left_shaft_stiffness_n_per_m,
-                Positive,
-            ),
-            (
-                "three_mass.right_shaft_stiffness_n_per_m",
-                s.three_mass.right_shaft_stiffness_n_per_m,
-                Positive,
-            ),
-            (
-                "three_mass.left_shaft_damping_n_s_per_m",
-                s.three_mass.left_shaft_damping_n_s_per_m,
-                NonNegative,
-            ),
-            (
-                "three_mass.right_shaft_damping_n_s_per_m",
-                s.three_mass.right_shaft_damping_n_s_per_m,
-                NonNegative,
-            ),
-        ];
-        for (key, value, range) in numbers.into_iter().chain(more) {
-            range.check(value).map_err(|expected| RigError::Invalid {
+        for (key, value, bounds) in self.number_bounds() {
+            bounds.check(value).map_err(|expected| RigError::Invalid {
                 source_name: source_name.to_owned(),
                 key,
                 value: value.to_string(),
-                expected: expected.to_owned(),
+                expected,
             })?;
         }
         let invalid = |key: &'static str, value: String, expected: &str| RigError::Invalid {
@@ -492,18 +277,19 @@ impl RigSpec {
                 "expected 1 to 1000 sub-steps",
             ));
         }
-        if s.plant.max_speed_rpm / s.plant.speed_grid_step_rpm > 100_000.0 {
+        // Two grids of dense ZOH matrices: 601 points take about 11 MB for the reduced model.
+        if s.plant.max_speed_rpm / s.plant.speed_grid_step_rpm > MAX_SPEED_GRID_POINTS as f64 {
             return Err(invalid(
                 "plant.speed_grid_step_rpm",
                 s.plant.speed_grid_step_rpm.to_string(),
-                "expected at most 100 000 grid points up to plant.max_speed_rpm",
+                &format!("expected at most {MAX_SPEED_GRID_POINTS} grid points up to plant.max_speed_rpm (each holds two dense ZOH matrices: 601 points take 11 MB)"),
             ));
         }
-        if s.amb.coil_turns == 0 {
+        if !(1..=100_000).contains(&s.amb.coil_turns) {
             return Err(invalid(
                 "amb.coil_turns",
-                "0".into(),
-                "expected at least one turn",
+                s.amb.coil_turns.to_string(),
+                "expected 1 to 100 000 turns per coil",
             ));
         }
         for (key, bits) in [
@@ -532,6 +318,121 @@ impl RigSpec {
             ));
         }
         Ok(())
+    }
+
+    /// Every number of the file with its physically meaningful range and the reason for it.
+    /// The ranges are wide (a bench AMB rig to a large industrial machine) but finite, so no
+    /// accepted value can overflow the plant's matrices or its step.
+    pub fn number_bounds(&self) -> Vec<(&'static str, f64, Bounds)> {
+        let s = self;
+        let stiffness = Bounds::closed(
+            0.0,
+            1e10,
+            "N/m: from no support to a rigid rolling-element bearing (1e8 to 1e9)",
+        );
+        let damping = Bounds::closed(
+            0.0,
+            1e6,
+            "N·s/m: above the critical damping of 100 kg on 1e9 N/m (6e5)",
+        );
+        let mass = Bounds::above(0.0, 1e3, "kg: up to a large industrial rotor");
+        let shaft = Bounds::above(0.0, 1e10, "N/m: a shaft section, up to a rigid one");
+        let sensor = |gain, offset, noise, range| {
+            [
+                (
+                    gain,
+                    Bounds::closed(
+                        -100.0,
+                        100.0,
+                        "a probe's calibration factor: 1 is ideal, negative an inverted probe",
+                    ),
+                ),
+                (
+                    offset,
+                    Bounds::closed(-1.0, 1.0, "m: a probe offset, within a metre"),
+                ),
+                (
+                    noise,
+                    Bounds::closed(0.0, 1e-2, "m rms: up to 1 cm, beyond any useful probe"),
+                ),
+                (
+                    range,
+                    Bounds::closed(1e-9, 1.0, "m: the converter's ±range, 1 nm to 1 m"),
+                ),
+            ]
+        };
+        let amb_sensor = sensor(
+            s.sensors.amb.gain,
+            s.sensors.amb.offset_m,
+            s.sensors.amb.noise_rms_m,
+            s.sensors.amb.adc_range_m,
+        );
+        let disk_sensor = sensor(
+            s.sensors.disk.gain,
+            s.sensors.disk.offset_m,
+            s.sensors.disk.noise_rms_m,
+            s.sensors.disk.adc_range_m,
+        );
+        let mut v = vec![
+            ("rig.poisson_ratio", s.rig.poisson_ratio, Bounds::open(0.0, 0.5, "an isotropic solid's ratio is below 0.5 (incompressible); metals are 0.25 to 0.35")),
+            ("rig.gravity_m_per_s2", s.rig.gravity_m_per_s2, Bounds::closed(0.0, 100.0, "m/s²: 0 turns gravity off; up to about 10 g")),
+            ("reduction.mode_cutoff_hz", s.reduction.mode_cutoff_hz, Bounds::above(0.0, 1e6, "Hz: modes above 1 MHz are far beyond any AMB loop; full_order keeps all")),
+            ("shaft_damping.modal_damping_ratio", s.shaft_damping.modal_damping_ratio, Bounds::below(0.0, 1.0, "none up to just below critical damping")),
+            ("bushing.stiffness_x_n_per_m", s.bushing.stiffness_x_n_per_m, stiffness),
+            ("bushing.stiffness_y_n_per_m", s.bushing.stiffness_y_n_per_m, stiffness),
+            ("bushing.damping_x_n_s_per_m", s.bushing.damping_x_n_s_per_m, damping),
+            ("bushing.damping_y_n_s_per_m", s.bushing.damping_y_n_s_per_m, damping),
+            ("amb.current_stiffness_n_per_a", s.amb.current_stiffness_n_per_a, Bounds::above(0.0, 1e4, "N/A: radial AMBs are 10 to 1000 N/A")),
+            ("amb.position_stiffness_n_per_m", s.amb.position_stiffness_n_per_m, Bounds::below(-1e9, 0.0, "N/m: an AMB's position stiffness is negative; industrial ones are -1e5 to -1e7")),
+            ("amb.pole_area_m2", s.amb.pole_area_m2, Bounds::above(0.0, 1.0, "m²: one pole face; 1 m² is beyond any radial AMB")),
+            ("amb.nominal_gap_m", s.amb.nominal_gap_m, Bounds::closed(1e-6, 1e-2, "m: radial AMB gaps are 0.2 to 2 mm")),
+            ("amb.pole_angle_deg", s.amb.pole_angle_deg, Bounds::below(0.0, 90.0, "degrees from the force axis: at 90 the pair exerts no force along it")),
+            ("amb.bias_current_a", s.amb.bias_current_a, Bounds::above(0.0, 1e3, "A: up to a large industrial amplifier")),
+            ("amb.saturation_current_a", s.amb.saturation_current_a, Bounds::above(0.0, 1e3, "A: up to a large industrial amplifier")),
+            ("amplifier.bandwidth_hz", s.amplifier.bandwidth_hz, Bounds::above(0.0, 1e6, "Hz: a current loop above 1 MHz outruns any PWM amplifier's switching")),
+            ("amplifier.coil_resistance_ohm", s.amplifier.coil_resistance_ohm, Bounds::closed(1e-6, 1e3, "Ω: a coil quadrant, 1 µΩ to 1 kΩ")),
+            ("amplifier.coil_inductance_h", s.amplifier.coil_inductance_h, Bounds::closed(1e-9, 100.0, "H: a coil quadrant, 1 nH to 100 H")),
+            ("amplifier.supply_voltage_v", s.amplifier.supply_voltage_v, Bounds::above(0.0, 1e4, "V: up to a medium-voltage drive")),
+            ("amplifier.current_limit_a", s.amplifier.current_limit_a, Bounds::above(0.0, 1e3, "A: up to a large industrial amplifier")),
+            ("touchdown.radial_clearance_m", s.touchdown.radial_clearance_m, Bounds::above(0.0, 1e-2, "m: a backup bearing's clearance, below the AMB gap")),
+            ("touchdown.contact_stiffness_n_per_m", s.touchdown.contact_stiffness_n_per_m, Bounds::above(0.0, 1e10, "N/m: up to a rigid steel backup bearing (stiffer contacts need more plant.touchdown_substeps)")),
+            ("touchdown.contact_damping_n_s_per_m", s.touchdown.contact_damping_n_s_per_m, damping),
+            ("touchdown.friction_coefficient", s.touchdown.friction_coefficient, Bounds::closed(0.0, 2.0, "dry friction coefficients are 0.05 to 1.5")),
+            ("unbalance.magnitude_kg_m", s.unbalance.magnitude_kg_m, Bounds::closed(0.0, 1e-2, "kg·m: ISO 1940 grade G630 (crankshafts) for 10 kg at 15 000 rpm is 4e-3")),
+            ("unbalance.phase_deg", s.unbalance.phase_deg, Bounds::closed(-360.0, 360.0, "degrees: one turn either way")),
+            ("three_mass.left_mass_kg", s.three_mass.left_mass_kg, mass),
+            ("three_mass.middle_mass_kg", s.three_mass.middle_mass_kg, mass),
+            ("three_mass.right_mass_kg", s.three_mass.right_mass_kg, mass),
+            ("three_mass.bushing_stiffness_n_per_m", s.three_mass.bushing_stiffness_n_per_m, stiffness),
+            ("three_mass.bushing_damping_n_s_per_m", s.three_mass.bushing_damping_n_s_per_m, damping),
+            ("three_mass.left_shaft_stiffness_n_per_m", s.three_mass.left_shaft_stiffness_n_per_m, shaft),
+            ("three_mass.right_shaft_stiffness_n_per_m", s.three_mass.right_shaft_stiffness_n_per_m, shaft),
+            ("three_mass.left_shaft_damping_n_s_per_m", s.three_mass.left_shaft_damping_n_s_per_m, damping),
+            ("three_mass.right_shaft_damping_n_s_per_m", s.three_mass.right_shaft_damping_n_s_per_m, damping),
+            ("plant.max_speed_rpm", s.plant.max_speed_rpm, Bounds::above(0.0, 1e6, "rpm: the fastest levitated rotors turn about 5e5 rpm")),
+            ("plant.speed_grid_step_rpm", s.plant.speed_grid_step_rpm, Bounds::above(0.0, 1e6, "rpm: a grid cell, at most the whole speed range")),
+            ("daemon.histogram_interval_s", s.daemon.histogram_interval_s, Bounds::closed(1e-3, 86_400.0, "s: 1 ms to a day per .hlog interval")),
+        ];
+        let keys = [
+            [
+                "sensors.amb.gain",
+                "sensors.amb.offset_m",
+                "sensors.amb.noise_rms_m",
+                "sensors.amb.adc_range_m",
+            ],
+            [
+                "sensors.disk.gain",
+                "sensors.disk.offset_m",
+                "sensors.disk.noise_rms_m",
+                "sensors.disk.adc_range_m",
+            ],
+        ];
+        for (keys, values) in keys.into_iter().zip([amb_sensor, disk_sensor]) {
+            for (key, (value, bounds)) in keys.into_iter().zip(values) {
+                v.push((key, value, bounds));
+            }
+        }
+        v
     }
 
     /// Every station key with its value, for the range check against the rotor file.
@@ -563,7 +464,8 @@ impl Rig {
 
     /// Loads a rig file and the rotor file it names (relative to the rig file's folder).
     pub fn load(path: &Path) -> Result<Self, RigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| RigError::Io {
+        let text = crate::bounded_read::read_text(path, crate::bounded_read::MAX_TOML_FILE_BYTES)
+            .map_err(|source| RigError::Io {
             path: path.to_owned(),
             source,
         })?;

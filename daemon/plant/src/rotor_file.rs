@@ -203,6 +203,27 @@ pub enum ParseErrorKind {
     /// Line 3 declares zero stations.
     #[error("number of stations: expected at least 1, found 0")]
     ZeroStations,
+    /// Line 3 declares more stations than [`MAX_STATIONS`].
+    #[error(
+        "number of stations: expected at most {max} (the FE matrices are dense: 4 DOF per \
+         station, so {max} stations are 4000 × 4000 matrices of 128 MB each), found {found}"
+    )]
+    TooManyStations {
+        /// The declared count.
+        found: usize,
+        /// [`MAX_STATIONS`].
+        max: usize,
+    },
+    /// A value is outside its physically meaningful range.
+    #[error("{field}: {value} is out of range: {expected}")]
+    OutOfRange {
+        /// Human-readable field name with units.
+        field: &'static str,
+        /// The value, in the file's units.
+        value: f64,
+        /// The range and the reason for it.
+        expected: String,
+    },
     /// A line has fewer fields than its record needs.
     #[error("{record}: expected {expected} fields, found {found}")]
     TooFewColumns {
@@ -282,10 +303,11 @@ pub fn parse_rotor_file(text: &str, source: &str) -> Result<RotorSpec, RotorFile
 
 /// Reads and parses a rotor file; the path's display form names it in errors.
 pub fn load_rotor_file(path: &Path) -> Result<RotorSpec, RotorFileError> {
-    let text = std::fs::read_to_string(path).map_err(|source| RotorFileError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = crate::bounded_read::read_text(path, crate::bounded_read::MAX_ROTOR_FILE_BYTES)
+        .map_err(|source| RotorFileError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
     parse_rotor_file(&text, &path.display().to_string())
 }
 
@@ -308,6 +330,36 @@ const HEADER_LINE_4: &str = "header value (line 4)";
 const HEADER_LINE_5: &str = "header value (line 5)";
 const TRAILER: &str = "trailer value";
 const TRAILER_LAST: &str = "last trailer value";
+
+/// Most stations a rotor file may declare. The FE model is assembled in dense matrices, 4 DOF
+/// per station (two planes, a translation and a rotation each): 1000 stations are 4000 × 4000
+/// matrices of 128 MB each and an O(n³) eigen-analysis of minutes; the thesis rotor has 30.
+pub const MAX_STATIONS: usize = 1000;
+
+/// Physical ranges of the station columns, in the file's units (US customary), each with why.
+mod station_bounds {
+    use crate::bounds::Bounds;
+    pub const ADDED_MASS: Bounds =
+        Bounds::closed(0.0, 1e4, "lb: a lumped mass up to 4.5 t, a large impeller");
+    pub const ELEMENT_LENGTH: Bounds =
+        Bounds::above(0.0, 1000.0, "in: one shaft element, up to 25 m");
+    pub const OUTER_DIAMETER: Bounds = Bounds::above(0.0, 100.0, "in: a shaft up to 2.5 m across");
+    pub const INERTIA: Bounds = Bounds::closed(
+        0.0,
+        1e8,
+        "lb·in²: an added disk up to 29 000 kg·m², a large turbine wheel",
+    );
+    pub const YOUNGS_MODULUS: Bounds = Bounds::closed(
+        1e-4,
+        200.0,
+        "Mpsi: from rubber (1e-4) to above tungsten carbide (100); steel is 30",
+    );
+    pub const DENSITY: Bounds = Bounds::closed(
+        1e-3,
+        1.0,
+        "lb/in³: from balsa (0.004) to above osmium (0.82); steel is 0.28",
+    );
+}
 
 /// Fields of a station row before the optional label.
 const STATION_FIELDS: usize = 12;
@@ -357,6 +409,10 @@ fn parse_station_count(record: &Record<'_>) -> Result<usize, Fault> {
     record.without_label("end of line")?;
     let kind = match field.text.parse::<usize>() {
         Ok(0) => ParseErrorKind::ZeroStations,
+        Ok(count) if count > MAX_STATIONS => ParseErrorKind::TooManyStations {
+            found: count,
+            max: MAX_STATIONS,
+        },
         Ok(count) => return Ok(count),
         Err(_) => match field.text.parse::<f64>() {
             Ok(value) if value.is_finite() => ParseErrorKind::NotAnInteger {
@@ -401,9 +457,23 @@ fn parse_station(record: &Record<'_>, number: usize, is_last: bool) -> Result<St
             "station row (8 numbers and 4 flags)",
             "end of line or a quoted label after the 4 flags",
         )?;
-    let added_mass = record.non_negative(mass, ADDED_MASS)?;
+    use station_bounds as b;
+    let added_mass = record.within(
+        mass,
+        record.non_negative(mass, ADDED_MASS)?,
+        ADDED_MASS,
+        b::ADDED_MASS,
+    )?;
     let element_length = record.element_length(length, is_last)?;
-    let outer_diameter = record.positive(outer, OUTER_DIAMETER)?;
+    if !is_last {
+        record.within(length, element_length, ELEMENT_LENGTH, b::ELEMENT_LENGTH)?;
+    }
+    let outer_diameter = record.within(
+        outer,
+        record.positive(outer, OUTER_DIAMETER)?,
+        OUTER_DIAMETER,
+        b::OUTER_DIAMETER,
+    )?;
     let inner_diameter = record.non_negative(inner, INNER_DIAMETER)?;
     if inner_diameter >= outer_diameter {
         return Err(record.fault_at(
@@ -414,10 +484,30 @@ fn parse_station(record: &Record<'_>, number: usize, is_last: bool) -> Result<St
             },
         ));
     }
-    let polar_inertia = record.non_negative(ip, POLAR_INERTIA)?;
-    let transverse_inertia = record.non_negative(it, TRANSVERSE_INERTIA)?;
-    let youngs_modulus = record.positive(modulus, YOUNGS_MODULUS)?;
-    let density_value = record.positive(density, DENSITY)?;
+    let polar_inertia = record.within(
+        ip,
+        record.non_negative(ip, POLAR_INERTIA)?,
+        POLAR_INERTIA,
+        b::INERTIA,
+    )?;
+    let transverse_inertia = record.within(
+        it,
+        record.non_negative(it, TRANSVERSE_INERTIA)?,
+        TRANSVERSE_INERTIA,
+        b::INERTIA,
+    )?;
+    let youngs_modulus = record.within(
+        modulus,
+        record.positive(modulus, YOUNGS_MODULUS)?,
+        YOUNGS_MODULUS,
+        b::YOUNGS_MODULUS,
+    )?;
+    let density_value = record.within(
+        density,
+        record.positive(density, DENSITY)?,
+        DENSITY,
+        b::DENSITY,
+    )?;
     let is_force_input = record.flag(input, FORCE_INPUT_FLAG)?;
     let is_sensor_output = record.flag(output, SENSOR_OUTPUT_FLAG)?;
     record.flag(unused_11, UNUSED_FLAG_11)?;
@@ -651,6 +741,27 @@ impl<'a> Record<'a> {
             },
         };
         Err(self.fault_at(field, kind))
+    }
+
+    /// `value` (already sign-checked) within its physical range.
+    fn within(
+        &self,
+        field: &Field<'_>,
+        value: f64,
+        name: &'static str,
+        bounds: crate::bounds::Bounds,
+    ) -> Result<f64, Fault> {
+        match bounds.check(value) {
+            Ok(()) => Ok(value),
+            Err(expected) => Err(self.fault_at(
+                field,
+                ParseErrorKind::OutOfRange {
+                    field: name,
+                    value,
+                    expected,
+                },
+            )),
+        }
     }
 
     fn non_negative(&self, field: &Field<'_>, name: &'static str) -> Result<f64, Fault> {

@@ -65,6 +65,19 @@ impl OutputLimits {
     }
 }
 
+/// Largest proportional gain accepted (A/m): 100 A per µm saturates any amplifier at a
+/// displacement below the resolution of any probe (controller B: 8800 A/m).
+pub const MAX_KP_A_PER_M: f64 = 1e8;
+/// Largest derivative gain accepted (A·s/m), for the same reason (controller B: 20 A·s/m).
+pub const MAX_KD_A_S_PER_M: f64 = 1e5;
+/// Largest integral gain accepted (A/(m·s)), for the same reason (controller B's y: 1000).
+pub const MAX_KI_A_PER_M_S: f64 = 1e12;
+/// Lowest filter frequency accepted (Hz): every section is tested stable from here to Nyquist
+/// (`every_section_is_stable_for_every_accepted_design`); below it the poles round towards 1.
+pub const MIN_FILTER_HZ: f64 = 0.1;
+/// Damping ratios accepted: the range over which every section is tested stable.
+pub const DAMPING_RATIO_RANGE: (f64, f64) = (1e-3, 100.0);
+
 /// Which axis a [`DesignError`] is about, when it comes from [`crate::Controller::new`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Axis {
@@ -113,21 +126,23 @@ impl DesignField {
 /// `axis` is set when the error comes from [`crate::Controller::new`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum DesignError {
-    /// A gain is negative, NaN or infinite. (Zero is fine: `K_I = 0` is controller B's x.)
+    /// A gain is negative, NaN, infinite or above its maximum ([`MAX_KP_A_PER_M`], …).
+    /// (Zero is fine: `K_I = 0` is controller B's x.)
     InvalidGain {
         axis: Option<Axis>,
         field: DesignField,
         value: f64,
     },
-    /// A filter frequency is ≤ 0, not finite, or at/above the Nyquist frequency `1/(2T)`, where
-    /// no discrete section can place it.
+    /// A filter frequency is below [`MIN_FILTER_HZ`], not finite, or at/above the Nyquist
+    /// frequency `1/(2T)`, where no discrete section can place it.
     InvalidFrequency {
         axis: Option<Axis>,
         field: DesignField,
         value_hz: f64,
         nyquist_hz: f64,
     },
-    /// A damping ratio is ≤ 0 or not finite (the section would not be stable).
+    /// A damping ratio is outside [`DAMPING_RATIO_RANGE`] or not finite (≤ 0 would not be
+    /// stable; the ends are where stability is tested).
     InvalidDamping {
         axis: Option<Axis>,
         field: DesignField,
@@ -186,8 +201,9 @@ impl fmt::Display for DesignError {
         match *self {
             DesignError::InvalidGain { axis, field, value } => write!(
                 f,
-                "{} = {value}: expected a finite gain >= 0",
-                FieldName(axis, field)
+                "{} = {value}: expected a finite gain >= 0 and <= {:e}",
+                FieldName(axis, field),
+                max_gain(field)
             ),
             DesignError::InvalidFrequency {
                 axis,
@@ -196,14 +212,17 @@ impl fmt::Display for DesignError {
                 nyquist_hz,
             } => write!(
                 f,
-                "{} = {value_hz} Hz: expected a finite frequency > 0 and below the Nyquist \
-                 frequency {nyquist_hz} Hz",
+                "{} = {value_hz} Hz: expected a finite frequency >= {MIN_FILTER_HZ} Hz and below \
+                 the Nyquist frequency {nyquist_hz} Hz",
                 FieldName(axis, field)
             ),
             DesignError::InvalidDamping { axis, field, value } => write!(
                 f,
-                "{} = {value}: expected a finite damping ratio > 0",
-                FieldName(axis, field)
+                "{} = {value}: expected a finite damping ratio from {} to {} (where every \
+                 section is tested stable)",
+                FieldName(axis, field),
+                DAMPING_RATIO_RANGE.0,
+                DAMPING_RATIO_RANGE.1
             ),
             DesignError::InvalidSamplePeriod { value_s } => write!(
                 f,
@@ -214,6 +233,16 @@ impl fmt::Display for DesignError {
                 "output limits min_a = {min_a} A, max_a = {max_a} A: expected min_a < max_a"
             ),
         }
+    }
+}
+
+/// The largest accepted value of a gain field (infinite for the others).
+fn max_gain(field: DesignField) -> f64 {
+    match field {
+        DesignField::Kp => MAX_KP_A_PER_M,
+        DesignField::Kd => MAX_KD_A_S_PER_M,
+        DesignField::Ki => MAX_KI_A_PER_M_S,
+        _ => f64::INFINITY,
     }
 }
 
@@ -234,7 +263,7 @@ pub(crate) fn validate(
         (DesignField::Ki, design.ki_a_per_m_s),
     ];
     for (field, value) in gains {
-        if !(value.is_finite() && value >= 0.0) {
+        if !(value.is_finite() && value >= 0.0 && value <= max_gain(field)) {
             return Err(DesignError::InvalidGain {
                 axis: None,
                 field,
@@ -258,7 +287,7 @@ pub(crate) fn validate(
         ),
     ];
     for (f_field, f_hz, z_field, zeta) in filters {
-        if !(f_hz.is_finite() && f_hz > 0.0 && f_hz < nyquist_hz) {
+        if !(f_hz.is_finite() && f_hz >= MIN_FILTER_HZ && f_hz < nyquist_hz) {
             return Err(DesignError::InvalidFrequency {
                 axis: None,
                 field: f_field,
@@ -266,7 +295,8 @@ pub(crate) fn validate(
                 nyquist_hz,
             });
         }
-        if !(zeta.is_finite() && zeta > 0.0) {
+        let (z_min, z_max) = DAMPING_RATIO_RANGE;
+        if !(zeta.is_finite() && (z_min..=z_max).contains(&zeta)) {
             return Err(DesignError::InvalidDamping {
                 axis: None,
                 field: z_field,

@@ -131,7 +131,10 @@ mod tests;
 
 pub use complex::Complex;
 pub use controller::{AxisController, Controller};
-pub use design::{Axis, AxisDesign, DesignError, DesignField, OutputLimits};
+pub use design::{
+    Axis, AxisDesign, DesignError, DesignField, OutputLimits, DAMPING_RATIO_RANGE,
+    MAX_KD_A_S_PER_M, MAX_KI_A_PER_M_S, MAX_KP_A_PER_M, MIN_FILTER_HZ,
+};
 
 /// The default sample period, 50 µs (20 kHz).
 pub const DEFAULT_SAMPLE_PERIOD_S: f64 = 50.0e-6;

@@ -367,11 +367,15 @@ fn non_finite_input_is_rejected_counted_and_the_output_held() {
 
 #[test]
 fn every_section_is_stable_for_every_accepted_design() {
-    // The "stable by construction" claim of the crate docs, over corner frequencies from 1 Hz
-    // to just below Nyquist and damping ratios from 0.001 to 100.
+    // The "stable by construction" claim of the crate docs, over corner frequencies from the
+    // lowest accepted (0.1 Hz) to just below Nyquist and the accepted damping ratios.
     let nyquist = 0.5 / T;
     for i in 0..=60 {
-        let f = libm::pow(0.999 * nyquist, f64::from(i) / 60.0);
+        let f = crate::design::MIN_FILTER_HZ
+            * libm::pow(
+                0.999 * nyquist / crate::design::MIN_FILTER_HZ,
+                f64::from(i) / 60.0,
+            );
         for j in 0..=25 {
             let zeta = libm::pow(10.0, -3.0 + 5.0 * f64::from(j) / 25.0);
             let d = AxisDesign {
@@ -655,7 +659,7 @@ fn controller_errors_name_the_axis() {
     let err = Controller::new(&bad, &b_y(), T, limits).expect_err("bad x");
     assert_eq!(
         err.to_string(),
-        "x.kd_a_s_per_m = -20: expected a finite gain >= 0"
+        "x.kd_a_s_per_m = -20: expected a finite gain >= 0 and <= 1e5"
     );
     // Errors that belong to no axis stay without one.
     let err = Controller::new(&b_x(), &b_y(), 0.0, limits).expect_err("bad period");
