@@ -161,6 +161,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     };
     let mut state = plant.initial_state(args.speed_rpm * RAD_PER_S_PER_RPM);
     let mut stepper = Stepper::new(&plant, &options);
+    let loop_log = rotorhil_rt::loop_log::LoopLog::new(rotorhil_rt::loop_log::LOOP_LOG_CAPACITY);
+    stepper.set_loop_log(Arc::clone(&loop_log));
+    let logger_stop = Arc::new(AtomicBool::new(false));
+    let logger = rotorhil_rt::loop_log::spawn_logger(loop_log, Arc::clone(&logger_stop));
     let recording = match &args.record {
         Some(path) => {
             let info = rotorhil_record::RunInfo {
@@ -217,7 +221,10 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         Mode::Lockstep => {
             let limit = steps.unwrap_or(u64::MAX);
             let mut k = 0;
-            while k < limit && !(k.is_multiple_of(1024) && stop.load(Ordering::Relaxed)) {
+            while k < limit
+                && stepper.plant_fault_step().is_none()
+                && !(k.is_multiple_of(1024) && stop.load(Ordering::Relaxed))
+            {
                 links.before_step(&mut stepper, &mut state);
                 let t0 = now_ns();
                 let r = stepper.tick(&mut state, &mut source, &mut |_, _| {});
@@ -261,6 +268,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
     };
     source.finish(state.step);
+    logger_stop.store(true, Ordering::Release);
+    let _ = logger.join();
     let wall_time_s = started.elapsed().as_secs_f64();
     histograms.finish(started.elapsed().as_nanos() as u64);
     let totals = hlog_writer
@@ -301,6 +310,12 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         }
         None => None,
     };
+    if let Some(f) = &outcome.plant_fault {
+        warnings.push(format!(
+            "the plant faulted at step {}: {}; the run stopped there",
+            f.step, f.detail
+        ));
+    }
     let sim_time_s = (done_steps * step_ns) as f64 * 1e-9;
     let summary = Summary {
         mode: format!("{:?}", args.mode).to_lowercase(),
@@ -331,14 +346,23 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         warnings,
         recording,
         peak_rss_bytes: crate::summary::peak_rss_bytes(),
+        plant_fault: outcome.plant_fault.clone(),
     };
     print_summary(&summary);
     if let Some(path) = &args.summary_json {
         std::fs::write(path, serde_json::to_string_pretty(&summary)? + "\n")
             .with_context(|| format!("writing {}", path.display()))?;
     }
+    if let Some(f) = outcome.plant_fault {
+        return Err(PlantFaulted(f).into());
+    }
     Ok(())
 }
+
+/// The run ended on a plant fault (the summary is written): `main` exits with code 3.
+#[derive(Debug, thiserror::Error)]
+#[error("the plant state became non-finite at step {}: {}; the summary was written", .0.step, .0.detail)]
+pub struct PlantFaulted(pub rotorhil_rt::lockstep::PlantFault);
 
 /// The SocketCAN source of `--transport socketcan:IFACE[,classic|,packed=N][,divider=N]`, with the bus
 /// load the configured bit rates would see reported (a warning above 70 %).
@@ -533,6 +557,9 @@ fn print_summary(s: &Summary) {
             r.bytes as f64 / 1e6,
             if s.sim_time_s > 0.0 { r.bytes as f64 / 1e6 / s.sim_time_s } else { 0.0 }
         );
+    }
+    if let Some(f) = &s.plant_fault {
+        println!("  PLANT FAULT at step {}: {}", f.step, f.detail);
     }
     println!(
         "  rejected commands {}; sensor_digest {}",

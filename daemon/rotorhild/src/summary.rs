@@ -91,6 +91,8 @@ pub struct Summary {
     pub recording: Option<rotorhil_record::RecordingOutcome>,
     /// Peak resident memory of the daemon (VmHWM), bytes; 0 where /proc is not available.
     pub peak_rss_bytes: u64,
+    /// The plant state became non-finite at this step and the run stopped (exit code 3).
+    pub plant_fault: Option<rotorhil_rt::lockstep::PlantFault>,
 }
 
 /// Peak resident set size of this process, from `/proc/self/status` (`VmHWM`, in kB).

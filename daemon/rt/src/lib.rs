@@ -12,6 +12,7 @@ pub mod digest;
 pub mod histogram_log;
 pub mod histograms;
 pub mod lockstep;
+pub mod loop_log;
 pub mod realtime;
 pub mod sine_sweep;
 pub mod stats;

@@ -6,8 +6,11 @@
 use rotorhil_plant::plant::{Command, Plant, PlantState, SensorReadings};
 use serde::{Deserialize, Serialize};
 
+use std::sync::Arc;
+
 use crate::command_check::{CommandSink, Rejections};
 use crate::digest::SensorDigest;
+use crate::loop_log::{LoopEventKind, LoopLog, StepCounters, TransitionWatch};
 use crate::stats::RunStats;
 
 /// The longest input delay the loop supports (steps).
@@ -125,6 +128,50 @@ pub struct LockstepOutcome {
     pub applied_events: Vec<ScheduledEvent>,
     /// Events applied after the log was full (not in `applied_events`).
     pub unlogged_events: u64,
+    /// The plant state became non-finite: the run stopped at that step.
+    pub plant_fault: Option<PlantFault>,
+}
+
+/// A non-finite plant state, detected after a step (see [`Stepper::plant_fault_step`]): a
+/// fault of the run (an unstable rig or event drove the state to overflow), reported instead
+/// of stepping on with NaN.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlantFault {
+    /// The step whose integration gave the non-finite state (its frame, the last one sensed,
+    /// was still finite or already showed the growth).
+    pub step: u64,
+    /// Which part of the state was not finite.
+    pub detail: String,
+}
+
+impl PlantFault {
+    /// The fault at `step` with what `state` shows (off the loop's thread: this allocates).
+    fn describe(step: u64, state: &PlantState) -> Self {
+        let n = state.x.len();
+        let detail = match state.x.iter().position(|v| !v.is_finite()) {
+            Some(i) => format!(
+                "linear state x[{i}] of {n} is {} (the state diverged)",
+                state.x[i]
+            ),
+            None if !state.rotor.speed_rad_per_s.is_finite() => {
+                format!("rotor speed is {} rad/s", state.rotor.speed_rad_per_s)
+            }
+            None if !state.rotor.angle_rad.is_finite() => {
+                format!("rotor angle is {} rad", state.rotor.angle_rad)
+            }
+            None => format!(
+                "the sum of the {n} linear states overflows (largest |x| = {:e})",
+                state.x.amax()
+            ),
+        };
+        PlantFault { step, detail }
+    }
+}
+
+/// Whether a state is finite: one sum over the state (a NaN or an infinity, or values large
+/// enough to overflow their sum, make it non-finite), so the check costs ~n additions a step.
+pub fn state_is_finite(state: &PlantState) -> bool {
+    (state.x.sum() + state.rotor.speed_rad_per_s + state.rotor.angle_rad).is_finite()
 }
 
 /// Options of a lockstep run.
@@ -162,6 +209,11 @@ pub struct Stepper<'p> {
     /// The last step's command (before injection) and what was injected on which axis.
     last_command: Command,
     last_injection: (CurrentAxis, f64),
+    /// The step after which the state was found non-finite, once it was.
+    fault_step: Option<u64>,
+    /// Where loop transitions are told, if anywhere, and what tells them.
+    loop_log: Option<Arc<LoopLog>>,
+    watch: TransitionWatch,
 }
 
 /// Control-API events a run can log (beyond its scheduled ones) without allocating.
@@ -195,6 +247,49 @@ impl<'p> Stepper<'p> {
             injection: None,
             last_command: Command::default(),
             last_injection: (CurrentAxis::X, 0.0),
+            fault_step: None,
+            loop_log: None,
+            watch: TransitionWatch::default(),
+        }
+    }
+
+    /// Tells loop transitions (peer lost/back, safe action, touchdown, plant fault, overrun
+    /// bursts) to `log`, a preallocated ring a non-RT thread drains.
+    pub fn set_loop_log(&mut self, log: Arc<LoopLog>) {
+        self.loop_log = Some(log);
+    }
+
+    /// The ring loop transitions go to, if any (the real-time loop adds its overrun bursts).
+    pub fn loop_log(&self) -> Option<&LoopLog> {
+        self.loop_log.as_deref()
+    }
+
+    /// After a real-time step `k`: whether its deadline was missed (for overrun bursts).
+    pub fn deadline(&mut self, k: u64, missed: bool) {
+        if let Some(log) = &self.loop_log {
+            self.watch.deadline(log, k, missed);
+        }
+    }
+
+    /// At the end of a run: closes an open overrun burst.
+    pub fn end_of_run(&mut self, k: u64) {
+        if let Some(log) = &self.loop_log {
+            self.watch.end_burst(log, k);
+        }
+    }
+
+    /// The step after which the plant state was found non-finite: the run must stop (every
+    /// loop checks this after each tick). None while the state is finite.
+    pub fn plant_fault_step(&self) -> Option<u64> {
+        self.fault_step
+    }
+
+    fn counters(&self, state: &PlantState, k: u64) -> StepCounters {
+        StepCounters {
+            needed_answer: self.sink.needed_for(k).is_some(),
+            late: self.sink.late,
+            safe_action_steps: self.sink.safe_action_steps,
+            touchdown_contacts: state.touchdown_contacts,
         }
     }
 
@@ -259,12 +354,23 @@ impl<'p> Stepper<'p> {
                 }
             }
         }
+        let before = self.counters(state, k);
         let command = self.sink.command_for(k);
         let injection = self.injected_at(k);
         self.last_command = command;
         self.last_injection = injection;
         self.plant.step(state, &with_injection(command, injection));
         self.steps += 1;
+        if self.fault_step.is_none() && !state_is_finite(state) {
+            self.fault_step = Some(k);
+            if let Some(log) = &self.loop_log {
+                log.push(k, LoopEventKind::PlantFault);
+            }
+        }
+        if let Some(log) = &self.loop_log {
+            let after = self.counters(state, k);
+            self.watch.stepped(log, k, before, after);
+        }
         readings
     }
 
@@ -333,11 +439,13 @@ impl<'p> Stepper<'p> {
             touchdown_contacts: state.touchdown_contacts,
             applied_events: self.applied_events,
             unlogged_events: self.unlogged_events,
+            plant_fault: self.fault_step.map(|k| PlantFault::describe(k, state)),
         }
     }
 }
 
-/// Runs `options.steps` steps; `observe` sees every frame (after the digest has it).
+/// Runs `options.steps` steps, or up to a plant fault; `observe` sees every frame (after the
+/// digest has it).
 pub fn run_lockstep(
     plant: &Plant,
     state: &mut PlantState,
@@ -348,6 +456,9 @@ pub fn run_lockstep(
     let mut stepper = Stepper::new(plant, options);
     for _ in 0..options.steps {
         stepper.tick(state, source, observe);
+        if stepper.plant_fault_step().is_some() {
+            break;
+        }
     }
     stepper.finish(state)
 }

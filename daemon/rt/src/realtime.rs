@@ -200,7 +200,7 @@ impl LoopLinks<'_> {
     }
 }
 
-/// Runs the stepper on deadlines until `links.stop` or `max_steps`.
+/// Runs the stepper on deadlines until `links.stop`, `max_steps` or a plant fault.
 pub fn run_realtime(
     stepper: &mut Stepper<'_>,
     state: &mut PlantState,
@@ -221,7 +221,9 @@ pub fn run_realtime(
         let woke = wait_for(deadline, options.spin_ns);
         let lateness = woke - deadline;
         histograms.record(Metric::WakeLateness, lateness);
-        if lateness > period {
+        let missed = lateness > period;
+        stepper.deadline(k, missed);
+        if missed {
             counters.missed_deadlines += 1;
             if options.overrun == OverrunPolicy::Stop {
                 break;
@@ -245,7 +247,12 @@ pub fn run_realtime(
             counters.missed_deadlines,
             t1.saturating_sub(start),
         );
+        if stepper.plant_fault_step().is_some() {
+            // The fault is in the stepper's outcome; the summary and recording still follow.
+            break;
+        }
     }
+    stepper.end_of_run(k);
     counters.wall_ns = now_ns().saturating_sub(start);
     counters
 }
