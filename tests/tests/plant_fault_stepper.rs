@@ -1,6 +1,7 @@
 //! A non-finite plant state is a detected, reported fault that ends the run at its step, never a
-//! panic: an unbalance of 1e308 kg·m (the issue's `set-unbalance 1e308`) applied straight to the Stepper (as a control request
-//! would, bypassing the API's range check) drives the state to overflow within a few steps.
+//! panic: an unbalance of 1e308 kg·m (the issue's `set-unbalance 1e308`) applied straight to
+//! the Stepper, as a control request would be without the API's range check, drives the state
+//! to overflow within a few steps (before: a panic in `f64::clamp` with NaN bounds).
 
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::plant::Plant;
