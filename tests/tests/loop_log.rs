@@ -63,10 +63,10 @@ fn a_pausing_controller_gives_lost_safe_back_released_events() {
     }
     // 50 ms without fresh answers (held, then zero current) drops the rotor onto the bearing.
     assert!(
-        events
-            .iter()
-            .any(|e| matches!(e.kind, LoopEventKind::TouchdownContact { contacts: 1 })
-                && (501..1600).contains(&e.step)),
+        events.iter().any(
+            |e| matches!(e.kind, LoopEventKind::TouchdownContact { contacts: 1 })
+                && (501..1600).contains(&e.step)
+        ),
         "{events:?}"
     );
     assert_eq!(log.dropped(), 0);

@@ -85,6 +85,17 @@ impl Bounds {
     }
 }
 
+/// A value as read, for an error message: plain, but in exponent form when it is huge or tiny
+/// (`1e300`, not 301 digits).
+pub fn value_text(v: f64) -> String {
+    let a = v.abs();
+    if a >= 1e16 || (a != 0.0 && a < 1e-6) {
+        format!("{v:e}")
+    } else {
+        v.to_string()
+    }
+}
+
 /// A number as a person writes it: `1e10` rather than `10000000000`.
 pub struct Num(pub f64);
 

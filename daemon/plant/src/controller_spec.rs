@@ -28,7 +28,7 @@ pub enum ControllerError {
         source_name: String,
         message: String,
     },
-    #[error("{source_name}: `{key}` = {value}: {expected}")]
+    #[error("{source_name}: `{key}` = {}: {expected}", crate::bounds::value_text(*value))]
     Invalid {
         source_name: String,
         key: String,

@@ -253,7 +253,7 @@ impl RigSpec {
             bounds.check(value).map_err(|expected| RigError::Invalid {
                 source_name: source_name.to_owned(),
                 key,
-                value: value.to_string(),
+                value: crate::bounds::value_text(value),
                 expected,
             })?;
         }
@@ -335,8 +335,8 @@ impl RigSpec {
             1e6,
             "N·s/m: above the critical damping of 100 kg on 1e9 N/m (6e5)",
         );
-        let mass = Bounds::above(0.0, 1e3, "kg: up to a large industrial rotor");
-        let shaft = Bounds::above(0.0, 1e10, "N/m: a shaft section, up to a rigid one");
+        let mass = Bounds::closed(1e-6, 1e3, "kg: 1 mg up to a large industrial rotor");
+        let shaft = Bounds::closed(1.0, 1e10, "N/m: a shaft section, up to a rigid one");
         let sensor = |gain, offset, noise, range| {
             [
                 (
@@ -376,26 +376,26 @@ impl RigSpec {
         let mut v = vec![
             ("rig.poisson_ratio", s.rig.poisson_ratio, Bounds::open(0.0, 0.5, "an isotropic solid's ratio is below 0.5 (incompressible); metals are 0.25 to 0.35")),
             ("rig.gravity_m_per_s2", s.rig.gravity_m_per_s2, Bounds::closed(0.0, 100.0, "m/s²: 0 turns gravity off; up to about 10 g")),
-            ("reduction.mode_cutoff_hz", s.reduction.mode_cutoff_hz, Bounds::above(0.0, 1e6, "Hz: modes above 1 MHz are far beyond any AMB loop; full_order keeps all")),
+            ("reduction.mode_cutoff_hz", s.reduction.mode_cutoff_hz, Bounds::closed(1.0, 1e6, "Hz: the rigid-body modes are always kept; modes above 1 MHz are far beyond any AMB loop")),
             ("shaft_damping.modal_damping_ratio", s.shaft_damping.modal_damping_ratio, Bounds::below(0.0, 1.0, "none up to just below critical damping")),
             ("bushing.stiffness_x_n_per_m", s.bushing.stiffness_x_n_per_m, stiffness),
             ("bushing.stiffness_y_n_per_m", s.bushing.stiffness_y_n_per_m, stiffness),
             ("bushing.damping_x_n_s_per_m", s.bushing.damping_x_n_s_per_m, damping),
             ("bushing.damping_y_n_s_per_m", s.bushing.damping_y_n_s_per_m, damping),
-            ("amb.current_stiffness_n_per_a", s.amb.current_stiffness_n_per_a, Bounds::above(0.0, 1e4, "N/A: radial AMBs are 10 to 1000 N/A")),
+            ("amb.current_stiffness_n_per_a", s.amb.current_stiffness_n_per_a, Bounds::closed(1e-3, 1e4, "N/A: radial AMBs are 10 to 1000 N/A")),
             ("amb.position_stiffness_n_per_m", s.amb.position_stiffness_n_per_m, Bounds::below(-1e9, 0.0, "N/m: an AMB's position stiffness is negative; industrial ones are -1e5 to -1e7")),
-            ("amb.pole_area_m2", s.amb.pole_area_m2, Bounds::above(0.0, 1.0, "m²: one pole face; 1 m² is beyond any radial AMB")),
+            ("amb.pole_area_m2", s.amb.pole_area_m2, Bounds::closed(1e-8, 1.0, "m²: one pole face, 0.01 mm² to 1 m²")),
             ("amb.nominal_gap_m", s.amb.nominal_gap_m, Bounds::closed(1e-6, 1e-2, "m: radial AMB gaps are 0.2 to 2 mm")),
             ("amb.pole_angle_deg", s.amb.pole_angle_deg, Bounds::below(0.0, 90.0, "degrees from the force axis: at 90 the pair exerts no force along it")),
-            ("amb.bias_current_a", s.amb.bias_current_a, Bounds::above(0.0, 1e3, "A: up to a large industrial amplifier")),
-            ("amb.saturation_current_a", s.amb.saturation_current_a, Bounds::above(0.0, 1e3, "A: up to a large industrial amplifier")),
-            ("amplifier.bandwidth_hz", s.amplifier.bandwidth_hz, Bounds::above(0.0, 1e6, "Hz: a current loop above 1 MHz outruns any PWM amplifier's switching")),
+            ("amb.bias_current_a", s.amb.bias_current_a, Bounds::closed(1e-3, 1e3, "A: up to a large industrial amplifier")),
+            ("amb.saturation_current_a", s.amb.saturation_current_a, Bounds::closed(1e-3, 1e3, "A: up to a large industrial amplifier")),
+            ("amplifier.bandwidth_hz", s.amplifier.bandwidth_hz, Bounds::closed(1.0, 1e6, "Hz: a current loop from 1 Hz; above 1 MHz it outruns any PWM amplifier's switching")),
             ("amplifier.coil_resistance_ohm", s.amplifier.coil_resistance_ohm, Bounds::closed(1e-6, 1e3, "Ω: a coil quadrant, 1 µΩ to 1 kΩ")),
             ("amplifier.coil_inductance_h", s.amplifier.coil_inductance_h, Bounds::closed(1e-9, 100.0, "H: a coil quadrant, 1 nH to 100 H")),
-            ("amplifier.supply_voltage_v", s.amplifier.supply_voltage_v, Bounds::above(0.0, 1e4, "V: up to a medium-voltage drive")),
-            ("amplifier.current_limit_a", s.amplifier.current_limit_a, Bounds::above(0.0, 1e3, "A: up to a large industrial amplifier")),
-            ("touchdown.radial_clearance_m", s.touchdown.radial_clearance_m, Bounds::above(0.0, 1e-2, "m: a backup bearing's clearance, below the AMB gap")),
-            ("touchdown.contact_stiffness_n_per_m", s.touchdown.contact_stiffness_n_per_m, Bounds::above(0.0, 1e10, "N/m: up to a rigid steel backup bearing (stiffer contacts need more plant.touchdown_substeps)")),
+            ("amplifier.supply_voltage_v", s.amplifier.supply_voltage_v, Bounds::closed(0.1, 1e4, "V: 0.1 V up to a medium-voltage drive")),
+            ("amplifier.current_limit_a", s.amplifier.current_limit_a, Bounds::closed(1e-3, 1e3, "A: up to a large industrial amplifier")),
+            ("touchdown.radial_clearance_m", s.touchdown.radial_clearance_m, Bounds::closed(1e-7, 1e-2, "m: a backup bearing's clearance, 0.1 µm to 10 mm, below the AMB gap")),
+            ("touchdown.contact_stiffness_n_per_m", s.touchdown.contact_stiffness_n_per_m, Bounds::closed(1e3, 1e10, "N/m: a soft polymer liner up to a rigid steel backup bearing; stiff contacts need enough plant.touchdown_substeps, or the plant faults")),
             ("touchdown.contact_damping_n_s_per_m", s.touchdown.contact_damping_n_s_per_m, damping),
             ("touchdown.friction_coefficient", s.touchdown.friction_coefficient, Bounds::closed(0.0, 2.0, "dry friction coefficients are 0.05 to 1.5")),
             ("unbalance.magnitude_kg_m", s.unbalance.magnitude_kg_m, Bounds::closed(0.0, 1e-2, "kg·m: ISO 1940 grade G630 (crankshafts) for 10 kg at 15 000 rpm is 4e-3")),
@@ -409,8 +409,8 @@ impl RigSpec {
             ("three_mass.right_shaft_stiffness_n_per_m", s.three_mass.right_shaft_stiffness_n_per_m, shaft),
             ("three_mass.left_shaft_damping_n_s_per_m", s.three_mass.left_shaft_damping_n_s_per_m, damping),
             ("three_mass.right_shaft_damping_n_s_per_m", s.three_mass.right_shaft_damping_n_s_per_m, damping),
-            ("plant.max_speed_rpm", s.plant.max_speed_rpm, Bounds::above(0.0, 1e6, "rpm: the fastest levitated rotors turn about 5e5 rpm")),
-            ("plant.speed_grid_step_rpm", s.plant.speed_grid_step_rpm, Bounds::above(0.0, 1e6, "rpm: a grid cell, at most the whole speed range")),
+            ("plant.max_speed_rpm", s.plant.max_speed_rpm, Bounds::closed(1.0, 1e6, "rpm: the fastest levitated rotors turn about 5e5 rpm")),
+            ("plant.speed_grid_step_rpm", s.plant.speed_grid_step_rpm, Bounds::closed(1e-3, 1e6, "rpm: a grid cell, at most the whole speed range")),
             ("daemon.histogram_interval_s", s.daemon.histogram_interval_s, Bounds::closed(1e-3, 86_400.0, "s: 1 ms to a day per .hlog interval")),
         ];
         let keys = [

@@ -215,7 +215,7 @@ pub enum ParseErrorKind {
         max: usize,
     },
     /// A value is outside its physically meaningful range.
-    #[error("{field}: {value} is out of range: {expected}")]
+    #[error("{field}: {} is out of range: {expected}", crate::bounds::value_text(*value))]
     OutOfRange {
         /// Human-readable field name with units.
         field: &'static str,

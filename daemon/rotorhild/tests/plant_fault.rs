@@ -67,7 +67,10 @@ fn a_diverging_plant_stops_the_run_with_exit_3_and_the_summary_written() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(3), "stderr: {stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
-    assert!(stderr.contains("plant state non-finite"), "the loop log: {stderr}");
+    assert!(
+        stderr.contains("plant state non-finite"),
+        "the loop log: {stderr}"
+    );
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary written"))
             .expect("JSON");
@@ -76,7 +79,10 @@ fn a_diverging_plant_stops_the_run_with_exit_3_and_the_summary_written() {
     assert!(step < 200_000, "{s}");
     assert_eq!(s["steps"].as_u64(), Some(step + 1), "stopped at the fault");
     assert!(
-        fault["detail"].as_str().expect("detail").contains("non-finite")
+        fault["detail"]
+            .as_str()
+            .expect("detail")
+            .contains("non-finite")
             || fault["detail"].as_str().expect("detail").contains("NaN")
             || fault["detail"].as_str().expect("detail").contains("inf"),
         "{fault}"
