@@ -26,8 +26,10 @@ fn numeric_lines() -> Vec<(usize, String)> {
         .collect()
 }
 
-/// The `m`-th mutation of a number: scaled by 10^k, the extremes, its negative, zero.
+/// The `m`-th mutation of a number: scaled by 10^k (`m` < 5, the most likely, so that many
+/// rigs pass and run), the extremes, its negative, zero.
 fn mutated(original: &str, m: usize, k: i32) -> String {
+    let m = m.saturating_sub(4);
     let plain = original.replace('_', "");
     let integer = plain.parse::<i64>().ok();
     let v: f64 = plain.parse().expect("a number");
@@ -85,11 +87,11 @@ fn check(text: &str) -> Result<(), String> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
 
     #[test]
     fn a_mutated_rig_is_refused_or_runs_finite(
-        picks in prop::collection::vec((any::<prop::sample::Index>(), 0usize..10, -6i32..=6), 1..=2)
+        picks in prop::collection::vec((any::<prop::sample::Index>(), 0usize..14, -6i32..=6), 1..=2)
     ) {
         let fields = numeric_lines();
         let changes: Vec<(usize, String)> = picks
