@@ -3,6 +3,8 @@
 //!   every output written;
 //! - 1: an error before or without a run (bad rig, refused path, no controller);
 //! - 2: a bad command line (clap's usage error);
+//! - 3: the plant state became non-finite and the run stopped at that step; the summary (with
+//!   `plant_fault`), histograms and recording are written (3 wins over 4);
 //! - 4: the run completed and everything else was written, but an output failed (a full
 //!   disk under `--record`, `--histograms` or `--summary-json`): the summary says which.
 //!
@@ -14,6 +16,7 @@ use std::process::ExitCode;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Ended {
     Completed,
+    PlantFault,
     OutputFailed,
 }
 
@@ -21,6 +24,7 @@ impl Ended {
     pub fn code(self) -> ExitCode {
         match self {
             Ended::Completed => ExitCode::SUCCESS,
+            Ended::PlantFault => ExitCode::from(3),
             Ended::OutputFailed => ExitCode::from(4),
         }
     }

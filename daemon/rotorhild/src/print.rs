@@ -20,6 +20,9 @@ pub fn write_summary(out: &mut impl Write, s: &Summary) -> std::io::Result<()> {
     if let Some(sig) = &s.stopped_by_signal {
         writeln!(out, "  stopped by {sig}")?;
     }
+    if let Some(f) = &s.plant_fault {
+        writeln!(out, "  PLANT FAULT at step {}: {}", f.step, f.detail)?;
+    }
     writeln!(out, "  plant: {}", s.plant)?;
     writeln!(
         out,

@@ -2,6 +2,7 @@
 
 use std::sync::atomic::Ordering;
 
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -157,6 +158,10 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     };
     let mut state = plant.initial_state(args.speed_rpm * RAD_PER_S_PER_RPM);
     let mut stepper = Stepper::new(&plant, &options);
+    let loop_log = rotorhil_rt::loop_log::LoopLog::new(rotorhil_rt::loop_log::LOOP_LOG_CAPACITY);
+    stepper.set_loop_log(Arc::clone(&loop_log));
+    let logger_stop = Arc::new(AtomicBool::new(false));
+    let logger = rotorhil_rt::loop_log::spawn_logger(loop_log, Arc::clone(&logger_stop));
     let recording = match &args.record {
         Some(path) => {
             let info = rotorhil_record::RunInfo {
@@ -248,6 +253,8 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     };
     // The run is over (its steps, or a signal): finish everything, each output on its own.
     source.finish(state.step);
+    logger_stop.store(true, Ordering::Release);
+    let _ = logger.join();
     let wall_time_s = started.elapsed().as_secs_f64();
     histograms.finish(started.elapsed().as_nanos() as u64);
     let log = hlog_writer.join();
@@ -260,6 +267,12 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     let rejected = stepper.rejections();
     let outcome = stepper.finish(&state);
     let recording = recording.map(|r| crate::outputs::finish_recording(r, &outcome));
+    if let Some(f) = &outcome.plant_fault {
+        warnings.push(format!(
+            "the plant faulted at step {}: {}; the run stopped there",
+            f.step, f.detail
+        ));
+    }
     let sim_time_s = (done_steps * step_ns) as f64 * 1e-9;
     let transport = source.transport_counters();
     let mut summary = Summary {
@@ -293,11 +306,14 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         recording,
         histograms: crate::outputs::histogram_logs(args.histograms.as_deref(), &log),
         peak_rss_bytes: crate::summary::peak_rss_bytes(),
+        plant_fault: outcome.plant_fault.clone(),
     };
     warnings.extend(summary.derived_warnings());
     summary.warnings = warnings;
     crate::print::print_summary(&summary);
-    let mut ended = if summary.output_failed() {
+    let mut ended = if summary.plant_fault.is_some() {
+        Ended::PlantFault
+    } else if summary.output_failed() {
         Ended::OutputFailed
     } else {
         Ended::Completed
@@ -305,7 +321,9 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     if let Some(path) = &args.summary_json {
         if let Err(e) = crate::outputs::write_summary_json(path, &summary) {
             eprintln!("rotorhild: error: {e:#} (the summary above is complete)");
-            ended = Ended::OutputFailed;
+            if ended == Ended::Completed {
+                ended = Ended::OutputFailed;
+            }
         }
     }
     Ok(ended)
