@@ -194,7 +194,10 @@ pub enum MissingCommandAction {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Daemon {
-    pub control_socket_path: PathBuf,
+    /// An explicit control socket; by default each instance has its own in the runtime
+    /// directory (`rotorhil_rt::control::socket_path`).
+    #[serde(default)]
+    pub control_socket_path: Option<PathBuf>,
     pub overrun_policy: OverrunPolicy,
     pub missing_command_action: MissingCommandAction,
     pub missing_command_limit_steps: u64,

@@ -117,7 +117,8 @@ pub struct Args {
     /// Wait this long for an external controller to connect before the first step (s).
     #[arg(long, default_value_t = 30.0)]
     pub connect_timeout_s: f64,
-    /// Control-API socket (default: the rig's daemon.control_socket_path).
+    /// Control-API socket (default: the rig's daemon.control_socket_path, else
+    /// $XDG_RUNTIME_DIR/rotorhil/<rig>-<prefix>.sock, /run/rotorhil/ for root).
     #[arg(long, value_name = "PATH")]
     pub control_socket: Option<PathBuf>,
     /// No live status line.

@@ -191,14 +191,14 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let printer = (!args.quiet)
         .then(|| std::thread::spawn(move || crate::status::print_status(rx, latency_rx, step_ns)));
 
-    let socket = args
-        .control_socket
-        .clone()
-        .unwrap_or_else(|| rig.spec.daemon.control_socket_path.clone());
-    let limits = rotorhil_rt::control::Limits {
-        max_speed_rpm: rig.spec.plant.max_speed_rpm,
-        max_injection_hz: 0.5e9 / step_ns as f64,
-    };
+    let socket = rotorhil_rt::control::socket_path::daemon_socket_path(
+        args.control_socket.as_deref(),
+        rig.spec.daemon.control_socket_path.as_deref(),
+        &rig.spec.rig.name,
+        &args.iceoryx2_prefix,
+    )
+    .context("choosing the control socket")?;
+    let limits = rotorhil_rt::control::Limits::from_rig(&rig);
     let (control, port) = ControlServer::start(&socket, limits)
         .with_context(|| format!("starting the control API on {}", socket.display()))?;
     let links = LoopLinks {

@@ -13,6 +13,9 @@ fn run(args: &[&str], summary: &std::path::Path) -> serde_json::Value {
     let out = Command::new(env!("CARGO_BIN_EXE_rotorhild"))
         .args(args)
         .args(["--quiet", "--summary-json", summary.to_str().expect("utf8")])
+        // Its own socket: parallel tests must not share the per-instance default.
+        .arg("--control-socket")
+        .arg(summary.with_extension("sock"))
         .output()
         .expect("runs");
     assert!(

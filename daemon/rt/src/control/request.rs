@@ -1,0 +1,427 @@
+//! One request line: its JSON shape and the range every number in it must lie in.
+//!
+//! Each limit comes from the rig, so a request can ask for anything the rig could do and a bit
+//! more (an unbalance the bearing cannot carry, to watch the touchdown), but never for a state
+//! the plant was not built for (an unbalance of 1 kg·m at 15 000 rpm is 2.5 MN on a 1 kg disk).
+
+use rotorhil_plant::rig::Rig;
+use serde::Deserialize;
+
+use crate::lockstep::CurrentAxis;
+
+/// One request line.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "cmd", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Request {
+    SetSpeed {
+        speed_rpm: f64,
+        #[serde(default)]
+        accel_rpm_per_s: f64,
+    },
+    SetUnbalance {
+        magnitude_kg_m: f64,
+        #[serde(default)]
+        phase_deg: f64,
+    },
+    Amb {
+        enabled: bool,
+    },
+    /// A sine current on top of one axis's command (amplitude 0 stops it).
+    Inject {
+        axis: CurrentAxis,
+        amplitude_a: f64,
+        frequency_hz: f64,
+    },
+    /// A struct variant, not a unit one, so serde refuses extra fields here too.
+    Stats {},
+}
+
+/// The largest injected current the API takes (A): the amplifier's whole control range.
+pub const MAX_INJECTION_A: f64 = 2.5;
+
+/// The unbalance force `m·e·ω²` at the rig's top speed may be at most this many times the AMB's
+/// rated force `K_i · (I_limit − I_bias)`. Ten times lets a user overload the bearing and watch
+/// the rotor ride on the touchdown bearing, while the disk force stays within what a 1 kg disk
+/// on a 10 mm shaft could physically see (rk4: 1.2e-4 kg·m, 5× the thesis' unbalance, 290 N).
+pub const UNBALANCE_FORCE_MULTIPLE: f64 = 10.0;
+
+/// Phases are angles: one turn either way covers every one of them.
+pub const MAX_PHASE_DEG: f64 = 360.0;
+
+/// A ramp faster than the rig's whole speed range in this time is no ramp (use 0 to jump).
+pub const MIN_FULL_RAMP_S: f64 = 0.1;
+
+/// Error messages quote at most this much of what serde found wrong (a line may be 64 KiB).
+const MAX_ERROR_CHARS: usize = 300;
+
+/// What the rig allows a request to ask for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    pub max_speed_rpm: f64,
+    /// See [`MIN_FULL_RAMP_S`].
+    pub max_accel_rpm_per_s: f64,
+    /// See [`UNBALANCE_FORCE_MULTIPLE`].
+    pub max_unbalance_kg_m: f64,
+    /// The loop's Nyquist frequency: a faster sine would alias.
+    pub max_injection_hz: f64,
+}
+
+impl Limits {
+    /// The limits of a rig (see the constants for why each is what it is).
+    pub fn from_rig(rig: &Rig) -> Limits {
+        let s = &rig.spec;
+        let max_speed_rpm = s.plant.max_speed_rpm;
+        let omega_max = max_speed_rpm * std::f64::consts::TAU / 60.0;
+        let rated_force_n = s.amb.current_stiffness_n_per_a.abs()
+            * (s.amplifier.current_limit_a - s.amb.bias_current_a).max(0.0);
+        let by_force = UNBALANCE_FORCE_MULTIPLE * rated_force_n / (omega_max * omega_max);
+        // The rig's own unbalance is always allowed back, whatever its AMB can carry.
+        let mut max_unbalance_kg_m = by_force.max(s.unbalance.magnitude_kg_m.abs());
+        if !max_unbalance_kg_m.is_finite() {
+            // No speed range (ω = 0): no force to bound; fall back to a fixed multiple.
+            max_unbalance_kg_m = 100.0 * s.unbalance.magnitude_kg_m.abs();
+        }
+        Limits {
+            max_speed_rpm,
+            max_accel_rpm_per_s: max_speed_rpm / MIN_FULL_RAMP_S,
+            max_unbalance_kg_m,
+            max_injection_hz: 0.5e9 / s.rig.time_step_ns as f64,
+        }
+    }
+}
+
+/// A number as a person reads it: `1e308`, not 309 digits (f64's `Display` never uses powers).
+pub fn num(v: f64) -> String {
+    if v == 0.0 || (1e-3..1e9).contains(&v.abs()) || !v.is_finite() {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// `value` must be finite and in `[lo, hi]`; the error names the key, the value and the range.
+fn check(key: &str, value: f64, lo: f64, hi: f64, unit: &str) -> Result<(), String> {
+    if value.is_finite() && value >= lo && value <= hi {
+        return Ok(());
+    }
+    Err(format!(
+        "{key} = {}: expected {} to {}{unit}",
+        num(value),
+        num(lo),
+        num(hi)
+    ))
+}
+
+/// Parses and checks a request line; the error says what was wrong with which value.
+pub fn parse_request(line: &str, limits: &Limits) -> Result<Request, String> {
+    let req: Request = serde_json::from_str(line).map_err(|e| {
+        let mut e = e.to_string();
+        if let Some((cut, _)) = e.char_indices().nth(MAX_ERROR_CHARS) {
+            e.truncate(cut);
+            e.push('…');
+        }
+        format!("bad request: {e}")
+    })?;
+    match req {
+        Request::SetSpeed {
+            speed_rpm,
+            accel_rpm_per_s,
+        } => {
+            check("speed_rpm", speed_rpm, 0.0, limits.max_speed_rpm, " rpm")?;
+            check(
+                "accel_rpm_per_s",
+                accel_rpm_per_s,
+                0.0,
+                limits.max_accel_rpm_per_s,
+                " rpm/s (0 jumps)",
+            )?;
+        }
+        Request::SetUnbalance {
+            magnitude_kg_m,
+            phase_deg,
+        } => {
+            check(
+                "magnitude_kg_m",
+                magnitude_kg_m,
+                0.0,
+                limits.max_unbalance_kg_m,
+                &format!(
+                    " kg·m ({UNBALANCE_FORCE_MULTIPLE}× the AMB's rated force at {} rpm)",
+                    limits.max_speed_rpm
+                ),
+            )?;
+            check(
+                "phase_deg",
+                phase_deg,
+                -MAX_PHASE_DEG,
+                MAX_PHASE_DEG,
+                " deg",
+            )?;
+        }
+        Request::Inject {
+            amplitude_a,
+            frequency_hz,
+            ..
+        } => {
+            check("amplitude_a", amplitude_a, 0.0, MAX_INJECTION_A, " A")?;
+            if !(frequency_hz.is_finite()
+                && frequency_hz >= 0.0
+                && frequency_hz < limits.max_injection_hz)
+            {
+                return Err(format!(
+                    "frequency_hz = {}: expected 0 to below {} Hz (the loop's Nyquist frequency)",
+                    num(frequency_hz),
+                    num(limits.max_injection_hz)
+                ));
+            }
+        }
+        Request::Amb { .. } | Request::Stats {} => {}
+    }
+    Ok(req)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    const LIMITS: Limits = Limits {
+        max_speed_rpm: 15000.0,
+        max_accel_rpm_per_s: 150_000.0,
+        max_unbalance_kg_m: 1.2e-4,
+        max_injection_hz: 10_000.0,
+    };
+
+    #[test]
+    fn requests_are_checked_value_by_value() {
+        assert_eq!(
+            parse_request(r#"{"cmd":"amb","enabled":false}"#, &LIMITS),
+            Ok(Request::Amb { enabled: false })
+        );
+        assert!(
+            parse_request(r#"{"cmd":"set_speed","speed_rpm":20000}"#, &LIMITS)
+                .unwrap_err()
+                .contains("speed_rpm = 20000")
+        );
+        assert!(parse_request(
+            r#"{"cmd":"set_speed","speed_rpm":1000,"accel_rpm_per_s":-1}"#,
+            &LIMITS
+        )
+        .unwrap_err()
+        .contains("accel_rpm_per_s = -1"));
+        assert!(
+            parse_request(r#"{"cmd":"set_unbalance","magnitude_kg_m":-1}"#, &LIMITS)
+                .unwrap_err()
+                .contains("magnitude_kg_m")
+        );
+        assert!(parse_request(r#"{"cmd":"warp"}"#, &LIMITS)
+            .unwrap_err()
+            .contains("bad request"));
+        assert!(parse_request("not json", &LIMITS).is_err());
+        assert!(parse_request(r#"{"cmd":"stats","extra":1}"#, &LIMITS).is_err());
+        assert_eq!(
+            parse_request(
+                r#"{"cmd":"inject","axis":"y","amplitude_a":0.1,"frequency_hz":120}"#,
+                &LIMITS
+            ),
+            Ok(Request::Inject {
+                axis: CurrentAxis::Y,
+                amplitude_a: 0.1,
+                frequency_hz: 120.0
+            })
+        );
+        for (bad, named) in [
+            (
+                r#"{"cmd":"inject","axis":"x","amplitude_a":9,"frequency_hz":1}"#,
+                "amplitude_a = 9",
+            ),
+            (
+                r#"{"cmd":"inject","axis":"x","amplitude_a":0.1,"frequency_hz":-5}"#,
+                "frequency_hz = -5",
+            ),
+            (
+                r#"{"cmd":"inject","axis":"z","amplitude_a":0.1,"frequency_hz":5}"#,
+                "bad request",
+            ),
+            (
+                r#"{"cmd":"inject","axis":"x","amplitude_a":0.1,"frequency_hz":10000}"#,
+                "Nyquist",
+            ),
+        ] {
+            assert!(
+                parse_request(bad, &LIMITS).unwrap_err().contains(named),
+                "{bad}"
+            );
+        }
+    }
+
+    #[test]
+    fn an_unbalance_or_ramp_the_rig_cannot_have_is_refused_with_its_range() {
+        // Issue 9 item 1: 1e308 (NaN in the plant) and 1.0 (state 1e13 m) were accepted.
+        for (line, named) in [
+            (
+                r#"{"cmd":"set_unbalance","magnitude_kg_m":1e308}"#,
+                "magnitude_kg_m = 1e308: expected 0 to 1.2e-4 kg·m",
+            ),
+            (
+                r#"{"cmd":"set_unbalance","magnitude_kg_m":1.0}"#,
+                "magnitude_kg_m = 1: expected 0 to 1.2e-4",
+            ),
+            (
+                r#"{"cmd":"set_unbalance","magnitude_kg_m":2.3e-5,"phase_deg":1e300}"#,
+                "phase_deg = 1e300: expected -360 to 360 deg",
+            ),
+            (
+                r#"{"cmd":"set_speed","speed_rpm":3000,"accel_rpm_per_s":1e308}"#,
+                "accel_rpm_per_s = 1e308: expected 0 to 150000 rpm/s",
+            ),
+            (
+                r#"{"cmd":"set_speed","speed_rpm":-1e-300}"#,
+                "speed_rpm = -1e-300: expected 0 to 15000 rpm",
+            ),
+        ] {
+            let e = parse_request(line, &LIMITS).unwrap_err();
+            assert!(e.contains(named), "{line}: {e}");
+        }
+        assert!(parse_request(
+            r#"{"cmd":"set_unbalance","magnitude_kg_m":1.2e-4,"phase_deg":-360}"#,
+            &LIMITS
+        )
+        .is_ok());
+        // A number JSON cannot hold in an f64 is a parse error, not infinity.
+        assert!(
+            parse_request(r#"{"cmd":"set_speed","speed_rpm":1e400}"#, &LIMITS)
+                .unwrap_err()
+                .contains("bad request")
+        );
+    }
+
+    #[test]
+    fn the_builtin_rig_allows_five_times_its_unbalance_and_its_speed_range_in_a_tenth_of_a_second()
+    {
+        let rig = Rig::builtin().expect("built-in rig");
+        let l = Limits::from_rig(&rig);
+        // 10 · 11.74 N/A · 2.5 A / (1570.8 rad/s)² = 1.19e-4 kg·m.
+        assert!((l.max_unbalance_kg_m - 1.1897e-4).abs() < 1e-7, "{l:?}");
+        assert!(l.max_unbalance_kg_m > 5.0 * rig.spec.unbalance.magnitude_kg_m);
+        assert_eq!(l.max_speed_rpm, 15000.0);
+        assert_eq!(l.max_accel_rpm_per_s, 150_000.0);
+        assert_eq!(l.max_injection_hz, 10_000.0);
+    }
+
+    #[test]
+    fn errors_quote_a_bounded_part_of_a_huge_line() {
+        let line = format!(r#"{{"cmd":"{}"}}"#, "é".repeat(60_000));
+        let e = parse_request(&line, &LIMITS).unwrap_err();
+        assert!(e.chars().count() < 400, "{} chars", e.chars().count());
+    }
+
+    /// A number as a JSON line could spell it: ordinary, extreme, negative zero, overflowing.
+    fn number() -> impl Strategy<Value = String> {
+        prop_oneof![
+            any::<f64>()
+                .prop_filter("JSON has no NaN or infinity", |v| v.is_finite())
+                .prop_map(|v| format!("{v:e}")),
+            (-1e6..1e6f64).prop_map(|v| v.to_string()),
+            (0.0..2e-4f64).prop_map(|v| v.to_string()),
+            (0.0..3.0f64).prop_map(|v| v.to_string()),
+            (0.0..20_000.0f64).prop_map(|v| v.to_string()),
+            any::<i64>().prop_map(|v| v.to_string()),
+            Just("1e308".to_owned()),
+            Just("-1e308".to_owned()),
+            Just("1e400".to_owned()),
+            Just("-0".to_owned()),
+            Just("-0.0".to_owned()),
+            Just("5e-324".to_owned()),
+            Just("NaN".to_owned()),
+            Just("\"12\"".to_owned()),
+            Just("null".to_owned()),
+            "[0-9eE.+-]{1,30}",
+        ]
+    }
+
+    /// A line that is, nearly is, or is not at all a request.
+    fn line() -> impl Strategy<Value = String> {
+        let cmd = prop_oneof![
+            Just("set_speed"),
+            Just("set_unbalance"),
+            Just("amb"),
+            Just("inject"),
+            Just("stats"),
+            Just("warp"),
+        ];
+        let key = prop_oneof![
+            Just("speed_rpm"),
+            Just("accel_rpm_per_s"),
+            Just("magnitude_kg_m"),
+            Just("phase_deg"),
+            Just("amplitude_a"),
+            Just("frequency_hz"),
+            Just("enabled"),
+            Just("axis"),
+            Just("cmd"),
+        ];
+        let value = prop_oneof![
+            4 => number(),
+            1 => Just("true".to_owned()),
+            1 => Just("\"x\"".to_owned()),
+            1 => Just("\"y\"".to_owned()),
+            1 => ".{0,40}".prop_map(|s| serde_json::to_string(&s).expect("a JSON string")),
+            1 => (1usize..5000).prop_map(|n| format!("\"{}\"", "a".repeat(n))),
+            1 => Just("{}".to_owned()),
+        ];
+        let structured = (cmd, prop::collection::vec((key, value), 0..5)).prop_map(|(c, kv)| {
+            let mut s = format!(r#"{{"cmd":"{c}""#);
+            for (k, v) in kv {
+                s.push_str(&format!(r#","{k}":{v}"#));
+            }
+            s.push('}');
+            s
+        });
+        let well_formed = prop_oneof![
+            (number(), number()).prop_map(|(a, b)| format!(
+                r#"{{"cmd":"set_speed","speed_rpm":{a},"accel_rpm_per_s":{b}}}"#
+            )),
+            (number(), number()).prop_map(|(a, b)| format!(
+                r#"{{"cmd":"set_unbalance","magnitude_kg_m":{a},"phase_deg":{b}}}"#
+            )),
+            (number(), number()).prop_map(|(a, b)| format!(
+                r#"{{"cmd":"inject","axis":"x","amplitude_a":{a},"frequency_hz":{b}}}"#
+            )),
+        ];
+        prop_oneof![
+            4 => well_formed,
+            8 => structured,
+            1 => ".{0,200}",
+            1 => prop::collection::vec(any::<u8>(), 0..200)
+                .prop_map(|b| String::from_utf8_lossy(&b).into_owned()),
+            1 => (1usize..200).prop_map(|n| "[".repeat(n)),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(4000))]
+
+        /// Issue 9 item 1: no line panics the parser, and whatever it accepts is in range.
+        #[test]
+        fn every_accepted_request_is_within_range(line in line()) {
+            let Ok(req) = parse_request(&line, &LIMITS) else { return Ok(()); };
+            let within = |v: f64, lo: f64, hi: f64| v.is_finite() && lo <= v && v <= hi;
+            match req {
+                Request::SetSpeed { speed_rpm, accel_rpm_per_s } => {
+                    prop_assert!(within(speed_rpm, 0.0, 15000.0), "{line}");
+                    prop_assert!(within(accel_rpm_per_s, 0.0, 150_000.0), "{line}");
+                }
+                Request::SetUnbalance { magnitude_kg_m, phase_deg } => {
+                    prop_assert!(within(magnitude_kg_m, 0.0, 1.2e-4), "{line}");
+                    prop_assert!(within(phase_deg, -360.0, 360.0), "{line}");
+                }
+                Request::Inject { amplitude_a, frequency_hz, .. } => {
+                    prop_assert!(within(amplitude_a, 0.0, MAX_INJECTION_A), "{line}");
+                    prop_assert!(within(frequency_hz, 0.0, 10_000.0) && frequency_hz < 10_000.0, "{line}");
+                }
+                Request::Amb { .. } | Request::Stats {} => {}
+            }
+        }
+    }
+}

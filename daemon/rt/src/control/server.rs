@@ -1,0 +1,372 @@
+//! The control server: an accepting thread and one small thread per client, all off the RT
+//! thread, none of which can be held up by a client.
+//!
+//! - At most [`MAX_CLIENTS`] at once; one more is answered "busy" and closed.
+//! - Lines are bounded ([`MAX_LINE_BYTES`]); a longer one is answered, counted, and its
+//!   connection closed. Invalid UTF-8 is answered and counted.
+//! - Each read waits at most [`POLL`] (then the thread looks at the stop flag), each write at
+//!   most [`WRITE_TIMEOUT`]; a client with no complete line for [`IDLE_TIMEOUT`] is closed.
+//! - At stop, every client socket is shut down (which wakes a blocked read or write at once)
+//!   and every thread joined, so the daemon's exit never waits on a client.
+
+use std::io::Write;
+use std::net::Shutdown;
+use std::os::unix::net::UnixStream;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, SendTimeoutError, Sender};
+
+use super::line_reader::{LineReader, Next, MAX_LINE_BYTES};
+use super::request::{parse_request, Limits, Request};
+use super::socket_path::{bind_socket, current_uid, peer_uid, BoundSocket};
+use super::{ControlPort, Snapshot};
+use crate::lockstep::Event;
+
+/// Clients served at once; each costs a thread with a [`CLIENT_STACK_BYTES`] stack (locked
+/// memory under `mlockall`) and at most one line buffer.
+pub const MAX_CLIENTS: usize = 16;
+
+/// A client that sends no complete line for this long is closed (it holds one of the slots).
+pub const IDLE_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// A reply the client does not take within this long closes its connection.
+pub const WRITE_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// How long a read waits before the client's thread looks at the stop flag again.
+pub const POLL: Duration = Duration::from_millis(100);
+
+/// How long a change waits to be taken and confirmed by the loop.
+pub const LOOP_WAIT: Duration = Duration::from_secs(5);
+
+/// serde_json nests at most 128 levels, so a small stack is plenty.
+const CLIENT_STACK_BYTES: usize = 256 * 1024;
+
+/// The accepting thread's pause between two looks at a quiet listener.
+const ACCEPT_POLL: Duration = Duration::from_millis(10);
+
+/// Waits on the loop are cut into slices this long, to see the stop flag.
+const SLICE: Duration = Duration::from_millis(50);
+
+/// The server's side, running on its own threads.
+pub struct ControlServer {
+    pub path: PathBuf,
+    /// Request lines answered with an error: bad JSON, out of range, not UTF-8, too long.
+    pub rejected_lines: Arc<AtomicU64>,
+    shared: Arc<Shared>,
+    acceptor: Option<JoinHandle<()>>,
+}
+
+/// What the client threads share.
+struct Shared {
+    stop: AtomicBool,
+    rejected: Arc<AtomicU64>,
+    limits: Limits,
+    uid: u32,
+    /// One change at a time goes to the loop and waits for its acknowledgement.
+    submit: Mutex<Submitter>,
+    snapshot: Mutex<Newest>,
+}
+
+struct Submitter {
+    events: Sender<(u64, Event)>,
+    acks: Receiver<(u64, u64)>,
+    next_id: u64,
+}
+
+/// The newest snapshot the loop offered.
+struct Newest {
+    offers: Receiver<Snapshot>,
+    latest: Snapshot,
+}
+
+struct Client {
+    stream: UnixStream,
+    thread: JoinHandle<()>,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+fn error(message: &str) -> String {
+    serde_json::json!({"ok": false, "error": message}).to_string()
+}
+
+impl ControlServer {
+    /// Claims `path` (see [`bind_socket`]: only a dead socket of ours is ever replaced), mode
+    /// 0600, and starts serving. Returns the server and the loop's port.
+    pub fn start(path: &Path, limits: Limits) -> std::io::Result<(ControlServer, ControlPort)> {
+        let socket = bind_socket(path)?;
+        socket.listener.set_nonblocking(true)?;
+        let (event_tx, event_rx) = bounded(64);
+        let (ack_tx, ack_rx) = bounded(64);
+        let (snap_tx, snap_rx) = bounded(1);
+        let rejected = Arc::new(AtomicU64::new(0));
+        let shared = Arc::new(Shared {
+            stop: AtomicBool::new(false),
+            rejected: Arc::clone(&rejected),
+            limits,
+            uid: current_uid(),
+            submit: Mutex::new(Submitter {
+                events: event_tx,
+                acks: ack_rx,
+                next_id: 0,
+            }),
+            snapshot: Mutex::new(Newest {
+                offers: snap_rx.clone(),
+                latest: Snapshot::default(),
+            }),
+        });
+        let acceptor = {
+            let shared = Arc::clone(&shared);
+            std::thread::Builder::new()
+                .name("rotorhil-control".into())
+                .spawn(move || accept_loop(&shared, socket))?
+        };
+        Ok((
+            ControlServer {
+                path: path.to_owned(),
+                rejected_lines: rejected,
+                shared,
+                acceptor: Some(acceptor),
+            },
+            ControlPort {
+                events: event_rx,
+                acks: ack_tx,
+                snapshots: snap_tx,
+                stale: snap_rx,
+            },
+        ))
+    }
+}
+
+impl Drop for ControlServer {
+    /// Stops serving: ends within about [`POLL`] + [`SLICE`] whatever the clients do, and
+    /// removes the socket if it is still the one we created.
+    fn drop(&mut self) {
+        self.shared.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.acceptor.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn accept_loop(shared: &Arc<Shared>, socket: BoundSocket) {
+    let mut clients: Vec<Client> = Vec::new();
+    while !shared.stop.load(Ordering::Relaxed) {
+        let (done, live): (Vec<_>, Vec<_>) =
+            clients.into_iter().partition(|c| c.thread.is_finished());
+        for c in done {
+            let _ = c.thread.join();
+        }
+        clients = live;
+        match socket.listener.accept() {
+            Ok((stream, _)) => admit(shared, stream, &mut clients),
+            Err(_) => std::thread::sleep(ACCEPT_POLL),
+        }
+    }
+    for c in &clients {
+        let _ = c.stream.shutdown(Shutdown::Both);
+    }
+    for c in clients {
+        let _ = c.thread.join();
+    }
+    drop(socket);
+}
+
+/// Sends one reply line to a client that is about to be closed.
+fn refuse(mut stream: &UnixStream, why: &str) {
+    let _ = stream.set_write_timeout(Some(Duration::from_millis(100)));
+    let _ = stream.write_all(format!("{}\n", error(why)).as_bytes());
+}
+
+fn admit(shared: &Arc<Shared>, stream: UnixStream, clients: &mut Vec<Client>) {
+    if stream.set_nonblocking(false).is_err()
+        || stream.set_read_timeout(Some(POLL)).is_err()
+        || stream.set_write_timeout(Some(WRITE_TIMEOUT)).is_err()
+    {
+        return;
+    }
+    // The socket is 0600, so only we and root can connect; check anyway, in case its mode was
+    // changed behind our back.
+    match peer_uid(&stream) {
+        Ok(uid) if uid == shared.uid || uid == 0 => {}
+        Ok(uid) => {
+            return refuse(
+                &stream,
+                &format!(
+                    "refused: uid {uid} may not control a daemon of uid {}",
+                    shared.uid
+                ),
+            )
+        }
+        Err(_) => return,
+    }
+    if clients.len() >= MAX_CLIENTS {
+        return refuse(
+            &stream,
+            &format!("busy: {MAX_CLIENTS} clients are connected; try again later"),
+        );
+    }
+    let Ok(handle) = stream.try_clone() else {
+        return;
+    };
+    let client_shared = Arc::clone(shared);
+    let spawned = std::thread::Builder::new()
+        .name("rotorhil-control-client".into())
+        .stack_size(CLIENT_STACK_BYTES)
+        .spawn(move || client_shared.serve(&stream));
+    if let Ok(thread) = spawned {
+        clients.push(Client {
+            stream: handle,
+            thread,
+        });
+    }
+}
+
+impl Shared {
+    /// Serves one client line by line until it leaves, misbehaves, idles or the server stops.
+    fn serve(&self, stream: &UnixStream) {
+        let mut writer = stream;
+        let mut reader = LineReader::new(stream, MAX_LINE_BYTES);
+        let mut last_line = Instant::now();
+        while !self.stop.load(Ordering::Relaxed) {
+            let (reply, close) = match reader.next_line() {
+                Ok(Next::Line(bytes)) => {
+                    last_line = Instant::now();
+                    match self.answer_bytes(&bytes) {
+                        Some(reply) => (reply, false),
+                        None => continue,
+                    }
+                }
+                Ok(Next::TooLong) => {
+                    self.rejected.fetch_add(1, Ordering::Relaxed);
+                    (
+                        error(&format!(
+                            "request line longer than {MAX_LINE_BYTES} bytes: closing the connection"
+                        )),
+                        true,
+                    )
+                }
+                Ok(Next::Timeout) if last_line.elapsed() >= IDLE_TIMEOUT => (
+                    error(&format!(
+                        "no request for {} s: closing the connection",
+                        IDLE_TIMEOUT.as_secs()
+                    )),
+                    true,
+                ),
+                Ok(Next::Timeout) => continue,
+                Ok(Next::Eof) | Err(_) => break,
+            };
+            if writer.write_all(format!("{reply}\n").as_bytes()).is_err() || close {
+                break;
+            }
+        }
+        let _ = stream.shutdown(Shutdown::Both);
+    }
+
+    /// The reply to one line (none to a blank one).
+    fn answer_bytes(&self, bytes: &[u8]) -> Option<String> {
+        match std::str::from_utf8(bytes) {
+            Ok(line) if line.trim().is_empty() => None,
+            Ok(line) => Some(self.answer(line.trim())),
+            Err(e) => {
+                self.rejected.fetch_add(1, Ordering::Relaxed);
+                Some(error(&format!(
+                    "request line is not valid UTF-8 (at byte {})",
+                    e.valid_up_to()
+                )))
+            }
+        }
+    }
+
+    fn answer(&self, line: &str) -> String {
+        let request = match parse_request(line, &self.limits) {
+            Ok(r) => r,
+            Err(e) => {
+                self.rejected.fetch_add(1, Ordering::Relaxed);
+                return error(&e);
+            }
+        };
+        let event = match request {
+            Request::Stats {} => {
+                let mut newest = lock(&self.snapshot);
+                while let Ok(s) = newest.offers.try_recv() {
+                    newest.latest = s;
+                }
+                return serde_json::json!({"ok": true, "stats": newest.latest}).to_string();
+            }
+            Request::SetSpeed {
+                speed_rpm,
+                accel_rpm_per_s,
+            } => Event::SetSpeed {
+                speed_rpm,
+                accel_rpm_per_s,
+            },
+            Request::SetUnbalance {
+                magnitude_kg_m,
+                phase_deg,
+            } => Event::SetUnbalance {
+                magnitude_kg_m,
+                phase_deg,
+            },
+            Request::Amb { enabled } => Event::AmbEnabled { enabled },
+            Request::Inject {
+                axis,
+                amplitude_a,
+                frequency_hz,
+            } => Event::InjectSine {
+                axis,
+                amplitude_a,
+                frequency_hz,
+            },
+        };
+        match self.submit(event) {
+            Ok(step) => serde_json::json!({"ok": true, "applied_at_step": step}).to_string(),
+            Err(e) => error(e),
+        }
+    }
+
+    /// Hands a change to the loop and waits for the step it was applied at.
+    fn submit(&self, event: Event) -> Result<u64, &'static str> {
+        let mut s = lock(&self.submit);
+        s.next_id += 1;
+        let id = s.next_id;
+        let deadline = Instant::now() + LOOP_WAIT;
+        let mut item = (id, event);
+        loop {
+            match s.events.send_timeout(item, SLICE) {
+                Ok(()) => break,
+                Err(SendTimeoutError::Timeout(back)) => {
+                    if self.stop.load(Ordering::Relaxed) {
+                        return Err("the run is ending");
+                    }
+                    if Instant::now() >= deadline {
+                        return Err("the loop is not taking requests");
+                    }
+                    item = back;
+                }
+                Err(SendTimeoutError::Disconnected(_)) => return Err("the run has ended"),
+            }
+        }
+        loop {
+            match s.acks.recv_timeout(SLICE) {
+                Ok((ack, step)) if ack == id => return Ok(step),
+                Ok(_) => continue,
+                Err(RecvTimeoutError::Timeout) => {
+                    if self.stop.load(Ordering::Relaxed) {
+                        return Err("the run is ending (the change may not have been applied)");
+                    }
+                    if Instant::now() >= deadline {
+                        return Err("queued, but the loop did not confirm within 5 s");
+                    }
+                }
+                Err(RecvTimeoutError::Disconnected) => return Err("the run has ended"),
+            }
+        }
+    }
+}
