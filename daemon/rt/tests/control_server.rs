@@ -194,16 +194,20 @@ fn stopping_never_waits_on_a_client_that_never_reads_stalls_mid_line_or_awaits_t
     let request = br#"{"cmd":"stats"}
 "#
     .repeat(1000);
-    let mut stuck = 0;
+    let (mut stuck, mut sent) = (0, 0);
     while stuck < 50 {
         match (&deaf).write(&request) {
-            Ok(_) => stuck = 0,
+            Ok(n) => {
+                sent += n;
+                stuck = 0;
+            }
             Err(_) => {
                 stuck += 1;
                 std::thread::sleep(Duration::from_millis(10));
             }
         }
     }
+    assert!(sent > 0, "the deaf client sent its requests");
     // Sends half a line and stalls.
     let half = client(&path);
     (&half).write_all(br#"{"cmd":"set_sp"#).expect("half");

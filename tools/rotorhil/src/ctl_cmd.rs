@@ -31,7 +31,7 @@ pub struct CtlArgs {
     #[arg(long, default_value = "rotorhil")]
     pub iceoryx2_prefix: String,
     /// Give up connecting, sending or waiting for the reply after this long (s).
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true)]
     pub timeout_s: f64,
     #[command(subcommand)]
     pub request: CtlRequest,

@@ -42,7 +42,8 @@ pub const MAX_INJECTION_A: f64 = 2.5;
 /// The unbalance force `m·e·ω²` at the rig's top speed may be at most this many times the AMB's
 /// rated force `K_i · (I_limit − I_bias)`. Ten times lets a user overload the bearing and watch
 /// the rotor ride on the touchdown bearing, while the disk force stays within what a 1 kg disk
-/// on a 10 mm shaft could physically see (rk4: 1.2e-4 kg·m, 5× the thesis' unbalance, 290 N).
+/// on a 10 mm shaft could physically see (rk4: 1.18e-4 kg·m, 5× the thesis' unbalance, 290 N at 15 000 rpm; a lockstep run with it at 5 000,
+/// 9 000 and 15 000 rpm stays bounded, the disk at the 1 mm probe range).
 pub const UNBALANCE_FORCE_MULTIPLE: f64 = 10.0;
 
 /// Phases are angles: one turn either way covers every one of them.
@@ -84,9 +85,26 @@ impl Limits {
         Limits {
             max_speed_rpm,
             max_accel_rpm_per_s: max_speed_rpm / MIN_FULL_RAMP_S,
-            max_unbalance_kg_m,
+            max_unbalance_kg_m: three_digits_down(max_unbalance_kg_m),
             max_injection_hz: 0.5e9 / s.rig.time_step_ns as f64,
         }
+    }
+}
+
+/// `v` rounded down to three significant digits, so the limit an error quotes is a number a
+/// user can type and have accepted.
+fn three_digits_down(v: f64) -> f64 {
+    if !(v.is_finite() && v > 0.0) {
+        return v;
+    }
+    let exp = v.log10().floor() as i32 - 2;
+    let digits = (v / 10f64.powi(exp)).floor();
+    // Through text, so the result is the f64 nearest to the decimal (e.g. exactly "1.18e-4").
+    let r: f64 = format!("{digits}e{exp}").parse().unwrap_or(v);
+    if r > v {
+        format!("{}e{exp}", digits - 1.0).parse().unwrap_or(v)
+    } else {
+        r
     }
 }
 
@@ -301,12 +319,27 @@ mod tests {
     {
         let rig = Rig::builtin().expect("built-in rig");
         let l = Limits::from_rig(&rig);
-        // 10 · 11.74 N/A · 2.5 A / (1570.8 rad/s)² = 1.19e-4 kg·m.
-        assert!((l.max_unbalance_kg_m - 1.1897e-4).abs() < 1e-7, "{l:?}");
+        // 10 · 11.74 N/A · 2.5 A / (1570.8 rad/s)² = 1.1895e-4 kg·m, rounded down.
+        assert_eq!(l.max_unbalance_kg_m, 1.18e-4, "{l:?}");
+        assert_eq!(num(l.max_unbalance_kg_m), "1.18e-4");
         assert!(l.max_unbalance_kg_m > 5.0 * rig.spec.unbalance.magnitude_kg_m);
         assert_eq!(l.max_speed_rpm, 15000.0);
         assert_eq!(l.max_accel_rpm_per_s, 150_000.0);
         assert_eq!(l.max_injection_hz, 10_000.0);
+    }
+
+    #[test]
+    fn limits_round_down_to_three_digits() {
+        assert_eq!(three_digits_down(1.1895106959610453e-4), 1.18e-4);
+        assert_eq!(three_digits_down(2.3e-5), 2.3e-5);
+        assert_eq!(three_digits_down(123_456.0), 123_000.0);
+        assert_eq!(three_digits_down(0.0), 0.0);
+        for v in [1e-300, 7.77e-9, 0.1, 0.3, 1.0, 999.9999, 1e300] {
+            assert!(
+                three_digits_down(v) <= v && three_digits_down(v) > 0.98 * v,
+                "{v}"
+            );
+        }
     }
 
     #[test]

@@ -115,13 +115,15 @@ pub fn prepare_socket_dir(dir: &Path) -> std::io::Result<()> {
     match std::fs::DirBuilder::new().mode(0o700).create(dir) {
         Ok(()) => {}
         Err(e) if e.kind() == ErrorKind::AlreadyExists => {}
-        Err(e) => return Err(Error::new(
-            e.kind(),
-            format!(
+        Err(e) => {
+            return Err(Error::new(
+                e.kind(),
+                format!(
                 "cannot create the control socket's directory {}: {e}; pass --control-socket PATH",
                 dir.display()
             ),
-        )),
+            ))
+        }
     }
     check_socket_dir(dir)
 }
