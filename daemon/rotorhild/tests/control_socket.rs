@@ -153,16 +153,28 @@ fn stats_after_a_quiet_lockstep_segment_is_the_newest_snapshot() {
         .spawn()
         .expect("starts");
     let c = connect(&socket, &mut child);
-    // Seconds of lockstep (tens of thousands of steps at least) with no request at all.
-    std::thread::sleep(Duration::from_secs(3));
     // A change that changes nothing (the AMB is on) tells the step the loop is at.
-    let now = ask(&c, r#"{"cmd":"amb","enabled":true}"#)["applied_at_step"]
-        .as_u64()
-        .expect("applied_at_step");
+    let step_now = || {
+        ask(&c, r#"{"cmd":"amb","enabled":true}"#)["applied_at_step"]
+            .as_u64()
+            .expect("applied_at_step")
+    };
+    // A quiet segment of at least 10 s simulated (200 000 steps) with no request at all; on a
+    // slow machine the segment is waited for in several rounds.
+    let deadline = Instant::now() + Duration::from_secs(300);
+    std::thread::sleep(Duration::from_secs(3));
+    let mut now = step_now();
+    while now < 200_000 {
+        assert!(
+            Instant::now() < deadline,
+            "the loop reached only step {now}"
+        );
+        std::thread::sleep(Duration::from_secs(2));
+        now = step_now();
+    }
     let stats = ask(&c, r#"{"cmd":"stats"}"#);
     let step = stats["stats"]["step"].as_u64().expect("step");
     // Snapshots are published every 5000 steps: the one answered is at most one interval old.
-    assert!(now > 20_000, "the loop ran {now} steps in 3 s");
     assert!(
         step + 10_000 >= now,
         "stats answered step {step} while the loop was at {now}"

@@ -232,3 +232,41 @@ fn stopping_never_waits_on_a_client_that_never_reads_stalls_mid_line_or_awaits_t
     assert!(!path.exists(), "the socket is removed at stop");
     drop(port);
 }
+
+#[test]
+fn a_client_of_another_user_is_refused_even_if_the_socket_mode_lets_it_in() {
+    use std::os::unix::fs::PermissionsExt;
+    use std::os::unix::process::CommandExt;
+    let python = std::path::Path::new("/usr/bin/python3");
+    if rotorhil_rt::control::socket_path::current_uid() != 0 || !python.exists() {
+        eprintln!("skipped: needs root (to run a client as another user) and /usr/bin/python3");
+        return;
+    }
+    let (server, _port, path) = start("peer");
+    // A careless chmod opens the socket to everyone: the peer-uid check still holds.
+    let dir = path.parent().expect("dir");
+    std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o666)).expect("chmod");
+    let out = std::process::Command::new(python)
+        .arg("-c")
+        .arg(
+            "import socket, sys\n\
+             s = socket.socket(socket.AF_UNIX)\n\
+             s.settimeout(20)\n\
+             s.connect(sys.argv[1])\n\
+             s.sendall(b'{\"cmd\":\"stats\"}\\n')\n\
+             print(s.makefile().readline())",
+        )
+        .arg(&path)
+        .uid(65534)
+        .gid(65534)
+        .output()
+        .expect("python runs");
+    let reply = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        reply.contains("refused: uid 65534 may not control a daemon of uid 0"),
+        "{reply} {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    drop(server);
+}
