@@ -112,12 +112,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 rig: rig.spec.rig.name.clone(),
                 prefix: args.iceoryx2_prefix.clone(),
             };
-            let t = DaemonTransport::open(
+            let mut t = DaemonTransport::open(
                 &endpoint,
                 args.busy_poll,
                 std::time::Duration::from_secs_f64(args.wait_timeout_s),
             )
             .context("opening the iceoryx2 transport")?;
+            t.set_lockstep(args.mode == Mode::Lockstep);
             (
                 Source::Iceoryx2(t),
                 format!(
@@ -223,7 +224,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 let r = stepper.tick(&mut state, &mut source, &mut |_, _| {});
                 let t1 = now_ns();
                 histograms.record(Metric::StepCompute, t1 - t0);
-                histograms.record(Metric::CommandAge, args.input_delay_steps as u64);
+                if let Some(age) = stepper.applied_age_steps() { histograms.record(Metric::CommandAge, age); }
                 histograms.record_sample(&source.latency_sample());
                 histograms.maybe_rotate(t1.saturating_sub(t_start));
                 k += 1;

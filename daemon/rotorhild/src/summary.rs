@@ -26,6 +26,12 @@ pub struct TransportSummary {
     pub commands_received: u64,
     pub wrong_version: u64,
     pub wait_timeouts: u64,
+    /// iceoryx2 only: failed `sensors-ready` notifications, lost controllers taken back,
+    /// frames re-offered during waits, and the most command publishers seen at once.
+    pub notify_failures: u64,
+    pub peer_returns: u64,
+    pub frames_reoffered: u64,
+    pub max_command_publishers: u64,
     /// CAN only: error frames received, and frames that were not valid commands.
     pub error_frames: u64,
     pub bad_frames: u64,
@@ -39,6 +45,10 @@ impl From<rotorhil_iceoryx2::TransportCounters> for TransportSummary {
             commands_received: c.commands_received,
             wrong_version: c.wrong_version,
             wait_timeouts: c.wait_timeouts,
+            notify_failures: c.notify_failures,
+            peer_returns: c.peer_returns,
+            frames_reoffered: c.frames_reoffered,
+            max_command_publishers: c.max_command_publishers,
             error_frames: 0,
             bad_frames: 0,
         }
@@ -53,6 +63,10 @@ impl From<rotorhil_socketcan::CanCounters> for TransportSummary {
             commands_received: c.frames_received - c.error_frames - c.bad_frames,
             wrong_version: 0,
             wait_timeouts: 0,
+            notify_failures: 0,
+            peer_returns: 0,
+            frames_reoffered: 0,
+            max_command_publishers: 0,
             error_frames: c.error_frames,
             bad_frames: c.bad_frames,
         }

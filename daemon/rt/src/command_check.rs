@@ -1,8 +1,17 @@
 //! Which command a step gets. Answers land in a [`CommandSink`] by the step they answer; the
 //! step `k` applies the answer to `k − d`. A non-finite or out-of-range current, an answer to a
-//! step not yet published (future) or too old to be used (stale) is rejected with a counted
-//! reason; a step whose answer is missing is counted late. In every such case the last good
-//! command is held, so bad input never reaches the plant and never stops the loop.
+//! step not yet published (future) or too old to be used (stale), or a second valid answer to
+//! a step (duplicate) is rejected with a counted reason; a step whose answer is missing is
+//! counted late. In every such case the last good command is held, so bad input never reaches
+//! the plant and never stops the loop.
+//!
+//! A step's answer is its first *valid* answer: an invalid one (non-finite, out of range) is
+//! counted and does not answer the step, so a lockstep wait goes on waiting and a valid answer
+//! to the same step that follows is still taken (not `stale_step`). Once a step has its valid
+//! answer, every further answer to it is `duplicate_step`: the first valid answer wins, so a
+//! second controller (or a retry) never replaces the command that was decided. A step that got
+//! only invalid answers is not counted late (it is counted rejected), but it is a missing answer
+//! for the safe action: a controller that sends only garbage is treated like one that is gone.
 //!
 //! With an answer stride `n` (a CAN publish divider or sample packing: the controller sees a
 //! frame every `n` steps), only the published steps `0, n, 2n, …` are answered. Step `k`
@@ -23,11 +32,13 @@ pub struct Rejections {
     pub future_step: u64,
     /// Answers to a step older than the one they could still be applied to.
     pub stale_step: u64,
+    /// Answers to a step that already had its valid answer (the first one wins).
+    pub duplicate_step: u64,
 }
 
 impl Rejections {
     pub fn total(&self) -> u64 {
-        self.not_finite + self.out_of_range + self.future_step + self.stale_step
+        self.not_finite + self.out_of_range + self.future_step + self.stale_step + self.duplicate_step
     }
 }
 
@@ -37,6 +48,7 @@ pub const SLOTS: usize = crate::lockstep::MAX_INPUT_DELAY_STEPS + 2;
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Slot {
     step: u64,
+    /// The step's valid answer; `None`: only invalid answers came for it (so far).
     command: Option<Command>,
 }
 
@@ -56,6 +68,8 @@ pub struct CommandSink {
     /// The newest step published (answers beyond it are from the future).
     published: u64,
     last_good: Command,
+    /// The step `last_good` answered.
+    last_good_step: Option<u64>,
     pub rejections: Rejections,
     /// Steps whose answer had not arrived when they were stepped.
     pub late: u64,
@@ -64,6 +78,13 @@ pub struct CommandSink {
     safe_action: Option<(u64, Command)>,
     /// Steps that applied the safe action.
     pub safe_action_steps: u64,
+    /// Valid answers accepted (each one answers a current step for the first time), and the
+    /// newest step among them.
+    accepted: u64,
+    newest_answered: Option<u64>,
+    /// The step whose answer the last [`CommandSink::command_for`] applied (fresh or held), and
+    /// the step `k` it was applied at; `None` before the first answer and under the safe action.
+    applied: Option<(u64, u64)>,
 }
 
 impl CommandSink {
@@ -81,6 +102,10 @@ impl CommandSink {
             missing_in_a_row: 0,
             safe_action: None,
             safe_action_steps: 0,
+            accepted: 0,
+            newest_answered: None,
+            applied: None,
+            last_good_step: None,
         }
     }
 
@@ -114,12 +139,33 @@ impl CommandSink {
             .filter(|n| n.is_multiple_of(self.stride))
     }
 
-    /// Whether the answer to `step` has arrived (valid or rejected).
+    /// Whether the valid answer to `step` has arrived (an invalid one does not answer it).
     pub fn has_answer(&self, step: u64) -> bool {
-        self.slots[(step % SLOTS as u64) as usize].step == step
+        let slot = &self.slots[(step % SLOTS as u64) as usize];
+        slot.step == step && slot.command.is_some()
     }
 
-    /// An answer to `answers_step`.
+    /// Valid answers accepted so far. A transport that sees this grow knows its controller
+    /// answers current steps again (stale, future, duplicate and invalid answers do not count).
+    pub fn accepted(&self) -> u64 {
+        self.accepted
+    }
+
+    /// The newest step a valid answer was accepted for. A lockstep wait for an older step can
+    /// end when this is newer: the controller has moved past the awaited frame (it skipped
+    /// it) and will not answer it.
+    pub fn newest_answered(&self) -> Option<u64> {
+        self.newest_answered
+    }
+
+    /// `k − answered_step` of the command the last [`CommandSink::command_for`]`(k)` applied:
+    /// `d` for a fresh answer, more while an answer is held; `None` before the first answer
+    /// and while the safe action applies (no answer is applied then).
+    pub fn applied_age_steps(&self) -> Option<u64> {
+        self.applied.map(|(k, answered)| k - answered)
+    }
+
+    /// An answer to `answers_step` (see the module docs for what is accepted).
     pub fn submit(&mut self, answers_step: u64, candidate: Command) {
         if answers_step > self.published {
             self.rejections.future_step += 1;
@@ -130,19 +176,30 @@ impl CommandSink {
             return;
         }
         let values = [candidate.current_x_a, candidate.current_y_a];
-        let command = if values.iter().any(|v| !v.is_finite()) {
+        if values.iter().any(|v| !v.is_finite()) {
             self.rejections.not_finite += 1;
-            None
         } else if values.iter().any(|v| v.abs() > self.max_abs_current_a) {
             self.rejections.out_of_range += 1;
-            None
+        } else if self.has_answer(answers_step) {
+            self.rejections.duplicate_step += 1;
+            return;
         } else {
-            Some(candidate)
-        };
-        self.slots[(answers_step % SLOTS as u64) as usize] = Slot {
-            step: answers_step,
-            command,
-        };
+            self.accepted += 1;
+            self.newest_answered = Some(self.newest_answered.map_or(answers_step, |n| n.max(answers_step)));
+            self.slots[(answers_step % SLOTS as u64) as usize] = Slot {
+                step: answers_step,
+                command: Some(candidate),
+            };
+            return;
+        }
+        // Invalid: remember that the step had an answer (not late) unless it has a valid one.
+        let slot = &mut self.slots[(answers_step % SLOTS as u64) as usize];
+        if slot.step != answers_step {
+            *slot = Slot {
+                step: answers_step,
+                command: None,
+            };
+        }
     }
 
     /// The command step `k` applies: the answer to `k − d` if it came and was good, else the
@@ -154,33 +211,44 @@ impl CommandSink {
         let Some(needed) = self.needed_for(k) else {
             // Between two answers of a stride: hold, still missing if the last one was.
             if self.missing_in_a_row > 0 {
-                return self.missing();
+                return self.missing(k);
             }
-            return self.last_good;
+            return self.hold(k);
         };
         let slot = self.slots[(needed % SLOTS as u64) as usize];
         if slot.step != needed {
             self.late += 1;
-            return self.missing();
-        } else {
-            self.missing_in_a_row = 0;
-            if let Some(c) = slot.command {
-                self.last_good = c;
-            }
+            return self.missing(k);
         }
+        match slot.command {
+            Some(c) => {
+                self.missing_in_a_row = 0;
+                self.last_good = c;
+                self.last_good_step = Some(needed);
+                self.hold(k)
+            }
+            // Only invalid answers: counted rejected already, not late; no fresh command.
+            None => self.missing(k),
+        }
+    }
+
+    /// The last good command, applied at `k`.
+    fn hold(&mut self, k: u64) -> Command {
+        self.applied = self.last_good_step.map(|s| (k, s));
         self.last_good
     }
 
     /// One more step without a fresh answer: the safe action past its limit, else the hold.
-    fn missing(&mut self) -> Command {
+    fn missing(&mut self, k: u64) -> Command {
         self.missing_in_a_row += 1;
         if let Some((limit, safe)) = self.safe_action {
             if self.missing_in_a_row > limit {
                 self.safe_action_steps += 1;
+                self.applied = None;
                 return safe;
             }
         }
-        self.last_good
+        self.hold(k)
     }
 }
 
@@ -279,11 +347,126 @@ mod tests {
                 not_finite: 2,
                 out_of_range: 1,
                 future_step: 1,
-                stale_step: 1
+                stale_step: 1,
+                duplicate_step: 0,
             }
         );
         s.published(5);
         assert_eq!(s.command_for(5), cmd(0.1));
         assert_eq!(s.late, 1, "no answer to step 4");
+    }
+
+    #[test]
+    fn an_invalid_answer_does_not_answer_the_step_and_a_valid_one_after_it_is_taken() {
+        let mut s = CommandSink::new(1, 2.5);
+        s.published(0);
+        s.submit(0, cmd(f64::NAN));
+        assert!(!s.has_answer(0), "a NaN answer leaves the step unanswered (the wait goes on)");
+        s.submit(0, cmd(9.0));
+        assert!(!s.has_answer(0), "so does an out-of-range one");
+        s.submit(0, cmd(0.3));
+        assert!(s.has_answer(0));
+        assert_eq!(s.accepted(), 1);
+        s.published(1);
+        assert_eq!(s.command_for(1), cmd(0.3), "the valid answer is applied");
+        assert_eq!(
+            (s.rejections.not_finite, s.rejections.out_of_range),
+            (1, 1)
+        );
+        assert_eq!(s.rejections.stale_step + s.rejections.duplicate_step, 0);
+        assert_eq!(s.late, 0);
+        // An invalid answer after the valid one is counted and changes nothing.
+        s.submit(1, cmd(0.5));
+        s.submit(1, cmd(f64::INFINITY));
+        s.published(2);
+        assert_eq!(s.command_for(2), cmd(0.5));
+        assert_eq!(s.rejections.not_finite, 2);
+    }
+
+    #[test]
+    fn a_step_with_only_invalid_answers_is_not_late_but_missing_for_the_safe_action() {
+        let mut s = CommandSink::new(1, 2.5).with_safe_action(2, Command::default());
+        s.published(0);
+        s.submit(0, cmd(0.2));
+        s.published(1);
+        assert_eq!(s.command_for(1), cmd(0.2));
+        let applied: Vec<f64> = (1..5)
+            .map(|k| {
+                s.submit(k, cmd(f64::NAN));
+                s.published(k + 1);
+                s.command_for(k + 1).current_x_a
+            })
+            .collect();
+        assert_eq!(applied, [0.2, 0.2, 0.0, 0.0], "held twice, then the safe action");
+        assert_eq!(s.late, 0, "every step had an answer, counted rejected");
+        assert_eq!(s.rejections.not_finite, 4);
+        assert_eq!(s.safe_action_steps, 2);
+    }
+
+    #[test]
+    fn the_first_valid_answer_wins_and_later_ones_are_duplicates() {
+        let mut s = CommandSink::new(1, 2.5);
+        s.published(0);
+        s.submit(0, cmd(0.1));
+        s.submit(0, cmd(0.2)); // a second controller, or a retry
+        s.submit(0, cmd(0.1));
+        s.published(1);
+        assert_eq!(s.command_for(1), cmd(0.1));
+        assert_eq!(s.rejections.duplicate_step, 2);
+        assert_eq!(s.rejections.total(), 2);
+        assert_eq!(s.accepted(), 1);
+    }
+
+    #[test]
+    fn the_applied_age_is_k_minus_the_answered_step_of_the_command_applied() {
+        let mut s = CommandSink::new(2, 2.5).with_safe_action(3, Command::default());
+        let mut ages = Vec::new();
+        for k in 0..12u64 {
+            s.published(k);
+            // Answers to steps 0..=3 only, then the controller stops.
+            if k <= 3 {
+                s.submit(k, cmd(0.1 * k as f64));
+            }
+            s.command_for(k);
+            ages.push(s.applied_age_steps());
+        }
+        // Steps 0, 1: no answer applies yet; 2..=5 fresh answers (age 2); 6, 7, 8 hold the
+        // answer to 3 (ages 3, 4, 5); from step 9 on the safe action applies (no answer).
+        let want = [
+            None,
+            None,
+            Some(2),
+            Some(2),
+            Some(2),
+            Some(2),
+            Some(3),
+            Some(4),
+            Some(5),
+            None,
+            None,
+            None,
+        ];
+        assert_eq!(ages, want);
+        // A fresh answer again: the age is the delay.
+        s.published(12);
+        s.submit(10, cmd(0.0));
+        s.command_for(12);
+        assert_eq!(s.applied_age_steps(), Some(2));
+    }
+
+    #[test]
+    fn only_valid_answers_to_current_steps_are_accepted() {
+        let mut s = CommandSink::new(1, 2.5);
+        s.published(5);
+        s.submit(9, cmd(0.1)); // future
+        s.submit(1, cmd(0.1)); // stale
+        s.submit(5, cmd(f64::NAN));
+        assert_eq!(s.accepted(), 0);
+        s.submit(4, cmd(0.1));
+        s.submit(5, cmd(0.1));
+        s.submit(5, cmd(0.1)); // duplicate
+        assert_eq!(s.accepted(), 2);
+        s.submit(4, cmd(0.1)); // duplicate of an older one
+        assert_eq!(s.newest_answered(), Some(5));
     }
 }

@@ -311,6 +311,11 @@ impl<'p> Stepper<'p> {
         self.sink.late
     }
 
+    /// `k − answered_step` of the command the last step applied (`None`: no answer applied).
+    pub fn applied_age_steps(&self) -> Option<u64> {
+        self.sink.applied_age_steps()
+    }
+
     /// Real-time pacing takes whatever answer has arrived instead of waiting for it.
     pub fn set_waits_for_answers(&mut self, waits: bool) {
         self.waits_for_answers = waits;

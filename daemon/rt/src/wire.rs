@@ -19,7 +19,7 @@ pub fn sensor_frame(
     SensorFrame {
         version: PROTOCOL_VERSION,
         status,
-        reserved: 0,
+        run_id: 0,
         step: r.step,
         sim_time_ns: r.time_ns,
         publish_monotonic_ns,

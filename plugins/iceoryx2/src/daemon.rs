@@ -9,23 +9,44 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use rotorhil_plant::plant::{Command, SensorReadings};
-use rotorhil_protocol::{CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL};
+use rotorhil_protocol::{CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL, STATUS_LOCKSTEP};
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::CommandSource;
 use rotorhil_rt::realtime::now_ns;
 
-use crate::{iox, node, Endpoint, OpenError, Services};
+use crate::{iox, node, Endpoint, OpenError, Services, BUFFER};
 
 /// What the transport saw, beyond what the command sink counts.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct TransportCounters {
     pub frames_published: u64,
     pub publish_failures: u64,
+    /// `sensors-ready` notifications that failed (a controller blocking on the event then wakes
+    /// only by its own timeout).
+    pub notify_failures: u64,
     pub commands_received: u64,
     pub wrong_version: u64,
     /// Lockstep waits that gave up because no answer came within the timeout.
     pub wait_timeouts: u64,
+    /// Lost controllers taken back by a fresh answer (after a wait timeout).
+    pub peer_returns: u64,
+    /// Frames published again during a lockstep wait, for a controller that subscribed after
+    /// they went out (a restarted one).
+    pub frames_reoffered: u64,
+    /// The most command publishers seen at once (1: one controller; more: see the policy in
+    /// `docs/protocol.md`, the first valid answer of each step wins).
+    pub max_command_publishers: u64,
 }
+
+/// Re-offer the awaited frames this often while a lockstep wait goes on: a controller that
+/// subscribed after they were published (history 0) gets them within this time.
+const REOFFER_EVERY: Duration = Duration::from_millis(10);
+
+/// Steps between two checks of the number of command publishers outside a wait.
+const PUBLISHER_CHECK_EVERY_STEPS: u64 = 1024;
+
+/// Frames kept for re-offering (and their publish times, to time each answer).
+const RECENT: usize = 64;
 
 /// The daemon side of the iceoryx2 transport.
 pub struct DaemonTransport {
@@ -46,6 +67,10 @@ pub struct DaemonTransport {
     commands_ready: Listener<ipc::Service>,
     busy_poll: bool,
     wait_timeout: Duration,
+    /// Frames carry [`STATUS_LOCKSTEP`].
+    lockstep: bool,
+    /// This run's id, in every frame (random, nonzero).
+    run_id: u32,
     pub counters: TransportCounters,
     /// Sensor publish → command arrival of the newest answer (ns), for the histograms.
     pub last_command_latency_ns: Option<u64>,
@@ -53,15 +78,22 @@ pub struct DaemonTransport {
     pub last_controller_response_ns: Option<u64>,
     /// Time the newest publish took (ns).
     pub last_send_ns: u64,
-    /// The controller missed a wait: stop waiting for it until it answers again.
+    /// The controller missed a wait: do not wait for it again until it shows life (any
+    /// command); it is taken back by its first valid answer to a current step.
     peer_lost: bool,
-    /// Publish time of recent steps, by `step % 64`, to time each answer against its frame.
-    publish_ns: [(u64, u64); 64],
+    /// Some command (even a rejected one) came since the last lockstep wait.
+    heard: bool,
+    /// The newest step published.
+    newest_step: Option<u64>,
+    /// Recent frames as published, by `step % RECENT`, to re-offer them and to time each
+    /// answer against its frame.
+    recent: [SensorFrame; RECENT],
 }
 
 impl DaemonTransport {
     /// Creates (or opens) the services of `endpoint`. `wait_timeout` bounds a lockstep wait
     /// for a controller that has gone; `busy_poll` spins instead of blocking on the event.
+    /// Refuses to start when another daemon publishes on the same prefix and rig.
     pub fn open(
         endpoint: &Endpoint,
         busy_poll: bool,
@@ -69,11 +101,24 @@ impl DaemonTransport {
     ) -> Result<Self, OpenError> {
         let node = node(endpoint, "rotorhild")?;
         let services = Services::open(&node, endpoint)?;
+        let running = || OpenError::DaemonRunning {
+            prefix: endpoint.prefix.clone(),
+            rig: endpoint.rig.clone(),
+        };
         let sensors = services
             .sensors
             .publisher_builder()
             .create()
-            .map_err(iox("sensor publisher"))?;
+            .map_err(|e| match e {
+                iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                    running()
+                }
+                e => iox("sensor publisher")(e),
+            })?;
+        // A service another client created may allow more than one publisher: count them.
+        if services.sensors.dynamic_config().number_of_publishers() > 1 {
+            return Err(running());
+        }
         let commands = services
             .commands
             .subscriber_builder()
@@ -100,13 +145,31 @@ impl DaemonTransport {
             commands_ready,
             busy_poll,
             wait_timeout,
+            lockstep: false,
+            run_id: new_run_id(),
             counters: TransportCounters::default(),
             last_command_latency_ns: None,
             last_controller_response_ns: None,
             last_send_ns: 0,
             peer_lost: false,
-            publish_ns: [(u64::MAX, 0); 64],
+            heard: false,
+            newest_step: None,
+            recent: [SensorFrame {
+                step: u64::MAX,
+                ..SensorFrame::default()
+            }; RECENT],
         })
+    }
+
+    /// Marks the frames of a lockstep run ([`STATUS_LOCKSTEP`]), so controllers answer every
+    /// frame in order instead of skipping to the newest.
+    pub fn set_lockstep(&mut self, lockstep: bool) {
+        self.lockstep = lockstep;
+    }
+
+    /// This run's id, as the frames carry it.
+    pub fn run_id(&self) -> u32 {
+        self.run_id
     }
 
     /// Waits until a controller is connected both ways (a sensor subscriber and a command
@@ -127,23 +190,64 @@ impl DaemonTransport {
     /// Publishes a frame (the status may carry [`STATUS_FINAL`]) and notifies.
     pub fn publish(&mut self, r: &SensorReadings, extra_status: u16) {
         let t0 = now_ns();
-        self.publish_ns[(r.step % 64) as usize] = (r.step, t0);
-        let frame = rotorhil_rt::wire::sensor_frame(r, extra_status, t0);
-        match self.sensors.send_copy(frame) {
-            Ok(_) => self.counters.frames_published += 1,
-            Err(_) => self.counters.publish_failures += 1,
+        let lockstep = if self.lockstep { STATUS_LOCKSTEP } else { 0 };
+        let mut frame = rotorhil_rt::wire::sensor_frame(r, extra_status | lockstep, t0);
+        frame.run_id = self.run_id;
+        if extra_status & STATUS_FINAL == 0 {
+            self.recent[(r.step % RECENT as u64) as usize] = frame;
+            self.newest_step = Some(r.step);
         }
-        let _ = self.sensors_ready.notify();
+        if self.send(frame) {
+            self.counters.frames_published += 1;
+        }
         self.last_send_ns = now_ns().saturating_sub(t0);
     }
 
-    /// Tells controllers the run is over (a frame with [`STATUS_FINAL`]).
-    pub fn publish_final(&mut self, r: &SensorReadings) {
-        self.publish(r, STATUS_FINAL);
+    /// Sends and notifies, counting failures; whether the frame went out.
+    fn send(&mut self, frame: SensorFrame) -> bool {
+        let sent = self.sensors.send_copy(frame).is_ok();
+        if !sent {
+            self.counters.publish_failures += 1;
+        }
+        if self.sensors_ready.notify().is_err() {
+            self.counters.notify_failures += 1;
+        }
+        sent
     }
 
-    /// Moves every received command into the sink.
-    fn drain(&mut self, sink: &mut CommandSink) {
+    /// Publishes again the kept frames from `from` to the newest, as they were (a controller
+    /// treats a step it answered already as a repeat and skips it).
+    fn reoffer(&mut self, from: u64, newest: u64) {
+        let first = from.max(newest.saturating_sub(BUFFER as u64 - 1));
+        for step in first..=newest {
+            let frame = self.recent[(step % RECENT as u64) as usize];
+            if frame.step == step && self.send(frame) {
+                self.counters.frames_reoffered += 1;
+            }
+        }
+    }
+
+    /// Tells controllers the run is over (a frame with [`STATUS_FINAL`]), and warns about
+    /// extra command publishers.
+    pub fn publish_final(&mut self, r: &SensorReadings) {
+        self.publish(r, STATUS_FINAL);
+        if self.counters.max_command_publishers > 1 {
+            eprintln!(
+                "rotorhild: warning: {} controllers sent commands at once; the first valid answer of each step was applied, the others counted as duplicate_step",
+                self.counters.max_command_publishers
+            );
+        }
+    }
+
+    fn count_command_publishers(&mut self) {
+        let n = self.command_service.dynamic_config().number_of_publishers() as u64;
+        self.counters.max_command_publishers = self.counters.max_command_publishers.max(n);
+    }
+
+    /// Moves every received command into the sink; a lost controller whose valid answer is
+    /// accepted is back. Returns whether any command (even a rejected one) came.
+    fn drain(&mut self, sink: &mut CommandSink) -> bool {
+        let (before, accepted) = (self.counters.commands_received, sink.accepted());
         while let Ok(Some(sample)) = self.commands.receive() {
             let c = *sample;
             self.counters.commands_received += 1;
@@ -151,8 +255,9 @@ impl DaemonTransport {
                 self.counters.wrong_version += 1;
                 continue;
             }
-            let (step, published) = self.publish_ns[(c.answers_step % 64) as usize];
-            if step == c.answers_step {
+            let frame = &self.recent[(c.answers_step % RECENT as u64) as usize];
+            if frame.step == c.answers_step {
+                let published = frame.publish_monotonic_ns;
                 self.last_command_latency_ns = Some(now_ns().saturating_sub(published));
                 // 0: the controller does not stamp its commands.
                 if c.send_monotonic_ns >= published {
@@ -167,35 +272,68 @@ impl DaemonTransport {
                 },
             );
         }
+        if self.peer_lost && sink.accepted() > accepted {
+            self.peer_lost = false;
+            self.counters.peer_returns += 1;
+        }
+        let heard = self.counters.commands_received > before;
+        self.heard |= heard;
+        heard
     }
+}
+
+/// A run id: random from the OS, never 0 (0 means "no run id", as on CAN).
+fn new_run_id() -> u32 {
+    let id = getrandom::u32().unwrap_or_else(|_| {
+        // No OS randomness: the clock still differs from one start to the next.
+        (now_ns() ^ (now_ns() >> 32) ^ u64::from(std::process::id())) as u32
+    });
+    id.max(1)
 }
 
 impl CommandSource for DaemonTransport {
     fn on_frame(&mut self, readings: &SensorReadings, sink: &mut CommandSink) {
         self.publish(readings, 0);
         self.drain(sink);
+        if readings.step.is_multiple_of(PUBLISHER_CHECK_EVERY_STEPS) {
+            self.count_command_publishers();
+        }
     }
 
+    /// Waits for the answer to `step`, or until the controller has answered a newer step (it
+    /// skipped this one and never will answer it). A controller that missed a wait is not
+    /// waited for while it is silent; any command from it starts the waits again, and its
+    /// first accepted answer takes it back. While waiting, the frames from `step` on are
+    /// offered again every [`REOFFER_EVERY`], for a controller that subscribed after they
+    /// went out.
     fn await_answer(&mut self, step: u64, sink: &mut CommandSink) {
         let start = Instant::now();
+        let mut reoffered = start;
+        self.drain(sink);
+        if self.peer_lost && !std::mem::take(&mut self.heard) {
+            // Lost and silent: step on without waiting (a dead controller does not stall
+            // the run); the waits start again once it sends anything.
+            return;
+        }
         loop {
-            let before = self.counters.commands_received;
-            self.drain(sink);
-            if self.counters.commands_received > before {
-                self.peer_lost = false;
-            }
-            if sink.has_answer(step) {
+            let passed = sink.newest_answered().is_some_and(|n| n > step);
+            if sink.has_answer(step) || passed {
+                self.heard = false;
                 return;
             }
-            // A controller that timed out once is not waited for again until it answers:
-            // the loop keeps stepping (commands counted late) and takes it back when it does.
-            if self.peer_lost {
-                return;
-            }
-            if start.elapsed() > self.wait_timeout {
+            let now = Instant::now();
+            if now.duration_since(start) > self.wait_timeout {
                 self.counters.wait_timeouts += 1;
                 self.peer_lost = true;
+                self.heard = false;
                 return;
+            }
+            if now.duration_since(reoffered) >= REOFFER_EVERY {
+                reoffered = now;
+                self.count_command_publishers();
+                if let Some(newest) = self.newest_step {
+                    self.reoffer(step, newest);
+                }
             }
             if self.busy_poll {
                 std::hint::spin_loop();
@@ -204,6 +342,7 @@ impl CommandSource for DaemonTransport {
                     .commands_ready
                     .timed_wait(|_| {}, Duration::from_millis(1));
             }
+            self.drain(sink);
         }
     }
 

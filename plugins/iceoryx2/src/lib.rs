@@ -3,8 +3,12 @@
 //!
 //! Services, for a rig named `<rig>`:
 //! - `rotorhil/<rig>/sensors`: publish-subscribe of [`SensorFrame`]. Latest-value semantics:
-//!   safe overflow, a small subscriber buffer, no history, so the daemon never blocks.
-//! - `rotorhil/<rig>/commands`: publish-subscribe of [`CommandFrame`], the same way back.
+//!   safe overflow, a small subscriber buffer, no history, so the daemon never blocks. One
+//!   publisher: a second daemon on the same prefix and rig is refused.
+//! - `rotorhil/<rig>/commands`: publish-subscribe of [`CommandFrame`], the same way back. One
+//!   publisher: a second controller is refused when it opens (and, should a service created by
+//!   another client allow more, the daemon counts the extra publishers and takes the first
+//!   valid answer of each step).
 //! - `rotorhil/<rig>/sensors-ready` and `rotorhil/<rig>/commands-ready`: events. Each side
 //!   notifies after publishing, so the other can block on a listener (or a WaitSet it attaches
 //!   the listener to) instead of spinning; `busy_poll` spins instead, for the lowest latency.
@@ -14,12 +18,13 @@
 
 mod client;
 mod daemon;
+mod foreign_files;
 
-pub use client::{ClientError, ControllerClient};
+pub use client::{AnswerTracker, ClientError, ControllerClient, FrameKind};
 pub use daemon::{DaemonTransport, TransportCounters};
 pub use rotorhil_protocol::{
     CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_AMB_ENABLED, STATUS_FINAL,
-    STATUS_IN_CONTACT,
+    STATUS_IN_CONTACT, STATUS_LOCKSTEP,
 };
 
 use iceoryx2::prelude::*;
@@ -29,6 +34,20 @@ use iceoryx2::prelude::*;
 pub enum OpenError {
     #[error("iceoryx2: {what}: {detail}")]
     Iceoryx2 { what: &'static str, detail: String },
+    /// Another daemon publishes the sensor frames of this prefix and rig already.
+    #[error("another rotorhild already runs with --iceoryx2-prefix {prefix} and rig {rig} (the service rotorhil/{rig}/sensors has a publisher): stop it, or give this run another --iceoryx2-prefix")]
+    DaemonRunning { prefix: String, rig: String },
+    /// Another controller sends the commands of this prefix and rig already.
+    #[error("another controller already sends commands to the daemon of --iceoryx2-prefix {prefix} and rig {rig} (the service rotorhil/{rig}/commands allows one publisher): stop it first; one daemon takes one controller")]
+    ControllerRunning { prefix: String, rig: String },
+    /// The node could not be created, and files of the prefix that another user owns are the
+    /// likely reason (iceoryx2 shares its management files between all users).
+    #[error("iceoryx2: node: {detail}: {}", foreign_files::advice(.prefix, .files))]
+    Blocked {
+        detail: String,
+        prefix: String,
+        files: Vec<foreign_files::ForeignFile>,
+    },
 }
 
 pub(crate) fn iox<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> OpenError {
@@ -71,7 +90,18 @@ pub(crate) fn node(endpoint: &Endpoint, name: &str) -> Result<Node<ipc::Service>
         .config(&config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(iox("node"))?;
+        .map_err(|e| {
+            let files = foreign_files::of_prefix(&endpoint.prefix, &config);
+            if files.is_empty() {
+                iox("node")(e)
+            } else {
+                OpenError::Blocked {
+                    detail: format!("{e:?}"),
+                    prefix: endpoint.prefix.clone(),
+                    files,
+                }
+            }
+        })?;
     let _ = node.try_cleanup_dead_nodes();
     Ok(node)
 }
@@ -104,6 +134,7 @@ impl Services {
                 .enable_safe_overflow(true)
                 .subscriber_max_buffer_size(BUFFER)
                 .history_size(0)
+                .max_publishers(1)
                 .open_or_create()
                 .map_err(iox("sensor service"))?,
             commands: node
@@ -112,6 +143,7 @@ impl Services {
                 .enable_safe_overflow(true)
                 .subscriber_max_buffer_size(BUFFER)
                 .history_size(0)
+                .max_publishers(1)
                 .open_or_create()
                 .map_err(iox("command service"))?,
             sensors_ready: node

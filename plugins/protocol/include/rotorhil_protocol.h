@@ -9,13 +9,16 @@
 #define ROTORHIL_PROTOCOL_VERSION 1
 #define ROTORHIL_STATUS_AMB_ENABLED 1
 #define ROTORHIL_STATUS_IN_CONTACT 2
-#define ROTORHIL_STATUS_FINAL 4
+#define ROTORHIL_STATUS_FINAL 4    /* the run's last frame: not a sample, do not answer it */
+#define ROTORHIL_STATUS_LOCKSTEP 8 /* the daemon waits: answer every frame in order; else
+                                    * (real time) a controller behind skips to the newest */
 
 /* Published by the daemon at every step k (sampled at sim_time_ns = k * step_ns). */
 typedef struct rotorhil_sensor_frame {
     uint16_t version;            /* ROTORHIL_PROTOCOL_VERSION */
     uint16_t status;             /* ROTORHIL_STATUS_* bits */
-    uint32_t reserved;
+    uint32_t run_id;             /* random, nonzero, new at every daemon start (0: none, CAN);
+                                  * the steps restart at 0 with a new run: reset on a change */
     uint64_t step;               /* k */
     uint64_t sim_time_ns;
     uint64_t publish_monotonic_ns; /* daemon CLOCK_MONOTONIC at publish */
@@ -37,6 +40,7 @@ typedef struct rotorhil_command_frame {
 
 #define ROTORHIL_SENSOR_FRAME_SIZE 112
 #define ROTORHIL_COMMAND_FRAME_SIZE 40
+#define ROTORHIL_SENSOR_OFFSET_RUN_ID 4
 #define ROTORHIL_SENSOR_OFFSET_STEP 8
 #define ROTORHIL_SENSOR_OFFSET_AMB_X_M 32
 #define ROTORHIL_SENSOR_OFFSET_AMB_X_CODE 64

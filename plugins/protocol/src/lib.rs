@@ -9,7 +9,12 @@
 //! answer over the step `k + d` (`d` = input delay, default 1). In lockstep it waits for the
 //! answer; in real time it uses what has arrived by the tick and counts a missing one as late.
 //! Answers with a future or stale step, a wrong version, or a non-finite or out-of-range
-//! current are rejected and counted, and the last good command is held.
+//! current are rejected and counted, and the last good command is held. A step's answer is its
+//! first valid answer: an invalid one does not answer it, later ones are duplicates.
+//!
+//! # Runs
+//! [`SensorFrame::run_id`] names the daemon's run (random, nonzero, new at every start): a
+//! controller that outlives a daemon sees it change with the steps restarting at 0.
 //!
 //! # Units
 //! SI: metres, amperes, rad/s, rad, nanoseconds. Currents are *control* currents `I_c` (the
@@ -33,7 +38,14 @@ pub const STATUS_AMB_ENABLED: u16 = 1 << 0;
 /// [`SensorFrame::status`] bit: the rotor touches the touchdown bearing.
 pub const STATUS_IN_CONTACT: u16 = 1 << 1;
 /// [`SensorFrame::status`] bit: the daemon's last frame of the run; a controller may exit.
+/// It carries the run's last step count in `step`, the version, the run id and a publish time;
+/// every measurement field is zero. Not a sample: never answer it.
 pub const STATUS_FINAL: u16 = 1 << 2;
+/// [`SensorFrame::status`] bit: a lockstep run. The daemon waits for the answer to every frame,
+/// so answer every frame once, in step order. Without it (real time) a controller that falls
+/// behind should skip to the newest frame and answer that one: older answers arrive too late
+/// to be used.
+pub const STATUS_LOCKSTEP: u16 = 1 << 3;
 
 /// What the daemon publishes at every step (112 bytes).
 #[repr(C)]
@@ -48,8 +60,11 @@ pub struct SensorFrame {
     pub version: u16,
     /// `STATUS_*` bits.
     pub status: u16,
-    /// Zero.
-    pub reserved: u32,
+    /// The daemon's run: a random nonzero number drawn at each daemon start, the same in every
+    /// frame of the run (0 from a transport that has none, such as CAN). Steps restart at 0
+    /// with a new run, so a controller that sees it change forgets what it answered and
+    /// resets its state. Not part of the plant: never in the digest. (Was `reserved`, zero.)
+    pub run_id: u32,
     /// The step `k` this frame samples.
     pub step: u64,
     /// `k · step_ns`: simulated time (ns).
@@ -161,7 +176,12 @@ mod tests {
             u64::from(STATUS_IN_CONTACT)
         );
         assert_eq!(get("ROTORHIL_STATUS_FINAL"), u64::from(STATUS_FINAL));
+        assert_eq!(get("ROTORHIL_STATUS_LOCKSTEP"), u64::from(STATUS_LOCKSTEP));
         let sensor = [
+            (
+                "ROTORHIL_SENSOR_OFFSET_RUN_ID",
+                offset_of!(SensorFrame, run_id),
+            ),
             ("ROTORHIL_SENSOR_OFFSET_STEP", offset_of!(SensorFrame, step)),
             (
                 "ROTORHIL_SENSOR_OFFSET_AMB_X_M",

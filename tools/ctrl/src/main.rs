@@ -7,8 +7,8 @@ use std::time::Duration;
 
 use anyhow::{bail, Context};
 use clap::Parser;
-use rotorhil_iceoryx2::{ControllerClient, Endpoint};
-use rotorhil_iceoryx2::{PROTOCOL_VERSION, STATUS_FINAL};
+use rotorhil_iceoryx2::{AnswerTracker, ControllerClient, Endpoint, FrameKind};
+use rotorhil_iceoryx2::PROTOCOL_VERSION;
 use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_plant::rig::Rig;
 
@@ -35,9 +35,26 @@ struct Args {
     /// Spin instead of blocking on the sensor event.
     #[arg(long)]
     busy_poll: bool,
-    /// Give up when no frame comes for this long (s).
+    /// Give up when no frame comes for this long (s; from 0.001 to 86400).
     #[arg(long, default_value_t = 10.0)]
     timeout_s: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::frame_timeout;
+
+    #[test]
+    fn a_timeout_out_of_range_is_an_error_not_a_panic() {
+        for bad in [1e300, f64::INFINITY, f64::NAN, -1.0, 0.0, 1e-9] {
+            let e = frame_timeout(bad).expect_err("refused").to_string();
+            assert!(e.contains("--timeout-s"), "{e}");
+        }
+        assert_eq!(
+            frame_timeout(2.5).expect("fine"),
+            std::time::Duration::from_millis(2500)
+        );
+    }
 }
 
 fn main() -> ExitCode {
@@ -132,6 +149,14 @@ impl Client {
         }
     }
 
+    /// Frames passed over to answer a newer one (iceoryx2 in real time).
+    fn skipped(&self) -> u64 {
+        match self {
+            Client::Iceoryx2(c) => c.skipped,
+            Client::Can(..) => 0,
+        }
+    }
+
     fn wrong_version(&self) -> u64 {
         match self {
             Client::Iceoryx2(c) => c.wrong_version,
@@ -140,14 +165,30 @@ impl Client {
     }
 }
 
+/// `--timeout-s` as a duration, refused unless it is a number from 1 ms to a day.
+fn frame_timeout(timeout_s: f64) -> anyhow::Result<Duration> {
+    const RANGE_S: std::ops::RangeInclusive<f64> = 0.001..=86_400.0;
+    if !RANGE_S.contains(&timeout_s) {
+        bail!(
+            "--timeout-s {timeout_s}: expected a number of seconds from {} to {}",
+            RANGE_S.start(),
+            RANGE_S.end()
+        );
+    }
+    Ok(Duration::from_secs_f64(timeout_s))
+}
+
 fn run(args: &Args) -> anyhow::Result<()> {
     let rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
     let spec = ControllerSpec::resolve(&args.controller).context("loading the controller")?;
     let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
     let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
-    let mut controller =
+    let timeout = frame_timeout(args.timeout_s)?;
+    let new_controller = || {
         rotorhil_rt::controller_bridge::reference_controller(&spec, step_s, max_current)
-            .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
+            .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))
+    };
+    let mut controller = new_controller()?;
     let endpoint = Endpoint {
         rig: rig.spec.rig.name.clone(),
         prefix: args.iceoryx2_prefix.clone(),
@@ -155,9 +196,9 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let mut client = Client::open(&args.transport, &endpoint, args.busy_poll, &rig)?;
     // Scripts and tests start the daemon once this line is out (CAN has no connection to wait on).
     eprintln!("rotorhil-ctrl: ready on {}", args.transport);
-    let timeout = Duration::from_secs_f64(args.timeout_s.max(0.001));
-    let (mut frames, mut gaps, mut last): (u64, u64, Option<u64>) = (0, 0, None);
+    let (mut frames, mut gaps): (u64, u64) = (0, 0);
     let mut earlier = Vec::with_capacity(8);
+    let mut order = AnswerTracker::new();
     loop {
         let Some(frame) = client.next_frame(timeout)? else {
             bail!(
@@ -165,20 +206,27 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 args.timeout_s
             );
         };
-        if frame.status & STATUS_FINAL != 0 {
-            break;
-        }
-        if let Some(l) = last {
-            if frame.step <= l {
-                // A frame seen already (or older): the controller steps once per sample.
-                continue;
+        let last = order.last_answered();
+        match order.classify(&frame) {
+            FrameKind::Final => break,
+            // A frame seen already (or older): the controller steps once per sample.
+            FrameKind::Repeat => continue,
+            FrameKind::NewRun { previous_run_id } => {
+                eprintln!(
+                    "rotorhil-ctrl: a new run (id {:08x}, was {previous_run_id:08x}) starts at step {}: the controller's state is reset",
+                    frame.run_id, frame.step
+                );
+                controller = new_controller()?;
             }
-            client.earlier_samples(&mut earlier);
-            if frame.step != l + 1 + earlier.len() as u64 {
-                gaps += 1;
+            FrameKind::Answer => {
+                if let Some(l) = last {
+                    client.earlier_samples(&mut earlier);
+                    if frame.step != l + 1 + earlier.len() as u64 {
+                        gaps += 1;
+                    }
+                }
             }
         }
-        last = Some(frame.step);
         frames += 1;
         // A packed frame: the controller filters every sample, and answers the newest.
         client.earlier_samples(&mut earlier);
@@ -189,8 +237,9 @@ fn run(args: &Args) -> anyhow::Result<()> {
         client.send(frame.step, ix, iy)?;
     }
     eprintln!(
-        "rotorhil-ctrl: controller {} answered {frames} frames ({gaps} gaps, {} of a wrong version, {} rejected inputs); protocol v{}",
+        "rotorhil-ctrl: controller {} answered {frames} frames ({gaps} gaps, {} skipped behind real time, {} of a wrong version, {} rejected inputs); protocol v{}",
         spec.name,
+        client.skipped(),
         client.wrong_version(),
         controller.rejected_inputs(),
         PROTOCOL_VERSION

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use rotorhil_iceoryx2::{CommandFrame, ControllerClient, Endpoint, STATUS_FINAL};
+use rotorhil_iceoryx2::{AnswerTracker, CommandFrame, ControllerClient, Endpoint, FrameKind};
 
 /// The tests start real-time daemons and busy controllers: one at a time, so that none of
 /// them measures the others' load (a 2-core machine).
@@ -184,13 +184,16 @@ fn garbage_on_the_wire_is_rejected_and_counted() {
     )
     .expect("client");
     let mut answered = 0u64;
+    let mut order = AnswerTracker::new();
     loop {
         let f = client
             .next_frame(Duration::from_secs(10))
             .expect("receive")
             .expect("a frame");
-        if f.status & STATUS_FINAL != 0 {
-            break;
+        match order.classify(&f) {
+            FrameKind::Final => break,
+            FrameKind::Repeat => continue, // re-offered during a long wait
+            _ => {}
         }
         // Per frame: one of each kind of garbage, then the answer.
         let mut wrong = CommandFrame::new(f.step, 0.0, 0.0, 0);
@@ -200,11 +203,13 @@ fn garbage_on_the_wire_is_rejected_and_counted() {
         if f.step >= 5 {
             client.send(f.step - 5, 0.0, 0.0).expect("send"); // stale
         }
-        // The one real answer: NaN on odd steps (rejected, the last good command held), else
-        // zero current. (An answer, even a rejected one, is the answer: a second one for the
-        // same step would arrive stale.)
-        let x = if f.step % 2 == 1 { f64::NAN } else { 0.0 };
-        client.send(f.step, x, 0.0).expect("send");
+        // NaN first on odd steps: rejected, and it does not answer the step, so the valid
+        // answer after it is taken (not stale); then a second valid answer, a duplicate.
+        if f.step % 2 == 1 {
+            client.send(f.step, f64::NAN, 0.0).expect("send");
+        }
+        client.send(f.step, 0.0, 0.0).expect("send");
+        client.send(f.step, 0.1, 0.0).expect("send");
         answered += 1;
         // Do not overrun the daemon's small command buffer.
         std::thread::sleep(Duration::from_micros(200));
@@ -227,17 +232,20 @@ fn garbage_on_the_wire_is_rejected_and_counted() {
         "{}",
         s["rejected_commands"]
     );
-    assert!(
-        near(n(&s["rejected_commands"]["stale_step"]), 595),
-        "{}",
-        s["rejected_commands"]
-    );
+    // The duplicate is sent right after the valid answer, which lets the daemon step on: it
+    // arrives as a duplicate, or (the daemon two steps on already) as stale.
+    let r = &s["rejected_commands"];
+    // (The last frame's burst may be lost whole: up to three short.)
+    let both = n(&r["stale_step"]) + n(&r["duplicate_step"]);
+    assert!((595 + 600 - 3..=595 + 600).contains(&both), "{r}");
+    assert!(n(&r["duplicate_step"]) >= 100, "{r}");
     assert!(
         near(n(&s["rejected_commands"]["not_finite"]), 300),
         "{}",
         s["rejected_commands"]
     );
     assert_eq!(s["late_commands"], 0, "the valid answer always came");
+    assert_eq!(s["transport"]["wait_timeouts"], 0, "{}", s["transport"]);
     std::fs::remove_dir_all(dir).ok();
 }
 
