@@ -26,6 +26,16 @@ pub enum ClientError {
 /// A controller's connection to a daemon over iceoryx2.
 pub struct ControllerClient {
     _node: Node<ipc::Service>,
+    sensor_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        ipc::Service,
+        SensorFrame,
+        (),
+    >,
+    command_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        ipc::Service,
+        CommandFrame,
+        (),
+    >,
     sensors: Subscriber<ipc::Service, SensorFrame, ()>,
     commands: Publisher<ipc::Service, CommandFrame, ()>,
     sensors_ready: Listener<ipc::Service>,
@@ -75,6 +85,8 @@ impl ControllerClient {
             .map_err(iox("commands-ready notifier"))?;
         Ok(ControllerClient {
             _node: node,
+            sensor_service: services.sensors,
+            command_service: services.commands,
             sensors,
             commands,
             sensors_ready,
@@ -84,6 +96,12 @@ impl ControllerClient {
             skipped: 0,
             held: None,
         })
+    }
+
+    /// Whether a daemon is on the services: its sensor publisher and command subscriber.
+    pub fn daemon_connected(&self) -> bool {
+        self.sensor_service.dynamic_config().number_of_publishers() >= 1
+            && self.command_service.dynamic_config().number_of_subscribers() >= 1
     }
 
     /// The next sensor frame, waiting up to `timeout` (blocking on the event, or spinning with

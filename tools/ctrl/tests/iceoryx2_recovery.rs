@@ -1,0 +1,249 @@
+//! Lockstep recovery over real iceoryx2 shared memory (issue 9, items 13 and 14): a controller
+//! that missed a wait is taken back on its first fresh answer; a restarted controller gets the
+//! awaited frame again; a controller that outlives its daemon answers the next run.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use rotorhil_iceoryx2::{AnswerTracker, ControllerClient, Endpoint, FrameKind};
+use rotorhil_plant::controller_spec::ControllerSpec;
+
+/// Daemons and busy controllers, one test at a time (a 2-core machine).
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+fn ctrl_bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_rotorhil-ctrl"))
+}
+
+/// `rotorhild`, built beside `rotorhil-ctrl` (another package's binary).
+fn daemon_bin() -> PathBuf {
+    let p = ctrl_bin().with_file_name("rotorhild");
+    assert!(
+        p.exists(),
+        "{} is missing: cargo build -p rotorhild (or cargo test --workspace)",
+        p.display()
+    );
+    p
+}
+
+fn prefix(name: &str) -> String {
+    format!("rhrec{}{name}", std::process::id())
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("rotorhil-recovery-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+fn daemon(args: &[&str], prefix: &str, dir: &Path) -> Child {
+    Command::new(daemon_bin())
+        .args(["--mode", "lockstep", "--controller", "external"])
+        .args(args)
+        .args(["--quiet", "--iceoryx2-prefix", prefix, "--control-socket"])
+        .arg(dir.join("ctl.sock"))
+        .arg("--summary-json")
+        .arg(dir.join("summary.json"))
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("rotorhild starts")
+}
+
+fn ctrl(prefix: &str) -> Child {
+    Command::new(ctrl_bin())
+        .args(["--controller", "B", "--iceoryx2-prefix", prefix])
+        .args(["--timeout-s", "30"])
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("rotorhil-ctrl starts")
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary"))
+        .expect("JSON")
+}
+
+fn n(v: &serde_json::Value) -> u64 {
+    v.as_u64().unwrap_or_else(|| panic!("not a count: {v}"))
+}
+
+fn client(prefix: &str) -> ControllerClient {
+    ControllerClient::open(
+        &Endpoint {
+            rig: "rk4".into(),
+            prefix: prefix.into(),
+        },
+        "recovery-test",
+        false,
+    )
+    .expect("client")
+}
+
+/// Controller B of the built-in rig, as `rotorhil-ctrl` runs it.
+fn controller_b() -> rotorhil_controller::Controller {
+    let spec = ControllerSpec::resolve("B").expect("B");
+    rotorhil_rt::controller_bridge::reference_controller(&spec, 50e-6, 2.5).expect("B")
+}
+
+/// Answers frames with controller B until the final frame; `quirk` sees each fresh step first
+/// and may answer it itself (returning true). Returns the steps answered.
+fn answer_all(
+    c: &mut ControllerClient,
+    mut quirk: impl FnMut(&mut ControllerClient, u64) -> bool,
+) -> Vec<u64> {
+    let mut controller = controller_b();
+    let mut order = AnswerTracker::new();
+    let mut answered = Vec::new();
+    loop {
+        let f = c
+            .next_frame(Duration::from_secs(30))
+            .expect("receive")
+            .expect("a frame within 30 s");
+        match order.classify(&f) {
+            FrameKind::Final => return answered,
+            FrameKind::Repeat => continue,
+            FrameKind::NewRun { .. } | FrameKind::Answer => {}
+        }
+        let (x, y) = controller.step(f.amb_x_m, f.amb_y_m);
+        if !quirk(c, f.step) {
+            c.send(f.step, x, y).expect("send");
+        }
+        answered.push(f.step);
+    }
+}
+
+#[test]
+fn one_future_step_answer_does_not_cause_a_run_of_late_steps() {
+    let _serial = serial();
+    let dir = scratch("future");
+    let p = prefix("f");
+    let mut c = client(&p);
+    let mut d = daemon(&["--steps", "20000", "--wait-timeout-s", "1"], &p, &dir);
+    // At step 5000 the controller answers the next step instead (a bug, once).
+    answer_all(&mut c, |c, step| {
+        if step == 5000 {
+            c.send(step + 1, 0.0, 0.0).expect("send");
+            return true;
+        }
+        false
+    });
+    assert!(d.wait().expect("exits").success());
+    let s = summary(&dir);
+    assert_eq!(s["steps"], 20_000);
+    // Future, or (arriving once the daemon published 5001) taken for 5001 and the real
+    // answer a duplicate.
+    let r = &s["rejected_commands"];
+    assert_eq!(n(&r["future_step"]) + n(&r["duplicate_step"]), 1, "{r}");
+    // The answer to 5000 never comes; the answer to 5001 shows the controller moved on, so
+    // the wait ends there: one late step, no wait timeout.
+    assert!(n(&s["late_commands"]) <= 2, "{}", s["late_commands"]);
+    assert!(n(&s["transport"]["wait_timeouts"]) <= 1, "{}", s["transport"]);
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn a_pause_longer_than_the_wait_timeout_costs_only_the_paused_steps() {
+    let _serial = serial();
+    let dir = scratch("pause");
+    let p = prefix("p");
+    let mut c = client(&p);
+    // Long enough never to end during the pause (the daemon steps on at full speed while
+    // the controller is lost); the test stops it with SIGINT once the controller is back.
+    let mut d = daemon(&["--steps", "100000000", "--wait-timeout-s", "1"], &p, &dir);
+    let pid = d.id().to_string();
+    let mut resumed_at = None;
+    let mut after_resume = 0u64;
+    let mut stopped = false;
+    let answered = answer_all(&mut c, |_, step| {
+        if step == 3000 {
+            std::thread::sleep(Duration::from_secs(3));
+        } else if step > 3000 {
+            resumed_at.get_or_insert(step);
+            after_resume += 1;
+            if after_resume == 5000 && !stopped {
+                stopped = true;
+                let ok = Command::new("kill").args(["-INT", &pid]).status();
+                assert!(ok.expect("kill runs").success());
+            }
+        }
+        false
+    });
+    assert!(d.wait().expect("exits").success());
+    let s = summary(&dir);
+    let resumed_at = resumed_at.expect("the controller resumed");
+    let paused_steps = resumed_at - 3000;
+    let late = n(&s["late_commands"]);
+    eprintln!(
+        "pause: resumed at step {resumed_at}, late {late}, {} steps, transport {}",
+        s["steps"], s["transport"]
+    );
+    // Late: the steps the daemon ran while the controller slept, plus the few buffered frames
+    // it answered on waking; nothing after it was taken back.
+    assert!(late <= paused_steps + 64, "late {late}, paused {paused_steps}");
+    assert_eq!(n(&s["transport"]["wait_timeouts"]), 1, "{}", s["transport"]);
+    assert_eq!(n(&s["transport"]["peer_returns"]), 1, "{}", s["transport"]);
+    // Every step after the return was answered in order (the daemon waited for each).
+    let tail: Vec<u64> = answered.iter().copied().skip_while(|&k| k < resumed_at + 64).collect();
+    assert!(tail.len() > 4000, "{}", tail.len());
+    assert!(tail.windows(2).all(|w| w[1] == w[0] + 1), "a gap after the return");
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn a_restarted_controller_is_taken_back_without_waiting_for_the_timeout() {
+    let _serial = serial();
+    let dir = scratch("restart");
+    let p = prefix("r");
+    let mut d = daemon(&["--steps", "60000", "--wait-timeout-s", "2"], &p, &dir);
+    let mut first = ctrl(&p);
+    std::thread::sleep(Duration::from_millis(700));
+    first.kill().expect("kill");
+    let _ = first.wait();
+    let killed = Instant::now();
+    std::thread::sleep(Duration::from_millis(300));
+    let second = ctrl(&p);
+    assert!(d.wait().expect("exits").success());
+    let out = second.wait_with_output().expect("second exits");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s = summary(&dir);
+    eprintln!("restart: {} s after the kill; {s}", killed.elapsed().as_secs_f64());
+    if s["steps"] == 60_000 && n(&s["transport"]["frames_reoffered"]) == 0 {
+        // The first controller finished the run before it was killed: nothing to test.
+        panic!("the run ended before the kill; raise --steps");
+    }
+    // The new controller got the awaited frame again and answered it within the wait.
+    assert_eq!(n(&s["transport"]["wait_timeouts"]), 0, "{}", s["transport"]);
+    assert!(n(&s["late_commands"]) <= 2, "{}", s["late_commands"]);
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn a_controller_that_outlives_its_daemon_answers_the_next_run() {
+    let _serial = serial();
+    let dir = scratch("rerun");
+    let p = prefix("n");
+    let mut first = daemon(&["--steps", "100000000"], &p, &dir);
+    let c = ctrl(&p);
+    std::thread::sleep(Duration::from_millis(800));
+    first.kill().expect("kill the daemon");
+    let _ = first.wait();
+    // The controller has answered many steps; the next daemon starts at step 0 again.
+    let mut second = daemon(&["--steps", "5000"], &p, &dir);
+    assert!(second.wait().expect("exits").success());
+    let out = c.wait_with_output().expect("ctrl exits");
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("a new run"), "no log line of the new run: {err}");
+    let s = summary(&dir);
+    assert_eq!(s["steps"], 5000);
+    assert!(n(&s["late_commands"]) <= 2, "{s}");
+    assert_eq!(n(&s["transport"]["wait_timeouts"]), 0, "{}", s["transport"]);
+    std::fs::remove_dir_all(dir).ok();
+}
