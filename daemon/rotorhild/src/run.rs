@@ -224,7 +224,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 let r = stepper.tick(&mut state, &mut source, &mut |_, _| {});
                 let t1 = now_ns();
                 histograms.record(Metric::StepCompute, t1 - t0);
-                if let Some(age) = stepper.applied_age_steps() { histograms.record(Metric::CommandAge, age); }
+                if let Some(age) = stepper.applied_age_steps() {
+                    histograms.record(Metric::CommandAge, age);
+                }
                 histograms.record_sample(&source.latency_sample());
                 histograms.maybe_rotate(t1.saturating_sub(t_start));
                 k += 1;

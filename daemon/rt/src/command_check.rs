@@ -38,7 +38,11 @@ pub struct Rejections {
 
 impl Rejections {
     pub fn total(&self) -> u64 {
-        self.not_finite + self.out_of_range + self.future_step + self.stale_step + self.duplicate_step
+        self.not_finite
+            + self.out_of_range
+            + self.future_step
+            + self.stale_step
+            + self.duplicate_step
     }
 }
 
@@ -185,7 +189,10 @@ impl CommandSink {
             return;
         } else {
             self.accepted += 1;
-            self.newest_answered = Some(self.newest_answered.map_or(answers_step, |n| n.max(answers_step)));
+            self.newest_answered = Some(
+                self.newest_answered
+                    .map_or(answers_step, |n| n.max(answers_step)),
+            );
             self.slots[(answers_step % SLOTS as u64) as usize] = Slot {
                 step: answers_step,
                 command: Some(candidate),
@@ -361,7 +368,10 @@ mod tests {
         let mut s = CommandSink::new(1, 2.5);
         s.published(0);
         s.submit(0, cmd(f64::NAN));
-        assert!(!s.has_answer(0), "a NaN answer leaves the step unanswered (the wait goes on)");
+        assert!(
+            !s.has_answer(0),
+            "a NaN answer leaves the step unanswered (the wait goes on)"
+        );
         s.submit(0, cmd(9.0));
         assert!(!s.has_answer(0), "so does an out-of-range one");
         s.submit(0, cmd(0.3));
@@ -369,10 +379,7 @@ mod tests {
         assert_eq!(s.accepted(), 1);
         s.published(1);
         assert_eq!(s.command_for(1), cmd(0.3), "the valid answer is applied");
-        assert_eq!(
-            (s.rejections.not_finite, s.rejections.out_of_range),
-            (1, 1)
-        );
+        assert_eq!((s.rejections.not_finite, s.rejections.out_of_range), (1, 1));
         assert_eq!(s.rejections.stale_step + s.rejections.duplicate_step, 0);
         assert_eq!(s.late, 0);
         // An invalid answer after the valid one is counted and changes nothing.
@@ -397,7 +404,11 @@ mod tests {
                 s.command_for(k + 1).current_x_a
             })
             .collect();
-        assert_eq!(applied, [0.2, 0.2, 0.0, 0.0], "held twice, then the safe action");
+        assert_eq!(
+            applied,
+            [0.2, 0.2, 0.0, 0.0],
+            "held twice, then the safe action"
+        );
         assert_eq!(s.late, 0, "every step had an answer, counted rejected");
         assert_eq!(s.rejections.not_finite, 4);
         assert_eq!(s.safe_action_steps, 2);

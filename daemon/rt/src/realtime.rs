@@ -232,7 +232,9 @@ pub fn run_realtime(
         let readings = stepper.tick(state, source, &mut |_, _| {});
         let t1 = now_ns();
         histograms.record(Metric::StepCompute, t1 - t0);
-        if let Some(age) = stepper.applied_age_steps() { histograms.record(Metric::CommandAge, age); }
+        if let Some(age) = stepper.applied_age_steps() {
+            histograms.record(Metric::CommandAge, age);
+        }
         histograms.record_sample(&source.latency_sample());
         histograms.maybe_rotate(t1.saturating_sub(start));
         k += 1;

@@ -8,7 +8,9 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use rotorhil_protocol::{CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL, STATUS_LOCKSTEP};
+use rotorhil_protocol::{
+    CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL, STATUS_LOCKSTEP,
+};
 
 use crate::{iox, node, Endpoint, OpenError, Services};
 
@@ -101,7 +103,11 @@ impl ControllerClient {
     /// Whether a daemon is on the services: its sensor publisher and command subscriber.
     pub fn daemon_connected(&self) -> bool {
         self.sensor_service.dynamic_config().number_of_publishers() >= 1
-            && self.command_service.dynamic_config().number_of_subscribers() >= 1
+            && self
+                .command_service
+                .dynamic_config()
+                .number_of_subscribers()
+                >= 1
     }
 
     /// The next sensor frame, waiting up to `timeout` (blocking on the event, or spinning with

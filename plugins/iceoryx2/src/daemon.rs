@@ -9,7 +9,9 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use rotorhil_plant::plant::{Command, SensorReadings};
-use rotorhil_protocol::{CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL, STATUS_LOCKSTEP};
+use rotorhil_protocol::{
+    CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL, STATUS_LOCKSTEP,
+};
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::CommandSource;
 use rotorhil_rt::realtime::now_ns;

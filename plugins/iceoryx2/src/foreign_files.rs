@@ -107,7 +107,10 @@ mod tests {
             owner_uid: 4242,
         }];
         let text = advice("p", &files);
-        assert!(text.contains("/dev/shm/pnode.0_10_0.global_mgmt (owner uid 4242)"), "{text}");
+        assert!(
+            text.contains("/dev/shm/pnode.0_10_0.global_mgmt (owner uid 4242)"),
+            "{text}"
+        );
         assert!(text.contains("another --iceoryx2-prefix"), "{text}");
     }
 

@@ -7,8 +7,8 @@ use std::time::Duration;
 
 use anyhow::{bail, Context};
 use clap::Parser;
-use rotorhil_iceoryx2::{AnswerTracker, ControllerClient, Endpoint, FrameKind};
 use rotorhil_iceoryx2::PROTOCOL_VERSION;
+use rotorhil_iceoryx2::{AnswerTracker, ControllerClient, Endpoint, FrameKind};
 use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_plant::rig::Rig;
 
@@ -38,23 +38,6 @@ struct Args {
     /// Give up when no frame comes for this long (s; from 0.001 to 86400).
     #[arg(long, default_value_t = 10.0)]
     timeout_s: f64,
-}
-
-#[cfg(test)]
-mod tests {
-    use super::frame_timeout;
-
-    #[test]
-    fn a_timeout_out_of_range_is_an_error_not_a_panic() {
-        for bad in [1e300, f64::INFINITY, f64::NAN, -1.0, 0.0, 1e-9] {
-            let e = frame_timeout(bad).expect_err("refused").to_string();
-            assert!(e.contains("--timeout-s"), "{e}");
-        }
-        assert_eq!(
-            frame_timeout(2.5).expect("fine"),
-            std::time::Duration::from_millis(2500)
-        );
-    }
 }
 
 fn main() -> ExitCode {
@@ -245,4 +228,21 @@ fn run(args: &Args) -> anyhow::Result<()> {
         PROTOCOL_VERSION
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::frame_timeout;
+
+    #[test]
+    fn a_timeout_out_of_range_is_an_error_not_a_panic() {
+        for bad in [1e300, f64::INFINITY, f64::NAN, -1.0, 0.0, 1e-9] {
+            let e = frame_timeout(bad).expect_err("refused").to_string();
+            assert!(e.contains("--timeout-s"), "{e}");
+        }
+        assert_eq!(
+            frame_timeout(2.5).expect("fine"),
+            std::time::Duration::from_millis(2500)
+        );
+    }
 }

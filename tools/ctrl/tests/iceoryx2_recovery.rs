@@ -144,7 +144,11 @@ fn one_future_step_answer_does_not_cause_a_run_of_late_steps() {
     // The answer to 5000 never comes; the answer to 5001 shows the controller moved on, so
     // the wait ends there: one late step, no wait timeout.
     assert!(n(&s["late_commands"]) <= 2, "{}", s["late_commands"]);
-    assert!(n(&s["transport"]["wait_timeouts"]) <= 1, "{}", s["transport"]);
+    assert!(
+        n(&s["transport"]["wait_timeouts"]) <= 1,
+        "{}",
+        s["transport"]
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -186,13 +190,23 @@ fn a_pause_longer_than_the_wait_timeout_costs_only_the_paused_steps() {
     );
     // Late: the steps the daemon ran while the controller slept, plus the few buffered frames
     // it answered on waking; nothing after it was taken back.
-    assert!(late <= paused_steps + 64, "late {late}, paused {paused_steps}");
+    assert!(
+        late <= paused_steps + 64,
+        "late {late}, paused {paused_steps}"
+    );
     assert_eq!(n(&s["transport"]["wait_timeouts"]), 1, "{}", s["transport"]);
     assert_eq!(n(&s["transport"]["peer_returns"]), 1, "{}", s["transport"]);
     // Every step after the return was answered in order (the daemon waited for each).
-    let tail: Vec<u64> = answered.iter().copied().skip_while(|&k| k < resumed_at + 64).collect();
+    let tail: Vec<u64> = answered
+        .iter()
+        .copied()
+        .skip_while(|&k| k < resumed_at + 64)
+        .collect();
     assert!(tail.len() > 4000, "{}", tail.len());
-    assert!(tail.windows(2).all(|w| w[1] == w[0] + 1), "a gap after the return");
+    assert!(
+        tail.windows(2).all(|w| w[1] == w[0] + 1),
+        "a gap after the return"
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -211,9 +225,16 @@ fn a_restarted_controller_is_taken_back_without_waiting_for_the_timeout() {
     let second = ctrl(&p);
     assert!(d.wait().expect("exits").success());
     let out = second.wait_with_output().expect("second exits");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s = summary(&dir);
-    eprintln!("restart: {} s after the kill; {s}", killed.elapsed().as_secs_f64());
+    eprintln!(
+        "restart: {} s after the kill; {s}",
+        killed.elapsed().as_secs_f64()
+    );
     if s["steps"] == 60_000 && n(&s["transport"]["frames_reoffered"]) == 0 {
         // The first controller finished the run before it was killed: nothing to test.
         panic!("the run ended before the kill; raise --steps");
@@ -240,7 +261,10 @@ fn a_controller_that_outlives_its_daemon_answers_the_next_run() {
     let out = c.wait_with_output().expect("ctrl exits");
     let err = String::from_utf8_lossy(&out.stderr).to_string();
     assert!(out.status.success(), "{err}");
-    assert!(err.contains("a new run"), "no log line of the new run: {err}");
+    assert!(
+        err.contains("a new run"),
+        "no log line of the new run: {err}"
+    );
     let s = summary(&dir);
     assert_eq!(s["steps"], 5000);
     assert!(n(&s["late_commands"]) <= 2, "{s}");
