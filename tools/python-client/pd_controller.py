@@ -153,18 +153,25 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     step_s = args.step_ns * 1e-9
-    axes = [
-        PdAxis(
-            args.kp_a_per_m,
-            args.kd_a_s_per_m,
-            step_s,
-            args.rate_lowpass_hz,
-            args.max_current_a,
-            ki,
-        )
-        for ki in (0.0, args.ki_y_a_per_m_s)
-    ]
+    def new_axes() -> list[PdAxis]:
+        return [
+            PdAxis(
+                args.kp_a_per_m,
+                args.kd_a_s_per_m,
+                step_s,
+                args.rate_lowpass_hz,
+                args.max_current_a,
+                ki,
+            )
+            for ki in (0.0, args.ki_y_a_per_m_s)
+        ]
+
+    axes = new_axes()
     peak = 0.0
+
+    def reset() -> None:
+        # A new run (the daemon restarted): the filter and the integral start over.
+        axes[:] = new_axes()
 
     def control(frame: rh.SensorFrame) -> tuple[float, float]:
         nonlocal peak
@@ -183,14 +190,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pd_controller: ready on rotorhil/{args.rig} (prefix {args.prefix})", file=sys.stderr)
         start = time.monotonic()
         try:
-            stats = rh.run_controller(client, control, args.timeout, args.steps)
+            stats = rh.run_controller(client, control, args.timeout, args.steps, reset)
         except KeyboardInterrupt:
             print("pd_controller: interrupted", file=sys.stderr)
             return 130
         wall = time.monotonic() - start
     print(
         f"pd_controller: answered {stats.frames} frames ({stats.gaps} gaps, "
-        f"{client.wrong_version} of a wrong version, {stats.in_contact} in touchdown contact) "
+        f"{client.wrong_version} of a wrong version, {client.skipped} skipped behind real time, "
+        f"{stats.new_runs} new runs, {stats.in_contact} in touchdown contact) "
         f"in {wall:.2f} s; peak AMB displacement {peak * 1e6:.1f} um; "
         f"final frame {'seen' if stats.final else 'not seen'}; protocol v{rh.PROTOCOL_VERSION}",
         file=sys.stderr,

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
+import sys
 import time
 from typing import Callable, Optional, Tuple
 
@@ -45,8 +46,12 @@ PROTOCOL_VERSION = 1
 STATUS_AMB_ENABLED = 1 << 0
 #: ``SensorFrame.status`` bit: the rotor touches the touchdown bearing.
 STATUS_IN_CONTACT = 1 << 1
-#: ``SensorFrame.status`` bit: the daemon's last frame of the run; a controller may exit.
+#: ``SensorFrame.status`` bit: the daemon's last frame of the run; a controller may exit. It is
+#: not a sample (``step`` is the run's step count, the measurements are zero): never answer it.
 STATUS_FINAL = 1 << 2
+#: ``SensorFrame.status`` bit: a lockstep run (the daemon waits for every answer): answer every
+#: frame in order. Without it (real time) a controller that falls behind answers the newest.
+STATUS_LOCKSTEP = 1 << 3
 
 #: Subscriber buffer of both publish-subscribe services (the daemon's ``BUFFER``).
 SUBSCRIBER_BUFFER = 16
@@ -65,7 +70,7 @@ class SensorFrame(ctypes.Structure):
     _fields_ = [
         ("version", ctypes.c_uint16),
         ("status", ctypes.c_uint16),
-        ("reserved", ctypes.c_uint32),
+        ("run_id", ctypes.c_uint32),  # random, nonzero, new at every daemon start
         ("step", ctypes.c_uint64),
         ("sim_time_ns", ctypes.c_uint64),
         ("publish_monotonic_ns", ctypes.c_uint64),
@@ -135,6 +140,7 @@ def _check_layout() -> None:
     assert ctypes.sizeof(SensorFrame) == 112 and ctypes.alignment(SensorFrame) == 8
     assert ctypes.sizeof(CommandFrame) == 40 and ctypes.alignment(CommandFrame) == 8
     offsets = {
+        (SensorFrame, "run_id"): 4,
         (SensorFrame, "step"): 8,
         (SensorFrame, "amb_x_m"): 32,
         (SensorFrame, "disk_x_m"): 48,
@@ -204,6 +210,9 @@ class ControllerClient:
         self.busy_poll = busy_poll
         #: Frames of another protocol version, dropped.
         self.wrong_version = 0
+        #: Real-time frames passed over because a newer one was queued.
+        self.skipped = 0
+        self._held: Optional[SensorFrame] = None
         self._closed = False
         config = make_config(prefix)
         self._node = _open(
@@ -229,6 +238,7 @@ class ControllerClient:
                 .enable_safe_overflow(True)
                 .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
                 .history_size(HISTORY)
+                .max_publishers(1)  # one daemon, one controller (the daemon's setting)
                 .open_or_create(),
             )
 
@@ -300,12 +310,36 @@ class ControllerClient:
                 return frame
             self.wrong_version += 1
 
-    def next_frame(self, timeout_s: float) -> Optional[SensorFrame]:
-        """The next sensor frame, waiting up to ``timeout_s``: blocking on the
-        ``sensors-ready`` listener, or spinning with ``busy_poll``. ``None`` when none came."""
-        deadline = time.monotonic() + timeout_s
+    def _newest_frame(self) -> Optional[SensorFrame]:
+        """The next frame to answer without waiting: lockstep (and final) frames in order, of
+        real-time frames only the newest queued one (the others counted in ``skipped``)."""
+        if self._held is not None:
+            frame, self._held = self._held, None
+            return frame
+        newest = None
         while True:
             frame = self.try_frame()
+            if frame is None:
+                return newest
+            in_order = frame.status & (STATUS_LOCKSTEP | STATUS_FINAL)
+            if newest is None:
+                if in_order:
+                    return frame
+                newest = frame
+            elif in_order:
+                self._held = frame
+                return newest
+            else:
+                self.skipped += 1
+                newest = frame
+
+    def next_frame(self, timeout_s: float) -> Optional[SensorFrame]:
+        """The next sensor frame to answer, waiting up to ``timeout_s``: blocking on the
+        ``sensors-ready`` listener, or spinning with ``busy_poll``. ``None`` when none came.
+        Lockstep frames come in order; behind real time, the newest one (see ``skipped``)."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            frame = self._newest_frame()
             if frame is not None:
                 return frame
             left = deadline - time.monotonic()
@@ -352,6 +386,10 @@ class RunStats:
     last_step: Optional[int] = None
     #: Frames with ``STATUS_IN_CONTACT`` (the rotor on its touchdown bearing).
     in_contact: int = 0
+    #: The run id of the frames (``SensorFrame.run_id``), and how many new runs began (the
+    #: daemon restarted under a running controller).
+    run_id: Optional[int] = None
+    new_runs: int = 0
 
 
 def run_controller(
@@ -359,16 +397,31 @@ def run_controller(
     step: Callable[[SensorFrame], Tuple[float, float]],
     timeout_s: float = 10.0,
     max_frames: Optional[int] = None,
+    on_new_run: Optional[Callable[[], None]] = None,
 ) -> RunStats:
     """Answers every sensor frame with ``step(frame) -> (current_x_a, current_y_a)``, once per
     step in order (a frame whose step was answered already is skipped), until the daemon's
     ``STATUS_FINAL`` frame, ``max_frames`` answers, or no frame for ``timeout_s`` seconds
-    (``RunStats.final`` is then ``False``)."""
+    (``RunStats.final`` is then ``False``). A frame with another ``run_id`` than before starts
+    a new run (the daemon restarted: its steps begin at 0 again): what was answered is
+    forgotten, a line is logged to stderr, and ``on_new_run()`` resets the controller's state."""
     stats = RunStats()
     while max_frames is None or stats.frames < max_frames:
         frame = client.next_frame(timeout_s)
         if frame is None:
             return stats
+        if frame.run_id != 0 and frame.run_id != stats.run_id:
+            if stats.run_id is not None:
+                print(
+                    f"rotorhil_client: a new run (id {frame.run_id:08x}, was {stats.run_id:08x}) "
+                    f"starts at step {frame.step}: the controller's state is reset",
+                    file=sys.stderr,
+                )
+                stats.new_runs += 1
+                stats.last_step = None
+                if on_new_run is not None:
+                    on_new_run()
+            stats.run_id = frame.run_id
         if frame.status & STATUS_FINAL:
             stats.final = True
             return stats

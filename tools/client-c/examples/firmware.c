@@ -37,6 +37,7 @@ int main(int argc, char** argv) {
     uint64_t answered = 0;
     uint64_t last_step = 0;
     int seen_any = 0;
+    uint32_t run_id = 0; /* the run of the frames answered (0: none seen yet) */
     for (;;) {
         rotorhil_sensor_frame frame;
         int got = rotorhil_client_next_frame(client, TIMEOUT_NS, &frame);
@@ -49,6 +50,24 @@ int main(int argc, char** argv) {
             fprintf(stderr, "firmware.c: error: no sensor frame for 10 s\n");
             status = 1;
             break;
+        }
+        if (frame.run_id != 0 && frame.run_id != run_id) {
+            if (run_id != 0) {
+                /* The daemon restarted: its steps begin again, the controller starts over. */
+                fprintf(stderr,
+                        "firmware.c: a new run (id %08x, was %08x) starts at step %" PRIu64
+                        ": the controller's state is reset\n",
+                        frame.run_id, run_id, frame.step);
+                rotorhil_controller_free(controller);
+                controller = rotorhil_controller_builtin("B", 50e-6, 2.5);
+                if (controller == NULL) {
+                    fprintf(stderr, "firmware.c: error: %s\n", rotorhil_last_error());
+                    status = 1;
+                    break;
+                }
+                seen_any = 0;
+            }
+            run_id = frame.run_id;
         }
         if (frame.status & ROTORHIL_STATUS_FINAL) {
             break;

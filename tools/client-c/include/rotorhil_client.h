@@ -40,7 +40,11 @@ rotorhil_client* rotorhil_client_open(const char* rig_name, const char* iceoryx2
 
 /* Waits up to timeout_ns for the next sensor frame and writes it to *out. Frames of another
  * protocol version are dropped. Returns 1 when a frame was written, 0 on timeout (*out is
- * untouched), -1 on error. A frame with ROTORHIL_STATUS_FINAL in status is the daemon's last. */
+ * untouched), -1 on error. A frame with ROTORHIL_STATUS_FINAL in status is the daemon's last.
+ * Frames with ROTORHIL_STATUS_LOCKSTEP come in order; without it (real time) only the newest
+ * queued frame is returned (older ones would be answered too late). A frame whose run_id
+ * differs from the previous one starts a new run (the daemon restarted, steps begin at 0):
+ * forget what was answered and reset the controller, as examples/firmware.c does. */
 int rotorhil_client_next_frame(rotorhil_client* client, uint64_t timeout_ns,
                                rotorhil_sensor_frame* out);
 
