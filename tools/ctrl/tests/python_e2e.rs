@@ -138,7 +138,7 @@ fn the_python_pd_controller_levitates_the_rotor_in_lockstep() {
     );
     assert!(
         err.contains(&format!(
-            "answered {STEPS} frames (0 gaps, 0 of a wrong version, 0 in touchdown contact)"
+            "answered {STEPS} frames (0 gaps, 0 of a wrong version, 0 skipped behind real time, 0 new runs, 0 in touchdown contact)"
         )),
         "{err}"
     );
