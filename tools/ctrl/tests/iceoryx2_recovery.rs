@@ -196,6 +196,11 @@ fn a_pause_longer_than_the_wait_timeout_costs_only_the_paused_steps() {
     );
     assert_eq!(n(&s["transport"]["wait_timeouts"]), 1, "{}", s["transport"]);
     assert_eq!(n(&s["transport"]["peer_returns"]), 1, "{}", s["transport"]);
+    // The command age is the applied command's (item 16): held over the wait and the missing
+    // steps up to the rig's safe-action limit (200), not the constant input delay.
+    let age = &s["latency"]["command_age_steps"];
+    assert!((150..=202).contains(&n(&age["max"])), "{age}");
+    assert_eq!(n(&age["p50"]), 1, "{age}");
     // Every step after the return was answered in order (the daemon waited for each).
     let tail: Vec<u64> = answered
         .iter()
