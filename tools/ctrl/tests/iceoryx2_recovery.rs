@@ -119,6 +119,44 @@ fn answer_all(
     }
 }
 
+/// Waits until the daemon of `prefix` has published `step` (watching with a bare sensor
+/// subscriber: a `ControllerClient` would take the one command-publisher slot).
+fn wait_for_step(prefix: &str, step: u64) {
+    use iceoryx2::prelude::*;
+    let config = rotorhil_iceoryx2::config(&Endpoint {
+        rig: "rk4".into(),
+        prefix: prefix.into(),
+    })
+    .expect("config");
+    let node = NodeBuilder::new()
+        .config(&config)
+        .create::<ipc::Service>()
+        .expect("node");
+    let service = node
+        .service_builder(&ServiceName::new("rotorhil/rk4/sensors").expect("name"))
+        .publish_subscribe::<rotorhil_iceoryx2::SensorFrame>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(16)
+        .history_size(0)
+        .max_publishers(1)
+        .open_or_create()
+        .expect("sensor service");
+    let subscriber = service.subscriber_builder().create().expect("subscriber");
+    let start = Instant::now();
+    loop {
+        while let Some(sample) = subscriber.receive().expect("receive") {
+            if sample.step >= step {
+                return;
+            }
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the run never reached step {step}"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
 #[test]
 fn one_future_step_answer_does_not_cause_a_run_of_late_steps() {
     let _serial = serial();
@@ -220,30 +258,42 @@ fn a_restarted_controller_is_taken_back_without_waiting_for_the_timeout() {
     let _serial = serial();
     let dir = scratch("restart");
     let p = prefix("r");
-    let mut d = daemon(&["--steps", "60000", "--wait-timeout-s", "2"], &p, &dir);
+    // Long enough never to end by itself: stopped with SIGINT once the second controller ran.
+    let mut d = daemon(&["--steps", "100000000", "--wait-timeout-s", "2"], &p, &dir);
     let mut first = ctrl(&p);
-    std::thread::sleep(Duration::from_millis(700));
+    wait_for_step(&p, 5000);
     first.kill().expect("kill");
     let _ = first.wait();
     let killed = Instant::now();
     std::thread::sleep(Duration::from_millis(300));
     let second = ctrl(&p);
+    std::thread::sleep(Duration::from_millis(1000));
+    let ok = Command::new("kill")
+        .args(["-INT", &d.id().to_string()])
+        .status();
+    assert!(ok.expect("kill runs").success());
     assert!(d.wait().expect("exits").success());
     let out = second.wait_with_output().expect("second exits");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(out.status.success(), "{err}");
     let s = summary(&dir);
     eprintln!(
-        "restart: {} s after the kill; {s}",
-        killed.elapsed().as_secs_f64()
+        "restart: {} s after the kill; {}",
+        killed.elapsed().as_secs_f64(),
+        s["transport"]
     );
-    if s["steps"] == 60_000 && n(&s["transport"]["frames_reoffered"]) == 0 {
-        // The first controller finished the run before it was killed: nothing to test.
-        panic!("the run ended before the kill; raise --steps");
-    }
+    assert!(
+        n(&s["transport"]["frames_reoffered"]) > 0,
+        "{}",
+        s["transport"]
+    );
+    let answered: u64 = err
+        .split("answered ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no count in {err:?}"));
+    assert!(answered > 1000, "the second controller answered {answered}");
     // The new controller got the awaited frame again and answered it within the wait.
     assert_eq!(n(&s["transport"]["wait_timeouts"]), 0, "{}", s["transport"]);
     assert!(n(&s["late_commands"]) <= 2, "{}", s["late_commands"]);
@@ -257,7 +307,7 @@ fn a_controller_that_outlives_its_daemon_answers_the_next_run() {
     let p = prefix("n");
     let mut first = daemon(&["--steps", "100000000"], &p, &dir);
     let c = ctrl(&p);
-    std::thread::sleep(Duration::from_millis(800));
+    wait_for_step(&p, 5000);
     first.kill().expect("kill the daemon");
     let _ = first.wait();
     // The controller has answered many steps; the next daemon starts at step 0 again.
