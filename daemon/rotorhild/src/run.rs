@@ -116,9 +116,10 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
                 rig: rig.spec.rig.name.clone(),
                 prefix: args.iceoryx2_prefix.clone(),
             };
-            let t =
+            let mut t =
                 DaemonTransport::open(&endpoint, args.busy_poll, duration_s(args.wait_timeout_s))
                     .context("opening the iceoryx2 transport")?;
+            t.set_lockstep(args.mode == Mode::Lockstep);
             (
                 Source::Iceoryx2(t),
                 format!(
