@@ -16,8 +16,17 @@
 //!
 //! Steps travel truncated (32 bits on FD, 16 on classic) and are widened again next to the
 //! receiver's own step by [`widen_step`].
+//!
+//! - **Start handshake** (`0x1FF` HELLO from the daemon, `0x2FF` HELLO_REPLY from the
+//!   controller, 8 bytes each, classic frames on every layout): CAN has no connection, so before
+//!   step 0 the daemon sends a HELLO every [`HELLO_PERIOD_MS`] ms naming the protocol version,
+//!   the layout, the steps between two sensor frames and a run id, until a controller echoes
+//!   the run id, or `--connect-timeout-s` passes. Either start order works, and a controller
+//!   that sees a new run id knows the daemon restarted (steps begin again at 0).
+//!
+//! `docs/protocol-can.md` has the whole wire protocol from the DBC's point of view.
 
-use crate::{CommandFrame, SensorFrame, PROTOCOL_VERSION};
+use crate::{CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL};
 
 /// Sensor frame, CAN FD, 64 bytes.
 pub const ID_SENSOR_FD: u16 = 0x110;
@@ -35,6 +44,20 @@ pub const ID_SENSOR_DISK: u16 = 0x101;
 pub const ID_SENSOR_COIL: u16 = 0x102;
 /// Command, classic CAN.
 pub const ID_COMMAND: u16 = 0x200;
+/// The daemon's start announcement (8 bytes, classic), see [`Hello`].
+pub const ID_HELLO: u16 = 0x1FF;
+/// A controller's answer to a HELLO (8 bytes, classic), echoing its run id.
+pub const ID_HELLO_REPLY: u16 = 0x2FF;
+/// How often the daemon repeats its HELLO while it waits for a controller (ms).
+pub const HELLO_PERIOD_MS: u64 = 100;
+/// Length of a CAN FD command: longer FD frames on the command id are refused.
+pub const COMMAND_FD_LEN: usize = 24;
+/// [`Hello::layout`]: one full-precision CAN FD sensor frame per published step.
+pub const HELLO_LAYOUT_FD: u8 = 0;
+/// [`Hello::layout`]: three classic sensor frames per published step.
+pub const HELLO_LAYOUT_CLASSIC: u8 = 1;
+/// [`Hello::layout`]: packed CAN FD sensor codes.
+pub const HELLO_LAYOUT_PACKED: u8 = 2;
 
 /// Classic-CAN current resolution (A per bit): ±3.2767 A in an `i16`.
 pub const CURRENT_A_PER_BIT: f64 = 1e-4;
@@ -81,8 +104,14 @@ pub enum DecodeError {
     },
     /// Another protocol version.
     WrongVersion { id: u16, version: u8 },
-    /// A packed frame claiming no samples or more than fit.
+    /// A packed frame claiming no samples (outside the FINAL frame) or more than fit.
     BadCount { id: u16, count: usize },
+    /// A command longer than its layout (an FD command of more than 24 bytes).
+    TooLong {
+        id: u16,
+        len: usize,
+        expected: usize,
+    },
 }
 
 fn u16_at(d: &[u8], at: usize) -> u16 {
@@ -226,7 +255,8 @@ impl PackedSensors {
 }
 
 /// Packs `samples` (oldest first, at most [`MAX_PACKED_SAMPLES`]; extra ones are ignored) whose
-/// newest is of `step` into one CAN FD payload. Unused sample slots are zero.
+/// newest is of `step` into one CAN FD payload. Unused sample slots are zero; no samples (count
+/// 0) is for the FINAL frame only.
 pub fn encode_sensor_packed(step: u64, status: u16, samples: &[PackedSample]) -> CanPayload {
     let n = samples.len().min(MAX_PACKED_SAMPLES);
     let mut p = CanPayload::new(ID_SENSOR_PACKED_FD, 64);
@@ -244,8 +274,9 @@ pub fn encode_sensor_packed(step: u64, status: u16, samples: &[PackedSample]) ->
     p
 }
 
-/// Decodes a packed payload; `reference_step` widens the step. A count of 0 or above
-/// [`MAX_PACKED_SAMPLES`] is refused as too short for what it claims.
+/// Decodes a packed payload; `reference_step` widens the step. A count above
+/// [`MAX_PACKED_SAMPLES`] is refused, and so is 0 except in the FINAL frame (which carries no
+/// samples: every sample the daemon sensed went out in an earlier frame or was never published).
 pub fn decode_sensor_packed(d: &[u8], reference_step: u64) -> Result<PackedSensors, DecodeError> {
     need(ID_SENSOR_PACKED_FD, d, 8)?;
     if u16::from(d[6]) != PROTOCOL_VERSION {
@@ -255,7 +286,8 @@ pub fn decode_sensor_packed(d: &[u8], reference_step: u64) -> Result<PackedSenso
         });
     }
     let count = usize::from(d[7]);
-    if count == 0 || count > MAX_PACKED_SAMPLES {
+    let status = u16_at(d, 4);
+    if (count == 0 && status & STATUS_FINAL == 0) || count > MAX_PACKED_SAMPLES {
         return Err(DecodeError::BadCount {
             id: ID_SENSOR_PACKED_FD,
             count,
@@ -274,7 +306,7 @@ pub fn decode_sensor_packed(d: &[u8], reference_step: u64) -> Result<PackedSenso
     }
     Ok(PackedSensors {
         step: widen_step(u64::from(u32_at(d, 0)), 32, reference_step),
-        status: u16_at(d, 4),
+        status,
         count,
         samples,
     })
@@ -347,11 +379,20 @@ pub fn encode_command_classic(c: &CommandFrame) -> CanPayload {
     p
 }
 
-/// Decodes a command payload of either layout; `reference_step` widens its step.
+/// Decodes a command payload of either layout; `reference_step` widens its step. An FD command
+/// must be exactly 24 bytes (a longer one is refused, [`DecodeError::TooLong`]): nothing is
+/// read past the layout, so a frame that does not fit it is not half-trusted.
 pub fn decode_command(id: u16, d: &[u8], reference_step: u64) -> Result<CommandFrame, DecodeError> {
     match id {
         ID_COMMAND_FD => {
-            need(id, d, 24)?;
+            need(id, d, COMMAND_FD_LEN)?;
+            if d.len() > COMMAND_FD_LEN {
+                return Err(DecodeError::TooLong {
+                    id,
+                    len: d.len(),
+                    expected: COMMAND_FD_LEN,
+                });
+            }
             if u16::from(d[4]) != PROTOCOL_VERSION {
                 return Err(DecodeError::WrongVersion { id, version: d[4] });
             }
@@ -364,6 +405,13 @@ pub fn decode_command(id: u16, d: &[u8], reference_step: u64) -> Result<CommandF
         }
         ID_COMMAND => {
             need(id, d, 8)?;
+            if d.len() > 8 {
+                return Err(DecodeError::TooLong {
+                    id,
+                    len: d.len(),
+                    expected: 8,
+                });
+            }
             if u16::from(d[6]) != PROTOCOL_VERSION {
                 return Err(DecodeError::WrongVersion { id, version: d[6] });
             }
@@ -376,6 +424,63 @@ pub fn decode_command(id: u16, d: &[u8], reference_step: u64) -> Result<CommandF
         }
         other => Err(DecodeError::UnknownId(other)),
     }
+}
+
+/// The daemon's start announcement, `0x1FF`, 8 bytes: `version` (byte 0), `layout` (byte 1,
+/// `HELLO_LAYOUT_*`), `stride_steps` (byte 2: steps between two sensor frames, the divider or
+/// packing), byte 3 zero, `run_id` (bytes 4–7, little-endian; new for every daemon run).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Hello {
+    pub layout: u8,
+    pub stride_steps: u8,
+    pub run_id: u32,
+}
+
+/// The HELLO payload (protocol version [`PROTOCOL_VERSION`]).
+pub fn encode_hello(h: &Hello) -> CanPayload {
+    let mut p = CanPayload::new(ID_HELLO, 8);
+    p.data[0] = PROTOCOL_VERSION as u8;
+    p.data[1] = h.layout;
+    p.data[2] = h.stride_steps;
+    p.put(4, &h.run_id.to_le_bytes());
+    p
+}
+
+/// Decodes a HELLO; another protocol version is refused.
+pub fn decode_hello(d: &[u8]) -> Result<Hello, DecodeError> {
+    need(ID_HELLO, d, 8)?;
+    if u16::from(d[0]) != PROTOCOL_VERSION {
+        return Err(DecodeError::WrongVersion {
+            id: ID_HELLO,
+            version: d[0],
+        });
+    }
+    Ok(Hello {
+        layout: d[1],
+        stride_steps: d[2],
+        run_id: u32_at(d, 4),
+    })
+}
+
+/// A controller's HELLO_REPLY, `0x2FF`, 8 bytes: `version` (byte 0), bytes 1–3 zero, the
+/// HELLO's `run_id` (bytes 4–7).
+pub fn encode_hello_reply(run_id: u32) -> CanPayload {
+    let mut p = CanPayload::new(ID_HELLO_REPLY, 8);
+    p.data[0] = PROTOCOL_VERSION as u8;
+    p.put(4, &run_id.to_le_bytes());
+    p
+}
+
+/// Decodes a HELLO_REPLY to its run id; another protocol version is refused.
+pub fn decode_hello_reply(d: &[u8]) -> Result<u32, DecodeError> {
+    need(ID_HELLO_REPLY, d, 8)?;
+    if u16::from(d[0]) != PROTOCOL_VERSION {
+        return Err(DecodeError::WrongVersion {
+            id: ID_HELLO_REPLY,
+            version: d[0],
+        });
+    }
+    Ok(u32_at(d, 4))
 }
 
 /// Bits on the wire of one frame, worst case with stuff bits: classic CAN
@@ -507,6 +612,69 @@ mod tests {
         assert!(matches!(
             decode_command(ID_COMMAND, c.bytes(), 1),
             Err(DecodeError::WrongVersion { version: 9, .. })
+        ));
+    }
+
+    #[test]
+    fn fd_commands_longer_than_24_bytes_are_refused() {
+        let c = encode_command_fd(&CommandFrame::new(5, 0.1, 0.2, 0));
+        let mut long = [0u8; 32];
+        long[..24].copy_from_slice(c.bytes());
+        assert_eq!(
+            decode_command(ID_COMMAND_FD, &long, 5),
+            Err(DecodeError::TooLong {
+                id: ID_COMMAND_FD,
+                len: 32,
+                expected: 24
+            })
+        );
+        assert!(matches!(
+            decode_command(ID_COMMAND, &[0; 12], 5),
+            Err(DecodeError::TooLong { expected: 8, .. })
+        ));
+        assert!(decode_command(ID_COMMAND_FD, c.bytes(), 5).is_ok());
+    }
+
+    #[test]
+    fn the_packed_final_frame_carries_no_samples() {
+        let p = encode_sensor_packed(70_003, STATUS_FINAL, &[]);
+        assert_eq!(p.data[7], 0, "count");
+        assert!(p.data[8..].iter().all(|&b| b == 0), "no sample bytes");
+        let d = decode_sensor_packed(p.bytes(), 70_000).expect("the FINAL frame decodes");
+        assert_eq!((d.step, d.count, d.samples()), (70_003, 0, &[][..]));
+        // Outside the FINAL frame a count of 0 is still refused.
+        let empty = encode_sensor_packed(70_003, 1, &[]);
+        assert!(matches!(
+            decode_sensor_packed(empty.bytes(), 70_000),
+            Err(DecodeError::BadCount { count: 0, .. })
+        ));
+    }
+
+    #[test]
+    fn hello_and_its_reply_round_trip_and_check_the_version() {
+        let h = Hello {
+            layout: HELLO_LAYOUT_PACKED,
+            stride_steps: 4,
+            run_id: 0xdead_beef,
+        };
+        let p = encode_hello(&h);
+        assert_eq!((p.id, p.len), (ID_HELLO, 8));
+        assert_eq!(decode_hello(p.bytes()), Ok(h));
+        let r = encode_hello_reply(h.run_id);
+        assert_eq!((r.id, r.len), (ID_HELLO_REPLY, 8));
+        assert_eq!(decode_hello_reply(r.bytes()), Ok(0xdead_beef));
+        let mut bad = r;
+        bad.data[0] = 9;
+        assert_eq!(
+            decode_hello_reply(bad.bytes()),
+            Err(DecodeError::WrongVersion {
+                id: ID_HELLO_REPLY,
+                version: 9
+            })
+        );
+        assert!(matches!(
+            decode_hello(&p.bytes()[..4]),
+            Err(DecodeError::TooShort { .. })
         ));
     }
 

@@ -6,20 +6,37 @@
 //! publish-rate divider or sample packing lets a real bus keep up: 20 kHz does not fit classic
 //! CAN at 1 Mbit/s (~7–9 k frames/s). A divider `n` sends every `n`-th sample; packing `n`
 //! sends, every `n` steps, the codes of all `n` samples since the last frame, so a controller
-//! still filters at the full rate and answers at `1/n` of it. vcan has no bitrate, so [`bus_load`] computes what the configured one
-//! would see, and the daemon reports it (with a warning above 70 %).
+//! still filters at the full rate and answers at `1/n` of it. vcan has no bitrate, so
+//! [`bus_load`] computes what the configured one would see, and the daemon reports it (with a
+//! warning above 70 %). CAN FD frames go out with the bit-rate switch (BRS), as the estimate
+//! assumes.
+//!
+//! CAN has no connection and no sender identity. The daemon's [`DaemonCan::wait_for_controller`]
+//! is a start handshake (HELLO / HELLO_REPLY, see `rotorhil_protocol::can`), a lockstep wait
+//! follows [`recovery`]'s rule, and the first valid answer to a step is the one that counts:
+//! any later one for the same step (a second node, or a repeat) is counted in
+//! `duplicate_answers` and dropped. See `docs/protocol-can.md`.
 
 use std::time::{Duration, Instant};
 
 use rotorhil_plant::plant::{Command, SensorReadings};
-use rotorhil_protocol::can::{self, CanPayload, PackedSample, MAX_PACKED_SAMPLES};
+use rotorhil_protocol::can::{self, CanPayload, Hello, PackedSample, MAX_PACKED_SAMPLES};
 use rotorhil_protocol::{CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL};
-use rotorhil_rt::command_check::CommandSink;
+use rotorhil_rt::command_check::{CommandSink, SLOTS};
 use rotorhil_rt::lockstep::CommandSource;
+use socketcan::id::FdFlags;
 use socketcan::{
     CanAnyFrame, CanFdFrame, CanFdSocket, CanFilter, CanFrame, EmbeddedFrame, Id, Socket,
     SocketOptions, StandardId,
 };
+
+pub mod incoming;
+pub mod recovery;
+pub mod spec;
+
+pub use incoming::{classify, Incoming};
+pub use recovery::{Peer, PeerWait};
+pub use spec::{BusLoadReport, CanSpec, SpecError};
 
 /// Which frames go on the bus.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -77,8 +94,21 @@ pub struct CanCounters {
     pub send_failures: u64,
     pub frames_received: u64,
     pub error_frames: u64,
-    /// Received frames that are not rotorhil commands, are too short, or another version.
+    /// Received frames that are not valid rotorhil frames of this run's layout (too short, an
+    /// unknown or extended id, the other layout's command, an FD command over 24 bytes).
     pub bad_frames: u64,
+    /// Of `bad_frames`: commands of the other layout or longer than the layout.
+    pub wrong_layout: u64,
+    /// Frames of another protocol version (not in `bad_frames`).
+    pub wrong_version: u64,
+    /// Well-formed commands of this run's layout and version, duplicates included.
+    pub commands_received: u64,
+    /// Later answers to a step that already had a valid one: dropped (the first counts).
+    pub duplicate_answers: u64,
+    /// Lockstep waits that ran out (see [`recovery`]).
+    pub wait_timeouts: u64,
+    /// Frames of an awaited step sent again while waiting for its answer.
+    pub reoffers: u64,
 }
 
 fn open(iface: &str, ids: &[u16]) -> Result<CanFdSocket, CanError> {
@@ -101,12 +131,13 @@ fn open(iface: &str, ids: &[u16]) -> Result<CanFdSocket, CanError> {
     Ok(s)
 }
 
+/// Sends one payload: CAN FD with the bit-rate switch, or classic.
 fn write(s: &CanFdSocket, p: &CanPayload, fd: bool) -> bool {
     let Some(id) = StandardId::new(p.id) else {
         return false;
     };
     if fd {
-        match CanFdFrame::new(Id::Standard(id), p.bytes()) {
+        match CanFdFrame::with_flags(Id::Standard(id), p.bytes(), FdFlags::BRS) {
             Some(f) => s.write_frame(&f).is_ok(),
             None => false,
         }
@@ -125,22 +156,74 @@ fn standard_id(f: &CanAnyFrame) -> Option<u16> {
     }
 }
 
+/// The `HELLO_LAYOUT_*` byte of a layout.
+pub fn hello_layout(layout: Layout) -> u8 {
+    match layout {
+        Layout::Fd => can::HELLO_LAYOUT_FD,
+        Layout::Classic => can::HELLO_LAYOUT_CLASSIC,
+        Layout::Packed => can::HELLO_LAYOUT_PACKED,
+    }
+}
+
+/// A run id for the HELLO: new for every daemon process and start (never 0).
+fn new_run_id() -> u32 {
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    let x = t ^ (u64::from(std::process::id()) << 32) ^ rotorhil_rt::realtime::now_ns();
+    // SplitMix64's finaliser: nearby times give unrelated ids.
+    let mut z = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    ((z ^ (z >> 31)) as u32).max(1)
+}
+
+/// The frames of one published step, kept to re-offer them while the daemon waits.
+#[derive(Debug, Clone, Copy)]
+struct Sent {
+    step: u64,
+    count: usize,
+    fd: bool,
+    payloads: [CanPayload; 3],
+}
+
+const NOTHING_SENT: Sent = Sent {
+    step: u64::MAX,
+    count: 0,
+    fd: false,
+    payloads: [CanPayload {
+        id: 0,
+        len: 0,
+        data: [0; 64],
+    }; 3],
+};
+
+/// How long a lockstep wait lets an awaited frame go unanswered before sending it again (a
+/// controller that started or restarted after it went out gets it then).
+pub const REOFFER_AFTER: Duration = Duration::from_millis(100);
+
 /// The daemon's end on a CAN interface.
 pub struct DaemonCan {
     socket: CanFdSocket,
     layout: Layout,
     divider: u64,
-    wait_timeout: Duration,
-    peer_lost: bool,
+    run_id: u32,
+    wait: PeerWait,
     /// Packed layout: the samples since the last packed frame.
     pending: [PackedSample; MAX_PACKED_SAMPLES],
     pending_count: usize,
+    /// The frames of recent published steps, by `step % SLOTS`.
+    sent: Box<[Sent; SLOTS]>,
+    /// Steps that had a valid answer, by `step % SLOTS` (first answer wins).
+    answered: [u64; SLOTS],
     pub counters: CanCounters,
 }
 
 impl DaemonCan {
-    /// Opens `iface`, receiving only command ids (and error frames). The packed layout takes a
-    /// divider of 1 to [`MAX_PACKED_SAMPLES`] (the samples per frame).
+    /// Opens `iface`, receiving only command ids and HELLO_REPLY (and error frames). The
+    /// packed layout takes a divider of 1 to [`MAX_PACKED_SAMPLES`] (the samples per frame).
+    /// `wait_timeout` bounds one lockstep wait; the reconnect budget is the connect timeout
+    /// given to [`Self::wait_for_controller`] (else `wait_timeout`).
     pub fn open(
         iface: &str,
         layout: Layout,
@@ -151,13 +234,18 @@ impl DaemonCan {
             return Err(CanError::Packing { samples: divider });
         }
         Ok(DaemonCan {
-            socket: open(iface, &[can::ID_COMMAND_FD, can::ID_COMMAND])?,
+            socket: open(
+                iface,
+                &[can::ID_COMMAND_FD, can::ID_COMMAND, can::ID_HELLO_REPLY],
+            )?,
             layout,
             divider: divider.max(1),
-            wait_timeout,
-            peer_lost: false,
+            run_id: new_run_id(),
+            wait: PeerWait::new(wait_timeout, wait_timeout),
             pending: [PackedSample::default(); MAX_PACKED_SAMPLES],
             pending_count: 0,
+            sent: Box::new([NOTHING_SENT; SLOTS]),
+            answered: [u64::MAX; SLOTS],
             counters: CanCounters::default(),
         })
     }
@@ -167,37 +255,131 @@ impl DaemonCan {
         self.divider
     }
 
+    /// This run's id, as the HELLO carries it.
+    pub fn run_id(&self) -> u32 {
+        self.run_id
+    }
+
+    /// The HELLO of this run.
+    pub fn hello(&self) -> Hello {
+        Hello {
+            layout: hello_layout(self.layout),
+            stride_steps: self.divider.min(255) as u8,
+            run_id: self.run_id,
+        }
+    }
+
+    /// The start handshake: sends the HELLO every [`can::HELLO_PERIOD_MS`] ms until a
+    /// controller answers with this run's id (true), or `timeout` passes (false). Before the
+    /// first step, so the clock of a real-time run starts only with a controller listening, and
+    /// either start order works. `timeout` is also the budget a lost controller has to come
+    /// back (see [`recovery`]).
+    pub fn wait_for_controller(&mut self, timeout: Duration) -> bool {
+        self.wait.reconnect_timeout = timeout;
+        let hello = can::encode_hello(&self.hello());
+        let period = Duration::from_millis(can::HELLO_PERIOD_MS);
+        let start = Instant::now();
+        let mut last_hello: Option<Instant> = None;
+        loop {
+            if last_hello.is_none_or(|t| t.elapsed() >= period) {
+                self.send(&hello, false);
+                last_hello = Some(Instant::now());
+            }
+            while let Some((fd, id, data, len)) = self.read() {
+                match classify(self.layout, fd, id, &data[..len], 0) {
+                    Incoming::HelloReply { run_id } if run_id == self.run_id => return true,
+                    // A reply to another run's HELLO, or commands before step 0: not ours.
+                    Incoming::HelloReply { .. } | Incoming::Command(_) => {}
+                    other => self.count_refused(other),
+                }
+            }
+            if start.elapsed() >= timeout {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    fn send(&mut self, p: &CanPayload, fd: bool) {
+        if write(&self.socket, p, fd) {
+            self.counters.frames_sent += 1;
+        } else {
+            self.counters.send_failures += 1;
+        }
+    }
+
+    /// The next received data frame (FD?, standard id, data, length); error frames counted.
+    fn read(&mut self) -> Option<(bool, Option<u16>, [u8; 64], usize)> {
+        loop {
+            let frame = self.socket.read_frame().ok()?;
+            self.counters.frames_received += 1;
+            if matches!(frame, CanAnyFrame::Error(_)) {
+                self.counters.error_frames += 1;
+                continue;
+            }
+            let d = frame.data();
+            let mut data = [0u8; 64];
+            let len = d.len().min(64);
+            data[..len].copy_from_slice(&d[..len]);
+            return Some((
+                matches!(frame, CanAnyFrame::Fd(_)),
+                standard_id(&frame),
+                data,
+                len,
+            ));
+        }
+    }
+
+    fn count_refused(&mut self, i: Incoming) {
+        match i {
+            Incoming::WrongLayout => {
+                self.counters.wrong_layout += 1;
+                self.counters.bad_frames += 1;
+            }
+            Incoming::WrongVersion => self.counters.wrong_version += 1,
+            Incoming::Bad => self.counters.bad_frames += 1,
+            Incoming::Command(_) | Incoming::HelloReply { .. } => {}
+        }
+    }
+
     /// Sends the frame(s) of a step; `extra_status` may carry [`STATUS_FINAL`].
     pub fn publish(&mut self, r: &SensorReadings, extra_status: u16) {
         let f = rotorhil_rt::wire::sensor_frame(r, extra_status, 0);
-        let mut send = |p: &CanPayload, fd| {
-            if write(&self.socket, p, fd) {
-                self.counters.frames_sent += 1;
-            } else {
-                self.counters.send_failures += 1;
-            }
+        let mut sent = Sent {
+            step: f.step,
+            ..NOTHING_SENT
         };
         match self.layout {
-            Layout::Fd => send(&can::encode_sensor_fd(&f), true),
+            Layout::Fd => {
+                sent.payloads[0] = can::encode_sensor_fd(&f);
+                (sent.count, sent.fd) = (1, true);
+            }
             Layout::Packed => {
-                if self.pending_count == 0 {
+                if extra_status & STATUS_FINAL != 0 {
+                    // The FINAL frame carries no samples: the ones sensed since the last
+                    // frame were never published, and none is of the final step.
+                    self.pending_count = 0;
+                } else if self.pending_count == 0 {
                     self.pending[0] = PackedSample::of(&f);
                     self.pending_count = 1;
                 }
-                let p = can::encode_sensor_packed(
+                sent.payloads[0] = can::encode_sensor_packed(
                     f.step,
                     f.status,
                     &self.pending[..self.pending_count],
                 );
                 self.pending_count = 0;
-                send(&p, true);
+                (sent.count, sent.fd) = (1, true);
             }
             Layout::Classic => {
-                for p in can::encode_sensor_classic(&f) {
-                    send(&p, false);
-                }
+                sent.payloads = can::encode_sensor_classic(&f);
+                (sent.count, sent.fd) = (3, false);
             }
         }
+        for p in &sent.payloads[..sent.count] {
+            self.send(p, sent.fd);
+        }
+        self.sent[(f.step % SLOTS as u64) as usize] = sent;
     }
 
     /// Tells a controller the run is over.
@@ -211,33 +393,61 @@ impl DaemonCan {
         );
     }
 
+    /// Sends the frames of `step` again, if they are still kept.
+    fn reoffer(&mut self, step: u64) {
+        let sent = self.sent[(step % SLOTS as u64) as usize];
+        if sent.step != step {
+            return;
+        }
+        for p in &sent.payloads[..sent.count] {
+            self.send(p, sent.fd);
+        }
+        self.counters.reoffers += 1;
+    }
+
+    /// Moves every received command into the sink; true if one was fresh (accepted by the sink
+    /// as a valid answer), which takes a lost controller back.
     fn drain(&mut self, sink: &mut CommandSink, reference_step: u64) -> bool {
-        let mut got = false;
-        while let Ok(frame) = self.socket.read_frame() {
-            self.counters.frames_received += 1;
-            if matches!(frame, CanAnyFrame::Error(_)) {
-                self.counters.error_frames += 1;
+        let mut fresh = false;
+        while let Some((fd, id, data, len)) = self.read() {
+            let c = match classify(self.layout, fd, id, &data[..len], reference_step) {
+                Incoming::Command(c) => c,
+                // A late reply to the HELLO: harmless.
+                Incoming::HelloReply { .. } => continue,
+                other => {
+                    self.count_refused(other);
+                    continue;
+                }
+            };
+            self.counters.commands_received += 1;
+            let slot = (c.answers_step % SLOTS as u64) as usize;
+            if self.answered[slot] == c.answers_step {
+                // CAN has no sender identity: the first valid answer to a step counts.
+                self.counters.duplicate_answers += 1;
                 continue;
             }
-            let Some(id) = standard_id(&frame) else {
-                self.counters.bad_frames += 1;
-                continue;
-            };
-            match can::decode_command(id, frame.data(), reference_step) {
-                Ok(c) => {
-                    got = true;
-                    sink.submit(
-                        c.answers_step,
-                        Command {
-                            current_x_a: c.current_x_a,
-                            current_y_a: c.current_y_a,
-                        },
-                    );
-                }
-                Err(_) => self.counters.bad_frames += 1,
+            let rejected = sink.rejections.total();
+            sink.submit(
+                c.answers_step,
+                Command {
+                    current_x_a: c.current_x_a,
+                    current_y_a: c.current_y_a,
+                },
+            );
+            if sink.rejections.total() == rejected {
+                self.answered[slot] = c.answers_step;
+                fresh = true;
             }
         }
-        got
+        if fresh {
+            self.wait.answered();
+        }
+        fresh
+    }
+
+    /// Where the daemon stands with its controller (lockstep).
+    pub fn peer(&self) -> Peer {
+        self.wait.peer
     }
 }
 
@@ -259,18 +469,32 @@ impl CommandSource for DaemonCan {
         self.drain(sink, r.step);
     }
 
+    /// Waits by [`recovery`]'s rule, re-offering the awaited frame every [`REOFFER_AFTER`].
     fn await_answer(&mut self, step: u64, sink: &mut CommandSink) {
-        let start = Instant::now();
+        let mut start = Instant::now();
+        let mut offered = start;
         loop {
-            if self.drain(sink, step + 1) {
-                self.peer_lost = false;
+            let was = self.wait.peer;
+            self.drain(sink, step + 1);
+            if was != Peer::Live && self.wait.peer == Peer::Live {
+                // Taken back: it gets a whole --wait-timeout-s for this step.
+                start = Instant::now();
             }
-            if sink.has_answer(step) || self.peer_lost {
+            if sink.has_answer(step) {
                 return;
             }
-            if start.elapsed() > self.wait_timeout {
-                self.peer_lost = true;
+            let Some(deadline) = self.wait.deadline(start) else {
                 return;
+            };
+            let now = Instant::now();
+            if now >= deadline {
+                self.wait.expired(now);
+                self.counters.wait_timeouts = self.wait.wait_timeouts;
+                return;
+            }
+            if now.duration_since(offered) >= REOFFER_AFTER {
+                self.reoffer(step);
+                offered = now;
             }
             // Spin politely: a blocking read would need the socket switched per call.
             std::thread::yield_now();
@@ -278,13 +502,19 @@ impl CommandSource for DaemonCan {
     }
 }
 
-/// A controller's end on a CAN interface.
+/// A controller's end on a CAN interface. It answers the daemon's HELLO by itself (echoing
+/// the run id) when the HELLO's layout is its own, and treats a new run id as a new run.
 pub struct ControllerCan {
     socket: CanFdSocket,
     layout: Layout,
     last_step: u64,
     /// The samples of the last packed frame, oldest first.
     packed: can::PackedSensors,
+    /// The run id of the last HELLO answered.
+    run_id: Option<u32>,
+    new_run: bool,
+    /// A HELLO of another layout (not answered): the daemon's settings, for the error.
+    pub layout_mismatch: Option<Hello>,
     pub counters: CanCounters,
 }
 
@@ -299,6 +529,7 @@ impl ControllerCan {
                     can::ID_SENSOR_AMB,
                     can::ID_SENSOR_DISK,
                     can::ID_SENSOR_COIL,
+                    can::ID_HELLO,
                 ],
             )?,
             layout,
@@ -309,6 +540,9 @@ impl ControllerCan {
                 count: 0,
                 samples: [PackedSample::default(); MAX_PACKED_SAMPLES],
             },
+            run_id: None,
+            new_run: false,
+            layout_mismatch: None,
             counters: CanCounters::default(),
         })
     }
@@ -319,10 +553,44 @@ impl ControllerCan {
         self.packed.samples()
     }
 
+    /// True once after a HELLO with a run id other than the last one answered, i.e. after the
+    /// first HELLO and whenever the daemon restarted: steps begin again at 0, so a controller
+    /// resets its state (and whatever step it remembers as answered).
+    pub fn take_new_run(&mut self) -> bool {
+        std::mem::take(&mut self.new_run)
+    }
+
+    /// The run id of the last HELLO answered.
+    pub fn run_id(&self) -> Option<u32> {
+        self.run_id
+    }
+
+    fn on_hello(&mut self, d: &[u8]) {
+        match can::decode_hello(d) {
+            Ok(h) if h.layout != hello_layout(self.layout) => self.layout_mismatch = Some(h),
+            Ok(h) => {
+                if self.run_id != Some(h.run_id) {
+                    self.run_id = Some(h.run_id);
+                    self.new_run = true;
+                    self.last_step = 0;
+                }
+                let reply = can::encode_hello_reply(h.run_id);
+                if write(&self.socket, &reply, false) {
+                    self.counters.frames_sent += 1;
+                } else {
+                    self.counters.send_failures += 1;
+                }
+            }
+            Err(can::DecodeError::WrongVersion { .. }) => self.counters.wrong_version += 1,
+            Err(_) => self.counters.bad_frames += 1,
+        }
+    }
+
     /// The next sensor frame, waiting up to `timeout`. On classic CAN only the AMB frame is
     /// read (it carries what a controller needs, with the status and version; values are
     /// `code × lsb_m`); the disk and coil frames are for loggers. A packed frame returns its
-    /// newest sample (`code × lsb_m`), and [`Self::packed_samples`] has them all.
+    /// newest sample (`code × lsb_m`), and [`Self::packed_samples`] has them all (none in the
+    /// FINAL frame). HELLOs are answered on the way.
     pub fn next_frame(&mut self, timeout: Duration, lsb_m: f64) -> Option<SensorFrame> {
         let start = Instant::now();
         loop {
@@ -335,52 +603,27 @@ impl ControllerCan {
                 let Some(id) = standard_id(&frame) else {
                     continue;
                 };
-                let d = frame.data();
-                let got = match (self.layout, id) {
-                    (Layout::Fd, can::ID_SENSOR_FD) => {
-                        can::decode_sensor_fd(d, self.last_step).ok()
-                    }
-                    (Layout::Packed, can::ID_SENSOR_PACKED_FD) => {
-                        match can::decode_sensor_packed(d, self.last_step) {
-                            Ok(p) => {
-                                self.packed = p;
-                                let newest = p.samples()[p.count - 1];
-                                Some(SensorFrame {
-                                    version: PROTOCOL_VERSION,
-                                    status: p.status,
-                                    step: p.step,
-                                    amb_x_code: i32::from(newest.amb_x_code),
-                                    amb_y_code: i32::from(newest.amb_y_code),
-                                    disk_x_code: i32::from(newest.disk_x_code),
-                                    disk_y_code: i32::from(newest.disk_y_code),
-                                    amb_x_m: f64::from(newest.amb_x_code) * lsb_m,
-                                    amb_y_m: f64::from(newest.amb_y_code) * lsb_m,
-                                    ..SensorFrame::default()
-                                })
-                            }
-                            Err(_) => {
-                                self.counters.bad_frames += 1;
-                                None
-                            }
+                if id == can::ID_HELLO {
+                    self.on_hello(frame.data());
+                    continue;
+                }
+                let got = match decode_sensor(self.layout, id, frame.data(), self.last_step, lsb_m)
+                {
+                    Ok(Some((f, packed))) => {
+                        if let Some(p) = packed {
+                            self.packed = p;
                         }
+                        Some(f)
                     }
-                    (Layout::Classic, can::ID_SENSOR_AMB) if d.len() >= 8 => {
-                        let step16 = u16::from_le_bytes([d[0], d[1]]);
-                        let x = i16::from_le_bytes([d[2], d[3]]);
-                        let y = i16::from_le_bytes([d[4], d[5]]);
-                        let f = SensorFrame {
-                            version: u16::from(d[7]),
-                            status: u16::from(d[6]),
-                            step: can::widen_step(u64::from(step16), 16, self.last_step),
-                            amb_x_code: i32::from(x),
-                            amb_y_code: i32::from(y),
-                            amb_x_m: f64::from(x) * lsb_m,
-                            amb_y_m: f64::from(y) * lsb_m,
-                            ..SensorFrame::default()
-                        };
-                        (f.version == PROTOCOL_VERSION).then_some(f)
+                    Ok(None) => None,
+                    Err(can::DecodeError::WrongVersion { .. }) => {
+                        self.counters.wrong_version += 1;
+                        None
                     }
-                    _ => None,
+                    Err(_) => {
+                        self.counters.bad_frames += 1;
+                        None
+                    }
                 };
                 if let Some(f) = got {
                     self.last_step = f.step;
@@ -395,7 +638,8 @@ impl ControllerCan {
         }
     }
 
-    /// Sends the command answering `answers_step`.
+    /// Sends the command answering `answers_step` (CAN FD with the bit-rate switch, or
+    /// classic).
     pub fn send(&mut self, answers_step: u64, current_x_a: f64, current_y_a: f64) -> bool {
         let c = CommandFrame::new(answers_step, current_x_a, current_y_a, 0);
         let (p, fd) = match self.layout {
@@ -412,9 +656,98 @@ impl ControllerCan {
     }
 }
 
+/// A sensor frame of `layout` on `id` (`None`: an id this layout does not read), with the
+/// packed samples for the packed layout. Steps widen next to `last_step`.
+fn decode_sensor(
+    layout: Layout,
+    id: u16,
+    d: &[u8],
+    last_step: u64,
+    lsb_m: f64,
+) -> Result<Option<(SensorFrame, Option<can::PackedSensors>)>, can::DecodeError> {
+    Ok(match (layout, id) {
+        (Layout::Fd, can::ID_SENSOR_FD) => Some((can::decode_sensor_fd(d, last_step)?, None)),
+        (Layout::Packed, can::ID_SENSOR_PACKED_FD) => {
+            let p = can::decode_sensor_packed(d, last_step)?;
+            let newest = p.samples().last().copied().unwrap_or_default();
+            let f = SensorFrame {
+                version: PROTOCOL_VERSION,
+                status: p.status,
+                step: p.step,
+                amb_x_code: i32::from(newest.amb_x_code),
+                amb_y_code: i32::from(newest.amb_y_code),
+                disk_x_code: i32::from(newest.disk_x_code),
+                disk_y_code: i32::from(newest.disk_y_code),
+                amb_x_m: f64::from(newest.amb_x_code) * lsb_m,
+                amb_y_m: f64::from(newest.amb_y_code) * lsb_m,
+                ..SensorFrame::default()
+            };
+            Some((f, Some(p)))
+        }
+        (Layout::Classic, can::ID_SENSOR_AMB) => {
+            if d.len() < 8 {
+                return Err(can::DecodeError::TooShort {
+                    id,
+                    len: d.len(),
+                    expected: 8,
+                });
+            }
+            if u16::from(d[7]) != PROTOCOL_VERSION {
+                return Err(can::DecodeError::WrongVersion { id, version: d[7] });
+            }
+            let step16 = u16::from_le_bytes([d[0], d[1]]);
+            let x = i16::from_le_bytes([d[2], d[3]]);
+            let y = i16::from_le_bytes([d[4], d[5]]);
+            Some((
+                SensorFrame {
+                    version: PROTOCOL_VERSION,
+                    status: u16::from(d[6]),
+                    step: can::widen_step(u64::from(step16), 16, last_step),
+                    amb_x_code: i32::from(x),
+                    amb_y_code: i32::from(y),
+                    amb_x_m: f64::from(x) * lsb_m,
+                    amb_y_m: f64::from(y) * lsb_m,
+                    ..SensorFrame::default()
+                },
+                None,
+            ))
+        }
+        _ => None,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_packed_final_frame_decodes_with_no_samples_and_wrong_versions_are_told_apart() {
+        let p = can::encode_sensor_packed(4003, STATUS_FINAL, &[]);
+        let (f, packed) = decode_sensor(Layout::Packed, p.id, p.bytes(), 4000, 1e-6)
+            .expect("decodes")
+            .expect("a frame");
+        assert_eq!((f.step, f.status & STATUS_FINAL), (4003, STATUS_FINAL));
+        assert_eq!(packed.expect("packed").count, 0);
+        let mut classic = can::encode_sensor_classic(&SensorFrame {
+            version: PROTOCOL_VERSION,
+            step: 7,
+            ..SensorFrame::default()
+        })[0];
+        assert!(decode_sensor(Layout::Classic, classic.id, classic.bytes(), 0, 1e-6).is_ok());
+        classic.data[7] = 9;
+        assert_eq!(
+            decode_sensor(Layout::Classic, classic.id, classic.bytes(), 0, 1e-6),
+            Err(can::DecodeError::WrongVersion {
+                id: can::ID_SENSOR_AMB,
+                version: 9
+            })
+        );
+        assert_eq!(
+            decode_sensor(Layout::Fd, can::ID_SENSOR_AMB, &[0; 8], 0, 1e-6),
+            Ok(None),
+            "another layout's frame is not read"
+        );
+    }
 
     #[test]
     fn twenty_kilohertz_does_not_fit_classic_can_but_a_divider_does() {
