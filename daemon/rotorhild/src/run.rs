@@ -340,88 +340,28 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The SocketCAN source of `--transport socketcan:IFACE[,classic|,packed=N][,divider=N]`, with the bus
-/// load the configured bit rates would see reported (a warning above 70 %).
+/// The SocketCAN source of `--transport socketcan:IFACE[,classic|,packed=N][,divider=N]` (parsed
+/// by `rotorhil_socketcan::CanSpec`), with the bus load the configured bit rates would see
+/// reported (a warning above 70 %, also kept on the transport for the summary).
 fn can_source(args: &Args, spec: &str, rig: &Rig) -> anyhow::Result<(Source, String)> {
-    use rotorhil_socketcan::{bus_load, BitRates, DaemonCan, Layout};
-    let mut parts = spec.split(',');
-    let iface = parts
-        .next()
-        .filter(|s| !s.is_empty())
-        .ok_or_else(|| anyhow::anyhow!("--transport socketcan:IFACE needs an interface name"))?;
-    let (mut layout, mut divider, mut packed) = (Layout::Fd, None, None);
-    let whole = |p: &str, n: &str, range: std::ops::RangeInclusive<u64>| {
-        n.parse().ok().filter(|d| range.contains(d)).ok_or_else(|| {
-            anyhow::anyhow!(
-                "`{p}` in --transport: expected a whole number from {} to {}",
-                range.start(),
-                range.end()
-            )
-        })
-    };
-    for p in parts {
-        if p == "classic" {
-            layout = Layout::Classic;
-        } else if let Some(n) = p.strip_prefix("divider=") {
-            divider = Some(whole(p, n, 1..=u64::MAX)?);
-        } else if let Some(n) = p.strip_prefix("packed=") {
-            packed = Some(whole(p, n, 1..=7)?);
-        } else {
-            bail!(
-                "`{p}` in --transport {}: expected classic, packed=N or divider=N",
-                args.transport
-            );
-        }
-    }
-    let divider = match (packed, divider) {
-        (Some(_), Some(_)) => bail!(
-            "--transport {}: packed=N already sends a frame every N steps; drop divider=",
-            args.transport
-        ),
-        (Some(_), None) if layout == Layout::Classic => bail!(
-            "--transport {}: packing is CAN FD only; drop classic or packed=",
-            args.transport
-        ),
-        (Some(n), None) => {
-            layout = Layout::Packed;
-            n
-        }
-        (None, d) => d.unwrap_or(1),
-    };
     ensure!(
         args.wait_timeout_s.is_finite() && args.wait_timeout_s > 0.0,
         "--wait-timeout-s {} must be a positive number",
         args.wait_timeout_s
     );
-    let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
-    let rates = BitRates {
+    let rates = rotorhil_socketcan::BitRates {
         nominal_bit_per_s: args.can_bitrate,
         data_bit_per_s: args.can_data_bitrate,
     };
-    let load = bus_load(layout, divider, step_s, rates);
-    eprintln!(
-        "rotorhild: CAN {layout:?} on {iface}, a sensor frame every {divider} step(s): {:.0} % of a bus at {} / {} bit/s",
-        load * 100.0,
-        args.can_bitrate,
-        args.can_data_bitrate
-    );
-    if load > 0.7 {
-        eprintln!("rotorhild: warning: a real bus at these bit rates would be {:.0} % loaded (above 70 %); raise the divider", load * 100.0);
+    let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
+    let wait = std::time::Duration::from_secs_f64(args.wait_timeout_s);
+    let (t, description) = rotorhil_socketcan::DaemonCan::from_spec(spec, step_s, rates, wait)
+        .with_context(|| format!("--transport {}", args.transport))?;
+    eprintln!("rotorhild: {description}");
+    for w in t.warnings() {
+        eprintln!("rotorhild: warning: {w}");
     }
-    let t = DaemonCan::open(
-        iface,
-        layout,
-        divider,
-        std::time::Duration::from_secs_f64(args.wait_timeout_s),
-    )
-    .context("opening the CAN interface")?;
-    Ok((
-        Source::Can(t),
-        format!(
-            "external:socketcan:{iface} ({layout:?}, divider {divider}, bus load {:.0} %)",
-            load * 100.0
-        ),
-    ))
+    Ok((Source::Can(t), description))
 }
 
 /// `--sine-sweep AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS` as scheduled injection events.

@@ -31,12 +31,12 @@ impl Source {
     }
 
     /// Waits for an external controller to connect (true at once for an internal one).
-    pub fn wait_for_peer(&self, timeout: std::time::Duration) -> bool {
+    pub fn wait_for_peer(&mut self, timeout: std::time::Duration) -> bool {
         match self {
             Source::Internal(_) => true,
             Source::Iceoryx2(t) => t.wait_for_controller(timeout),
-            // CAN has no connection: the lockstep wait for the first answer covers it.
-            Source::Can(_) => true,
+            // CAN has no connection: a HELLO handshake stands for it.
+            Source::Can(t) => t.wait_for_controller(timeout),
         }
     }
 

@@ -50,9 +50,9 @@ impl From<rotorhil_socketcan::CanCounters> for TransportSummary {
         TransportSummary {
             frames_published: c.frames_sent,
             publish_failures: c.send_failures,
-            commands_received: c.frames_received - c.error_frames - c.bad_frames,
-            wrong_version: 0,
-            wait_timeouts: 0,
+            commands_received: c.commands_received,
+            wrong_version: c.wrong_version,
+            wait_timeouts: c.wait_timeouts,
             error_frames: c.error_frames,
             bad_frames: c.bad_frames,
         }

@@ -6,7 +6,10 @@ use std::collections::BTreeMap;
 
 use can_dbc::{ByteOrder, Dbc, MessageId, SignalExtendedValueType, ValueType};
 use rotorhil_protocol::can::*;
-use rotorhil_protocol::{CommandFrame, SensorFrame, PROTOCOL_VERSION};
+use rotorhil_protocol::{
+    CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_AMB_ENABLED, STATUS_FINAL,
+    STATUS_IN_CONTACT,
+};
 
 /// The converter step the DBC's classic factors assume (the built-in rig: ±1 mm, 16 bits).
 const LSB_M: f64 = 2e-3 / 65536.0;
@@ -111,7 +114,7 @@ fn the_dbc_decodes_what_the_codec_encodes() {
         &[
             ("step", f.step as f64, 0.0),
             ("status", 3.0, 0.0),
-            ("version", 1.0, 0.0),
+            ("version", f64::from(PROTOCOL_VERSION), 0.0),
             ("amb_x", f.amb_x_m, 0.0),
             ("amb_y", f.amb_y_m, 0.0),
             ("disk_x", f.disk_x_m, 0.0),
@@ -131,7 +134,7 @@ fn the_dbc_decodes_what_the_codec_encodes() {
             ("amb_x", f.amb_x_m, q),
             ("amb_y", f.amb_y_m, q),
             ("status", 3.0, 0.0),
-            ("version", 1.0, 0.0),
+            ("version", f64::from(PROTOCOL_VERSION), 0.0),
         ],
     );
     check(
@@ -164,7 +167,7 @@ fn the_dbc_decodes_what_the_codec_encodes() {
     let mut expected: Vec<(String, f64, f64)> = vec![
         ("step".into(), f.step as f64, 0.0),
         ("status".into(), 3.0, 0.0),
-        ("version".into(), 1.0, 0.0),
+        ("version".into(), f64::from(PROTOCOL_VERSION), 0.0),
         ("count".into(), MAX_PACKED_SAMPLES as f64, 0.0),
     ];
     for (i, s) in samples.iter().enumerate() {
@@ -188,7 +191,7 @@ fn the_dbc_decodes_what_the_codec_encodes() {
         &encode_command_fd(&c),
         &[
             ("answers_step", 70_001.0, 0.0),
-            ("version", 1.0, 0.0),
+            ("version", f64::from(PROTOCOL_VERSION), 0.0),
             ("current_x", 0.5678, 0.0),
             ("current_y", -0.25, 0.0),
         ],
@@ -200,9 +203,40 @@ fn the_dbc_decodes_what_the_codec_encodes() {
             ("answers_step", step16, 0.0),
             ("current_x", 0.5678, 1e-9),
             ("current_y", -0.25, 1e-9),
-            ("version", 1.0, 0.0),
+            ("version", f64::from(PROTOCOL_VERSION), 0.0),
         ],
     );
+    let hello = Hello {
+        layout: HELLO_LAYOUT_PACKED,
+        stride_steps: 4,
+        run_id: 0x8765_4321,
+    };
+    check(
+        &dbc,
+        &encode_hello(&hello),
+        &[
+            ("version", f64::from(PROTOCOL_VERSION), 0.0),
+            ("layout", 2.0, 0.0),
+            ("stride_steps", 4.0, 0.0),
+            ("run_id", f64::from(0x8765_4321u32), 0.0),
+        ],
+    );
+    check(
+        &dbc,
+        &encode_hello_reply(0x8765_4321),
+        &[
+            ("version", f64::from(PROTOCOL_VERSION), 0.0),
+            ("run_id", f64::from(0x8765_4321u32), 0.0),
+        ],
+    );
+    // The FINAL packed frame: count 0, every sample slot zero.
+    let final_frame = encode_sensor_packed(f.step, STATUS_FINAL, &[]);
+    let got = decode_by_dbc(&dbc, final_frame.id, final_frame.bytes());
+    assert_eq!(got["count"], 0.0);
+    assert!(got
+        .iter()
+        .filter(|(k, _)| k.starts_with('s') && k.as_bytes()[1].is_ascii_digit())
+        .all(|(_, v)| *v == 0.0));
     // Nothing in the DBC that the codec does not send.
     let ids: Vec<u16> = dbc.messages.iter().map(|m| m.id.raw() as u16).collect();
     assert_eq!(
@@ -214,7 +248,59 @@ fn the_dbc_decodes_what_the_codec_encodes() {
             ID_SENSOR_AMB,
             ID_SENSOR_DISK,
             ID_SENSOR_COIL,
+            ID_HELLO,
+            ID_HELLO_REPLY,
             ID_COMMAND
         ]
     );
+}
+
+/// cantools and other tools read a frame as CAN FD only by the `VFrameFormat` attribute; the
+/// version value table and the status bits are in the file, with the version the codec sends.
+#[test]
+fn the_dbc_marks_the_fd_frames_and_names_the_version_and_status_bits() {
+    let text = include_str!("../../../config/rotorhil.dbc");
+    for id in [ID_SENSOR_FD, ID_SENSOR_PACKED_FD, ID_COMMAND_FD] {
+        let line = format!("BA_ \"VFrameFormat\" BO_ {id} 14;");
+        assert!(text.contains(&line), "missing {line}");
+        let brs = format!("BA_ \"CANFD_BRS\" BO_ {id} 1;");
+        assert!(text.contains(&brs), "missing {brs}");
+    }
+    for id in [
+        ID_SENSOR_AMB,
+        ID_SENSOR_DISK,
+        ID_SENSOR_COIL,
+        ID_COMMAND,
+        ID_HELLO,
+        ID_HELLO_REPLY,
+    ] {
+        let line = format!("BA_ \"VFrameFormat\" BO_ {id} 0;");
+        assert!(text.contains(&line), "missing {line}");
+    }
+    for id in [
+        ID_SENSOR_FD,
+        ID_SENSOR_PACKED_FD,
+        ID_SENSOR_AMB,
+        ID_COMMAND_FD,
+        ID_COMMAND,
+        ID_HELLO,
+        ID_HELLO_REPLY,
+    ] {
+        let v = format!("VAL_ {id} version {PROTOCOL_VERSION} \"protocol {PROTOCOL_VERSION}\" ;");
+        assert!(text.contains(&v), "missing {v}");
+    }
+    for id in [ID_SENSOR_FD, ID_SENSOR_PACKED_FD, ID_SENSOR_AMB] {
+        let v = format!("VAL_ {id} status 0 \"AMB off\" 1 \"AMB on\"");
+        assert!(text.contains(&v), "missing {v}");
+        assert!(
+            text.contains(&format!("CM_ SG_ {id} status \"Bits: 0 AMB enabled")),
+            "status bits of {id}"
+        );
+    }
+    assert_eq!(
+        (STATUS_AMB_ENABLED, STATUS_IN_CONTACT, STATUS_FINAL),
+        (1, 2, 4),
+        "the bits the DBC names"
+    );
+    assert!(text.starts_with(&format!("VERSION \"rotorhil protocol {PROTOCOL_VERSION}\"")));
 }

@@ -16,7 +16,9 @@ use crate::Layout;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Incoming {
     Command(CommandFrame),
-    HelloReply { run_id: u32 },
+    HelloReply {
+        run_id: u32,
+    },
     /// A command of the other layout, or longer than its layout.
     WrongLayout,
     WrongVersion,

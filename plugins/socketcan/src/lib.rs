@@ -55,6 +55,8 @@ pub enum Layout {
 pub enum CanError {
     #[error("packing {samples} samples per frame: a CAN FD frame holds 1 to 7")]
     Packing { samples: u64 },
+    #[error(transparent)]
+    Spec(#[from] SpecError),
     #[error("CAN interface {iface}: {what}: {source}")]
     Io {
         iface: String,
@@ -216,6 +218,7 @@ pub struct DaemonCan {
     sent: Box<[Sent; SLOTS]>,
     /// Steps that had a valid answer, by `step % SLOTS` (first answer wins).
     answered: [u64; SLOTS],
+    warnings: Vec<String>,
     pub counters: CanCounters,
 }
 
@@ -246,8 +249,39 @@ impl DaemonCan {
             pending_count: 0,
             sent: Box::new([NOTHING_SENT; SLOTS]),
             answered: [u64::MAX; SLOTS],
+            warnings: Vec::new(),
             counters: CanCounters::default(),
         })
+    }
+
+    /// Parses `spec` (`IFACE[,classic|,packed=N][,divider=N]`, see [`CanSpec::parse`]) and opens
+    /// it. Returns the transport, with the bus-load warning (if any) in [`Self::warnings`], and
+    /// a description of the run's CAN settings with the bus load at `rates` for steps of
+    /// `step_s`.
+    pub fn from_spec(
+        spec: &str,
+        step_s: f64,
+        rates: BitRates,
+        wait_timeout: Duration,
+    ) -> Result<(Self, String), CanError> {
+        let spec = CanSpec::parse(spec)?;
+        let stride = spec.stride()?;
+        let load = spec.bus_load(step_s, rates);
+        let mut t = DaemonCan::open(&spec.iface, spec.layout, stride, wait_timeout)?;
+        t.warnings.extend(load.warning);
+        let description = format!(
+            "external:socketcan:{spec} ({:?}, a sensor frame every {stride} step(s), bus load {:.0} % at {} / {} bit/s)",
+            spec.layout,
+            load.load * 100.0,
+            rates.nominal_bit_per_s,
+            rates.data_bit_per_s
+        );
+        Ok((t, description))
+    }
+
+    /// What the run's summary should warn about (the bus load above 70 %).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
     }
 
     /// Steps between two sensor frames, and so between two expected answers.

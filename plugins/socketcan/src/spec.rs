@@ -69,12 +69,13 @@ impl CanSpec {
                 })
         };
         let mut parts = spec.split(',');
-        let iface = parts
-            .next()
-            .filter(|s| !s.is_empty())
-            .ok_or_else(|| SpecError::NoInterface {
-                spec: spec.to_owned(),
-            })?;
+        let iface =
+            parts
+                .next()
+                .filter(|s| !s.is_empty())
+                .ok_or_else(|| SpecError::NoInterface {
+                    spec: spec.to_owned(),
+                })?;
         let (mut classic, mut packed, mut divider) = (false, None, None);
         let mut seen: Vec<&str> = Vec::new();
         for part in parts {

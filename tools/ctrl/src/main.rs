@@ -16,11 +16,13 @@ use rotorhil_plant::rig::Rig;
 #[command(
     name = "rotorhil-ctrl",
     version,
-    about = "The reference AMB controller as a separate process, over iceoryx2"
+    about = "The reference AMB controller as a separate process, over iceoryx2 or SocketCAN"
 )]
 struct Args {
-    /// Transport to the daemon: iceoryx2, or can:IFACE[,classic|,packed] (CAN FD by default;
-    /// packed: the daemon runs with `packed=N`, and every sample of a frame is filtered).
+    /// Transport to the daemon: iceoryx2, or can:IFACE[,classic|,packed[=N]][,divider=N] (the
+    /// daemon's socketcan: spec is taken as it is; CAN FD by default; packed: every sample of a
+    /// frame is filtered). Over CAN the controller answers the daemon's HELLO, so either may
+    /// start first.
     #[arg(long, default_value = "iceoryx2")]
     transport: String,
     /// Controller: A, B (Table VII, built in) or a controller file.
@@ -71,19 +73,15 @@ impl Client {
                     .context("opening iceoryx2")?,
             ));
         }
-        let Some(spec) = transport.strip_prefix("can:") else {
-            bail!("--transport {transport}: expected iceoryx2 or can:IFACE[,classic|,packed]");
+        let Some(spec) = transport
+            .strip_prefix("can:")
+            .or_else(|| transport.strip_prefix("socketcan:"))
+        else {
+            bail!("--transport {transport}: expected iceoryx2 or can:IFACE[,classic|,packed[=N]][,divider=N]");
         };
-        let mut parts = spec.split(',');
-        let iface = parts.next().unwrap_or_default();
-        let layout = match parts.next() {
-            None => rotorhil_socketcan::Layout::Fd,
-            Some("classic") => rotorhil_socketcan::Layout::Classic,
-            Some("packed") => rotorhil_socketcan::Layout::Packed,
-            Some(other) => {
-                bail!("`{other}` in --transport {transport}: expected classic or packed")
-            }
-        };
+        let spec = rotorhil_socketcan::CanSpec::parse(spec)
+            .with_context(|| format!("--transport {transport}"))?;
+        let (iface, layout) = (spec.iface.as_str(), spec.layout);
         let s = &rig.spec.sensors.amb;
         let lsb_m = 2.0 * s.adc_range_m / 2f64.powi(s.adc_bits as i32);
         Ok(Client::Can(
@@ -99,7 +97,19 @@ impl Client {
     ) -> anyhow::Result<Option<rotorhil_iceoryx2::SensorFrame>> {
         match self {
             Client::Iceoryx2(c) => Ok(c.next_frame(timeout)?),
-            Client::Can(c, lsb) => Ok(c.next_frame(timeout, *lsb)),
+            Client::Can(c, lsb) => {
+                let f = c.next_frame(timeout, *lsb);
+                if f.is_none() {
+                    if let Some(h) = c.layout_mismatch {
+                        bail!(
+                            "the daemon's HELLO announces CAN layout {} (0 FD, 1 classic, 2 packed; a frame every {} steps), not this --transport's",
+                            h.layout,
+                            h.stride_steps
+                        );
+                    }
+                }
+                Ok(f)
+            }
         }
     }
 
@@ -132,10 +142,18 @@ impl Client {
         }
     }
 
+    /// CAN: a HELLO with a new run id came (the daemon restarted), once.
+    fn take_new_run(&mut self) -> bool {
+        match self {
+            Client::Iceoryx2(_) => false,
+            Client::Can(c, _) => c.take_new_run(),
+        }
+    }
+
     fn wrong_version(&self) -> u64 {
         match self {
             Client::Iceoryx2(c) => c.wrong_version,
-            Client::Can(c, _) => c.counters.bad_frames,
+            Client::Can(c, _) => c.counters.wrong_version,
         }
     }
 }
@@ -153,7 +171,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
         prefix: args.iceoryx2_prefix.clone(),
     };
     let mut client = Client::open(&args.transport, &endpoint, args.busy_poll, &rig)?;
-    // Scripts and tests start the daemon once this line is out (CAN has no connection to wait on).
+    // Scripts and tests may start the daemon once this line is out (over CAN either order works:
+    // the daemon repeats its HELLO until this process answers it).
     eprintln!("rotorhil-ctrl: ready on {}", args.transport);
     let timeout = Duration::from_secs_f64(args.timeout_s.max(0.001));
     let (mut frames, mut gaps, mut last): (u64, u64, Option<u64>) = (0, 0, None);
@@ -167,6 +186,14 @@ fn run(args: &Args) -> anyhow::Result<()> {
         };
         if frame.status & STATUS_FINAL != 0 {
             break;
+        }
+        if client.take_new_run() && last.is_some() {
+            // A HELLO with a new run id: the daemon restarted and steps begin again at 0.
+            eprintln!("rotorhil-ctrl: a new run started; resetting the controller");
+            last = None;
+            controller =
+                rotorhil_rt::controller_bridge::reference_controller(&spec, step_s, max_current)
+                    .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
         }
         if let Some(l) = last {
             if frame.step <= l {
