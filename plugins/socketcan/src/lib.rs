@@ -36,6 +36,8 @@ pub mod spec;
 
 pub use incoming::{classify, Incoming};
 pub use recovery::{Peer, PeerWait};
+/// The CAN codec, for controllers and tests that speak the frames directly.
+pub use rotorhil_protocol::can as codec;
 pub use spec::{BusLoadReport, CanSpec, SpecError};
 
 /// Which frames go on the bus.
@@ -91,6 +93,7 @@ pub fn bus_load(layout: Layout, divider: u64, step_s: f64, rates: BitRates) -> f
 /// Counters of a CAN transport.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct CanCounters {
+    /// Frames published: sensor frames (and commands, on the controller's end).
     pub frames_sent: u64,
     /// Writes the kernel refused (queue full: the bus cannot keep up).
     pub send_failures: u64,
@@ -109,8 +112,11 @@ pub struct CanCounters {
     pub duplicate_answers: u64,
     /// Lockstep waits that ran out (see [`recovery`]).
     pub wait_timeouts: u64,
-    /// Frames of an awaited step sent again while waiting for its answer.
+    /// Times the frames of an awaited step were sent again while waiting for its answer (not
+    /// in `frames_sent`).
     pub reoffers: u64,
+    /// HELLO frames sent before the first step (not in `frames_sent`).
+    pub hellos_sent: u64,
 }
 
 fn open(iface: &str, ids: &[u16]) -> Result<CanFdSocket, CanError> {
@@ -316,7 +322,11 @@ impl DaemonCan {
         let mut last_hello: Option<Instant> = None;
         loop {
             if last_hello.is_none_or(|t| t.elapsed() >= period) {
-                self.send(&hello, false);
+                if write(&self.socket, &hello, false) {
+                    self.counters.hellos_sent += 1;
+                } else {
+                    self.counters.send_failures += 1;
+                }
                 last_hello = Some(Instant::now());
             }
             while let Some((fd, id, data, len)) = self.read() {
@@ -434,7 +444,9 @@ impl DaemonCan {
             return;
         }
         for p in &sent.payloads[..sent.count] {
-            self.send(p, sent.fd);
+            if !write(&self.socket, p, sent.fd) {
+                self.counters.send_failures += 1;
+            }
         }
         self.counters.reoffers += 1;
     }

@@ -1,6 +1,7 @@
-/* A controller firmware that speaks raw SocketCAN, with no rotorhil library at all: it reads
- * the CAN FD sensor frame (id 0x110, config/rotorhil.dbc) and answers with the CAN FD command
- * frame (id 0x210). The control law is a plain PD on the AMB sensor with a one-step
+/* A controller firmware that speaks raw SocketCAN, with no rotorhil library at all: it answers
+ * the daemon's HELLO (id 0x1FF) with a HELLO_REPLY (0x2FF, the same run id), reads the CAN FD
+ * sensor frame (id 0x110, config/rotorhil.dbc) and answers with the CAN FD command frame
+ * (id 0x210). The control law is a plain PD on the AMB sensor with a one-step
  * difference, which is enough to levitate the rig (it is not Table VII's controller, so its run
  * differs from controller B's).
  *
@@ -22,6 +23,8 @@
 
 #define ID_SENSOR_FD 0x110
 #define ID_COMMAND_FD 0x210
+#define ID_HELLO 0x1FF
+#define ID_HELLO_REPLY 0x2FF
 #define PROTOCOL_VERSION 1
 #define STATUS_FINAL 4
 
@@ -35,8 +38,9 @@ int main(int argc, char **argv) {
     if (s < 0) { perror("socket"); return 1; }
     int on = 1;
     if (setsockopt(s, SOL_CAN_RAW, CAN_RAW_FD_FRAMES, &on, sizeof on) < 0) { perror("CAN_RAW_FD_FRAMES"); return 1; }
-    struct can_filter filter = { .can_id = ID_SENSOR_FD, .can_mask = CAN_SFF_MASK };
-    setsockopt(s, SOL_CAN_RAW, CAN_RAW_FILTER, &filter, sizeof filter);
+    struct can_filter filter[2] = { { .can_id = ID_SENSOR_FD, .can_mask = CAN_SFF_MASK },
+                                    { .can_id = ID_HELLO, .can_mask = CAN_SFF_MASK } };
+    setsockopt(s, SOL_CAN_RAW, CAN_RAW_FILTER, filter, sizeof filter);
     long timeout_s = argc > 2 ? strtol(argv[2], NULL, 10) : 30;
     if (timeout_s <= 0) { fprintf(stderr, "raw_socketcan.c: TIMEOUT_S must be a positive number of seconds\n"); return 1; }
     struct timeval tv = { .tv_sec = timeout_s, .tv_usec = 0 };
@@ -47,7 +51,7 @@ int main(int argc, char **argv) {
     if (ioctl(s, SIOCGIFINDEX, &ifr) < 0) { perror(iface); return 1; }
     struct sockaddr_can addr = { .can_family = AF_CAN, .can_ifindex = ifr.ifr_ifindex };
     if (bind(s, (struct sockaddr *)&addr, sizeof addr) < 0) { perror("bind"); return 1; }
-    /* CAN has no connection: a script starts the daemon once this line is out. */
+    /* Either may start first: the daemon repeats its HELLO until this answers it. */
     fprintf(stderr, "raw_socketcan.c: ready on %s\n", iface);
 
     /* PD in SI: 8800 A/m and 20 A·s/m (controller B's gains without its filters). */
@@ -58,6 +62,17 @@ int main(int argc, char **argv) {
         struct canfd_frame f;
         ssize_t n = read(s, &f, sizeof f);
         if (n < 0) { fprintf(stderr, "raw_socketcan.c: no sensor frame for %ld s\n", timeout_s); return 1; }
+        if ((f.can_id & CAN_SFF_MASK) == ID_HELLO && f.len == 8 && f.data[0] == PROTOCOL_VERSION) {
+            /* The start handshake: echo the run id (bytes 4-7) in a classic frame. */
+            struct can_frame r;
+            memset(&r, 0, sizeof r);
+            r.can_id = ID_HELLO_REPLY;
+            r.can_dlc = 8;
+            r.data[0] = PROTOCOL_VERSION;
+            memcpy(r.data + 4, f.data + 4, 4);
+            if (write(s, &r, CAN_MTU) != CAN_MTU) { perror("write"); return 1; }
+            continue;
+        }
         if (n != CANFD_MTU || (f.can_id & CAN_SFF_MASK) != ID_SENSOR_FD || f.len < 64) continue;
         if (f.data[6] != PROTOCOL_VERSION) continue;
         if (u16_at(f.data, 4) & STATUS_FINAL) break;

@@ -154,17 +154,51 @@ fn over_can_fd_a_controller_process_gives_the_internal_digest() {
     std::fs::remove_dir_all(dir).ok();
 }
 
+/// Waits for the daemon's HELLO on `s` (a raw socket) and returns its run id.
+fn await_hello(s: &socketcan::CanFdSocket) -> u32 {
+    use socketcan::{EmbeddedFrame, Socket};
+    let start = std::time::Instant::now();
+    loop {
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(180),
+            "no HELLO from the daemon"
+        );
+        if let Ok(f) = s.read_frame() {
+            if let Ok(h) = rotorhil_protocol_can::decode_hello(f.data()) {
+                return h.run_id;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
+/// A raw socket that sees only the daemon's HELLO (blocking reads with a timeout).
+fn hello_socket(iface: &str) -> socketcan::CanFdSocket {
+    use socketcan::{Socket, SocketOptions};
+    let s = socketcan::CanFdSocket::open(iface).expect("raw CAN socket");
+    s.set_filters(&[socketcan::CanFilter::new(0x1ff, 0x7ff)])
+        .expect("filter");
+    s.set_nonblocking(true).expect("non-blocking");
+    s
+}
+
+use rotorhil_socketcan::codec as rotorhil_protocol_can;
+
 #[test]
 #[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
 fn garbage_frames_on_the_bus_are_counted_and_the_loop_goes_on() {
-    use socketcan::{CanFrame, EmbeddedFrame, Id, Socket, StandardId};
-    // While a real-time run has no controller, a raw socket sends 100 command-id frames that
-    // are not commands (50 too short, 50 of another version) and 100 frames of an id the
-    // daemon filters out: the 100 are counted as bad, the filtered ones never reach it, and
-    // every one of the 20 000 steps is stepped.
+    use socketcan::{CanFdFrame, CanFrame, EmbeddedFrame, Id, Socket, StandardId};
+    // A real-time CAN FD run whose "controller" only answers the HELLO, then a raw socket
+    // sends, on the command ids, 50 classic 0x200 frames that are too short and 50 that are
+    // well-formed classic commands (the other layout: refused in an FD run), 20 FD commands
+    // longer than 24 bytes, and 30 FD commands of another protocol version; and 100 frames
+    // of an id the daemon filters out. bad_frames counts the 120, wrong_version the 30, the
+    // filtered ones never reach it, none is a command, and every one of the 20 000 steps is
+    // stepped.
     let iface = vcan();
     let dir = scratch("garbage");
     let summary = dir.join("s.json");
+    let hello = hello_socket(&iface);
     let mut daemon = Command::new(daemon_bin())
         .args([
             "--mode",
@@ -178,6 +212,8 @@ fn garbage_frames_on_the_bus_are_counted_and_the_loop_goes_on() {
             "--quiet",
             "--fifo-priority",
             "0",
+            "--connect-timeout-s",
+            "180",
         ])
         .arg("--control-socket")
         .arg(dir.join("a.sock"))
@@ -185,24 +221,170 @@ fn garbage_frames_on_the_bus_are_counted_and_the_loop_goes_on() {
         .arg(&summary)
         .spawn()
         .expect("rotorhild starts");
-    wait_for(&dir.join("a.sock"));
-    let s = socketcan::CanSocket::open(&iface).expect("raw CAN socket");
+    let run_id = await_hello(&hello);
+    let reply = rotorhil_protocol_can::encode_hello_reply(run_id);
     let id = |raw| Id::Standard(StandardId::new(raw).expect("11-bit id"));
+    hello
+        .write_frame(&CanFrame::new(id(reply.id), reply.bytes()).expect("frame"))
+        .expect("write");
+    wait_for(&dir.join("a.sock"));
+    let s = socketcan::CanFdSocket::open(&iface).expect("raw CAN socket");
+    let fd_command = |version: u8, len: usize| {
+        let mut d = [0u8; 64];
+        d[4] = version;
+        CanFdFrame::new(id(0x210), &d[..len]).expect("FD frame")
+    };
     for i in 0..100u16 {
         let short = CanFrame::new(id(0x200), &[0, 0]).expect("frame");
-        let wrong_version =
-            CanFrame::new(id(0x200), &[i as u8, 0, 0, 0, 0, 0, 0xff, 0]).expect("frame");
-        let other = CanFrame::new(id(0x123), &[1, 2, 3]).expect("frame");
-        s.write_frame(if i % 2 == 0 { &short } else { &wrong_version })
+        let classic = CanFrame::new(id(0x200), &[i as u8, 0, 0, 0, 0, 0, 1, 0]).expect("frame");
+        s.write_frame(if i % 2 == 0 { &short } else { &classic })
             .expect("write");
-        s.write_frame(&other).expect("write");
+        s.write_frame(&CanFrame::new(id(0x123), &[1, 2, 3]).expect("frame"))
+            .expect("write");
+        if i < 20 {
+            s.write_frame(&fd_command(1, 32)).expect("write");
+        } else if i < 50 {
+            s.write_frame(&fd_command(0xff, 24)).expect("write");
+        }
     }
     assert!(daemon.wait().expect("exits").success());
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("JSON");
     assert_eq!(v["steps"], 20_000);
-    assert_eq!(v["transport"]["bad_frames"], 100, "{}", v["transport"]);
+    assert_eq!(v["transport"]["bad_frames"], 120, "{}", v["transport"]);
+    assert_eq!(v["transport"]["wrong_version"], 30, "{}", v["transport"]);
     assert_eq!(v["transport"]["commands_received"], 0, "{}", v["transport"]);
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn daemon_first_then_the_controller_a_second_later_leaves_no_step_unanswered() {
+    // The README's order: the daemon first. It repeats its HELLO until rotorhil-ctrl, started
+    // 1 s after the first HELLO, answers it; only then does step 0 go out, so every step is
+    // answered.
+    let iface = vcan();
+    let dir = scratch("order");
+    let summary = dir.join("s.json");
+    let hello = hello_socket(&iface);
+    let daemon = Command::new(daemon_bin())
+        .args([
+            "--mode",
+            "lockstep",
+            "--controller",
+            "external",
+            "--transport",
+            &format!("socketcan:{iface}"),
+            "--steps",
+            STEPS,
+            "--quiet",
+            "--wait-timeout-s",
+            "60",
+            "--connect-timeout-s",
+            "180",
+        ])
+        .arg("--control-socket")
+        .arg(dir.join("a.sock"))
+        .arg("--summary-json")
+        .arg(&summary)
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("rotorhild starts");
+    await_hello(&hello);
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    let (mut ctrl, ctrl_err) =
+        ready_ctrl(&["--transport", &format!("can:{iface}"), "--timeout-s", "120"]);
+    let d = daemon.wait_with_output().expect("daemon exits");
+    let c = ctrl.wait().expect("ctrl exits");
+    let err = ctrl_err.join().expect("stderr");
+    assert!(
+        d.status.success() && c.success(),
+        "daemon {:?} ctrl {err}",
+        d.status
+    );
+    assert!(
+        err.contains(&format!("answered {STEPS} frames (0 gaps")),
+        "{err}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("JSON");
+    assert_eq!(v["late_commands"], 0, "{v}");
+    assert_eq!(v["transport"]["wait_timeouts"], 0, "{}", v["transport"]);
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn a_stall_longer_than_the_wait_timeout_costs_one_late_step_not_the_run() {
+    // A controller (reference controller B, in this process) that stalls 3 s on step 500 of a
+    // lockstep run with --wait-timeout-s 1: the wait times out once (one late step), then the
+    // daemon holds the next step instead of racing through unanswered ones, and takes the
+    // controller back on its first fresh answer. Before: ~200 late steps in 0.1 s, and
+    // wait_timeouts read 0.
+    let iface = vcan();
+    let dir = scratch("stall");
+    let summary = dir.join("s.json");
+    let rig = rotorhil_plant::rig::Rig::builtin_or_load(None).expect("rig");
+    let spec = rotorhil_plant::controller_spec::ControllerSpec::resolve("B").expect("B");
+    let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
+    let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let mut ctrl = rotorhil_socketcan::ControllerCan::open(&iface, rotorhil_socketcan::Layout::Fd)
+        .expect("controller socket");
+    let controller = std::thread::spawn(move || {
+        let mut c =
+            rotorhil_rt::controller_bridge::reference_controller(&spec, step_s, max_current)
+                .expect("controller");
+        let (mut last, mut stalled, mut answered) = (None::<u64>, false, 0u64);
+        loop {
+            let f = ctrl
+                .next_frame(std::time::Duration::from_secs(180), 0.0)
+                .expect("a frame");
+            if f.status & rotorhil_iceoryx2::STATUS_FINAL != 0 {
+                return answered;
+            }
+            if last.is_some_and(|l| f.step <= l) {
+                continue;
+            }
+            last = Some(f.step);
+            if f.step == 500 && !stalled {
+                stalled = true;
+                std::thread::sleep(std::time::Duration::from_secs(3));
+            }
+            let (x, y) = c.step(f.amb_x_m, f.amb_y_m);
+            assert!(ctrl.send(f.step, x, y));
+            answered += 1;
+        }
+    });
+    let d = Command::new(daemon_bin())
+        .args([
+            "--mode",
+            "lockstep",
+            "--controller",
+            "external",
+            "--transport",
+            &format!("socketcan:{iface}"),
+            "--steps",
+            STEPS,
+            "--quiet",
+            "--wait-timeout-s",
+            "1",
+            "--connect-timeout-s",
+            "180",
+        ])
+        .arg("--control-socket")
+        .arg(dir.join("a.sock"))
+        .arg("--summary-json")
+        .arg(&summary)
+        .status()
+        .expect("rotorhild runs");
+    assert!(d.success());
+    let answered = controller.join().expect("controller thread");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("JSON");
+    assert_eq!(v["transport"]["wait_timeouts"], 1, "{}", v["transport"]);
+    assert_eq!(v["late_commands"], 1, "{v}");
+    assert_eq!(answered, STEPS.parse::<u64>().expect("steps"));
+    assert_eq!(v["touchdown_contacts"], 0, "{}", v["sensors"]);
     std::fs::remove_dir_all(dir).ok();
 }
 
