@@ -19,7 +19,7 @@
 
 use std::time::{Duration, Instant};
 
-use rotorhil_plant::plant::{Command, SensorReadings};
+use rotorhil_plant::plant::SensorReadings;
 use rotorhil_protocol::can::{self, CanPayload, Hello, PackedSample, MAX_PACKED_SAMPLES};
 use rotorhil_protocol::{CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL};
 use rotorhil_rt::command_check::{CommandSink, SLOTS};
@@ -30,10 +30,12 @@ use socketcan::{
     SocketOptions, StandardId,
 };
 
+pub mod answers;
 pub mod incoming;
 pub mod recovery;
 pub mod spec;
 
+pub use answers::{Answer, AnswerLog};
 pub use incoming::{classify, Incoming};
 pub use recovery::{Peer, PeerWait};
 /// The CAN codec, for controllers and tests that speak the frames directly.
@@ -222,8 +224,8 @@ pub struct DaemonCan {
     pending_count: usize,
     /// The frames of recent published steps, by `step % SLOTS`.
     sent: Box<[Sent; SLOTS]>,
-    /// Steps that had a valid answer, by `step % SLOTS` (first answer wins).
-    answered: [u64; SLOTS],
+    /// Steps that had a valid answer (the first counts).
+    answers: AnswerLog,
     warnings: Vec<String>,
     pub counters: CanCounters,
 }
@@ -254,7 +256,7 @@ impl DaemonCan {
             pending: [PackedSample::default(); MAX_PACKED_SAMPLES],
             pending_count: 0,
             sent: Box::new([NOTHING_SENT; SLOTS]),
-            answered: [u64::MAX; SLOTS],
+            answers: AnswerLog::default(),
             warnings: Vec::new(),
             counters: CanCounters::default(),
         })
@@ -466,23 +468,10 @@ impl DaemonCan {
                 }
             };
             self.counters.commands_received += 1;
-            let slot = (c.answers_step % SLOTS as u64) as usize;
-            if self.answered[slot] == c.answers_step {
-                // CAN has no sender identity: the first valid answer to a step counts.
-                self.counters.duplicate_answers += 1;
-                continue;
-            }
-            let rejected = sink.rejections.total();
-            sink.submit(
-                c.answers_step,
-                Command {
-                    current_x_a: c.current_x_a,
-                    current_y_a: c.current_y_a,
-                },
-            );
-            if sink.rejections.total() == rejected {
-                self.answered[slot] = c.answers_step;
-                fresh = true;
+            match self.answers.submit(sink, &c) {
+                Answer::Fresh => fresh = true,
+                Answer::Duplicate => self.counters.duplicate_answers += 1,
+                Answer::Rejected => {}
             }
         }
         if fresh {
