@@ -600,9 +600,13 @@ impl ControllerCan {
         self.run_id
     }
 
-    fn on_hello(&mut self, d: &[u8]) {
+    /// Answers a HELLO of this layout (true); a HELLO of another layout is only noted.
+    fn on_hello(&mut self, d: &[u8]) -> bool {
         match can::decode_hello(d) {
-            Ok(h) if h.layout != hello_layout(self.layout) => self.layout_mismatch = Some(h),
+            Ok(h) if h.layout != hello_layout(self.layout) => {
+                self.layout_mismatch = Some(h);
+                false
+            }
             Ok(h) => {
                 if self.run_id != Some(h.run_id) {
                     self.run_id = Some(h.run_id);
@@ -615,19 +619,27 @@ impl ControllerCan {
                 } else {
                     self.counters.send_failures += 1;
                 }
+                true
             }
-            Err(can::DecodeError::WrongVersion { .. }) => self.counters.wrong_version += 1,
-            Err(_) => self.counters.bad_frames += 1,
+            Err(can::DecodeError::WrongVersion { .. }) => {
+                self.counters.wrong_version += 1;
+                false
+            }
+            Err(_) => {
+                self.counters.bad_frames += 1;
+                false
+            }
         }
     }
 
-    /// The next sensor frame, waiting up to `timeout`. On classic CAN only the AMB frame is
+    /// The next sensor frame, waiting up to `timeout` (counted afresh from each HELLO answered:
+    /// the daemon is up and about to start). On classic CAN only the AMB frame is
     /// read (it carries what a controller needs, with the status and version; values are
     /// `code × lsb_m`); the disk and coil frames are for loggers. A packed frame returns its
     /// newest sample (`code × lsb_m`), and [`Self::packed_samples`] has them all (none in the
     /// FINAL frame). HELLOs are answered on the way.
     pub fn next_frame(&mut self, timeout: Duration, lsb_m: f64) -> Option<SensorFrame> {
-        let start = Instant::now();
+        let mut start = Instant::now();
         loop {
             while let Ok(frame) = self.socket.read_frame() {
                 self.counters.frames_received += 1;
@@ -639,7 +651,10 @@ impl ControllerCan {
                     continue;
                 };
                 if id == can::ID_HELLO {
-                    self.on_hello(frame.data());
+                    // A daemon is there and starting: its first frame is on the way.
+                    if self.on_hello(frame.data()) {
+                        start = Instant::now();
+                    }
                     continue;
                 }
                 let got = match decode_sensor(self.layout, id, frame.data(), self.last_step, lsb_m)

@@ -101,7 +101,7 @@ fn over_can_fd_a_controller_process_gives_the_internal_digest() {
         "--controller",
         "B",
         "--timeout-s",
-        "120",
+        "300",
     ]);
     let daemon = Command::new(daemon_bin())
         .args([
@@ -116,6 +116,9 @@ fn over_can_fd_a_controller_process_gives_the_internal_digest() {
             "--quiet",
             "--wait-timeout-s",
             "60",
+            // Under emulation on a loaded machine the daemon's start-up can take minutes.
+            "--connect-timeout-s",
+            "300",
         ])
         .arg("--control-socket")
         .arg(dir.join("a.sock"))
@@ -160,7 +163,7 @@ fn await_hello(s: &socketcan::CanFdSocket) -> u32 {
     let start = std::time::Instant::now();
     loop {
         assert!(
-            start.elapsed() < std::time::Duration::from_secs(180),
+            start.elapsed() < std::time::Duration::from_secs(300),
             "no HELLO from the daemon"
         );
         if let Ok(f) = s.read_frame() {
@@ -213,7 +216,7 @@ fn garbage_frames_on_the_bus_are_counted_and_the_loop_goes_on() {
             "--fifo-priority",
             "0",
             "--connect-timeout-s",
-            "180",
+            "300",
         ])
         .arg("--control-socket")
         .arg(dir.join("a.sock"))
@@ -281,7 +284,7 @@ fn daemon_first_then_the_controller_a_second_later_leaves_no_step_unanswered() {
             "--wait-timeout-s",
             "60",
             "--connect-timeout-s",
-            "180",
+            "300",
         ])
         .arg("--control-socket")
         .arg(dir.join("a.sock"))
@@ -337,7 +340,7 @@ fn a_stall_longer_than_the_wait_timeout_costs_one_late_step_not_the_run() {
         let (mut last, mut stalled, mut answered) = (None::<u64>, false, 0u64);
         loop {
             let f = ctrl
-                .next_frame(std::time::Duration::from_secs(180), 0.0)
+                .next_frame(std::time::Duration::from_secs(300), 0.0)
                 .expect("a frame");
             if f.status & rotorhil_iceoryx2::STATUS_FINAL != 0 {
                 return answered;
@@ -369,7 +372,7 @@ fn a_stall_longer_than_the_wait_timeout_costs_one_late_step_not_the_run() {
             "--wait-timeout-s",
             "1",
             "--connect-timeout-s",
-            "180",
+            "300",
         ])
         .arg("--control-socket")
         .arg(dir.join("a.sock"))
@@ -411,10 +414,10 @@ fn a_c_firmware_speaking_raw_socketcan_levitates_the_rotor() {
     );
     let summary = dir.join("s.json");
     // The firmware first: a frame sent before it listens would be lost (CAN has no connection).
-    // It waits up to 120 s: the daemon's start-up (the speed grid's matrix exponentials) takes
+    // It waits up to 300 s: the daemon's start-up (the speed grid's matrix exponentials) takes
     // about 35 s in the emulated VM.
     let mut firmware = Command::new(&exe);
-    firmware.args([iface.as_str(), "120"]);
+    firmware.args([iface.as_str(), "300"]);
     let (mut firmware, firmware_err) = ready_child(firmware);
     let d = Command::new(daemon_bin())
         .args([
@@ -429,6 +432,8 @@ fn a_c_firmware_speaking_raw_socketcan_levitates_the_rotor() {
             "--quiet",
             "--wait-timeout-s",
             "20",
+            "--connect-timeout-s",
+            "300",
         ])
         .arg("--control-socket")
         .arg(dir.join("a.sock"))
@@ -463,7 +468,7 @@ fn packed_samples_every_fourth_step_levitate_with_no_late_answer() {
         "--transport",
         &format!("can:{iface},packed"),
         "--timeout-s",
-        "120",
+        "300",
     ]);
     let d = Command::new(daemon_bin())
         .args([
@@ -478,6 +483,9 @@ fn packed_samples_every_fourth_step_levitate_with_no_late_answer() {
             "--quiet",
             "--wait-timeout-s",
             "60",
+            // Under emulation on a loaded machine the daemon's start-up can take minutes.
+            "--connect-timeout-s",
+            "300",
         ])
         .arg("--control-socket")
         .arg(dir.join("a.sock"))
