@@ -1,30 +1,83 @@
 //! `rotorhild --replay FILE`: re-runs a recording's command stream and events on the plant, in
 //! lockstep, and checks every sensor frame against the recorded one bit for bit.
+//!
+//! The recording is streamed ([`RecordingReader`]): the run's metadata and summary (events,
+//! digest, losses) come from the summary section first, then the steps are read as the replay
+//! reaches them, `d + 1` steps ahead at most, so memory does not grow with the recording.
 
+use std::collections::VecDeque;
 use std::path::Path;
 
 use anyhow::{bail, ensure, Context};
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::plant::{Plant, SensorReadings};
 use rotorhil_plant::rig::Rig;
-use rotorhil_record::{CommandMsg, SensorMsg};
+use rotorhil_record::{RecordError, RecordingReader, SensorMsg, Step};
 use rotorhil_rt::command_check::CommandSink;
-use rotorhil_rt::lockstep::{run_lockstep, CommandSource, LockstepOptions};
+use rotorhil_rt::lockstep::{CommandSource, LockstepOptions, Stepper, MAX_INPUT_DELAY_STEPS};
 use serde::Serialize;
 
 use crate::args::Args;
 
 /// Answers each frame with the command the recording applied `d` steps later, so the sink
-/// hands every step exactly the recorded command.
-struct Recorded<'a> {
-    commands: &'a [CommandMsg],
+/// hands every step exactly the recorded command, and compares the frame with the recorded one.
+struct Recorded {
+    reader: RecordingReader,
+    /// Read-ahead: the steps from the current frame's up to `d` later.
+    ahead: VecDeque<Step>,
     delay: u64,
+    ended: bool,
+    error: Option<RecordError>,
+    mismatched: u64,
+    first_mismatch: Option<u64>,
 }
 
-impl CommandSource for Recorded<'_> {
+impl Recorded {
+    /// Reads on until step `step` is in `ahead` (or the recording ends or fails).
+    fn read_to(&mut self, step: u64) {
+        while !self.ended && self.ahead.back().is_none_or(|s| s.sensor.step < step) {
+            match self.reader.next_step() {
+                Ok(Some(s)) => self.ahead.push_back(s),
+                Ok(None) => self.ended = true,
+                Err(e) => {
+                    self.error = Some(e);
+                    self.ended = true;
+                }
+            }
+        }
+    }
+
+    /// After the last step: the rest of the file must read cleanly (its end is checked
+    /// against the summary).
+    fn finish(mut self) -> Result<(), RecordError> {
+        self.read_to(u64::MAX);
+        match self.error {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+}
+
+impl CommandSource for Recorded {
     fn on_frame(&mut self, r: &SensorReadings, sink: &mut CommandSink) {
-        if let Some(c) = self.commands.get((r.step + self.delay) as usize) {
-            sink.submit(r.step, c.command());
+        self.read_to(r.step + self.delay);
+        while self.ahead.front().is_some_and(|s| s.sensor.step < r.step) {
+            self.ahead.pop_front();
+        }
+        let same = self
+            .ahead
+            .front()
+            .is_some_and(|s| s.sensor.step == r.step && s.sensor.same_bits(&SensorMsg::from(r)));
+        if !same {
+            self.mismatched += 1;
+            self.first_mismatch.get_or_insert(r.step);
+        }
+        if let Some(s) = self
+            .ahead
+            .iter()
+            .find(|s| s.command.step == r.step + self.delay)
+        {
+            sink.submit(r.step, s.command.command());
         }
     }
 }
@@ -42,70 +95,82 @@ struct ReplaySummary {
 }
 
 pub fn run(args: &Args, path: &Path) -> anyhow::Result<()> {
-    let rec = rotorhil_record::read(path, false).context("reading the recording")?;
+    let reader = RecordingReader::open(path, false).context("reading the recording")?;
+    let (info, summary) = (reader.info().clone(), reader.summary().clone());
     ensure!(
-        rec.summary.steps_lost == 0,
+        summary.steps_lost == 0,
         "{}: the recording lost {} steps, so its command stream is incomplete and cannot be replayed bit for bit",
         path.display(),
-        rec.summary.steps_lost
+        summary.steps_lost
     );
     ensure!(
-        rec.summary.unlogged_events == 0,
+        summary.unlogged_events == 0,
         "{}: {} events of the run were applied after its event log was full, so a replay cannot re-apply them",
         path.display(),
-        rec.summary.unlogged_events
+        summary.unlogged_events
+    );
+    ensure!(
+        info.input_delay_steps <= MAX_INPUT_DELAY_STEPS as u64,
+        "{}: input delay {} steps in the run metadata; the loop supports at most {MAX_INPUT_DELAY_STEPS}",
+        path.display(),
+        info.input_delay_steps
     );
     let rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
     let fingerprint = rotorhil_record::rig_fingerprint(&rig);
-    if fingerprint != rec.info.rig_fingerprint {
+    if fingerprint != info.rig_fingerprint {
         bail!(
             "{} was recorded on rig {} (fingerprint {}), not on {} (fingerprint {}): pass the same --config",
             path.display(),
-            rec.info.rig_source,
-            &rec.info.rig_fingerprint[..16.min(rec.info.rig_fingerprint.len())],
+            info.rig_source,
+            info.rig_fingerprint.get(..16).unwrap_or(&info.rig_fingerprint),
             rig.source,
             &fingerprint[..16]
         );
     }
     let plant = Plant::new(&rig, false).context("building the plant")?;
     ensure!(
-        plant.state_count() == rec.info.state_count,
+        plant.state_count() == info.state_count,
         "{}: {} states recorded, the plant has {}",
         path.display(),
-        rec.info.state_count,
+        info.state_count,
         plant.state_count()
     );
-    let steps = rec.sensors.len() as u64;
+    let steps = summary.steps_recorded;
     let options = LockstepOptions {
         steps,
-        input_delay_steps: rec.info.input_delay_steps as usize,
-        events: rec.summary.events.clone(),
+        input_delay_steps: info.input_delay_steps as usize,
+        events: summary.events.clone(),
         max_current_a: rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a,
         safe_action: None,
         answer_stride_steps: 1,
     };
-    let mut state = plant.initial_state(rec.info.speed_rpm * RAD_PER_S_PER_RPM);
+    let mut state = plant.initial_state(info.speed_rpm * RAD_PER_S_PER_RPM);
     let mut source = Recorded {
-        commands: &rec.commands,
-        delay: rec.info.input_delay_steps,
+        reader,
+        ahead: VecDeque::with_capacity(MAX_INPUT_DELAY_STEPS + 2),
+        delay: info.input_delay_steps,
+        ended: false,
+        error: None,
+        mismatched: 0,
+        first_mismatch: None,
     };
-    let (mut mismatched, mut first) = (0u64, None);
-    let outcome = run_lockstep(&plant, &mut state, &mut source, &options, &mut |r, _| {
-        let same = rec
-            .sensors
-            .get(r.step as usize)
-            .is_some_and(|m| m.same_bits(&SensorMsg::from(r)));
-        if !same {
-            mismatched += 1;
-            first.get_or_insert(r.step);
+    // The loop of `run_lockstep`, stopping at the first read error.
+    let mut stepper = Stepper::new(&plant, &options);
+    for _ in 0..steps {
+        stepper.tick(&mut state, &mut source, &mut |_, _| {});
+        if source.error.is_some() {
+            break;
         }
-    });
+    }
+    let (mismatched, first) = (source.mismatched, source.first_mismatch);
+    source.finish().context("reading the recording")?;
+    let outcome = stepper.finish(&state);
     let s = ReplaySummary {
         recording: path.display().to_string(),
         steps: outcome.steps,
-        identical: mismatched == 0 && outcome.sensor_digest == rec.summary.sensor_digest,
+        identical: mismatched == 0 && outcome.sensor_digest == summary.sensor_digest,
         sensor_digest: outcome.sensor_digest,
-        recorded_sensor_digest: rec.summary.sensor_digest.clone(),
+        recorded_sensor_digest: summary.sensor_digest.clone(),
         mismatched_steps: mismatched,
         first_mismatch_step: first,
     };
@@ -115,7 +180,7 @@ pub fn run(args: &Args, path: &Path) -> anyhow::Result<()> {
     }
     println!(
         "rotorhild replay: {} steps of {} ({}, controller {}), sensor_digest {}",
-        s.steps, s.recording, rec.info.mode, rec.info.controller, s.sensor_digest
+        s.steps, s.recording, info.mode, info.controller, s.sensor_digest
     );
     if !s.identical {
         bail!(

@@ -11,6 +11,7 @@ pub mod controller_bridge;
 pub mod digest;
 pub mod histogram_log;
 pub mod histograms;
+pub mod hlog_read;
 pub mod lockstep;
 pub mod realtime;
 pub mod sine_sweep;

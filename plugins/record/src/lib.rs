@@ -9,15 +9,19 @@
 //!
 //! Topics: `/rotorhil/sensors`, `/rotorhil/command`, `/rotorhil/state`; metadata records
 //! `rotorhil.run` (at the start: rig, fingerprint, step, speed, delay) and
-//! `rotorhil.summary` (at the end: steps, losses, events, the sensor digest). [`read`] reads a
-//! file back for replay and export, with a clear error for a truncated or corrupt one.
+//! `rotorhil.summary` (at the end: steps, losses, events, the sensor digest).
+//! [`RecordingReader`] reads a file back for replay and export step by step (memory bounded by
+//! one chunk), with a clear error for a truncated or corrupt one; [`read`] collects it whole.
 
 mod messages;
 mod reader;
+mod state_read;
+mod summary_read;
 mod writer;
 
 pub use messages::{CommandMsg, RunInfo, SensorMsg, StateMsg, Summary, FORMAT};
-pub use reader::{read, Recording};
+pub use reader::{read, Recording, RecordingReader, Step};
+pub use summary_read::{MAX_STATE_COUNT, RECORD_LENGTH_LIMIT};
 pub use writer::{start, RecordPort, Recorder, RecordingOutcome};
 
 /// A fingerprint of a rig as parsed (its spec and rotor, every value exact): a replay on

@@ -1,17 +1,27 @@
-//! Reading a recording back: the run's metadata, every step's sensor frame and command (and
-//! optionally the state), and the summary; a truncated or corrupt file is an error that says
-//! so, never a shorter recording.
+//! Reading a recording back, step by step: [`RecordingReader::open`] reads the run's metadata
+//! and summary by seeking (footer → summary section → metadata index), then
+//! [`RecordingReader::next_step`] streams the data section through mcap's sans-io linear reader,
+//! one chunk in memory at a time, so replaying or exporting a 5 GB recording needs about as
+//! much memory as a 1 MiB one. A truncated or corrupt file is an error naming the file, the
+//! byte offset the reader had reached and what is wrong — never a shorter recording, never an
+//! allocation a length field asked for (every record and chunk length is limited to
+//! [`RECORD_LENGTH_LIMIT`]).
 
 use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
-use mcap::read::{ChunkFlattener, Options};
-use mcap::records::Record;
+use mcap::records::{op, Record};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
-use crate::messages::{CommandMsg, RunInfo, SensorMsg, StateMsg, Summary, FORMAT};
+use crate::messages::{CommandMsg, RunInfo, SensorMsg, StateMsg, Summary};
+use crate::state_read::BoundedState;
+use crate::summary_read::{read_some, RECORD_LENGTH_LIMIT};
 use crate::RecordError;
 
-/// A whole recording, in step order.
+/// A whole recording, in step order: [`read`] collects a [`RecordingReader`]'s steps, for
+/// tests and small files. Replay and export stream instead.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Recording {
     pub info: RunInfo,
@@ -22,165 +32,365 @@ pub struct Recording {
     pub states: Vec<StateMsg>,
 }
 
-fn json<T: serde::de::DeserializeOwned>(
-    path: &str,
-    what: &str,
-    data: &[u8],
-) -> Result<T, RecordError> {
-    serde_json::from_slice(data)
-        .map_err(|e| RecordError::content(path, format!("a {what} message is not valid: {e}")))
-}
-
-/// Reads `path`; `with_state` also loads the plant state of every step.
+/// Reads all of `path`; `with_state` also loads the plant state of every step. Holds every
+/// message in memory: for long recordings use [`RecordingReader`].
 pub fn read(path: &Path, with_state: bool) -> Result<Recording, RecordError> {
-    let name = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| RecordError::Io {
-        path: name.clone(),
-        what: "reading the recording",
-        source,
-    })?;
-    if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC {
-        return Err(RecordError::content(
-            &name,
-            "not an MCAP file (it does not start with the MCAP magic bytes)",
-        ));
-    }
-    if !bytes.ends_with(mcap::MAGIC) {
-        return Err(RecordError::content(
-            &name,
-            format!(
-                "truncated: the MCAP file ends after {} bytes without its footer and end magic (the recording did not finish, or the file was cut)",
-                bytes.len()
-            ),
-        ));
-    }
-    let reader = ChunkFlattener::new_with_options(&bytes, Options::ValidateChunkCrcs.into())
-        .map_err(|source| RecordError::Mcap {
-            path: name.clone(),
-            what: "opening",
-            source,
-        })?;
-    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
-    let (mut info, mut summary) = (None, None);
+    let mut reader = RecordingReader::open(path, with_state)?;
     let (mut sensors, mut commands, mut states) = (Vec::new(), Vec::new(), Vec::new());
-    for record in reader {
-        let record = record.map_err(|source| RecordError::Mcap {
-            path: name.clone(),
-            what: "corrupt MCAP data",
-            source,
-        })?;
-        match record {
-            Record::Channel(c) => {
-                topics.insert(c.id, c.topic.clone());
-            }
-            Record::Metadata(m) => {
-                let text = m.metadata.get("json").cloned().unwrap_or_default();
-                match m.name.as_str() {
-                    "rotorhil.run" => {
-                        info = Some(json::<RunInfo>(&name, "run metadata", text.as_bytes())?)
-                    }
-                    "rotorhil.summary" => {
-                        summary = Some(json::<Summary>(&name, "summary", text.as_bytes())?)
-                    }
-                    _ => {}
-                }
-            }
-            Record::Message { header, data } => {
-                match topics.get(&header.channel_id).map(String::as_str) {
-                    Some("/rotorhil/sensors") => sensors.push(json(&name, "sensor", &data)?),
-                    Some("/rotorhil/command") => commands.push(json(&name, "command", &data)?),
-                    Some("/rotorhil/state") if with_state => {
-                        states.push(json(&name, "state", &data)?)
-                    }
-                    Some(_) => {}
-                    None => {
-                        return Err(RecordError::content(
-                            &name,
-                            format!(
-                                "a message on channel {} that was never defined",
-                                header.channel_id
-                            ),
-                        ))
-                    }
-                }
-            }
-            _ => {}
-        }
-    }
-    let info = info.ok_or_else(|| {
-        RecordError::content(&name, "not a rotorhil recording: no rotorhil.run metadata")
-    })?;
-    if info.format != FORMAT {
-        return Err(RecordError::content(
-            &name,
-            format!("format {:?}; this rotorhil reads {FORMAT:?}", info.format),
-        ));
-    }
-    let summary = summary.ok_or_else(|| {
-        RecordError::content(&name, "no rotorhil.summary: the recording did not finish")
-    })?;
-    for (what, steps) in [
-        (
-            "sensor",
-            sensors
-                .iter()
-                .map(|m: &SensorMsg| m.step)
-                .collect::<Vec<_>>(),
-        ),
-        (
-            "command",
-            commands.iter().map(|m: &CommandMsg| m.step).collect(),
-        ),
-    ] {
-        // Steps rise one by one, or, where the writer lost steps, with gaps that add up to no
-        // more than the losses the summary counts.
-        let mut missing = 0u64;
-        for (i, pair) in steps.windows(2).enumerate() {
-            if pair[1] <= pair[0] {
-                return Err(RecordError::content(
-                    &name,
-                    format!(
-                        "{what} message {} (step {}) is not after step {}",
-                        i + 1,
-                        pair[1],
-                        pair[0]
-                    ),
-                ));
-            }
-            missing += pair[1] - pair[0] - 1;
-        }
-        missing += steps.first().copied().unwrap_or(0);
-        if missing > summary.steps_lost {
-            return Err(RecordError::content(
-                &name,
-                format!(
-                    "{missing} steps are missing from the {what} messages, but the summary counts {} lost",
-                    summary.steps_lost
-                ),
-            ));
-        }
-        if steps.len() as u64 != summary.steps_recorded {
-            return Err(RecordError::content(
-                &name,
-                format!(
-                    "{} {what} messages, but the summary says {} steps were recorded",
-                    steps.len(),
-                    summary.steps_recorded
-                ),
-            ));
-        }
-    }
-    if sensors.iter().zip(&commands).any(|(s, c)| s.step != c.step) {
-        return Err(RecordError::content(
-            &name,
-            "the sensor and command messages are not of the same steps",
-        ));
+    while let Some(step) = reader.next_step()? {
+        sensors.push(step.sensor);
+        commands.push(step.command);
+        states.extend(step.state);
     }
     Ok(Recording {
-        info,
-        summary,
+        info: reader.info,
+        summary: reader.summary,
         sensors,
         commands,
         states,
     })
+}
+
+/// One recorded step: its sensor frame, the command it applied, and (if asked for) the plant
+/// state after it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    pub sensor: SensorMsg,
+    pub command: CommandMsg,
+    pub state: Option<StateMsg>,
+}
+
+/// The topic a channel carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Topic {
+    Sensors,
+    Command,
+    State,
+    Other,
+}
+
+/// Checks steps rise, with gaps no larger than the losses the summary counts.
+#[derive(Default)]
+struct StepOrder {
+    last: Option<u64>,
+    count: u64,
+    missing: u64,
+}
+
+impl StepOrder {
+    fn next(&mut self, what: &str, step: u64, lost: u64) -> Result<(), String> {
+        let gap = match self.last {
+            Some(last) if step <= last => {
+                return Err(format!(
+                    "{what} message {} (step {step}) is not after step {last}",
+                    self.count
+                ))
+            }
+            Some(last) => step - last - 1,
+            None => step,
+        };
+        self.missing = self.missing.saturating_add(gap);
+        if self.missing > lost {
+            return Err(format!(
+                "{} steps are missing from the {what} messages, but the summary counts {lost} lost",
+                self.missing
+            ));
+        }
+        self.last = Some(step);
+        self.count += 1;
+        Ok(())
+    }
+}
+
+/// Pairs each step's messages (written sensor, command, state) into [`Step`]s.
+struct Assembler {
+    topics: BTreeMap<u16, Topic>,
+    with_state: bool,
+    steps_lost: u64,
+    sensors: StepOrder,
+    commands: StepOrder,
+    sensor: Option<SensorMsg>,
+    command: Option<CommandMsg>,
+    state_count: usize,
+}
+
+fn json<'a, T: serde::Deserialize<'a>>(what: &str, data: &'a [u8]) -> Result<T, String> {
+    serde_json::from_slice(data).map_err(|e| format!("a {what} message is not valid: {e}"))
+}
+
+impl Assembler {
+    /// Takes one record; a complete step comes out.
+    fn on_record(&mut self, opcode: u8, data: &[u8]) -> Result<Option<Step>, String> {
+        if opcode != op::CHANNEL && opcode != op::MESSAGE {
+            // Metadata was read by seeking; indexes and the summary are not needed.
+            return Ok(None);
+        }
+        let record = mcap::parse_record(opcode, data)
+            .map_err(|e| format!("a record does not parse: {e}"))?;
+        match record {
+            Record::Channel(c) => {
+                let topic = match c.topic.as_str() {
+                    "/rotorhil/sensors" => Topic::Sensors,
+                    "/rotorhil/command" => Topic::Command,
+                    "/rotorhil/state" => Topic::State,
+                    _ => Topic::Other,
+                };
+                self.topics.insert(c.id, topic);
+                Ok(None)
+            }
+            Record::Message { header, data } => match self.topics.get(&header.channel_id) {
+                Some(Topic::Sensors) => self.on_sensor(json("sensor", &data)?),
+                Some(Topic::Command) => self.on_command(json("command", &data)?),
+                Some(Topic::State) if self.with_state => {
+                    let state: BoundedState = json("state", &data)?;
+                    self.on_state(StateMsg {
+                        step: state.step,
+                        x: state.x.0,
+                    })
+                }
+                Some(_) => Ok(None),
+                None => Err(format!(
+                    "a message on channel {} that was never defined",
+                    header.channel_id
+                )),
+            },
+            _ => Ok(None),
+        }
+    }
+
+    fn incomplete(&self) -> Option<String> {
+        let step = self.sensor.as_ref()?.step;
+        Some(match self.command {
+            None => format!("step {step} has a sensor message but no command message"),
+            Some(_) => format!("step {step} has no state message"),
+        })
+    }
+
+    fn on_sensor(&mut self, m: SensorMsg) -> Result<Option<Step>, String> {
+        if let Some(e) = self.incomplete() {
+            return Err(e);
+        }
+        self.sensors.next("sensor", m.step, self.steps_lost)?;
+        self.sensor = Some(m);
+        Ok(None)
+    }
+
+    fn on_command(&mut self, m: CommandMsg) -> Result<Option<Step>, String> {
+        self.commands.next("command", m.step, self.steps_lost)?;
+        match self.sensor {
+            Some(s) if s.step == m.step && self.command.is_none() => {}
+            _ => {
+                return Err(format!(
+                    "the sensor and command messages are not of the same steps (a command of step {} after the sensor message of step {:?})",
+                    m.step,
+                    self.sensor.map(|s| s.step)
+                ))
+            }
+        }
+        if self.with_state {
+            self.command = Some(m);
+            return Ok(None);
+        }
+        let sensor = self.sensor.take().expect("checked above");
+        Ok(Some(Step {
+            sensor,
+            command: m,
+            state: None,
+        }))
+    }
+
+    fn on_state(&mut self, m: StateMsg) -> Result<Option<Step>, String> {
+        let (Some(sensor), Some(command)) = (self.sensor, self.command) else {
+            return Err(format!(
+                "a state message of step {} without the sensor and command messages of its step",
+                m.step
+            ));
+        };
+        if m.step != sensor.step {
+            return Err(format!(
+                "a state message of step {} after the messages of step {}",
+                m.step, sensor.step
+            ));
+        }
+        if m.x.len() != self.state_count {
+            return Err(format!(
+                "the state message of step {} has {} values, the run has {} states",
+                m.step,
+                m.x.len(),
+                self.state_count
+            ));
+        }
+        self.sensor = None;
+        self.command = None;
+        Ok(Some(Step {
+            sensor,
+            command,
+            state: Some(m),
+        }))
+    }
+
+    /// At the end of the data: no half step, and as many steps as the summary recorded.
+    fn finish(&self, steps_recorded: u64) -> Result<(), String> {
+        if let Some(e) = self.incomplete() {
+            return Err(e);
+        }
+        for (what, order) in [("sensor", &self.sensors), ("command", &self.commands)] {
+            if order.count != steps_recorded {
+                return Err(format!(
+                    "{} {what} messages, but the summary says {steps_recorded} steps were recorded",
+                    order.count
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Streams a recording step by step; memory is bounded by one chunk (and
+/// [`RECORD_LENGTH_LIMIT`]), not by the file.
+pub struct RecordingReader<R: Read + Seek = BufReader<File>> {
+    path: String,
+    src: R,
+    reader: LinearReader,
+    /// Bytes handed to the linear reader so far: where it is in the file.
+    offset: u64,
+    file_len: u64,
+    info: RunInfo,
+    summary: Summary,
+    parts: Assembler,
+    done: bool,
+}
+
+impl RecordingReader {
+    /// Opens `path`: reads the run metadata and summary (by seeking), ready to stream the
+    /// steps. `with_state` also yields every step's plant state.
+    pub fn open(path: &Path, with_state: bool) -> Result<Self, RecordError> {
+        let name = path.display().to_string();
+        let file = File::open(path).map_err(|source| RecordError::Io {
+            path: name.clone(),
+            what: "opening the recording",
+            source,
+        })?;
+        Self::from_source(&name, BufReader::with_capacity(256 << 10, file), with_state)
+    }
+}
+
+impl<R: Read + Seek> RecordingReader<R> {
+    /// As [`RecordingReader::open`], on any seekable source called `name` in errors.
+    pub fn from_source(name: &str, mut src: R, with_state: bool) -> Result<Self, RecordError> {
+        let opened = crate::summary_read::open(&mut src, name)?;
+        src.seek(SeekFrom::Start(0))
+            .map_err(|source| RecordError::Io {
+                path: name.to_owned(),
+                what: "seeking in the recording",
+                source,
+            })?;
+        let reader = LinearReader::new_with_options(
+            LinearReaderOptions::default()
+                // Check a chunk whole before yielding any of its messages: a corrupt chunk
+                // yields none (a chunk is at most the length limit, decompressed).
+                .with_prevalidate_chunk_crcs(true)
+                .with_validate_data_section_crc(true)
+                .with_check_finishes_after_end_magic(true)
+                .with_record_length_limit(RECORD_LENGTH_LIMIT),
+        );
+        Ok(RecordingReader {
+            path: name.to_owned(),
+            src,
+            reader,
+            offset: 0,
+            file_len: opened.file_len,
+            parts: Assembler {
+                topics: BTreeMap::new(),
+                with_state,
+                steps_lost: opened.summary.steps_lost,
+                sensors: StepOrder::default(),
+                commands: StepOrder::default(),
+                sensor: None,
+                command: None,
+                state_count: opened.info.state_count,
+            },
+            info: opened.info,
+            summary: opened.summary,
+            done: false,
+        })
+    }
+
+    /// The run's metadata (`rotorhil.run`).
+    pub fn info(&self) -> &RunInfo {
+        &self.info
+    }
+
+    /// The run's summary (`rotorhil.summary`): steps, losses, events, digest.
+    pub fn summary(&self) -> &Summary {
+        &self.summary
+    }
+
+    /// The file's name as errors give it.
+    pub fn path(&self) -> &str {
+        &self.path
+    }
+
+    fn error(&self, message: impl std::fmt::Display) -> RecordError {
+        RecordError::content(
+            &self.path,
+            format!(
+                "{message} (reading at byte {} of {})",
+                self.offset, self.file_len
+            ),
+        )
+    }
+
+    /// The next step, `None` after the last (once the whole file, to its end magic, has been
+    /// read and checked against the summary).
+    pub fn next_step(&mut self) -> Result<Option<Step>, RecordError> {
+        if self.done {
+            return Ok(None);
+        }
+        loop {
+            let need = match self.reader.next_event() {
+                None => break,
+                Some(Err(e)) => {
+                    let e = match e {
+                        mcap::McapError::UnexpectedEof => {
+                            format!("truncated: the MCAP data ends inside a record ({e})")
+                        }
+                        e => format!("corrupt MCAP data: {e}"),
+                    };
+                    return Err(self.error(e));
+                }
+                Some(Ok(LinearReadEvent::ReadRequest(n))) => n,
+                Some(Ok(LinearReadEvent::Record { data, opcode })) => {
+                    match self.parts.on_record(opcode, data) {
+                        Ok(Some(step)) => return Ok(Some(step)),
+                        Ok(None) => continue,
+                        Err(e) => {
+                            return Err(RecordError::content(
+                                &self.path,
+                                format!(
+                                    "{e} (reading at byte {} of {})",
+                                    self.offset, self.file_len
+                                ),
+                            ))
+                        }
+                    }
+                }
+            };
+            // Never more than asked for (the reader allocates what it is handed), at most
+            // 1 MiB at a time: a prevalidated chunk is read in pieces.
+            let buf = self.reader.insert(need.clamp(1, 1 << 20));
+            let got = read_some(&mut self.src, buf).map_err(|source| RecordError::Io {
+                path: self.path.clone(),
+                what: "reading the recording",
+                source,
+            })?;
+            self.reader.notify_read(got);
+            self.offset += got as u64;
+        }
+        self.parts
+            .finish(self.summary.steps_recorded)
+            .map_err(|e| self.error(e))?;
+        self.done = true;
+        Ok(None)
+    }
 }

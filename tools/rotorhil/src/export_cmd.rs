@@ -1,10 +1,14 @@
 //! `rotorhil export FILE --csv`: a recording as one CSV row per step, for spreadsheets.
+//!
+//! Streamed: each step is read from the recording and written out before the next is read,
+//! so a recording of any length exports in the memory of one MCAP chunk.
 
-use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::io::Write;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
+use rotorhil_record::{RecordingReader, Step};
 
 #[derive(Debug, Clone, Args)]
 pub struct ExportArgs {
@@ -16,62 +20,107 @@ pub struct ExportArgs {
     /// Also the plant state of every step (one column per state).
     #[arg(long)]
     pub state: bool,
-    /// Write here instead of standard output.
+    /// Write here instead of standard output (created owner-only, never through a symlink).
     #[arg(long, value_name = "FILE")]
     pub out: Option<PathBuf>,
 }
 
-pub fn run(out: &mut String, args: &ExportArgs) -> anyhow::Result<()> {
-    let rec = rotorhil_record::read(&args.file, args.state)?;
-    let mut csv = String::from(
-        "step,time_s,amb_x_m,amb_y_m,disk_x_m,disk_y_m,amb_x_code,amb_y_code,disk_x_code,disk_y_code,\
+/// Creates (or truncates) `path` for writing without following a symlink at its last
+/// component, owner read/write only when it is new: an export never writes through a link
+/// someone else planted, nor leaves the data readable by other users.
+fn create_private(path: &Path) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .custom_flags(libc::O_NOFOLLOW)
+        .open(path)
+}
+
+const HEADER: &str =
+    "step,time_s,amb_x_m,amb_y_m,disk_x_m,disk_y_m,amb_x_code,amb_y_code,disk_x_code,disk_y_code,\
 coil_current_x_a,coil_current_y_a,speed_rpm,rotor_angle_rad,in_contact,amb_enabled,\
-command_x_a,command_y_a,injected_axis,injected_a",
-    );
-    if args.state {
-        for i in 0..rec.info.state_count {
-            write!(csv, ",x{i}")?;
+command_x_a,command_y_a,injected_axis,injected_a";
+
+fn row(w: &mut dyn Write, step: &Step) -> std::io::Result<()> {
+    let (s, c) = (&step.sensor, &step.command);
+    write!(
+        w,
+        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        s.step,
+        s.time_ns as f64 * 1e-9,
+        s.amb_x_m,
+        s.amb_y_m,
+        s.disk_x_m,
+        s.disk_y_m,
+        s.amb_x_code,
+        s.amb_y_code,
+        s.disk_x_code,
+        s.disk_y_code,
+        s.coil_current_x_a,
+        s.coil_current_y_a,
+        s.speed_rad_per_s * 60.0 / std::f64::consts::TAU,
+        s.rotor_angle_rad,
+        u8::from(s.in_contact),
+        u8::from(s.amb_enabled),
+        c.current_x_a,
+        c.current_y_a,
+        match c.injected_axis {
+            rotorhil_rt::lockstep::CurrentAxis::X => "x",
+            rotorhil_rt::lockstep::CurrentAxis::Y => "y",
+        },
+        c.injected_a
+    )?;
+    if let Some(x) = &step.state {
+        for v in &x.x {
+            write!(w, ",{v}")?;
         }
     }
-    csv.push('\n');
-    for (i, (s, c)) in rec.sensors.iter().zip(&rec.commands).enumerate() {
-        write!(
-            csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            s.step,
-            s.time_ns as f64 * 1e-9,
-            s.amb_x_m,
-            s.amb_y_m,
-            s.disk_x_m,
-            s.disk_y_m,
-            s.amb_x_code,
-            s.amb_y_code,
-            s.disk_x_code,
-            s.disk_y_code,
-            s.coil_current_x_a,
-            s.coil_current_y_a,
-            s.speed_rad_per_s * 60.0 / std::f64::consts::TAU,
-            s.rotor_angle_rad,
-            u8::from(s.in_contact),
-            u8::from(s.amb_enabled),
-            c.current_x_a,
-            c.current_y_a,
-            match c.injected_axis {
-                rotorhil_rt::lockstep::CurrentAxis::X => "x",
-                rotorhil_rt::lockstep::CurrentAxis::Y => "y",
-            },
-            c.injected_a
-        )?;
-        if let Some(x) = rec.states.get(i) {
-            for v in &x.x {
-                write!(csv, ",{v}")?;
+    writeln!(w)
+}
+
+/// Writes straight to standard output or `--out` (not into `_out`: the CSV can be larger than
+/// memory). A closed standard output (`| head`) ends the export quietly.
+pub fn run(_out: &mut String, args: &ExportArgs) -> anyhow::Result<()> {
+    let mut rec = RecordingReader::open(&args.file, args.state)?;
+    let (sink, name): (Box<dyn Write>, String) = match &args.out {
+        Some(p) => (
+            Box::new(create_private(p).with_context(|| format!("creating {}", p.display()))?),
+            p.display().to_string(),
+        ),
+        None => (
+            Box::new(std::io::stdout().lock()),
+            "standard output".to_owned(),
+        ),
+    };
+    let mut w = std::io::BufWriter::with_capacity(1 << 16, sink);
+    let written = (|| -> anyhow::Result<()> {
+        let io = |e: std::io::Error| anyhow::Error::new(e).context(format!("writing {name}"));
+        write!(w, "{HEADER}").map_err(io)?;
+        if args.state {
+            for i in 0..rec.info().state_count {
+                write!(w, ",x{i}").map_err(io)?;
             }
         }
-        csv.push('\n');
+        writeln!(w).map_err(io)?;
+        while let Some(step) = rec.next_step()? {
+            row(&mut w, &step).map_err(io)?;
+        }
+        w.flush().map_err(io)
+    })();
+    match written {
+        Err(e)
+            if args.out.is_none()
+                && e.downcast_ref::<std::io::Error>()
+                    .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe) =>
+        {
+            Ok(())
+        }
+        Err(e) if args.out.is_some() => {
+            Err(e.context(format!("the export stopped; {} is incomplete", name)))
+        }
+        other => other,
     }
-    match &args.out {
-        Some(p) => std::fs::write(p, csv).with_context(|| format!("writing {}", p.display()))?,
-        None => out.push_str(&csv),
-    }
-    Ok(())
 }

@@ -9,12 +9,10 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use base64::Engine as _;
 use clap::{Args, Subcommand};
-use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
-use hdrhistogram::serialization::Deserializer;
 use hdrhistogram::Histogram;
 use rotorhil_rt::histograms::Percentiles;
+use rotorhil_rt::hlog_read::read_interval_log;
 use serde::Serialize;
 
 use crate::plot::{write_svg, Axis, Figure, Panel, Series, SeriesStyle};
@@ -89,58 +87,18 @@ impl Metric {
     }
 }
 
-/// Reads one interval log: every interval added into one histogram.
+/// Reads one interval log: every interval added into one histogram. Bounded: every length
+/// read from the file is limited ([`rotorhil_rt::hlog_read`]), the error names file and line.
 pub fn read_log(path: &Path) -> anyhow::Result<Metric> {
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut total: Option<Histogram<u64>> = None;
-    let mut intervals = 0;
-    let mut deserializer = Deserializer::new();
-    for (i, entry) in IntervalLogIterator::new(&bytes).enumerate() {
-        let entry = entry.map_err(|e| {
-            anyhow::anyhow!(
-                "{}: entry {} is not an interval log line: {e:?}",
-                path.display(),
-                i + 1
-            )
-        })?;
-        let LogEntry::Interval(interval) = entry else {
-            continue;
-        };
-        let raw = base64::engine::general_purpose::STANDARD
-            .decode(interval.encoded_histogram())
-            .with_context(|| {
-                format!(
-                    "{}: interval {} is not base64",
-                    path.display(),
-                    intervals + 1
-                )
-            })?;
-        let h: Histogram<u64> = deserializer.deserialize(&mut raw.as_slice()).map_err(|e| {
-            anyhow::anyhow!(
-                "{}: interval {} does not decode: {e:?}",
-                path.display(),
-                intervals + 1
-            )
-        })?;
-        match &mut total {
-            Some(t) => t
-                .add(&h)
-                .map_err(|e| anyhow::anyhow!("{}: adding an interval: {e:?}", path.display()))?,
-            None => total = Some(h),
-        }
-        intervals += 1;
-    }
-    let Some(histogram) = total else {
-        bail!("{}: no histogram intervals in this log", path.display());
-    };
+    let log = read_interval_log(path)?;
     let name = path.file_stem().map_or_else(
         || path.display().to_string(),
         |s| s.to_string_lossy().into_owned(),
     );
     Ok(Metric {
         name,
-        histogram,
-        intervals,
+        histogram: log.histogram,
+        intervals: log.intervals,
     })
 }
 
