@@ -15,6 +15,7 @@
 
 mod messages;
 mod reader;
+mod record_check;
 mod state_read;
 mod summary_read;
 mod writer;

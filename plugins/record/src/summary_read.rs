@@ -9,7 +9,6 @@
 use std::io::{Read, Seek, SeekFrom};
 
 use mcap::records::{op, Record};
-use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 
 use crate::messages::{RunInfo, Summary, FORMAT};
 use crate::RecordError;
@@ -127,7 +126,7 @@ pub(crate) fn open<R: Read + Seek>(src: &mut R, path: &str) -> Result<Opened, Re
             ));
         }
     }
-    let indexes = metadata_indexes(src, path, file_len)?;
+    let indexes = metadata_indexes(src, path, summary_start, footer_at)?;
     let find = |name: &str| indexes.iter().rev().find(|m| m.name == name);
     let run = find("rotorhil.run")
         .ok_or_else(|| content(path, "not a rotorhil recording: no rotorhil.run metadata"))?;
@@ -183,40 +182,52 @@ fn crc_of<R: Read + Seek>(
     Ok(hasher.finalize())
 }
 
-/// The summary section's metadata index, through mcap's summary reader (record lengths
-/// limited, reads clamped to the file).
+/// The summary section's metadata index records, found by walking the section's records
+/// (each length checked against the section; only metadata-index bodies are read).
 fn metadata_indexes<R: Read + Seek>(
     src: &mut R,
     path: &str,
-    file_len: u64,
+    start: u64,
+    end: u64,
 ) -> Result<Vec<mcap::records::MetadataIndex>, RecordError> {
-    let mut reader = SummaryReader::new_with_options(
-        SummaryReaderOptions::default()
-            .with_file_size(file_len)
-            .with_record_length_limit(RECORD_LENGTH_LIMIT),
-    );
-    let corrupt = |source| RecordError::Mcap {
-        path: path.to_owned(),
-        what: "corrupt MCAP summary section",
-        source,
-    };
-    while let Some(event) = reader.next_event() {
-        match event.map_err(corrupt)? {
-            SummaryReadEvent::ReadRequest(n) => {
-                let buf = reader.insert(n.min(1 << 20));
-                let got = read_some(src, buf).map_err(io(path, "reading the summary section"))?;
-                reader.notify_read(got);
+    let mut indexes = Vec::new();
+    let mut at = start;
+    while at < end {
+        let bad = |why: String| {
+            content(
+                path,
+                format!("corrupt MCAP summary section: the record at byte {at} {why}"),
+            )
+        };
+        if end - at < 9 {
+            return Err(bad("is cut off".to_owned()));
+        }
+        let mut head = [0u8; 9];
+        read_at(src, path, at, &mut head)?;
+        let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
+        if len > end - at - 9 {
+            return Err(bad(format!(
+                "claims {len} bytes, the section has {} left",
+                end - at - 9
+            )));
+        }
+        if head[0] == op::METADATA_INDEX {
+            if len > 1 << 16 {
+                return Err(bad(format!("is a {len}-byte metadata index")));
             }
-            SummaryReadEvent::SeekRequest(to) => {
-                let pos = src.seek(to).map_err(io(path, "seeking in the recording"))?;
-                reader.notify_seeked(pos);
+            let mut body = vec![0u8; len as usize];
+            src.read_exact(&mut body)
+                .map_err(io(path, "reading the summary section"))?;
+            crate::record_check::lengths_fit(op::METADATA_INDEX, &body)
+                .map_err(|e| bad(format!("is a corrupt metadata index: {e}")))?;
+            match mcap::parse_record(op::METADATA_INDEX, &body) {
+                Ok(Record::MetadataIndex(m)) => indexes.push(m),
+                _ => return Err(bad("is a metadata index that does not parse".to_owned())),
             }
         }
+        at += 9 + len;
     }
-    Ok(reader
-        .finish()
-        .map(|s| s.metadata_indexes)
-        .unwrap_or_default())
+    Ok(indexes)
 }
 
 /// Reads what `buf` can hold (or less at the end), retrying interrupted reads.
@@ -268,6 +279,7 @@ fn metadata_json<R: Read + Seek>(
             "there is no metadata record of that length there".to_owned()
         ));
     }
+    crate::record_check::lengths_fit(op::METADATA, &record[9..]).map_err(&bad)?;
     match mcap::parse_record(op::METADATA, &record[9..]) {
         Ok(Record::Metadata(m)) if m.name == index.name => {
             Ok(m.metadata.get("json").cloned().unwrap_or_default())
