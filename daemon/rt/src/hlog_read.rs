@@ -210,7 +210,7 @@ fn check_v2(b: &[u8]) -> Result<(), String> {
             "{digits} significant digits (a histogram has at most 5)"
         ));
     }
-    if low < 1 || low > u64::MAX / 2 || high < 2 * low {
+    if !(1..=u64::MAX / 2).contains(&low) || high < 2 * low {
         return Err(format!(
             "the value range {low}..{high} is not valid (lowest ≥ 1, highest ≥ 2 × lowest)"
         ));

@@ -185,7 +185,7 @@ fn a_crafted_200_byte_line_is_refused_before_allocating() {
         (line(&deflated(&vec![0u8; 20 << 20])), "inflates"),
     ];
     for (l, says) in cases {
-        let (result, peak) = read_measured(&log(&[l.clone()]));
+        let (result, peak) = read_measured(&log(std::slice::from_ref(&l)));
         let e = result.expect_err("refused");
         assert!(peak < BOUND_BYTES, "{peak} bytes: {e}");
         assert!(

@@ -63,10 +63,10 @@ pub(crate) fn open<R: Read + Seek>(src: &mut R, path: &str) -> Result<Opened, Re
         .seek(SeekFrom::End(0))
         .map_err(io(path, "reading the recording"))?;
     let mut magic = [0u8; 8];
-    if file_len < 8 || {
+    if file_len >= 8 {
         read_at(src, path, 0, &mut magic)?;
-        magic != *mcap::MAGIC
-    } {
+    }
+    if magic != *mcap::MAGIC {
         return Err(content(
             path,
             "not an MCAP file (it does not start with the MCAP magic bytes)",
