@@ -125,8 +125,10 @@ impl Assembler {
             // Metadata was read by seeking; indexes and the summary are not needed.
             return Ok(None);
         }
+        crate::record_check::lengths_fit(opcode, data)
+            .map_err(|e| format!("a corrupt record (opcode {opcode:#04x}): {e}"))?;
         let record = mcap::parse_record(opcode, data)
-            .map_err(|e| format!("a record does not parse: {e}"))?;
+            .map_err(|e| format!("a corrupt record (opcode {opcode:#04x}) does not parse: {e}"))?;
         match record {
             Record::Channel(c) => {
                 let topic = match c.topic.as_str() {
@@ -259,6 +261,7 @@ pub struct RecordingReader<R: Read + Seek = BufReader<File>> {
     summary: Summary,
     parts: Assembler,
     done: bool,
+    failed: bool,
 }
 
 impl RecordingReader {
@@ -313,6 +316,7 @@ impl<R: Read + Seek> RecordingReader<R> {
             info: opened.info,
             summary: opened.summary,
             done: false,
+            failed: false,
         })
     }
 
@@ -342,8 +346,18 @@ impl<R: Read + Seek> RecordingReader<R> {
     }
 
     /// The next step, `None` after the last (once the whole file, to its end magic, has been
-    /// read and checked against the summary).
+    /// read and checked against the summary). After an error every later call fails too, so
+    /// a caller that goes on cannot mistake a corrupt file for a shorter one.
     pub fn next_step(&mut self) -> Result<Option<Step>, RecordError> {
+        if self.failed {
+            return Err(self.error("an earlier error stopped the reading"));
+        }
+        let step = self.next_step_inner();
+        self.failed = step.is_err();
+        step
+    }
+
+    fn next_step_inner(&mut self) -> Result<Option<Step>, RecordError> {
         if self.done {
             return Ok(None);
         }
