@@ -12,7 +12,7 @@ use rotorhil_record::{RecordPort, Recorder, RecordingOutcome, RunInfo};
 use rotorhil_rt::histogram_log::LogOutcome;
 use rotorhil_rt::lockstep::LockstepOutcome;
 
-use crate::summary::{HistogramLogs, Summary};
+use crate::summary::HistogramLogs;
 
 /// A recording in progress: the loop's port and the writer's side.
 pub type Recording = (RefCell<RecordPort>, Recorder);
@@ -77,7 +77,7 @@ pub fn check_summary_path(path: Option<&Path>) -> anyhow::Result<()> {
 
 /// Writes `--summary-json FILE` (0600, no symlink followed), synced, so a full disk is an
 /// error here and not a truncated file found later.
-pub fn write_summary_json(path: &Path, summary: &Summary) -> anyhow::Result<()> {
+pub fn write_summary_json(path: &Path, summary: &impl serde::Serialize) -> anyhow::Result<()> {
     use std::io::Write;
     let text = serde_json::to_string_pretty(summary)? + "\n";
     let mut f = rotorhil_rt::output_file::create(path)

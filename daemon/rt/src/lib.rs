@@ -12,6 +12,7 @@ pub mod controller_bridge;
 pub mod digest;
 pub mod histogram_log;
 pub mod histograms;
+pub mod hlog_read;
 pub mod lockstep;
 pub mod loop_log;
 pub mod output_file;
