@@ -14,9 +14,20 @@ pub fn print_summary(s: &Summary) {
     let _ = std::io::stdout().flush();
 }
 
+/// The real-time factor with three significant digits, so a slow run reads `0.0312x`, not
+/// `0.0x`.
+fn realtime_factor(f: f64) -> String {
+    if f >= 100.0 || f == 0.0 || !f.is_finite() {
+        format!("{f:.0}x")
+    } else {
+        let decimals = (2 - f.log10().floor() as i32).max(0) as usize;
+        format!("{f:.decimals$}x")
+    }
+}
+
 /// The summary's lines.
 pub fn write_summary(out: &mut impl Write, s: &Summary) -> std::io::Result<()> {
-    writeln!(out, "rotorhild: {} steps ({:.3} s simulated) in {:.3} s wall: {:.1}x real time, mode {}, controller {}", s.steps, s.sim_time_s, s.wall_time_s, s.realtime_factor, s.mode, s.controller)?;
+    writeln!(out, "rotorhild: {} steps ({:.3} s simulated) in {:.3} s wall: {} real time, mode {}, controller {}", s.steps, s.sim_time_s, s.wall_time_s, realtime_factor(s.realtime_factor), s.mode, s.controller)?;
     if let Some(sig) = &s.stopped_by_signal {
         writeln!(out, "  stopped by {sig}")?;
     }
@@ -113,4 +124,18 @@ pub fn write_summary(out: &mut impl Write, s: &Summary) -> std::io::Result<()> {
         writeln!(out, "  warning: {w}")?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::realtime_factor;
+
+    #[test]
+    fn a_slow_run_keeps_its_real_time_factor_readable() {
+        assert_eq!(realtime_factor(0.0312), "0.0312x");
+        assert_eq!(realtime_factor(0.5), "0.500x");
+        assert_eq!(realtime_factor(6.25), "6.25x");
+        assert_eq!(realtime_factor(31.4), "31.4x");
+        assert_eq!(realtime_factor(1234.0), "1234x");
+    }
 }
