@@ -16,7 +16,13 @@ pub const MAX_ROTOR_FILE_BYTES: u64 = 16 << 20;
 /// FIFO, socket or folder) or longer than `limit_bytes`. The limit is enforced on the bytes
 /// read, not only on the size the file system reports, so a file that grows is bounded too.
 pub fn read_text(path: &Path, limit_bytes: u64) -> std::io::Result<String> {
-    let file = std::fs::File::open(path)?;
+    use std::os::unix::fs::OpenOptionsExt;
+    // O_NONBLOCK: opening a FIFO for reading would otherwise wait for a writer before the
+    // regular-file check below could refuse it (no effect on regular files).
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path)?;
     let meta = file.metadata()?;
     if !meta.is_file() {
         return Err(std::io::Error::new(
@@ -52,6 +58,30 @@ pub fn read_text(path: &Path, limit_bytes: u64) -> std::io::Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_fifo_is_refused_without_waiting_for_a_writer() {
+        let dir = std::env::temp_dir().join(format!("rotorhil-fifo-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("scratch dir");
+        let fifo = dir.join("rotor.txt");
+        let _ = std::fs::remove_file(&fifo);
+        let made = std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .expect("mkfifo runs");
+        assert!(made.success(), "mkfifo {}", fifo.display());
+        let (tx, rx) = std::sync::mpsc::channel();
+        let path = fifo.clone();
+        std::thread::spawn(move || {
+            let _ = tx.send(read_text(&path, 1024).map_err(|e| e.to_string()));
+        });
+        let result = rx
+            .recv_timeout(std::time::Duration::from_secs(20))
+            .expect("read_text returned instead of waiting for a writer");
+        let e = result.expect_err("a FIFO is refused");
+        assert!(e.contains("not a regular file"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn devices_folders_and_big_files_are_refused() {

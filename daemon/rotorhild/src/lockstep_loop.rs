@@ -1,6 +1,6 @@
 //! The lockstep loop: no clock, each step waits for its command; as fast as the controller
-//! answers. Stops after `limit` steps or when `links.stop` is set (checked every 1024 steps,
-//! a few ms at most, so a stop signal ends the run at a step boundary), and at a plant fault.
+//! answers. Stops after `limit` steps, when `links.stop` is set (checked every step, so a stop
+//! signal ends the run at the next step boundary), and at a plant fault.
 
 use std::time::Instant;
 
@@ -25,10 +25,10 @@ pub fn run(
     use std::sync::atomic::Ordering;
     let t_start = now_ns();
     let mut k = 0;
-    while k < limit
-        && stepper.plant_fault_step().is_none()
-        && !(k.is_multiple_of(1024) && links.stop.load(Ordering::Relaxed))
-    {
+    // The stop flag is read every step (one relaxed load): a step can take a whole
+    // `--wait-timeout-s` with a controller that stalls, so checking every 1024th step could
+    // hold a SIGTERM up for minutes.
+    while k < limit && stepper.plant_fault_step().is_none() && !links.stop.load(Ordering::Relaxed) {
         links.before_step(stepper, state);
         let t0 = now_ns();
         let r = stepper.tick(state, source, &mut |_, _| {});

@@ -111,12 +111,13 @@ pub fn write_summary(out: &mut impl Write, s: &Summary) -> std::io::Result<()> {
     let r = &s.rejected_commands;
     writeln!(
         out,
-        "  rejected commands {} (not finite {}, out of range {}, future step {}, stale step {}, wrong version {}); sensor_digest {}",
+        "  rejected commands {} (not finite {}, out of range {}, future step {}, stale step {}, duplicate step {}, wrong version {}); sensor_digest {}",
         r.total,
         r.checks.not_finite,
         r.checks.out_of_range,
         r.checks.future_step,
         r.checks.stale_step,
+        r.checks.duplicate_step,
         r.wrong_version,
         s.sensor_digest
     )?;

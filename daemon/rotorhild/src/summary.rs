@@ -188,6 +188,18 @@ impl Summary {
                     t.wait_timeouts
                 ));
             }
+            if t.max_command_publishers > 1 {
+                w.push(format!(
+                    "{} processes published commands at once: only the first valid answer of each step was applied (see docs/protocol.md)",
+                    t.max_command_publishers
+                ));
+            }
+            if t.notify_failures > 0 {
+                w.push(format!(
+                    "{} sensors-ready notifications failed: a blocking controller may have woken late",
+                    t.notify_failures
+                ));
+            }
         }
         if self.rejected_commands.total > 0 {
             w.push(format!(

@@ -189,6 +189,19 @@ impl LoopLinks<'_> {
             amb.max(r.amb_x.value_m * r.amb_x.value_m + r.amb_y.value_m * r.amb_y.value_m),
             disk.max(r.disk_x.value_m * r.disk_x.value_m + r.disk_y.value_m * r.disk_y.value_m),
         ));
+        // `rotorhil ctl stats` gets a fresh snapshot every few ms of simulated time, also in a
+        // slow lockstep run (an emulated CAN bus steps a few hundred times a second); the offer
+        // is a non-blocking swap of a small Copy value.
+        if k.is_multiple_of(SNAPSHOT_EVERY_STEPS) {
+            if let Some(c) = self.control {
+                c.publish(Snapshot::new(
+                    readings,
+                    state,
+                    missed,
+                    stepper.rejections().total(),
+                ));
+            }
+        }
         if self.status_every == 0 || !k.is_multiple_of(self.status_every) {
             return;
         }
@@ -201,16 +214,11 @@ impl LoopLinks<'_> {
                 window_max_m: (amb.sqrt(), disk.sqrt()),
             });
         }
-        if let Some(c) = self.control {
-            c.publish(Snapshot::new(
-                readings,
-                state,
-                missed,
-                stepper.rejections().total(),
-            ));
-        }
     }
 }
+
+/// Steps between two control-API snapshots (5 ms of simulated time at 50 µs).
+pub const SNAPSHOT_EVERY_STEPS: u64 = 100;
 
 /// Runs the stepper on deadlines until `links.stop`, `max_steps` or a plant fault.
 pub fn run_realtime(

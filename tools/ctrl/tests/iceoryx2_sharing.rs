@@ -207,6 +207,15 @@ fn extra_command_publishers_on_a_service_that_allows_them_are_counted() {
         "{}",
         s["transport"]
     );
+    let warned = s["warnings"].as_array().expect("warnings").iter().any(|w| {
+        w.as_str()
+            .is_some_and(|w| w.contains("2 processes published commands at once"))
+    });
+    assert!(
+        warned,
+        "a warning names the second publisher: {}",
+        s["warnings"]
+    );
     // One answer per step was applied; the other controller's were counted, not applied.
     let r = &s["rejected_commands"];
     let counted = r["duplicate_step"].as_u64().expect("n") + r["stale_step"].as_u64().expect("n");
