@@ -76,3 +76,69 @@ fn a_pausing_controller_gives_lost_safe_back_released_events() {
         .count();
     assert_eq!(lost, 1, "one transition, not one event per late step");
 }
+
+#[test]
+fn a_controller_that_misses_now_and_then_is_one_logged_episode() {
+    let rig = Rig::builtin().expect("rig");
+    let plant = Plant::new(&rig, false).expect("plant");
+    // Misses one step in every 300 from step 300 to 5999, then answers every step.
+    let mut source = Sparse {
+        inner: internal_controller(&rig, &plant, "B"),
+    };
+    let options = LockstepOptions {
+        steps: 9000,
+        input_delay_steps: 1,
+        events: Vec::new(),
+        max_current_a: 2.5,
+        safe_action: None,
+        answer_stride_steps: 1,
+    };
+    let mut state = plant.initial_state(1000.0 * RAD_PER_S_PER_RPM);
+    let mut stepper = Stepper::new(&plant, &options);
+    let log = LoopLog::new(256);
+    stepper.set_loop_log(log.clone());
+    for _ in 0..options.steps {
+        stepper.tick(&mut state, &mut source, &mut |_, _| {});
+    }
+    let mut events = Vec::new();
+    log.drain(|e| events.push(e));
+    let peer: Vec<_> = events
+        .iter()
+        .filter(|e| {
+            matches!(
+                e.kind,
+                LoopEventKind::PeerLost | LoopEventKind::PeerBack { .. }
+            )
+        })
+        .collect();
+    // 19 late steps (300, 600, …, 5700), one lost/back pair: back from the first step after
+    // the last miss, once 1000 answers in a row came.
+    assert_eq!(
+        peer,
+        [
+            &LoopEvent {
+                step: 301,
+                kind: LoopEventKind::PeerLost
+            },
+            &LoopEvent {
+                step: 5702,
+                kind: LoopEventKind::PeerBack { late_steps: 19 }
+            },
+        ],
+        "{events:?}"
+    );
+}
+
+/// Answers every step except each 300th from 300 to 5999.
+struct Sparse {
+    inner: InternalController,
+}
+
+impl CommandSource for Sparse {
+    fn on_frame(&mut self, r: &SensorReadings, sink: &mut CommandSink) {
+        let c = self.inner.command(r);
+        if !(r.step >= 300 && r.step < 6000 && r.step % 300 == 0) {
+            sink.submit(r.step, c);
+        }
+    }
+}

@@ -149,12 +149,18 @@ pub fn spawn_logger(log: Arc<LoopLog>, stop: Arc<AtomicBool>) -> std::thread::Jo
     })
 }
 
+/// Timely answers in a row after which a lost controller counts as back (50 ms at 50 µs).
+pub const PEER_BACK_AFTER_ANSWERS: u64 = 1000;
+
 /// Watches the loop's counters step by step and pushes a [`LoopEvent`] on each transition.
 /// Plain counters in, no allocation: it lives in the [`crate::lockstep::Stepper`].
 #[derive(Debug, Clone, Default)]
 pub struct TransitionWatch {
     peer_lost: bool,
     late_at_loss: u64,
+    /// While lost: the first answered step of the current clean stretch and its length.
+    back_from: u64,
+    clean_answers: u64,
     safe: bool,
     safe_at_start: u64,
     contacts: u64,
@@ -181,15 +187,27 @@ impl TransitionWatch {
             if late && !self.peer_lost {
                 self.peer_lost = true;
                 self.late_at_loss = before.late;
+                self.clean_answers = 0;
                 log.push(k, LoopEventKind::PeerLost);
-            } else if !late && self.peer_lost {
-                self.peer_lost = false;
-                log.push(
-                    k,
-                    LoopEventKind::PeerBack {
-                        late_steps: after.late - self.late_at_loss,
-                    },
-                );
+            } else if late {
+                self.clean_answers = 0;
+            } else if self.peer_lost {
+                // Back only after a clean stretch, stamped with its first step: a controller
+                // that misses every few hundred steps is one episode in the log, not a
+                // lost/back pair per late step.
+                if self.clean_answers == 0 {
+                    self.back_from = k;
+                }
+                self.clean_answers += 1;
+                if self.clean_answers >= PEER_BACK_AFTER_ANSWERS {
+                    self.peer_lost = false;
+                    log.push(
+                        self.back_from,
+                        LoopEventKind::PeerBack {
+                            late_steps: after.late - self.late_at_loss,
+                        },
+                    );
+                }
             }
         }
         let safe = after.safe_action_steps > before.safe_action_steps;
