@@ -77,8 +77,10 @@ fn wait_timeout_s(s: &str) -> Result<f64, String> {
     seconds_in(s, 0.000_1..=86_400.0)
 }
 
+/// At least 1 ms: a zero wait would never look for the controller at all (and over CAN it is
+/// also the budget for taking a lost controller back).
 fn connect_timeout_s(s: &str) -> Result<f64, String> {
-    seconds_in(s, 0.0..=86_400.0)
+    seconds_in(s, 0.001..=86_400.0)
 }
 
 fn sweep_dwell_s(s: &str) -> Result<f64, String> {

@@ -11,6 +11,7 @@ fn absurd_numbers_are_refused_naming_the_flag() {
     let cases: &[(&[&str], &str)] = &[
         (&["--connect-timeout-s", "inf"], "--connect-timeout-s"),
         (&["--connect-timeout-s=-1"], "--connect-timeout-s"),
+        (&["--connect-timeout-s", "0"], "--connect-timeout-s"),
         (&["--wait-timeout-s", "1e300"], "--wait-timeout-s"),
         (&["--wait-timeout-s", "NaN"], "--wait-timeout-s"),
         (&["--wait-timeout-s", "0"], "--wait-timeout-s"),
@@ -78,7 +79,7 @@ fn sensible_values_still_run() {
             "--wait-timeout-s",
             "0.5",
             "--connect-timeout-s",
-            "0",
+            "0.001",
             "--speed-rpm",
             "0",
         ],
