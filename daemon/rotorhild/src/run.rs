@@ -120,6 +120,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
                 DaemonTransport::open(&endpoint, args.busy_poll, duration_s(args.wait_timeout_s))
                     .context("opening the iceoryx2 transport")?;
             t.set_lockstep(args.mode == Mode::Lockstep);
+            t.set_reconnect_timeout(duration_s(args.connect_timeout_s));
             (
                 Source::Iceoryx2(t),
                 format!(
@@ -131,6 +132,8 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         }
     };
 
+    // From here on a stop signal also ends the transport's waits (the handshake and lockstep).
+    source.set_stop_flag(&signals.stop);
     if !wait_for_peer(&mut source, args.connect_timeout_s, &signals) {
         if let Some(sig) = signals.name() {
             bail!("stopped by {sig} while waiting for the controller to connect (no run)");

@@ -1,6 +1,9 @@
 //! Where the commands come from: the reference controller in-process, or a controller in
 //! another process over a transport.
 
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
 use rotorhil_iceoryx2::DaemonTransport;
 use rotorhil_socketcan::DaemonCan;
 
@@ -27,6 +30,17 @@ impl Source {
                 ..SensorReadings::default()
             }),
             Source::Can(t) => t.publish_final(step),
+        }
+    }
+
+    /// Hands the stop signals' flag to an external transport, so a stop signal ends its
+    /// handshake and lockstep waits at once (not after `--wait-timeout-s` or
+    /// `--connect-timeout-s`). The internal controller never waits.
+    pub fn set_stop_flag(&mut self, stop: &Arc<AtomicBool>) {
+        match self {
+            Source::Internal(_) => {}
+            Source::Iceoryx2(t) => t.set_stop_flag(Arc::clone(stop)),
+            Source::Can(t) => t.set_stop_flag(Arc::clone(stop)),
         }
     }
 

@@ -26,11 +26,13 @@ pub struct TransportSummary {
     pub commands_received: u64,
     pub wrong_version: u64,
     pub wait_timeouts: u64,
-    /// iceoryx2 only: failed `sensors-ready` notifications, lost controllers taken back,
-    /// frames re-offered during waits, and the most command publishers seen at once.
+    /// iceoryx2 only: failed `sensors-ready` notifications.
     pub notify_failures: u64,
+    /// Lost or gone controllers taken back by a fresh answer (both transports).
     pub peer_returns: u64,
+    /// Frames re-offered during lockstep waits (both transports).
     pub frames_reoffered: u64,
+    /// iceoryx2 only: the most command publishers seen at once.
     pub max_command_publishers: u64,
     /// CAN only: error frames received, and frames that were not valid commands.
     pub error_frames: u64,
@@ -64,7 +66,7 @@ impl From<rotorhil_socketcan::CanCounters> for TransportSummary {
             wrong_version: c.wrong_version,
             wait_timeouts: c.wait_timeouts,
             notify_failures: 0,
-            peer_returns: 0,
+            peer_returns: c.taken_back,
             frames_reoffered: c.reoffers,
             max_command_publishers: 0,
             error_frames: c.error_frames,

@@ -16,6 +16,7 @@ pub mod hlog_read;
 pub mod lockstep;
 pub mod loop_log;
 pub mod output_file;
+pub mod peer_wait;
 pub mod realtime;
 pub mod sine_sweep;
 pub mod stats;

@@ -1,6 +1,8 @@
 //! The daemon's end: publishes every sensor frame, receives commands, and plugs into the loop
 //! as a [`CommandSource`].
 
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
@@ -14,6 +16,7 @@ use rotorhil_protocol::{
 };
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::CommandSource;
+use rotorhil_rt::peer_wait::{Peer, PeerWait, StopWait};
 use rotorhil_rt::realtime::now_ns;
 
 use crate::{iox, node, Endpoint, OpenError, Services, BUFFER};
@@ -28,9 +31,10 @@ pub struct TransportCounters {
     pub notify_failures: u64,
     pub commands_received: u64,
     pub wrong_version: u64,
-    /// Lockstep waits that gave up because no answer came within the timeout.
+    /// Lockstep waits that gave up because no answer came within `--wait-timeout-s` (see
+    /// [`rotorhil_rt::peer_wait`]).
     pub wait_timeouts: u64,
-    /// Lost controllers taken back by a fresh answer (after a wait timeout).
+    /// Lost or gone controllers taken back by a fresh answer.
     pub peer_returns: u64,
     /// Frames published again during a lockstep wait, for a controller that subscribed after
     /// they went out (a restarted one).
@@ -68,7 +72,10 @@ pub struct DaemonTransport {
     sensors_ready: Notifier<ipc::Service>,
     commands_ready: Listener<ipc::Service>,
     busy_poll: bool,
-    wait_timeout: Duration,
+    /// The lockstep wait rule, shared with the CAN transport.
+    wait: PeerWait,
+    /// A stop signal ends the waits (see [`Self::set_stop_flag`]).
+    stop: StopWait,
     /// Frames carry [`STATUS_LOCKSTEP`].
     lockstep: bool,
     /// This run's id, in every frame (random, nonzero).
@@ -80,11 +87,6 @@ pub struct DaemonTransport {
     pub last_controller_response_ns: Option<u64>,
     /// Time the newest publish took (ns).
     pub last_send_ns: u64,
-    /// The controller missed a wait: do not wait for it again until it shows life (any
-    /// command); it is taken back by its first valid answer to a current step.
-    peer_lost: bool,
-    /// Some command (even a rejected one) came since the last lockstep wait.
-    heard: bool,
     /// The newest step published.
     newest_step: Option<u64>,
     /// Recent frames as published, by `step % RECENT`, to re-offer them and to time each
@@ -93,9 +95,9 @@ pub struct DaemonTransport {
 }
 
 impl DaemonTransport {
-    /// Creates (or opens) the services of `endpoint`. `wait_timeout` bounds a lockstep wait
-    /// for a controller that has gone; `busy_poll` spins instead of blocking on the event.
-    /// Refuses to start when another daemon publishes on the same prefix and rig.
+    /// Creates (or opens) the services of `endpoint`. `wait_timeout` bounds one lockstep wait
+    /// (and is the reconnect budget until [`Self::set_reconnect_timeout`]); `busy_poll` spins
+    /// instead of blocking on the event while the controller is live. Refuses to start when another daemon publishes on the same prefix and rig.
     pub fn open(
         endpoint: &Endpoint,
         busy_poll: bool,
@@ -146,15 +148,14 @@ impl DaemonTransport {
             sensors_ready,
             commands_ready,
             busy_poll,
-            wait_timeout,
+            wait: PeerWait::new(wait_timeout, wait_timeout),
+            stop: StopWait::default(),
             lockstep: false,
             run_id: new_run_id(),
             counters: TransportCounters::default(),
             last_command_latency_ns: None,
             last_controller_response_ns: None,
             last_send_ns: 0,
-            peer_lost: false,
-            heard: false,
             newest_step: None,
             recent: [SensorFrame {
                 step: u64::MAX,
@@ -169,6 +170,25 @@ impl DaemonTransport {
         self.lockstep = lockstep;
     }
 
+    /// How long a lost controller is waited for (re-offering the awaited frames) before the run
+    /// steps on without it: the daemon passes its `--connect-timeout-s`.
+    pub fn set_reconnect_timeout(&mut self, timeout: Duration) {
+        self.wait.reconnect_timeout = timeout;
+    }
+
+    /// The flag a stop signal sets: [`Self::wait_for_controller`] and the hold of a lost
+    /// controller return within a poll (~1 ms) once it is set, a live wait within
+    /// [`rotorhil_rt::peer_wait::STOP_GRACE`], so a signal is not held up by `--wait-timeout-s`
+    /// or `--connect-timeout-s`.
+    pub fn set_stop_flag(&mut self, stop: Arc<AtomicBool>) {
+        self.stop.set_flag(stop);
+    }
+
+    /// Where the daemon stands with its controller (lockstep).
+    pub fn peer(&self) -> Peer {
+        self.wait.peer
+    }
+
     /// This run's id, as the frames carry it.
     pub fn run_id(&self) -> u32 {
         self.run_id
@@ -176,9 +196,10 @@ impl DaemonTransport {
 
     /// Waits until a controller is connected both ways (a sensor subscriber and a command
     /// publisher besides our own ports), so a lockstep run does not start before anyone listens.
+    /// False after `timeout`, or at once on a stop signal.
     pub fn wait_for_controller(&self, timeout: Duration) -> bool {
         let start = Instant::now();
-        while start.elapsed() < timeout {
+        while start.elapsed() < timeout && !self.stop.is_set() {
             let subscribers = self.sensor_service.dynamic_config().number_of_subscribers();
             let publishers = self.command_service.dynamic_config().number_of_publishers();
             if subscribers >= 1 && publishers >= 1 {
@@ -246,8 +267,9 @@ impl DaemonTransport {
         self.counters.max_command_publishers = self.counters.max_command_publishers.max(n);
     }
 
-    /// Moves every received command into the sink; a lost controller whose valid answer is
-    /// accepted is back. Returns whether any command (even a rejected one) came.
+    /// Moves every received command into the sink; any command makes a gone controller waited
+    /// for again, and an accepted one takes a lost or gone controller back. Returns whether any
+    /// command (even a rejected one) came.
     fn drain(&mut self, sink: &mut CommandSink) -> bool {
         let (before, accepted) = (self.counters.commands_received, sink.accepted());
         while let Ok(Some(sample)) = self.commands.receive() {
@@ -274,12 +296,14 @@ impl DaemonTransport {
                 },
             );
         }
-        if self.peer_lost && sink.accepted() > accepted {
-            self.peer_lost = false;
-            self.counters.peer_returns += 1;
-        }
         let heard = self.counters.commands_received > before;
-        self.heard |= heard;
+        if heard {
+            self.wait.heard();
+        }
+        if sink.accepted() > accepted {
+            self.wait.answered();
+            self.counters.peer_returns = self.wait.taken_back;
+        }
         heard
     }
 }
@@ -302,32 +326,38 @@ impl CommandSource for DaemonTransport {
         }
     }
 
-    /// Waits for the answer to `step`, or until the controller has answered a newer step (it
-    /// skipped this one and never will answer it). A controller that missed a wait is not
-    /// waited for while it is silent; any command from it starts the waits again, and its
-    /// first accepted answer takes it back. While waiting, the frames from `step` on are
-    /// offered again every [`REOFFER_EVERY`], for a controller that subscribed after they
-    /// went out.
+    /// Waits for the answer to `step` by [`rotorhil_rt::peer_wait`]'s rule (the same as CAN's),
+    /// or until the controller has answered a newer step (it skipped this one and never will
+    /// answer it), or until a stop signal. A live controller gets `--wait-timeout-s`; a lost
+    /// one holds the step until its first fresh answer or the reconnect budget since the loss;
+    /// a gone one is not waited for until it sends anything. While waiting, the frames from
+    /// `step` on are offered again every [`REOFFER_EVERY`], for a controller that subscribed
+    /// after they went out.
     fn await_answer(&mut self, step: u64, sink: &mut CommandSink) {
-        let start = Instant::now();
+        let mut start = Instant::now();
         let mut reoffered = start;
-        self.drain(sink);
-        if self.peer_lost && !std::mem::take(&mut self.heard) {
-            // Lost and silent: step on without waiting (a dead controller does not stall
-            // the run); the waits start again once it sends anything.
-            return;
-        }
         loop {
+            let was = self.wait.peer;
+            self.drain(sink);
+            if was != Peer::Live && self.wait.peer == Peer::Live {
+                // Taken back: it gets a whole --wait-timeout-s for this step.
+                start = Instant::now();
+            }
             let passed = sink.newest_answered().is_some_and(|n| n > step);
             if sink.has_answer(step) || passed {
-                self.heard = false;
                 return;
             }
+            let Some(deadline) = self.wait.deadline(start) else {
+                // Gone and silent: step on (a dead controller does not stall the run).
+                return;
+            };
             let now = Instant::now();
-            if now.duration_since(start) > self.wait_timeout {
-                self.counters.wait_timeouts += 1;
-                self.peer_lost = true;
-                self.heard = false;
+            if self.stop.ends_wait(self.wait.peer, start, now) {
+                return;
+            }
+            if now >= deadline {
+                self.wait.expired(now);
+                self.counters.wait_timeouts = self.wait.wait_timeouts;
                 return;
             }
             if now.duration_since(reoffered) >= REOFFER_EVERY {
@@ -337,14 +367,15 @@ impl CommandSource for DaemonTransport {
                     self.reoffer(step, newest);
                 }
             }
-            if self.busy_poll {
-                std::hint::spin_loop();
-            } else {
-                let _ = self
-                    .commands_ready
-                    .timed_wait(|_| {}, Duration::from_millis(1));
+            match self.wait.poll_pause() {
+                None if self.busy_poll => std::hint::spin_loop(),
+                // Blocks until a controller notifies (or the pause ends): no spinning while
+                // a lost controller is held for.
+                pause => {
+                    let pause = pause.unwrap_or(Duration::from_millis(1));
+                    let _ = self.commands_ready.timed_wait(|_| {}, pause);
+                }
             }
-            self.drain(sink);
         }
     }
 

@@ -17,6 +17,8 @@
 //! any later one for the same step (a second node, or a repeat) is counted in
 //! `duplicate_answers` and dropped. See `docs/protocol-can.md`.
 
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use rotorhil_plant::plant::SensorReadings;
@@ -37,7 +39,7 @@ pub mod spec;
 
 pub use answers::{Answer, AnswerLog};
 pub use incoming::{classify, Incoming};
-pub use recovery::{Peer, PeerWait};
+pub use recovery::{Peer, PeerWait, StopWait};
 /// The CAN codec, for controllers and tests that speak the frames directly.
 pub use rotorhil_protocol::can as codec;
 pub use spec::{BusLoadReport, CanSpec, SpecError};
@@ -114,6 +116,8 @@ pub struct CanCounters {
     pub duplicate_answers: u64,
     /// Lockstep waits that ran out (see [`recovery`]).
     pub wait_timeouts: u64,
+    /// Lost or gone controllers taken back by a fresh answer (see [`recovery`]).
+    pub taken_back: u64,
     /// Times the frames of an awaited step were sent again while waiting for its answer (not
     /// in `frames_sent`).
     pub reoffers: u64,
@@ -227,6 +231,8 @@ pub struct DaemonCan {
     /// Steps that had a valid answer (the first counts).
     answers: AnswerLog,
     warnings: Vec<String>,
+    /// A stop signal ends the waits (see [`Self::set_stop_flag`]).
+    stop: StopWait,
     pub counters: CanCounters,
 }
 
@@ -258,6 +264,7 @@ impl DaemonCan {
             sent: Box::new([NOTHING_SENT; SLOTS]),
             answers: AnswerLog::default(),
             warnings: Vec::new(),
+            stop: StopWait::default(),
             counters: CanCounters::default(),
         })
     }
@@ -317,6 +324,13 @@ impl DaemonCan {
         self.wait.reconnect_timeout = timeout;
     }
 
+    /// The flag a stop signal sets: the handshake and the hold of a lost controller return
+    /// within a poll once it is set, a live wait within [`recovery::STOP_GRACE`], so a signal
+    /// is not held up by `--wait-timeout-s` or `--connect-timeout-s`.
+    pub fn set_stop_flag(&mut self, stop: Arc<AtomicBool>) {
+        self.stop.set_flag(stop);
+    }
+
     /// The start handshake: sends the HELLO every [`can::HELLO_PERIOD_MS`] ms until a
     /// controller answers with this run's id (true), or `timeout` passes (false). Before the
     /// first step, so the clock of a real-time run starts only with a controller listening, and
@@ -344,7 +358,7 @@ impl DaemonCan {
                     other => self.count_refused(other),
                 }
             }
-            if start.elapsed() >= timeout {
+            if start.elapsed() >= timeout || self.stop.is_set() {
                 return false;
             }
             std::thread::sleep(Duration::from_millis(1));
@@ -459,7 +473,8 @@ impl DaemonCan {
     }
 
     /// Moves every received command into the sink; true if one was fresh (accepted by the sink
-    /// as a valid answer), which takes a lost controller back.
+    /// as a valid answer), which takes a lost controller back. Any command makes a gone
+    /// controller waited for again.
     fn drain(&mut self, sink: &mut CommandSink, reference_step: u64) -> bool {
         let mut fresh = false;
         while let Some((fd, id, data, len)) = self.read() {
@@ -473,6 +488,7 @@ impl DaemonCan {
                 }
             };
             self.counters.commands_received += 1;
+            self.wait.heard();
             match self.answers.submit(sink, &c) {
                 Answer::Fresh => fresh = true,
                 Answer::Duplicate => self.counters.duplicate_answers += 1,
@@ -481,6 +497,7 @@ impl DaemonCan {
         }
         if fresh {
             self.wait.answered();
+            self.counters.taken_back = self.wait.taken_back;
         }
         fresh
     }
@@ -509,7 +526,8 @@ impl CommandSource for DaemonCan {
         self.drain(sink, r.step);
     }
 
-    /// Waits by [`recovery`]'s rule, re-offering the awaited frame every [`REOFFER_AFTER`].
+    /// Waits by [`recovery`]'s rule, re-offering the awaited frame every [`REOFFER_AFTER`], until
+    /// the answer, the rule's deadline, or a stop signal.
     fn await_answer(&mut self, step: u64, sink: &mut CommandSink) {
         let mut start = Instant::now();
         let mut offered = start;
@@ -527,6 +545,9 @@ impl CommandSource for DaemonCan {
                 return;
             };
             let now = Instant::now();
+            if self.stop.ends_wait(self.wait.peer, start, now) {
+                return;
+            }
             if now >= deadline {
                 self.wait.expired(now);
                 self.counters.wait_timeouts = self.wait.wait_timeouts;
@@ -536,8 +557,7 @@ impl CommandSource for DaemonCan {
                 self.reoffer(step);
                 offered = now;
             }
-            // Spin politely: a blocking read would need the socket switched per call.
-            std::thread::yield_now();
+            recovery::pause_between_polls(&self.wait);
         }
     }
 }

@@ -1,6 +1,8 @@
-//! Lockstep recovery over real iceoryx2 shared memory (issue 9, items 13 and 14): a controller
-//! that missed a wait is taken back on its first fresh answer; a restarted controller gets the
-//! awaited frame again; a controller that outlives its daemon answers the next run.
+//! Lockstep recovery over real iceoryx2 shared memory (issue 9, items 13 and 14), by the rule
+//! the CAN transport follows too (`rotorhil_rt::peer_wait`): a controller that missed a wait
+//! holds the next step and is taken back on its first fresh answer; a dead one lets the run
+//! step on after the reconnect budget; a restarted controller gets the awaited frame again; a
+//! controller that outlives its daemon answers the next run; a stop signal ends a wait.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -191,65 +193,145 @@ fn one_future_step_answer_does_not_cause_a_run_of_late_steps() {
 }
 
 #[test]
-fn a_pause_longer_than_the_wait_timeout_costs_only_the_paused_steps() {
+fn a_pause_longer_than_the_wait_timeout_costs_one_late_step_not_the_run() {
+    // The same rule as CAN's (vcan test
+    // `a_stall_longer_than_the_wait_timeout_costs_one_late_step_not_the_run`): the wait times
+    // out once (one late step), then the daemon holds the next step instead of racing on, and
+    // takes the controller back on its first fresh answer. Before: ~45 000 late steps.
     let _serial = serial();
     let dir = scratch("pause");
     let p = prefix("p");
     let mut c = client(&p);
-    // Long enough never to end during the pause (the daemon steps on at full speed while
-    // the controller is lost); the test stops it with SIGINT once the controller is back.
-    let mut d = daemon(&["--steps", "100000000", "--wait-timeout-s", "1"], &p, &dir);
-    let pid = d.id().to_string();
-    let mut resumed_at = None;
-    let mut after_resume = 0u64;
-    let mut stopped = false;
+    let mut d = daemon(&["--steps", "20000", "--wait-timeout-s", "1"], &p, &dir);
+    let mut paused = false;
     let answered = answer_all(&mut c, |_, step| {
-        if step == 3000 {
+        if step == 3000 && !paused {
+            paused = true;
             std::thread::sleep(Duration::from_secs(3));
-        } else if step > 3000 {
-            resumed_at.get_or_insert(step);
-            after_resume += 1;
-            if after_resume == 5000 && !stopped {
-                stopped = true;
-                let ok = Command::new("kill").args(["-INT", &pid]).status();
-                assert!(ok.expect("kill runs").success());
-            }
         }
         false
     });
     assert!(d.wait().expect("exits").success());
     let s = summary(&dir);
-    let resumed_at = resumed_at.expect("the controller resumed");
-    let paused_steps = resumed_at - 3000;
-    let late = n(&s["late_commands"]);
     eprintln!(
-        "pause: resumed at step {resumed_at}, late {late}, {} steps, transport {}",
-        s["steps"], s["transport"]
+        "pause: late {}, {} steps, transport {}, command age {}",
+        s["late_commands"], s["steps"], s["transport"], s["latency"]["command_age_steps"]
     );
-    // Late: the steps the daemon ran while the controller slept, plus the few buffered frames
-    // it answered on waking; nothing after it was taken back.
-    assert!(
-        late <= paused_steps + 64,
-        "late {late}, paused {paused_steps}"
-    );
+    assert_eq!(s["steps"], 20_000);
+    assert_eq!(n(&s["late_commands"]), 1, "{s}");
     assert_eq!(n(&s["transport"]["wait_timeouts"]), 1, "{}", s["transport"]);
     assert_eq!(n(&s["transport"]["peer_returns"]), 1, "{}", s["transport"]);
-    // The command age is the applied command's (item 16): held over the wait and the missing
-    // steps up to the rig's safe-action limit (200), not the constant input delay.
+    // The command age is the applied command's (item 16): one step more over the late step.
     let age = &s["latency"]["command_age_steps"];
-    assert!((150..=202).contains(&n(&age["max"])), "{age}");
+    assert!(n(&age["max"]) <= 3, "{age}");
     assert_eq!(n(&age["p50"]), 1, "{age}");
-    // Every step after the return was answered in order (the daemon waited for each).
-    let tail: Vec<u64> = answered
-        .iter()
-        .copied()
-        .skip_while(|&k| k < resumed_at + 64)
-        .collect();
-    assert!(tail.len() > 4000, "{}", tail.len());
+    // Every step was answered, in order: the daemon held the step after the timeout.
+    assert!(answered.len() >= 19_999, "{}", answered.len());
     assert!(
-        tail.windows(2).all(|w| w[1] == w[0] + 1),
-        "a gap after the return"
+        answered.windows(2).all(|w| w[1] == w[0] + 1),
+        "a gap in the answered steps"
     );
+    std::fs::remove_dir_all(dir).ok();
+}
+
+/// Waits for `child` to exit, at most `limit` (then kills it and fails: a wait that hangs).
+fn exits_within(child: &mut Child, limit: Duration, what: &str) -> std::process::ExitStatus {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().expect("try_wait") {
+            return status;
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{what}: still running after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn signal(pid: u32, sig: &str) {
+    let ok = Command::new("kill")
+        .args([sig, &pid.to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(ok.success(), "kill {sig} {pid}");
+}
+
+#[test]
+fn a_killed_controller_lets_the_run_step_on_after_the_reconnect_budget_and_finish() {
+    let _serial = serial();
+    let dir = scratch("killed");
+    let p = prefix("k");
+    // The controller first, so it is there within the daemon's short connect timeout.
+    let mut c = ctrl(&p);
+    let mut d = daemon(
+        &[
+            "--steps",
+            "30000",
+            "--wait-timeout-s",
+            "1",
+            "--connect-timeout-s",
+            "2",
+        ],
+        &p,
+        &dir,
+    );
+    wait_for_step(&p, 5000);
+    c.kill().expect("kill the controller");
+    let _ = c.wait();
+    let killed = Instant::now();
+    let status = exits_within(&mut d, Duration::from_secs(120), "rotorhild");
+    let held_s = killed.elapsed().as_secs_f64();
+    assert!(status.success(), "{status}");
+    let s = summary(&dir);
+    eprintln!(
+        "killed: exit {held_s:.1} s after the kill; late {}, transport {}",
+        s["late_commands"], s["transport"]
+    );
+    assert_eq!(s["steps"], 30_000);
+    // One wait timeout (1 s), then the hold for the reconnect budget (2 s from the loss),
+    // then the run stepped on unanswered to its end.
+    assert_eq!(n(&s["transport"]["wait_timeouts"]), 1, "{}", s["transport"]);
+    assert_eq!(n(&s["transport"]["peer_returns"]), 0, "{}", s["transport"]);
+    assert!(held_s >= 2.5, "the daemon held {held_s} s, not the 1 + 2 s");
+    assert!(n(&s["late_commands"]) > 20_000, "{}", s["late_commands"]);
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn sigterm_ends_a_lockstep_wait_for_a_stopped_controller() {
+    let _serial = serial();
+    let dir = scratch("sigterm");
+    let p = prefix("t");
+    // Waits of a minute: only the stop flag can end them in time.
+    let mut d = daemon(
+        &[
+            "--steps",
+            "100000000",
+            "--wait-timeout-s",
+            "60",
+            "--connect-timeout-s",
+            "60",
+        ],
+        &p,
+        &dir,
+    );
+    let mut c = ctrl(&p);
+    wait_for_step(&p, 5000);
+    signal(c.id(), "-STOP");
+    // The daemon is now in a wait that would last 60 s (and then hold 60 s more).
+    std::thread::sleep(Duration::from_millis(300));
+    signal(d.id(), "-TERM");
+    let status = exits_within(&mut d, Duration::from_secs(10), "rotorhild after SIGTERM");
+    signal(c.id(), "-CONT");
+    let _ = c.kill();
+    let _ = c.wait();
+    assert!(status.success(), "{status}");
+    let s = summary(&dir);
+    assert_eq!(s["stopped_by_signal"], "SIGTERM", "{s}");
+    assert!(n(&s["steps"]) >= 5000, "{}", s["steps"]);
+    assert_eq!(n(&s["transport"]["wait_timeouts"]), 0, "{}", s["transport"]);
     std::fs::remove_dir_all(dir).ok();
 }
 
