@@ -137,7 +137,7 @@ struct Sparse {
 impl CommandSource for Sparse {
     fn on_frame(&mut self, r: &SensorReadings, sink: &mut CommandSink) {
         let c = self.inner.command(r);
-        if !(r.step >= 300 && r.step < 6000 && r.step % 300 == 0) {
+        if !((300..6000).contains(&r.step) && r.step.is_multiple_of(300)) {
             sink.submit(r.step, c);
         }
     }

@@ -37,6 +37,13 @@ pub struct TransportSummary {
     /// CAN only: error frames received, and frames that were not valid commands.
     pub error_frames: u64,
     pub bad_frames: u64,
+    /// CAN only, of `bad_frames`: commands of the other layout or longer than the layout.
+    pub wrong_layout: u64,
+    /// CAN only: later answers to a step that had its valid one (CAN has no sender identity:
+    /// another node answering shows here); counted in `rejected_commands.duplicate_step`.
+    pub duplicate_answers: u64,
+    /// CAN only: HELLO frames of the start handshake.
+    pub hellos_sent: u64,
 }
 
 impl From<rotorhil_iceoryx2::TransportCounters> for TransportSummary {
@@ -53,6 +60,9 @@ impl From<rotorhil_iceoryx2::TransportCounters> for TransportSummary {
             max_command_publishers: c.max_command_publishers,
             error_frames: 0,
             bad_frames: 0,
+            wrong_layout: 0,
+            duplicate_answers: 0,
+            hellos_sent: 0,
         }
     }
 }
@@ -71,6 +81,9 @@ impl From<rotorhil_socketcan::CanCounters> for TransportSummary {
             max_command_publishers: 0,
             error_frames: c.error_frames,
             bad_frames: c.bad_frames,
+            wrong_layout: c.wrong_layout,
+            duplicate_answers: c.duplicate_answers,
+            hellos_sent: c.hellos_sent,
         }
     }
 }
@@ -86,8 +99,10 @@ pub struct RejectedCommands {
 }
 
 impl RejectedCommands {
-    pub fn new(checks: Rejections, transport: Option<&TransportSummary>) -> Self {
+    pub fn new(mut checks: Rejections, transport: Option<&TransportSummary>) -> Self {
         let wrong_version = transport.map_or(0, |t| t.wrong_version);
+        // CAN drops duplicate answers before the command checks see them.
+        checks.duplicate_step += transport.map_or(0, |t| t.duplicate_answers);
         RejectedCommands {
             checks,
             wrong_version,
@@ -266,12 +281,17 @@ mod tests {
             peer_returns: 0,
             frames_reoffered: 0,
             max_command_publishers: 0,
+            wrong_layout: 0,
+            duplicate_answers: 3,
+            hellos_sent: 0,
         };
         let r = RejectedCommands::new(checks, Some(&t));
-        assert_eq!((r.wrong_version, r.total), (2, 6));
+        // 4 checks + 2 wrong versions + 3 duplicates CAN dropped before the checks.
+        assert_eq!((r.wrong_version, r.total), (2, 9));
         assert_eq!(RejectedCommands::new(checks, None).total, 4);
         let json = serde_json::to_value(r).expect("json");
         assert_eq!(json["stale_step"], 1);
+        assert_eq!(json["duplicate_step"], 3);
         assert_eq!(json["wrong_version"], 2);
     }
 }
