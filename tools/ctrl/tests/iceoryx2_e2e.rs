@@ -93,7 +93,10 @@ fn internal_digest(steps: &str) -> String {
     text.split("sensor_digest ")
         .nth(1)
         .expect("digest printed")
-        .trim()
+        // The first word: warning lines may follow the digest.
+        .split_whitespace()
+        .next()
+        .expect("a digest")
         .to_owned()
 }
 

@@ -83,7 +83,10 @@ fn digest_of(stdout: &[u8]) -> String {
     text.split("sensor_digest ")
         .nth(1)
         .unwrap_or_else(|| panic!("no digest in {text}"))
-        .trim()
+        // The first word: warning lines may follow the digest.
+        .split_whitespace()
+        .next()
+        .expect("a digest")
         .to_owned()
 }
 
