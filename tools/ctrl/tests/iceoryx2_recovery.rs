@@ -11,38 +11,15 @@ use std::time::{Duration, Instant};
 use rotorhil_iceoryx2::{AnswerTracker, ControllerClient, Endpoint, FrameKind};
 use rotorhil_plant::controller_spec::ControllerSpec;
 
-/// Daemons and busy controllers, one test at a time (a 2-core machine).
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME
-        .lock()
-        .unwrap_or_else(|poisoned| poisoned.into_inner())
-}
-
-fn ctrl_bin() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_rotorhil-ctrl"))
-}
-
-/// `rotorhild`, built beside `rotorhil-ctrl` (another package's binary).
-fn daemon_bin() -> PathBuf {
-    let p = ctrl_bin().with_file_name("rotorhild");
-    assert!(
-        p.exists(),
-        "{} is missing: cargo build -p rotorhild (or cargo test --workspace)",
-        p.display()
-    );
-    p
-}
+mod common;
+use common::{ctrl_bin, daemon_bin, serial};
 
 fn prefix(name: &str) -> String {
-    format!("rhrec{}{name}", std::process::id())
+    common::prefix("rhrec", name)
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("rotorhil-recovery-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
+    common::scratch("recovery", name)
 }
 
 fn daemon(args: &[&str], prefix: &str, dir: &Path) -> Child {

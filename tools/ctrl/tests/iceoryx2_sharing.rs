@@ -12,36 +12,15 @@ use rotorhil_iceoryx2::{
     AnswerTracker, CommandFrame, ControllerClient, Endpoint, FrameKind, SensorFrame,
 };
 
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME
-        .lock()
-        .unwrap_or_else(|poisoned| poisoned.into_inner())
-}
-
-fn ctrl_bin() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_rotorhil-ctrl"))
-}
-
-fn daemon_bin() -> PathBuf {
-    let p = ctrl_bin().with_file_name("rotorhild");
-    assert!(
-        p.exists(),
-        "{} is missing: cargo build -p rotorhild",
-        p.display()
-    );
-    p
-}
+mod common;
+use common::{ctrl_bin, daemon_bin, serial};
 
 fn prefix(name: &str) -> String {
-    format!("rhshare{}{name}", std::process::id())
+    common::prefix("rhshare", name)
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("rotorhil-sharing-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
+    common::scratch("sharing", name)
 }
 
 fn daemon(args: &[&str], prefix: &str, dir: &Path) -> Command {
