@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use clap::{Parser, ValueEnum};
 use rotorhil_rt::cli_values::{number_in, seconds_in};
+use rotorhil_rt::pacing::Pacing;
 
 /// How the loop is paced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -146,7 +147,13 @@ pub struct Args {
     /// CPU to pin the real-time loop to.
     #[arg(long, default_value_t = 1, value_parser = cpu)]
     pub cpu: usize,
-    /// Wake this many µs before each deadline and spin the rest.
+    /// How the real-time loop waits for each deadline: `spin` on the clock (never sleeps; for
+    /// a CPU of its own), `sleep` to `--spin-us` before it then spin, or `auto`: spin when the
+    /// OS sets `--cpu` aside (isolcpus, nohz_full, an isolated cpuset) and the pin succeeds,
+    /// else sleep. A spin under throttled RT (kernel.sched_rt_runtime_us) runs nice -20.
+    #[arg(long, default_value_t = Pacing::Auto)]
+    pub pacing: Pacing,
+    /// Sleep pacing: wake this many µs before each deadline and spin the rest.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(0..=1_000_000))]
     pub spin_us: u64,
     /// Do not lock memory.
@@ -155,7 +162,8 @@ pub struct Args {
     /// Stop at the first missed deadline instead of counting it.
     #[arg(long)]
     pub stop_on_overrun: bool,
-    /// Only measure the pacing: a bare loop that sleeps to the same deadlines and does no work.
+    /// Only measure the pacing: a bare loop that waits for the same deadlines (as `--pacing`
+    /// says) and does no work; `--summary-json` gets its figures.
     #[arg(long)]
     pub bare_loop: bool,
     /// Transport to an external controller: iceoryx2, or socketcan:IFACE[,classic|,packed=N][,divider=N]

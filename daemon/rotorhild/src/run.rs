@@ -22,9 +22,9 @@ use rotorhil_rt::timeline::Timeline;
 
 use crate::source::Source;
 use rotorhil_rt::realtime::{
-    run_bare_loop, run_realtime, setup_current_thread, LoopLinks, OverrunPolicy, RealtimeOptions,
-    Status,
+    run_bare_loop, run_realtime, LoopLinks, OverrunPolicy, RealtimeOptions, Status,
 };
+use rotorhil_rt::rt_setup::{setup_paced_thread, PacedSetup};
 
 use crate::args::{Args, ControllerChoice, Mode};
 use crate::exit::Ended;
@@ -249,6 +249,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         window_max_m2: std::cell::Cell::new((0.0, 0.0)),
     };
     let mut warnings = source.warnings();
+    let mut pacing = None;
     let started = Instant::now();
     let (done_steps, missed) = match args.mode {
         Mode::Lockstep => {
@@ -266,11 +267,12 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         }
         Mode::Realtime => {
             stepper.set_waits_for_answers(false);
-            let report = setup_current_thread(&rt_options);
-            for w in &report.warnings {
-                eprintln!("rotorhild: warning: {w}");
-            }
-            warnings.extend(report.warnings);
+            // Every helper thread (status, control API, histogram writer, recorder, logger,
+            // transport) is running by now, so the set-up can move them all off the loop's CPU.
+            let setup = setup_paced_thread(&rt_options, args.pacing);
+            report_setup(&setup);
+            pacing = Some(setup.plan.name().to_owned());
+            warnings.extend(setup.warnings);
             let rt = RealtimeOptions {
                 max_steps: steps,
                 ..rt_options.clone()
@@ -280,6 +282,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
                 &mut state,
                 &mut source,
                 &rt,
+                setup.plan.wait,
                 &mut histograms,
                 &links,
             );
@@ -313,6 +316,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     let transport = source.transport_counters();
     let mut summary = Summary {
         mode: format!("{:?}", args.mode).to_lowercase(),
+        pacing,
         controller: controller_name,
         transport,
         plant: plant.description.clone(),
@@ -472,14 +476,37 @@ fn latency(h: &Histograms) -> Latency {
     }
 }
 
-fn bare_loop(args: &Args, options: &RealtimeOptions, steps: u64) -> anyhow::Result<()> {
-    let report = setup_current_thread(options);
-    for w in &report.warnings {
+/// The pacing set-up's outcome on stderr: the plan (what waits how, and why) and warnings.
+fn report_setup(setup: &PacedSetup) {
+    eprintln!(
+        "rotorhild: pacing: {}; {} other thread(s) moved off the loop's CPU",
+        setup.plan.reason, setup.threads_moved
+    );
+    for w in &setup.warnings {
         eprintln!("rotorhild: warning: {w}");
     }
+}
+
+/// What `--bare-loop --summary-json` writes: the pacing's own figures.
+#[derive(serde::Serialize)]
+struct BareLoopSummary {
+    mode: &'static str,
+    pacing: &'static str,
+    pacing_reason: String,
+    step_ns: u64,
+    steps: u64,
+    wall_time_s: f64,
+    missed_deadlines: u64,
+    wake_lateness_ns: rotorhil_rt::histograms::Percentiles,
+    warnings: Vec<String>,
+}
+
+fn bare_loop(args: &Args, options: &RealtimeOptions, steps: u64) -> anyhow::Result<()> {
     let (mut recorder, writer) =
         histogram_log::start(args.histograms.as_deref(), 1_000_000_000, None)?;
-    let c = run_bare_loop(options, steps, &mut recorder);
+    let setup = setup_paced_thread(options, args.pacing);
+    report_setup(&setup);
+    let c = run_bare_loop(options, setup.plan.wait, steps, &mut recorder);
     recorder.finish(c.wall_ns);
     let log = writer.join();
     if let Some(e) = &log.error {
@@ -487,7 +514,8 @@ fn bare_loop(args: &Args, options: &RealtimeOptions, steps: u64) -> anyhow::Resu
     }
     let w = log.totals.percentiles(Metric::WakeLateness);
     println!(
-        "bare loop: {} deadlines of {} ns in {:.3} s: wake lateness p50 {} ns p90 {} ns p99 {} ns p99.9 {} ns max {} ns; missed {} ({:.3} %)",
+        "bare loop ({}): {} deadlines of {} ns in {:.3} s: wake lateness p50 {} ns p90 {} ns p99 {} ns p99.9 {} ns max {} ns; missed {} ({:.3} %)",
+        setup.plan.name(),
         c.steps,
         options.period_ns,
         c.wall_ns as f64 * 1e-9,
@@ -499,5 +527,19 @@ fn bare_loop(args: &Args, options: &RealtimeOptions, steps: u64) -> anyhow::Resu
         c.missed_deadlines,
         100.0 * c.missed_deadlines as f64 / c.steps.max(1) as f64
     );
+    if let Some(path) = &args.summary_json {
+        let s = BareLoopSummary {
+            mode: "bare_loop",
+            pacing: setup.plan.name(),
+            pacing_reason: setup.plan.reason.clone(),
+            step_ns: options.period_ns,
+            steps: c.steps,
+            wall_time_s: c.wall_ns as f64 * 1e-9,
+            missed_deadlines: c.missed_deadlines,
+            wake_lateness_ns: w,
+            warnings: setup.warnings,
+        };
+        crate::outputs::write_summary_json(path, &s)?;
+    }
     Ok(())
 }

@@ -126,6 +126,8 @@ pub struct HistogramLogs {
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
     pub mode: String,
+    /// Real time: the pacing that ran (`spin` or `sleep`, as `--pacing` decided); lockstep: null.
+    pub pacing: Option<String>,
     pub controller: String,
     /// Present with an external controller.
     pub transport: Option<TransportSummary>,

@@ -38,7 +38,8 @@ fn lockstep_runs_repeat_and_realtime_equals_lockstep_with_delay_one() {
         &dir.join("b.json"),
     );
     // Real time with the in-process controller: no command can be late, so the frames equal
-    // the lockstep run's with d = 1 (the default), whatever the wake-ups did.
+    // the lockstep run's with d = 1 (the default), whatever the wake-ups did, with either
+    // pacing (spinning to the deadlines or sleeping to them) and with `auto`'s choice.
     let rt = run(
         &[
             "--mode",
@@ -53,6 +54,35 @@ fn lockstep_runs_repeat_and_realtime_equals_lockstep_with_delay_one() {
     assert_eq!(a["sensor_digest"], b["sensor_digest"]);
     assert_eq!(rt["steps"], 4000);
     assert_eq!(rt["sensor_digest"], a["sensor_digest"]);
+    assert!(
+        matches!(rt["pacing"].as_str(), Some("spin" | "sleep")),
+        "{}",
+        rt["pacing"]
+    );
+    assert!(
+        a["pacing"].is_null(),
+        "lockstep has no pacing: {}",
+        a["pacing"]
+    );
+    for pacing in ["spin", "sleep"] {
+        let paced = run(
+            &[
+                "--mode",
+                "realtime",
+                "--duration",
+                "200ms",
+                "--pacing",
+                pacing,
+            ],
+            &dir.join(format!("rt-{pacing}.json")),
+        );
+        assert_eq!(paced["pacing"], pacing);
+        assert_eq!(paced["steps"], 4000);
+        assert_eq!(
+            paced["sensor_digest"], a["sensor_digest"],
+            "--pacing {pacing}"
+        );
+    }
     let other = run(
         &[
             "--mode",

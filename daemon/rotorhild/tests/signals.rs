@@ -11,28 +11,32 @@ use nix::unistd::Pid;
 use support::*;
 
 fn stopped_by(signal: Signal, mode: &str) {
-    let dir = scratch(&format!("signal-{signal}-{mode}"));
+    stopped_by_with(signal, mode, &[]);
+}
+
+/// `stopped_by` with more flags (e.g. the pacing).
+fn stopped_by_with(signal: Signal, mode: &str, more: &[&str]) {
+    let dir = scratch(&format!("signal-{signal}-{mode}{}", more.join("")));
     let (sum, rec, hist, sock) = (
         dir.join("summary.json"),
         dir.join("run.mcap"),
         dir.join("hist"),
         dir.join("control.sock"),
     );
-    let mut child = spawn_in(
-        &dir,
-        &[
-            "--mode",
-            mode,
-            "--controller",
-            "internal:B",
-            "--record",
-            rec.to_str().expect("utf8"),
-            "--histograms",
-            hist.to_str().expect("utf8"),
-            "--summary-json",
-            sum.to_str().expect("utf8"),
-        ],
-    );
+    let mut args = vec![
+        "--mode",
+        mode,
+        "--controller",
+        "internal:B",
+        "--record",
+        rec.to_str().expect("utf8"),
+        "--histograms",
+        hist.to_str().expect("utf8"),
+        "--summary-json",
+        sum.to_str().expect("utf8"),
+    ];
+    args.extend_from_slice(more);
+    let mut child = spawn_in(&dir, &args);
     // The socket appears just before the loop starts; then let it run for about a second.
     wait_for_file(&sock, Duration::from_secs(60), &mut child);
     std::thread::sleep(Duration::from_secs(1));
@@ -49,9 +53,19 @@ fn stopped_by(signal: Signal, mode: &str) {
     assert_eq!(s["stopped_by_signal"], signal.as_str(), "{s}");
     let steps = s["steps"].as_u64().expect("steps");
     assert!(steps > 0);
+    if let Some(i) = more.iter().position(|a| *a == "--pacing") {
+        assert_eq!(s["pacing"], more[i + 1], "{s}");
+    }
     assert!(stdout(&out).contains(&format!("stopped by {}", signal.as_str())));
     assert_hlogs_complete(&hist);
-    assert_recording_complete(&rec, steps);
+    if more.contains(&"spin") {
+        // A spinning loop owns its CPU; on a loaded 2-CPU machine the recorder (on the other
+        // CPU) may fall behind, and then counts each step it drops: complete, and every step
+        // accounted for.
+        assert_recording_accounts_for_every_step(&rec, steps);
+    } else {
+        assert_recording_complete(&rec, steps);
+    }
     assert!(!sock.exists(), "the control socket was left behind");
     std::fs::remove_dir_all(dir).ok();
 }
@@ -59,6 +73,13 @@ fn stopped_by(signal: Signal, mode: &str) {
 #[test]
 fn sigterm_ends_a_realtime_run_with_every_output_complete() {
     stopped_by(Signal::SIGTERM, "realtime");
+}
+
+#[test]
+fn sigterm_ends_a_spinning_realtime_run_with_every_output_complete() {
+    // The loop spins to its deadlines and never sleeps; it must still see the stop flag at the
+    // next step (the run has no end of its own: only the signal ends it).
+    stopped_by_with(Signal::SIGTERM, "realtime", &["--pacing", "spin"]);
 }
 
 #[test]

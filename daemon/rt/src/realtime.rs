@@ -1,7 +1,9 @@
-//! Real-time pacing: ticks on absolute deadlines `t₀ + k·T` (`clock_nanosleep` with
-//! `TIMER_ABSTIME`, then an optional short spin), on a SCHED_FIFO thread pinned to a CPU with
-//! memory locked and timer slack minimised, each where the OS allows it (a warning where not).
-//! A late wake is counted as a missed deadline; the overrun policy says whether to go on.
+//! Real-time pacing: ticks on absolute deadlines `t₀ + k·T`, waited for as [`Wait`] says
+//! (spinning on the clock, or `clock_nanosleep` with `TIMER_ABSTIME` then a short spin; see
+//! [`crate::pacing`] for which and why), on a thread pinned to a CPU with memory locked and
+//! timer slack minimised, each where the OS allows it (a warning where not; see
+//! [`crate::rt_setup`]). A wake more than a period late is counted as a missed deadline; the
+//! overrun policy says whether to go on.
 //!
 //! The step body is the lockstep one ([`Stepper::tick`]), so a run in which no command is late
 //! gives the same frames, bit for bit, as a lockstep run with `d = 1`.
@@ -17,6 +19,8 @@ use crate::control::{ControlPort, Snapshot};
 use crate::histogram_log::HistogramRecorder;
 use crate::histograms::Metric;
 use crate::lockstep::{CommandSource, Stepper};
+pub use crate::pacing::Wait;
+pub use crate::rt_setup::setup_current_thread;
 
 /// What to do when a deadline is missed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,8 +33,8 @@ pub enum OverrunPolicy {
 #[derive(Debug, Clone, PartialEq)]
 pub struct RealtimeOptions {
     pub period_ns: u64,
-    /// Wake this early and spin the rest (0: pure sleep). Keep it small: a SCHED_FIFO thread
-    /// that spins all the time is throttled by `sched_rt_runtime_us`.
+    /// Sleep pacing: wake this early and spin the rest (0: pure sleep). Keep it small: a
+    /// SCHED_FIFO thread that spins all the time is throttled by `sched_rt_runtime_us`.
     pub spin_ns: u64,
     /// SCHED_FIFO priority (1–99), or none to stay SCHED_OTHER.
     pub fifo_priority: Option<u8>,
@@ -83,63 +87,19 @@ fn sleep_until_ns(deadline_ns: u64) {
     );
 }
 
-/// Sleeps to `spin_ns` before `deadline_ns`, spins the rest, and returns the wake time. Both
-/// the daemon's loop and the bare loop wait through here, so they are compared like for like.
-fn wait_for(deadline_ns: u64, spin_ns: u64) -> u64 {
-    sleep_until_ns(deadline_ns.saturating_sub(spin_ns));
+/// Waits for `deadline_ns` as `wait` says (sleeping to `spin_ns` before it first, or not at
+/// all) and returns the wake time. Both the daemon's loop and the bare loop wait through here,
+/// so they are compared like for like. No system call when spinning: the clock is the vDSO's.
+fn wait_for(deadline_ns: u64, wait: Wait) -> u64 {
+    if let Wait::Sleep { spin_ns } = wait {
+        sleep_until_ns(deadline_ns.saturating_sub(spin_ns));
+    }
     let mut woke = now_ns();
     while woke < deadline_ns {
         std::hint::spin_loop();
         woke = now_ns();
     }
     woke
-}
-
-/// Applies what it can of the RT set-up to the calling thread.
-pub fn setup_current_thread(options: &RealtimeOptions) -> SetupReport {
-    let mut report = SetupReport::default();
-    if let Err(e) = nix::sys::prctl::set_timerslack(1) {
-        report.warnings.push(format!(
-            "cannot set timer slack to 1 ns ({e}); sleeps may wake up to 50 µs late"
-        ));
-    }
-    if options.lock_memory {
-        use nix::sys::mman::{mlockall, MlockAllFlags};
-        if let Err(e) = mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE) {
-            report.warnings.push(format!(
-                "cannot lock memory ({e}); page faults may delay steps"
-            ));
-        }
-    }
-    if let Some(p) = options.fifo_priority {
-        use thread_priority::{
-            set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
-            ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
-        };
-        let result = ThreadPriorityValue::try_from(p.min(99))
-            .map_err(|e| format!("{e:?}"))
-            .and_then(|v| {
-                set_thread_priority_and_policy(
-                    thread_native_id(),
-                    ThreadPriority::Crossplatform(v),
-                    ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
-                )
-                .map_err(|e| format!("{e:?}"))
-            });
-        if let Err(e) = result {
-            report.warnings.push(format!(
-                "cannot switch to SCHED_FIFO priority {p} ({e}); running SCHED_OTHER"
-            ));
-        }
-    }
-    if let Some(cpu) = options.cpu {
-        if !core_affinity::set_for_current(core_affinity::CoreId { id: cpu }) {
-            report.warnings.push(format!(
-                "cannot pin to CPU {cpu}; the scheduler may move the loop"
-            ));
-        }
-    }
-    report
 }
 
 /// Sees every step after it was stepped (a recorder): must neither block nor allocate.
@@ -220,12 +180,14 @@ impl LoopLinks<'_> {
 /// Steps between two control-API snapshots (5 ms of simulated time at 50 µs).
 pub const SNAPSHOT_EVERY_STEPS: u64 = 100;
 
-/// Runs the stepper on deadlines until `links.stop`, `max_steps` or a plant fault.
+/// Runs the stepper on deadlines, waited for as `wait` says, until `links.stop` (checked
+/// every step, also when spinning), `max_steps` or a plant fault.
 pub fn run_realtime(
     stepper: &mut Stepper<'_>,
     state: &mut PlantState,
     source: &mut dyn CommandSource,
     options: &RealtimeOptions,
+    wait: Wait,
     histograms: &mut HistogramRecorder,
     links: &LoopLinks<'_>,
 ) -> RealtimeCounters {
@@ -238,7 +200,7 @@ pub fn run_realtime(
             break;
         }
         let deadline = start + k * period;
-        let woke = wait_for(deadline, options.spin_ns);
+        let woke = wait_for(deadline, wait);
         let lateness = woke - deadline;
         histograms.record(Metric::WakeLateness, lateness);
         let missed = lateness > period;
@@ -282,6 +244,7 @@ pub fn run_realtime(
 /// The same pacing with no work: the machine's own wake-up figures, for comparison.
 pub fn run_bare_loop(
     options: &RealtimeOptions,
+    wait: Wait,
     steps: u64,
     histograms: &mut HistogramRecorder,
 ) -> RealtimeCounters {
@@ -290,7 +253,7 @@ pub fn run_bare_loop(
     let mut counters = RealtimeCounters::default();
     for k in 0..steps {
         let deadline = start + k * period;
-        let woke = wait_for(deadline, options.spin_ns);
+        let woke = wait_for(deadline, wait);
         let lateness = woke - deadline;
         histograms.record(Metric::WakeLateness, lateness);
         histograms.maybe_rotate(woke.saturating_sub(start));

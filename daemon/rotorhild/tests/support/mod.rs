@@ -111,6 +111,19 @@ pub fn assert_recording_complete(path: &Path, steps: u64) {
     assert_eq!(r.summary.steps_lost, 0, "{}", path.display());
 }
 
+/// The recording reads back whole (footer, summary), and its kept and lost steps add up to
+/// `steps`.
+pub fn assert_recording_accounts_for_every_step(path: &Path, steps: u64) {
+    let r = rotorhil_record::read(path, false)
+        .unwrap_or_else(|e| panic!("recording {}: {e}", path.display()));
+    assert_eq!(
+        r.summary.steps_recorded + r.summary.steps_lost,
+        steps,
+        "{}",
+        path.display()
+    );
+}
+
 pub fn mode_of(path: &Path) -> u32 {
     use std::os::unix::fs::PermissionsExt;
     std::fs::metadata(path)
