@@ -94,7 +94,7 @@ if (( give_cpu )); then
   moved=0
   for task in /proc/[0-9]*/task/[0-9]*; do
     tid=${task##*/}
-    [[ -s $task/cmdline ]] || continue            # kernel threads have no command line
+    readlink "$task/exe" >/dev/null 2>&1 || continue   # kernel threads have no executable
     comm=$(cat "$task/comm" 2>/dev/null) || continue
     skip=0
     for g in "${spare[@]}"; do [[ $comm == $g ]] && skip=1; done
@@ -123,7 +123,7 @@ echo "kernel.sched_rt_runtime_us $(read_or /proc/sys/kernel/sched_rt_runtime_us 
   "guest_halt_poll_ns $(read_or /sys/module/haltpoll/parameters/guest_halt_poll_ns n/a)"
 echo "each run ${seconds} s, ${rounds} round(s); rotorhild ${extra[*]:-}"
 echo
-fmt='%-14s %-6s %-22s %5s %9s %8s %8s %9s %9s %9s %9s %9s\n'
+fmt='%-10s %-6s %-21s %6s %8s %7s %8s %8s %9s %9s %9s %9s\n'
 printf "$fmt" run pacing scheduling load1 steps missed "missed%" "p50 µs" "p99 µs" "p99.9 µs" "max µs" "step99 µs"
 
 us() { awk -v n="$1" 'BEGIN { if (n == "" || n == "null") print "-"; else printf "%.1f", n / 1000 }'; }
@@ -137,7 +137,7 @@ one() { # name pacing [rotorhild args...]
     say "$name --pacing $pacing failed:"; cat "$err" >&2; return 1
   fi
   local sched wake steps missed
-  sched=$(sed -n 's/^rotorhild: pacing: [^,]*, \([^(]*\) (.*/\1/p' "$err" | head -1 | sed 's/ *$//')
+  sched=$(grep -m1 '^rotorhild: pacing: ' "$err" | grep -o 'SCHED_[A-Z]*\( nice -20\| [0-9]*\)\?' | head -1)
   steps=$(jq -r .steps "$sum"); missed=$(jq -r .missed_deadlines "$sum")
   wake=$(jq -c '.latency.wake_lateness_ns // .wake_lateness_ns' "$sum")
   printf "$fmt" "$name" "$(jq -r .pacing "$sum")" "${sched// /_}" "$load" "$steps" "$missed" \
