@@ -194,6 +194,13 @@ pub fn decide(
              everything else for the CPUs"
         ));
     }
+    if spin && facts.pinned && !facts.cpu_isolated {
+        warnings.push(format!(
+            "--pacing spin on CPU {cpu}, which the OS has not set aside (isolcpus, nohz_full or \
+             an isolated cpuset): tasks scheduled there take it from the spinning loop for ms \
+             at a time; on a shared CPU --pacing sleep misses fewer deadlines"
+        ));
+    }
     let throttle = facts.rt_throttle.unwrap_or(RtThrottle::DEFAULT);
     let scheduling = match fifo_priority {
         Some(p) if spin && throttle.throttles() => {
@@ -397,6 +404,20 @@ mod tests {
         assert_eq!(plan.wait, Wait::Spin);
         assert!(
             plan.warnings[0].contains("without the pin to CPU 1"),
+            "{:?}",
+            plan.warnings
+        );
+        let shared = PacingFacts {
+            cpu_isolated: false,
+            rt_throttle: unthrottled(),
+            ..facts()
+        };
+        let plan = decide(Pacing::Spin, Some(80), 5_000, PERIOD, &shared);
+        assert_eq!(plan.wait, Wait::Spin);
+        assert_eq!(plan.scheduling, Scheduling::Fifo(80));
+        assert_eq!(plan.warnings.len(), 1, "{:?}", plan.warnings);
+        assert!(
+            plan.warnings[0].contains("CPU 1, which the OS has not set aside"),
             "{:?}",
             plan.warnings
         );
