@@ -125,6 +125,7 @@ extern crate std;
 mod complex;
 mod controller;
 mod design;
+mod linear;
 mod sections;
 #[cfg(test)]
 mod tests;
@@ -135,6 +136,7 @@ pub use design::{
     Axis, AxisDesign, DesignError, DesignField, OutputLimits, DAMPING_RATIO_RANGE,
     MAX_KD_A_S_PER_M, MAX_KI_A_PER_M_S, MAX_KP_A_PER_M, MIN_FILTER_HZ,
 };
+pub use linear::{LinearModel, LINEAR_STATES};
 
 /// The default sample period, 50 µs (20 kHz).
 pub const DEFAULT_SAMPLE_PERIOD_S: f64 = 50.0e-6;

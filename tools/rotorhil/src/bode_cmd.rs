@@ -15,7 +15,6 @@ use rotorhil_plant::lti::{Lti, LtiError, Signal};
 use rotorhil_plant::mechanical::Axis as PlaneAxis;
 use rotorhil_rt::lockstep::CurrentAxis;
 use rotorhil_rt::sensitivity::{peak, AxisStep, SensitivityPoint};
-use rotorhil_rt::sine_sweep::DiscreteLoopModel;
 
 use crate::model_args::ModelArgs;
 use crate::plot::{write_svg, Axis, Figure, Panel, Series, SeriesStyle};
@@ -131,12 +130,29 @@ pub fn run(out: &mut String, args: &BodeArgs) -> anyhow::Result<()> {
     if args.sensitivity {
         return sensitivity(out, args, &built, &lti, &freqs);
     }
-    let h = lti.frequency_response(
-        args.input,
-        args.output,
-        args.speed_rpm * RAD_PER_S_PER_RPM,
-        &freqs,
-    )?;
+    let mut above_nyquist = 0;
+    let (freqs, h) = if built.is_discrete() {
+        let dl = built.discrete_loop(args.speed_rpm)?;
+        let nyquist = dl.nyquist_hz();
+        let (inside, outside): (Vec<f64>, Vec<f64>) =
+            freqs.iter().copied().partition(|&f| f < nyquist);
+        above_nyquist = outside.len();
+        anyhow::ensure!(
+            !inside.is_empty(),
+            "--min-hz {} is at or above the Nyquist frequency of the discrete loop ({nyquist} Hz)",
+            args.min_hz
+        );
+        let h = dl.frequency_response(args.input, args.output, &inside)?;
+        (inside, h)
+    } else {
+        let h = lti.frequency_response(
+            args.input,
+            args.output,
+            args.speed_rpm * RAD_PER_S_PER_RPM,
+            &freqs,
+        )?;
+        (freqs, h)
+    };
     let points: Vec<ResponsePoint> = freqs
         .iter()
         .zip(&h)
@@ -157,11 +173,18 @@ pub fn run(out: &mut String, args: &BodeArgs) -> anyhow::Result<()> {
         )?;
     }
     writeln!(out, "{}", built.description)?;
+    writeln!(out, "loop: {}", built.loop_info.description)?;
     writeln!(
         out,
         "{} -> {} at {} rpm, {} to {} Hz",
         args.input, args.output, args.speed_rpm, args.min_hz, args.max_hz
     )?;
+    if above_nyquist > 0 {
+        writeln!(
+            out,
+            "{above_nyquist} frequencies at or above the Nyquist frequency left out (not representable in the discrete loop)"
+        )?;
+    }
     let peaks = local_peaks(&points);
     writeln!(out, "resonance peaks (local maxima of |H|):")?;
     for p in peaks.iter().take(8) {
@@ -205,23 +228,20 @@ fn sensitivity(
         .zip(freqs)
         .map(|(s, &f)| SensitivityPoint::new(f, s))
         .collect();
-    let rig = &built.rig;
-    let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
-    let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
-    let controller =
-        rotorhil_rt::controller_bridge::reference_controller(spec, step_s, max_current)
-            .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
-    let discrete = DiscreteLoopModel::new(rig, &controller, args.speed_rpm)?;
-    let nyquist = 0.5 / step_s;
+    // The discrete loop at the requested input delay (1 step unless `--discrete
+    // --input-delay-steps` says otherwise), whether or not `--discrete` makes it the curve.
+    let discrete = built.discrete_loop(args.speed_rpm)?;
+    let nyquist = discrete.nyquist_hz();
     let mut disc = Vec::new();
     for &f in freqs.iter().filter(|&&f| f < nyquist) {
-        disc.push(SensitivityPoint::new(f, discrete.sensitivity(axis, f)?));
+        disc.push(SensitivityPoint::new(f, discrete.sensitivity(plane, f)?));
     }
     let measured: Vec<SensitivityPoint> = match &args.recording {
         Some(path) => recorded_sensitivity(path, axis)?,
         None => Vec::new(),
     };
-    let points: Vec<ResponsePoint> = cont
+    let shown = if built.is_discrete() { &disc } else { &cont };
+    let points: Vec<ResponsePoint> = shown
         .iter()
         .map(|p| ResponsePoint {
             frequency_hz: p.frequency_hz,
@@ -235,9 +255,20 @@ fn sensitivity(
     }
     if let Some(path) = &args.svg {
         let b = StabilityBoundaries::default();
+        let (label, other) = if built.is_discrete() {
+            ("continuous model (no sampling)".to_owned(), &cont)
+        } else {
+            (
+                format!(
+                    "discrete loop (ZOH, {}-step delay)",
+                    discrete.input_delay_steps
+                ),
+                &disc,
+            )
+        };
         let mut extra = vec![Series {
-            label: "discrete loop (ZOH, 1-step delay)".to_owned(),
-            points: disc
+            label,
+            points: other
                 .iter()
                 .map(|p| (p.frequency_hz, p.magnitude_db))
                 .collect(),
@@ -265,6 +296,19 @@ fn sensitivity(
     writeln!(out, "{}", built.description)?;
     writeln!(
         out,
+        "loop: {} (the curve written); beside it: {}",
+        built.loop_info.description,
+        if built.is_discrete() {
+            "the continuous model (ideal controller, no sampling, no delay)".to_owned()
+        } else {
+            format!(
+                "the discrete loop (ZOH at the rig's step, input delay {} step)",
+                discrete.input_delay_steps
+            )
+        }
+    )?;
+    writeln!(
+        out,
         "sensitivity function (c + w)/w on {} at {} rpm, {} to {} Hz",
         args.input, args.speed_rpm, args.min_hz, args.max_hz
     )?;
@@ -282,7 +326,7 @@ fn sensitivity(
             "model, discrete loop",
             crate::sweep_cmd::model_peak(&in_band, |f| {
                 f.iter()
-                    .map(|&f| Ok(discrete.sensitivity(axis, f)?))
+                    .map(|&f| Ok(discrete.sensitivity(plane, f)?))
                     .collect()
             })?,
         ),
@@ -385,10 +429,15 @@ fn figure(
         }
         phase.push((p.frequency_hz, p.phase_deg));
     }
-    let label = if args.sensitivity {
-        format!("sensitivity {}, continuous model", args.input)
+    let which = if args.model.discrete {
+        "discrete loop"
     } else {
-        format!("{} -> {}", args.input, args.output)
+        "continuous model"
+    };
+    let label = if args.sensitivity {
+        format!("sensitivity {}, {which}", args.input)
+    } else {
+        format!("{} -> {}, {which}", args.input, args.output)
     };
     Figure {
         title: format!(

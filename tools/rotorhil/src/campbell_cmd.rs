@@ -4,10 +4,12 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use clap::Args;
-use rotorhil_plant::campbell::{campbell, CampbellOptions};
-use rotorhil_plant::modes::Whirl;
+use rotorhil_plant::campbell::CampbellOptions;
+use rotorhil_plant::loop_campbell::{campbell_of, DampedCampbell};
+use rotorhil_plant::modes::{modes_with_planar_threshold, Mode, Whirl};
+use serde::Serialize;
 
-use crate::model_args::ModelArgs;
+use crate::model_args::{LoopInfo, ModelArgs};
 use crate::plot::{write_svg, Axis, Figure, Panel, Series, SeriesStyle};
 
 #[derive(Debug, Clone, Args)]
@@ -31,6 +33,17 @@ pub struct CampbellArgs {
     pub svg: Option<PathBuf>,
 }
 
+/// The JSON report: the diagram's fields (`speeds_rpm`, `forward_hz`, `backward_hz`,
+/// `critical_speeds`), the damping ratio beside every branch point, and which loop.
+#[derive(Serialize)]
+struct CampbellReport<'a> {
+    model: &'a str,
+    #[serde(rename = "loop")]
+    loop_info: &'a LoopInfo,
+    #[serde(flatten)]
+    diagram: &'a DampedCampbell,
+}
+
 pub fn run(out: &mut String, args: &CampbellArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
         args.max_rpm.is_finite() && args.max_rpm > 0.0,
@@ -48,22 +61,39 @@ pub fn run(out: &mut String, args: &CampbellArgs) -> anyhow::Result<()> {
         args.max_hz
     );
     let built = args.model.build()?;
-    let lti = built.lti_for_modes()?;
     let options = CampbellOptions {
         max_speed_rpm: args.max_rpm,
         points: args.points,
         max_frequency_hz: args.max_hz,
         max_damping_ratio: 0.5,
     };
-    let diagram = campbell(&lti, &options)?;
+    let damped = if built.is_discrete() {
+        campbell_of(&options, |omega| -> anyhow::Result<Vec<Mode>> {
+            let rpm = omega / rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
+            let found = built.discrete_loop(rpm)?.modes(0.0)?;
+            Ok(found.modes.into_iter().map(|m| m.mode).collect())
+        })?
+    } else {
+        let lti = built.lti_for_modes()?;
+        campbell_of(&options, |omega| {
+            modes_with_planar_threshold(&lti, omega, 0.0)
+        })?
+    };
+    let diagram = &damped.diagram;
     if let Some(path) = &args.svg {
-        write_svg(&figure(&diagram, &built.short), path)?;
+        write_svg(&figure(diagram, &built.short), path)?;
     }
     if args.json {
-        writeln!(out, "{}", serde_json::to_string_pretty(&diagram)?)?;
+        let report = CampbellReport {
+            model: &built.description,
+            loop_info: &built.loop_info,
+            diagram: &damped,
+        };
+        writeln!(out, "{}", serde_json::to_string_pretty(&report)?)?;
         return Ok(());
     }
     writeln!(out, "{}", built.description)?;
+    writeln!(out, "loop: {}", built.loop_info.description)?;
     writeln!(
         out,
         "{} speeds from 0 to {} rpm; {} forward and {} backward branches below {} Hz",
@@ -78,24 +108,34 @@ pub fn run(out: &mut String, args: &CampbellArgs) -> anyhow::Result<()> {
         writeln!(out, "  none below {} rpm", args.max_rpm)?;
     }
     for c in &diagram.critical_speeds {
-        let whirl = if c.whirl == Whirl::Forward {
-            "forward"
+        let (whirl, zeta) = if c.whirl == Whirl::Forward {
+            ("forward", &damped.forward_damping_ratio)
         } else {
-            "backward"
+            ("backward", &damped.backward_damping_ratio)
         };
         writeln!(
             out,
-            "  {:>10.1} rpm  {:>8.2} Hz  {} branch {}",
+            "  {:>10.1} rpm  {:>8.2} Hz  {} branch {}, damping ratio {:.4}",
             c.speed_rpm,
             c.frequency_hz,
             whirl,
-            c.branch + 1
+            c.branch + 1,
+            damping_near(&diagram.speeds_rpm, &zeta[c.branch], c.speed_rpm)
         )?;
     }
     if let Some(path) = &args.svg {
         writeln!(out, "wrote {}", path.display())?;
     }
     Ok(())
+}
+
+/// The branch's damping ratio at the listed speed nearest `speed_rpm`.
+fn damping_near(speeds_rpm: &[f64], zeta: &[f64], speed_rpm: f64) -> f64 {
+    speeds_rpm
+        .iter()
+        .zip(zeta)
+        .min_by(|p, q| (p.0 - speed_rpm).abs().total_cmp(&(q.0 - speed_rpm).abs()))
+        .map_or(f64::NAN, |p| *p.1)
 }
 
 fn figure(d: &rotorhil_plant::campbell::Campbell, description: &str) -> Figure {

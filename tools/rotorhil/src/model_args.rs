@@ -4,10 +4,14 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
+use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::controller_spec::ControllerSpec;
+use rotorhil_plant::discrete_loop::DiscreteLoop;
 use rotorhil_plant::lti::Lti;
 use rotorhil_plant::mechanical::{MechanicalModel, Supports};
 use rotorhil_plant::rig::Rig;
+use rotorhil_rt::lockstep::MAX_INPUT_DELAY_STEPS;
+use serde::Serialize;
 
 /// Which plant model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -38,6 +42,32 @@ pub struct ModelArgs {
     /// Close the loop with a controller: `A`, `B` (Table VII, built in) or a controller file.
     #[arg(long, value_name = "A|B|FILE")]
     pub closed_loop: Option<String>,
+    /// Analyse the loop `rotorhild` and `simulate` step instead of the continuous one: the
+    /// plant by zero-order hold at the rig's step, the controller's own discrete recursion,
+    /// and `--input-delay-steps` of delay (needs `--closed-loop`).
+    #[arg(long, requires = "closed_loop")]
+    pub discrete: bool,
+    /// With `--discrete`: steps between a sensor frame and the step its command is applied to
+    /// (as `rotorhild --input-delay-steps`).
+    #[arg(long, default_value_t = 1, requires = "discrete")]
+    pub input_delay_steps: usize,
+}
+
+/// Which loop an analysis shows, for every report (text header and JSON field `loop`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LoopInfo {
+    /// `continuous` or `discrete`.
+    pub kind: &'static str,
+    /// One line: what the loop is.
+    pub description: String,
+    /// Discrete only: the step (ns), the input delay (steps) and the Nyquist frequency (Hz),
+    /// the highest frequency the discrete loop can show.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub step_ns: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub input_delay_steps: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nyquist_hz: Option<f64>,
 }
 
 /// Which loop the model is analysed in.
@@ -57,11 +87,19 @@ pub struct BuiltModel {
     pub description: String,
     /// A few words for plot titles: model and loop.
     pub short: String,
+    /// Which loop the analysis shows.
+    pub loop_info: LoopInfo,
+    input_delay_steps: usize,
 }
 
 impl ModelArgs {
     /// Loads the rig and builds the mechanical model with the requested supports.
     pub fn build(&self) -> anyhow::Result<BuiltModel> {
+        anyhow::ensure!(
+            self.input_delay_steps <= MAX_INPUT_DELAY_STEPS,
+            "--input-delay-steps {} is more than the loop supports ({MAX_INPUT_DELAY_STEPS})",
+            self.input_delay_steps
+        );
         let rig = Rig::builtin_or_load(self.config.as_deref()).context("loading the rig")?;
         let loop_kind = if self.free_free {
             LoopKind::FreeFree
@@ -105,12 +143,48 @@ impl ModelArgs {
             "rig {} ({}); {}; {}",
             rig.spec.rig.name, rig.source, mechanical.description, loop_text
         );
+        let step_ns = rig.spec.rig.time_step_ns;
+        let loop_info = if self.discrete {
+            LoopInfo {
+                kind: "discrete",
+                description: format!(
+                    "discrete, ZOH at {} µs, input delay {} step{}, the controller's discrete recursion (as rotorhild and simulate step it); frequencies up to Nyquist, {} Hz",
+                    step_ns as f64 / 1000.0,
+                    self.input_delay_steps,
+                    if self.input_delay_steps == 1 { "" } else { "s" },
+                    0.5e9 / step_ns as f64
+                ),
+                step_ns: Some(step_ns),
+                input_delay_steps: Some(self.input_delay_steps),
+                nyquist_hz: Some(0.5e9 / step_ns as f64),
+            }
+        } else {
+            LoopInfo {
+                kind: "continuous",
+                description: match loop_kind {
+                    LoopKind::ClosedLoop(_) => {
+                        "continuous (ideal controller, no sampling, no delay)".to_owned()
+                    }
+                    _ => "continuous (no controller)".to_owned(),
+                },
+                step_ns: None,
+                input_delay_steps: None,
+                nyquist_hz: None,
+            }
+        };
+        let short = if self.discrete {
+            format!("{short}, discrete loop")
+        } else {
+            short
+        };
         Ok(BuiltModel {
             rig,
             mechanical,
             loop_kind,
             description,
             short,
+            loop_info,
+            input_delay_steps: self.input_delay_steps,
         })
     }
 }
@@ -134,5 +208,32 @@ impl BuiltModel {
                 Lti::open_loop(&self.mechanical, &self.rig)?
             }
         })
+    }
+
+    /// Whether the discrete loop is analysed (`--discrete`).
+    pub fn is_discrete(&self) -> bool {
+        self.loop_info.kind == "discrete"
+    }
+
+    /// The discrete loop at `speed_rpm` (`--discrete`): the step model of the same mechanical
+    /// model (linear AMB) by ZOH at the rig's step, closed by the controller discretised at
+    /// that step, with the input delay.
+    pub fn discrete_loop(&self, speed_rpm: f64) -> anyhow::Result<DiscreteLoop> {
+        let LoopKind::ClosedLoop(spec) = &self.loop_kind else {
+            anyhow::bail!("--discrete needs --closed-loop A|B|FILE");
+        };
+        let step_s = self.rig.spec.rig.time_step_ns as f64 * 1e-9;
+        let max_current =
+            self.rig.spec.amplifier.current_limit_a - self.rig.spec.amb.bias_current_a;
+        let controller =
+            rotorhil_rt::controller_bridge::reference_controller(spec, step_s, max_current)
+                .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
+        let step_lti = Lti::for_step(&self.mechanical, &self.rig, true)?;
+        Ok(DiscreteLoop::new(
+            &step_lti,
+            &controller,
+            speed_rpm * RAD_PER_S_PER_RPM,
+            self.input_delay_steps,
+        )?)
     }
 }

@@ -1,0 +1,177 @@
+//! A Campbell diagram of any loop, with the damping ratio of every branch at every speed.
+//!
+//! [`crate::campbell::campbell`] takes the continuous model, whose system matrix is affine in
+//! the speed; the discrete loop's `Φ = e^{AT}` is not, so this takes the modes at a speed from
+//! a function instead and builds the same branches, with the same filters and crossings (a
+//! test checks it gives exactly `campbell`'s diagram for the continuous model), plus the
+//! damping ratio beside each frequency.
+
+use serde::Serialize;
+
+use crate::campbell::{Campbell, CampbellOptions, CriticalSpeed, RAD_PER_S_PER_RPM};
+use crate::modes::{Mode, Whirl};
+
+/// A Campbell diagram and the damping ratio of each branch point: `forward_damping_ratio[b][i]`
+/// belongs to `forward_hz[b][i]` (NaN, `null` in JSON, where that is NaN).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DampedCampbell {
+    #[serde(flatten)]
+    pub diagram: Campbell,
+    pub forward_damping_ratio: Vec<Vec<f64>>,
+    pub backward_damping_ratio: Vec<Vec<f64>>,
+}
+
+/// The diagram from 0 to `options.max_speed_rpm`, `modes_at(speed_rad_per_s)` giving the
+/// modes at one speed (classified with a planar threshold of 0, as `campbell` does). At
+/// standstill it is evaluated at 1e-6 × the maximum speed so each mode has its direction.
+pub fn campbell_of<E>(
+    options: &CampbellOptions,
+    mut modes_at: impl FnMut(f64) -> Result<Vec<Mode>, E>,
+) -> Result<DampedCampbell, E> {
+    let points = options.points.max(2);
+    let mut speeds = Vec::with_capacity(points);
+    let mut forward: Branches = Vec::new();
+    let mut backward: Branches = Vec::new();
+    for k in 0..points {
+        let rpm = options.max_speed_rpm * k as f64 / (points - 1) as f64;
+        speeds.push(rpm);
+        let eval_rpm = if k == 0 {
+            options.max_speed_rpm * 1e-6
+        } else {
+            rpm
+        };
+        let ms = modes_at(eval_rpm * RAD_PER_S_PER_RPM)?;
+        let keep = |w: Whirl| {
+            ms.iter()
+                .filter(|m| {
+                    m.whirl == w
+                        && m.frequency_hz > 0.0
+                        && m.frequency_hz <= options.max_frequency_hz
+                        && m.damping_ratio.abs() <= options.max_damping_ratio
+                })
+                .map(|m| (m.frequency_hz, m.damping_ratio))
+                .collect::<Vec<_>>()
+        };
+        push_branches(&mut forward, keep(Whirl::Forward), k);
+        push_branches(&mut backward, keep(Whirl::Backward), k);
+    }
+    for branches in [&mut forward, &mut backward] {
+        for b in branches.iter_mut() {
+            b.resize(points, (f64::NAN, f64::NAN));
+        }
+    }
+    let mut critical = Vec::new();
+    for (whirl, branches) in [(Whirl::Forward, &forward), (Whirl::Backward, &backward)] {
+        for (branch, b) in branches.iter().enumerate() {
+            let f: Vec<f64> = b.iter().map(|p| p.0).collect();
+            critical.extend(
+                crossings(&speeds, &f)
+                    .into_iter()
+                    .map(|(speed_rpm, frequency_hz)| CriticalSpeed {
+                        whirl,
+                        branch,
+                        speed_rpm,
+                        frequency_hz,
+                    }),
+            );
+        }
+    }
+    critical.sort_by(|a, b| a.speed_rpm.total_cmp(&b.speed_rpm));
+    let split = |branches: &Branches, part: fn(&(f64, f64)) -> f64| -> Vec<Vec<f64>> {
+        branches
+            .iter()
+            .map(|b| b.iter().map(part).collect())
+            .collect()
+    };
+    Ok(DampedCampbell {
+        diagram: Campbell {
+            speeds_rpm: speeds,
+            forward_hz: split(&forward, |p| p.0),
+            backward_hz: split(&backward, |p| p.0),
+            critical_speeds: critical,
+        },
+        forward_damping_ratio: split(&forward, |p| p.1),
+        backward_damping_ratio: split(&backward, |p| p.1),
+    })
+}
+
+/// Per branch, `(frequency_hz, damping_ratio)` at each speed.
+type Branches = Vec<Vec<(f64, f64)>>;
+
+/// Appends this speed's modes, sorted by frequency, to the branches, opening new ones
+/// (NaN-padded).
+fn push_branches(branches: &mut Branches, mut modes: Vec<(f64, f64)>, k: usize) {
+    modes.sort_by(|p, q| p.0.total_cmp(&q.0));
+    let nan = (f64::NAN, f64::NAN);
+    for (i, m) in modes.into_iter().enumerate() {
+        if i == branches.len() {
+            branches.push(vec![nan; k]);
+        }
+        let b = &mut branches[i];
+        b.resize(k, nan);
+        b.push(m);
+    }
+}
+
+/// Where `f(speed)` crosses the 1× line `speed/60`, by linear interpolation.
+fn crossings(speeds_rpm: &[f64], f_hz: &[f64]) -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    for k in 1..speeds_rpm.len() {
+        let (s0, s1) = (speeds_rpm[k - 1], speeds_rpm[k]);
+        let (g0, g1) = (f_hz[k - 1] - s0 / 60.0, f_hz[k] - s1 / 60.0);
+        if g0.is_finite() && g1.is_finite() && g0 > 0.0 && g1 <= 0.0 {
+            let t = g0 / (g0 - g1);
+            let s = s0 + t * (s1 - s0);
+            out.push((s, s / 60.0));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::campbell::campbell;
+    use crate::controller_spec::ControllerSpec;
+    use crate::lti::Lti;
+    use crate::mechanical::{MechanicalModel, Supports};
+    use crate::modes::modes_with_planar_threshold;
+    use crate::rig::Rig;
+
+    #[test]
+    fn the_continuous_loop_gives_campbells_own_diagram_with_damping() {
+        let rig = Rig::builtin().expect("rig");
+        let mech = MechanicalModel::finite_element(&rig, Supports::Supported, false).expect("fe");
+        let spec = ControllerSpec::resolve("B").expect("B");
+        let lti = Lti::closed_loop(&mech, &rig, &spec).expect("closed loop");
+        let options = CampbellOptions {
+            max_speed_rpm: 15_000.0,
+            points: 12,
+            max_frequency_hz: 1000.0,
+            max_damping_ratio: 0.5,
+        };
+        let reference = campbell(&lti, &options).expect("campbell");
+        let damped = campbell_of(&options, |w| modes_with_planar_threshold(&lti, w, 0.0))
+            .expect("campbell_of");
+        // Bit for bit (NaN padding included), compared through JSON, where NaN is null.
+        assert_eq!(
+            serde_json::to_string(&damped.diagram).expect("json"),
+            serde_json::to_string(&reference).expect("json")
+        );
+        assert!(!reference.critical_speeds.is_empty());
+        // Each damping ratio is the one of the mode at that frequency.
+        let rpm = damped.diagram.speeds_rpm[5];
+        let ms = modes_with_planar_threshold(&lti, rpm * RAD_PER_S_PER_RPM, 0.0).expect("modes");
+        for (b, f) in damped.diagram.forward_hz.iter().enumerate() {
+            if f[5].is_nan() {
+                continue;
+            }
+            let m = ms
+                .iter()
+                .find(|m| m.whirl == Whirl::Forward && m.frequency_hz == f[5])
+                .expect("the branch's mode");
+            assert_eq!(damped.forward_damping_ratio[b][5], m.damping_ratio);
+            assert!(m.damping_ratio > 0.0 && m.damping_ratio <= 0.5);
+        }
+    }
+}
