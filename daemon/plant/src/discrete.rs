@@ -74,13 +74,17 @@ impl DiscretePlant {
 
     /// `y = C x` into `out` (no allocation).
     pub fn output(&self, state: &PlantState, out: &mut DVector<f64>) {
-        out.gemv(1.0, &self.c, &state.x, 0.0);
+        mat_vec(out.as_mut_slice(), &self.c, state.x.as_slice(), None);
     }
 
-    /// One step with the inputs `u` held (no allocation).
+    /// One step with the inputs `u` held (no allocation): `Φ x + Γ u` in one pass.
     pub fn step(&self, state: &mut PlantState, u: &DVector<f64>) {
-        state.scratch.gemv(1.0, &self.phi, &state.x, 0.0);
-        state.scratch.gemv(1.0, &self.gamma, u, 1.0);
+        mat_vec(
+            state.scratch.as_mut_slice(),
+            &self.phi,
+            state.x.as_slice(),
+            Some((&self.gamma, u.as_slice())),
+        );
         std::mem::swap(&mut state.x, &mut state.scratch);
     }
 
@@ -92,6 +96,94 @@ impl DiscretePlant {
             DMatrix::<Complex<f64>>::identity(n, n) * z - self.phi.map(|v| Complex::new(v, 0.0));
         let x = m.lu().solve(&self.gamma.map(|v| Complex::new(v, 0.0)))?;
         Some(self.c.map(|v| Complex::new(v, 0.0)) * x)
+    }
+}
+
+/// Rows kept in registers at once by [`mat_vec`] (8 doubles: four SSE2 or two AVX registers).
+const ROW_BLOCK: usize = 8;
+
+/// `out = A x` or `out = A x + B u`, the plant step's product, allocation-free and with
+/// nalgebra's `gemv` summation order, bit for bit: each `out[i]` is
+/// `A[i,0]·x[0]`, then `+ A[i,j]·x[j]` for `j = 1, 2, …`, then `+ B[i,j]·u[j]` for
+/// `j = 0, 1, …` (`gemv(1, A, x, 0)` followed by `gemv(1, B, u, 1)`: its `1·(A[i,j]·x[j])`
+/// and `1·y` are exact, so they are the same numbers). The digests of every run depend on
+/// this order, so it must not change (no reordered or fused multiply-add sums).
+///
+/// Why not `gemv`: nalgebra walks one column at a time through strided views (every column
+/// re-reads and re-writes the whole of `out`, scalar); here a block of [`ROW_BLOCK`] rows is
+/// accumulated in registers over all columns of both matrices (the column-major storage makes
+/// each block's part of a column contiguous), which the compiler vectorises.
+///
+/// `A` is `out.len() × x.len()` and `B` `out.len() × u.len()` (the callers' shapes are fixed
+/// at construction; a mismatch is a programming error and panics on the slice bounds).
+pub fn mat_vec(out: &mut [f64], a: &DMatrix<f64>, x: &[f64], b: Option<(&DMatrix<f64>, &[f64])>) {
+    let rows = out.len();
+    debug_assert_eq!(a.shape(), (rows, x.len()));
+    if rows == 0 {
+        return;
+    }
+    let (b, u): (&[f64], &[f64]) = match b {
+        Some((b, u)) => {
+            debug_assert_eq!(b.shape(), (rows, u.len()));
+            (b.as_slice(), u)
+        }
+        None => (&[], &[]),
+    };
+    let a = a.as_slice();
+    let mut i0 = 0;
+    while i0 + ROW_BLOCK <= rows {
+        row_block::<ROW_BLOCK>(out, a, x, b, u, i0);
+        i0 += ROW_BLOCK;
+    }
+    if i0 + 4 <= rows {
+        row_block::<4>(out, a, x, b, u, i0);
+        i0 += 4;
+    }
+    if i0 + 2 <= rows {
+        row_block::<2>(out, a, x, b, u, i0);
+        i0 += 2;
+    }
+    if i0 < rows {
+        row_block::<1>(out, a, x, b, u, i0);
+    }
+}
+
+/// Rows `i0 .. i0 + R` of [`mat_vec`].
+#[inline(always)]
+fn row_block<const R: usize>(
+    out: &mut [f64],
+    a: &[f64],
+    x: &[f64],
+    b: &[f64],
+    u: &[f64],
+    i0: usize,
+) {
+    let rows = out.len();
+    let mut acc = [0.0; R];
+    let mut a_columns = a.chunks_exact(rows).zip(x);
+    if let Some((column, &v)) = a_columns.next() {
+        let c = &column[i0..i0 + R];
+        for r in 0..R {
+            acc[r] = c[r] * v;
+        }
+    }
+    accumulate(&mut acc, a_columns, i0);
+    accumulate(&mut acc, b.chunks_exact(rows).zip(u), i0);
+    out[i0..i0 + R].copy_from_slice(&acc);
+}
+
+/// `acc[r] = M[i0 + r, j]·v[j] + acc[r]` over the columns given (nalgebra's `axpy` order).
+#[inline(always)]
+fn accumulate<'a, const R: usize>(
+    acc: &mut [f64; R],
+    columns: impl Iterator<Item = (&'a [f64], &'a f64)>,
+    i0: usize,
+) {
+    for (column, &v) in columns {
+        let c = &column[i0..i0 + R];
+        for r in 0..R {
+            acc[r] = c[r] * v + acc[r];
+        }
     }
 }
 
@@ -123,6 +215,36 @@ mod tests {
                 err < 2.0 * (w * dt).powi(2) + 1e-9,
                 "f={f}: relative error {err}"
             );
+        }
+    }
+
+    #[test]
+    fn mat_vec_gives_the_bits_of_nalgebra_gemv() {
+        // Every block size and remainder (rows 1..=19), with values whose sums round
+        // differently in any other order, and both forms (A x, and A x + B u).
+        for rows in 1..=19 {
+            for cols in [1, 2, 7, 30] {
+                let a = DMatrix::from_fn(rows, cols, |i, j| {
+                    ((i * 31 + j * 17) % 13) as f64 * 0.37e-3 - 1.1e-3 + (j as f64).sin() * 1e3
+                });
+                let b = DMatrix::from_fn(rows, 9, |i, j| ((i + 3 * j) % 7) as f64 * 1e-7 - 2e-7);
+                let x = DVector::from_fn(cols, |j, _| (j as f64 * 1.3).cos() * 1e-5);
+                let u = DVector::from_fn(9, |j, _| j as f64 * 0.1 - 0.3);
+                let mut expected = DVector::zeros(rows);
+                expected.gemv(1.0, &a, &x, 0.0);
+                let mut got = DVector::from_element(rows, f64::NAN);
+                mat_vec(got.as_mut_slice(), &a, x.as_slice(), None);
+                let bits = |v: &DVector<f64>| v.iter().map(|e| e.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got), bits(&expected), "A x, {rows}x{cols}");
+                expected.gemv(1.0, &b, &u, 1.0);
+                mat_vec(
+                    got.as_mut_slice(),
+                    &a,
+                    x.as_slice(),
+                    Some((&b, u.as_slice())),
+                );
+                assert_eq!(bits(&got), bits(&expected), "A x + B u, {rows}x{cols}");
+            }
         }
     }
 

@@ -15,6 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
 
 use crate::campbell::RAD_PER_S_PER_RPM;
+use crate::discrete::mat_vec;
 use crate::fault::{Fault, FaultTarget, SensorChannel};
 use crate::lti::{Lti, LtiError};
 use crate::mechanical::{MechanicalModel, ModelError, Supports};
@@ -106,13 +107,25 @@ impl SpeedGrid {
         tmp: &mut DVector<f64>,
     ) {
         let (i, w) = self.locate(speed);
-        next.gemv(1.0, &self.phi[i], x, 0.0);
-        next.gemv(1.0, &self.gamma[i], u, 1.0);
+        let (x, u) = (x.as_slice(), u.as_slice());
+        mat_vec(
+            next.as_mut_slice(),
+            &self.phi[i],
+            x,
+            Some((&self.gamma[i], u)),
+        );
         if w > 0.0 {
-            tmp.gemv(1.0, &self.phi[i + 1], x, 0.0);
-            tmp.gemv(1.0, &self.gamma[i + 1], u, 1.0);
-            next.scale_mut(1.0 - w);
-            next.axpy(w, tmp, 1.0);
+            mat_vec(
+                tmp.as_mut_slice(),
+                &self.phi[i + 1],
+                x,
+                Some((&self.gamma[i + 1], u)),
+            );
+            // nalgebra's `scale_mut(1 − w)` then `axpy(w, tmp, 1)`, the same bits.
+            let keep = 1.0 - w;
+            for (n, t) in next.iter_mut().zip(tmp.iter()) {
+                *n = w * t + *n * keep;
+            }
         }
     }
 }
@@ -383,12 +396,17 @@ impl Plant {
         self.max_speed_rad_per_s
     }
 
+    /// `y = C x` into the state's output vector (nalgebra's `gemv` bits, see [`mat_vec`]).
+    fn output(&self, state: &mut PlantState) {
+        mat_vec(state.y.as_mut_slice(), &self.c, state.x.as_slice(), None);
+    }
+
     /// Samples the sensors at `t_k` (draws the noise of this step: call once per step).
     /// Sensor faults act here, so the frame, the digest and the recording show them (see
     /// [`crate::plant_faults`] for the pipeline); a channel without a fault reads exactly as
     /// before faults existed. `amb_enabled` in the frame is [`PlantState::amb_effective`].
     pub fn sense(&self, state: &mut PlantState) -> SensorReadings {
-        state.y.gemv(1.0, &self.c, &state.x, 0.0);
+        self.output(state);
         let y = &state.y;
         let [amb, disk] = &self.sensors;
         let rng = &mut state.rng;
@@ -471,7 +489,7 @@ impl Plant {
             self.kicks
                 .kick(&mut state.x, h.station, w * h.force_x_n, w * h.force_y_n);
         }
-        state.y.gemv(1.0, &self.c, &state.x, 0.0);
+        self.output(state);
         let accel = self.ramp_accel(state);
         let (mut fx, mut fy) = state.unbalance.force_n(&state.rotor, accel);
         if let Some(extra) = state.faults.extra_unbalance() {
@@ -523,7 +541,7 @@ impl Plant {
         let was_in_contact = state.in_contact;
         if self.near_contact(state) {
             for _ in 0..self.substeps {
-                state.y.gemv(1.0, &self.c, &state.x, 0.0);
+                self.output(state);
                 let (tx, ty, touching) = self.contact_force(&state.y, speed);
                 state.in_contact = touching;
                 state.u[input::TOUCHDOWN_X] = tx;

@@ -185,8 +185,9 @@ impl CommandSink {
     /// The step whose fresh answer step `k` applies, if any: none before the first `d` steps,
     /// and none where `k − d` was not published (a stride holds the last answer).
     pub fn needed_for(&self, k: u64) -> Option<u64> {
-        k.checked_sub(self.effective_delay())
-            .filter(|n| n.is_multiple_of(self.stride))
+        let n = k.checked_sub(self.effective_delay())?;
+        // Stride 1 (every step answered) is the common case: no division.
+        (self.stride == 1 || n.is_multiple_of(self.stride)).then_some(n)
     }
 
     /// Whether the valid answer to `step` has arrived (an invalid one does not answer it; one

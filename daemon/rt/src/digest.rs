@@ -1,6 +1,11 @@
 //! `sensor_digest`: a BLAKE3 hash over the deterministic content of every sensor frame (step,
 //! converter codes and values, coil currents, speed, angle, status), never a wall-clock time,
 //! so two runs with the same inputs can be compared by one string.
+//!
+//! The frames' bytes are gathered in a buffer and hashed [`BUFFER_BYTES`] at a time: BLAKE3's
+//! output depends only on the byte stream, not on how it is split into updates, so the digest
+//! is the one of hashing each frame on its own, and large updates let BLAKE3 hash several
+//! 1 KiB chunks at once with SIMD (a 114-byte update per step costs several times more).
 
 use rotorhil_plant::plant::SensorReadings;
 
@@ -8,21 +13,43 @@ use rotorhil_plant::plant::SensorReadings;
 /// so no two different frames can hash the same words).
 const WORDS: usize = 14;
 
+/// Bytes per frame: the words and the two flags.
+const FRAME_BYTES: usize = 8 * WORDS + 2;
+
+/// Bytes handed to BLAKE3 per update: 16 chunks of 1 KiB, a whole number of chunks so every
+/// update after the first starts on a chunk boundary (the SIMD path). Frames straddle updates.
+pub const BUFFER_BYTES: usize = 16 * 1024;
+
 /// Accumulates frames into the digest.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct SensorDigest {
     hasher: blake3::Hasher,
+    /// Bytes not yet hashed (`pending` of them are valid); allocated once, in `new`.
+    buffer: Box<[u8]>,
+    pending: usize,
     frames: u64,
 }
 
+impl Default for SensorDigest {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl SensorDigest {
+    /// An empty digest (allocates its buffer: create it before the loop starts).
     pub fn new() -> Self {
-        Self::default()
+        SensorDigest {
+            hasher: blake3::Hasher::new(),
+            buffer: vec![0u8; BUFFER_BYTES].into_boxed_slice(),
+            pending: 0,
+            frames: 0,
+        }
     }
 
     /// Adds one frame: every field's exact bits, little-endian, in a fixed order.
     pub fn update(&mut self, r: &SensorReadings) {
-        let mut buf = [0u8; 8 * WORDS + 2];
+        let mut buf = [0u8; FRAME_BYTES];
         let words: [u64; WORDS] = [
             r.step,
             r.time_ns,
@@ -44,8 +71,23 @@ impl SensorDigest {
         }
         buf[8 * WORDS] = u8::from(r.in_contact);
         buf[8 * WORDS + 1] = u8::from(r.amb_enabled);
-        self.hasher.update(&buf);
+        self.push(&buf);
         self.frames += 1;
+    }
+
+    /// Appends bytes to the stream, hashing the buffer whenever it is full.
+    fn push(&mut self, mut bytes: &[u8]) {
+        while !bytes.is_empty() {
+            let room = BUFFER_BYTES - self.pending;
+            let take = room.min(bytes.len());
+            self.buffer[self.pending..self.pending + take].copy_from_slice(&bytes[..take]);
+            self.pending += take;
+            bytes = &bytes[take..];
+            if self.pending == BUFFER_BYTES {
+                self.hasher.update(&self.buffer);
+                self.pending = 0;
+            }
+        }
     }
 
     /// Frames hashed so far.
@@ -53,9 +95,11 @@ impl SensorDigest {
         self.frames
     }
 
-    /// The digest as 64 hex digits.
+    /// The digest as 64 hex digits (of every frame so far, including those still buffered).
     pub fn hex(&self) -> String {
-        self.hasher.finalize().to_hex().to_string()
+        let mut hasher = self.hasher.clone();
+        hasher.update(&self.buffer[..self.pending]);
+        hasher.finalize().to_hex().to_string()
     }
 }
 
@@ -67,6 +111,44 @@ mod tests {
         let mut d = SensorDigest::new();
         d.update(r);
         d.hex()
+    }
+
+    fn frame(k: u64) -> SensorReadings {
+        let f = k as f64;
+        SensorReadings {
+            step: k,
+            time_ns: k * 50_000,
+            coil_current_x_a: (f * 0.01).sin(),
+            coil_current_y_a: -f,
+            rotor_angle_rad: f * 1e-3,
+            in_contact: k % 3 == 0,
+            ..SensorReadings::default()
+        }
+    }
+
+    #[test]
+    fn the_buffered_digest_is_the_hash_of_each_frame_fed_on_its_own() {
+        // Frame counts around the buffer's size (frames straddle it), and a read in between.
+        for frames in [0, 1, 143, 144, 145, 1000, 3 * 144 + 7] {
+            let mut one_by_one = blake3::Hasher::new();
+            let mut d = SensorDigest::new();
+            for k in 0..frames {
+                let r = frame(k);
+                let mut single = SensorDigest::new();
+                single.update(&r);
+                one_by_one.update(&single.buffer[..single.pending]);
+                d.update(&r);
+                if k == frames / 2 {
+                    let _ = d.hex();
+                }
+            }
+            assert_eq!(
+                d.hex(),
+                one_by_one.finalize().to_hex().to_string(),
+                "{frames}"
+            );
+            assert_eq!(d.frames(), frames);
+        }
     }
 
     #[test]

@@ -191,7 +191,10 @@ impl PlantFault {
 /// Whether a state is finite: one sum over the state (a NaN or an infinity, or values large
 /// enough to overflow their sum, make it non-finite), so the check costs ~n additions a step.
 pub fn state_is_finite(state: &PlantState) -> bool {
-    (state.x.sum() + state.rotor.speed_rad_per_s + state.rotor.angle_rad).is_finite()
+    // The plain slice (nalgebra's `sum` walks a strided iterator); the same additions in the
+    // same order.
+    let sum: f64 = state.x.as_slice().iter().fold(0.0, |a, v| a + v);
+    (sum + state.rotor.speed_rad_per_s + state.rotor.angle_rad).is_finite()
 }
 
 /// Options of a lockstep run.
@@ -448,7 +451,8 @@ impl<'p> Stepper<'p> {
                 }
             }
         }
-        let before = self.counters(state, k);
+        // Only a loop log looks at the transitions (computing them costs divisions).
+        let before = self.loop_log.is_some().then(|| self.counters(state, k));
         let command = self.sink.command_for(k);
         let injection = self.injected_at(k);
         self.last_command = command;
@@ -461,7 +465,7 @@ impl<'p> Stepper<'p> {
                 log.push(k, LoopEventKind::PlantFault);
             }
         }
-        if let Some(log) = &self.loop_log {
+        if let (Some(log), Some(before)) = (&self.loop_log, before) {
             let after = self.counters(state, k);
             self.watch.stepped(log, k, before, after);
         }
