@@ -1,9 +1,11 @@
-//! One plant step (reduced and full-order FE rig model, open loop at 2000 rpm) beside a bare
-//! dense matrix-vector product of the same state size: the ratio is the figure of merit.
+//! One plant step (reduced and full-order FE rig model, open loop at 2000 rpm: `Φ x + Γ u`
+//! then `y = C x`) beside bare dense matrix-vector products of the state size: nalgebra's
+//! `gemv` (what the step used before) and the step's own kernel `discrete::mat_vec` (the fair
+//! floor: the step does `(n(n + 9) + 12 n) / n²` times its multiply-adds, 1.7 at n = 30).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::{DMatrix, DVector};
-use rotorhil_plant::discrete::{DiscretePlant, PlantState};
+use rotorhil_plant::discrete::{mat_vec, DiscretePlant, PlantState};
 use rotorhil_plant::lti::Lti;
 use rotorhil_plant::mechanical::{MechanicalModel, Supports};
 use rotorhil_plant::rig::Rig;
@@ -32,6 +34,12 @@ fn bench_step(c: &mut Criterion) {
         c.bench_function(&format!("bare_matvec_{n}"), |b| {
             b.iter(|| {
                 out.gemv(1.0, &a, black_box(&x), 0.0);
+                black_box(&out);
+            })
+        });
+        c.bench_function(&format!("bare_mat_vec_kernel_{n}"), |b| {
+            b.iter(|| {
+                mat_vec(out.as_mut_slice(), &a, black_box(x.as_slice()), None);
                 black_box(&out);
             })
         });

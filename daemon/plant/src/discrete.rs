@@ -99,8 +99,9 @@ impl DiscretePlant {
     }
 }
 
-/// Rows kept in registers at once by [`mat_vec`] (8 doubles: four SSE2 or two AVX registers).
-const ROW_BLOCK: usize = 8;
+/// Rows kept in registers at once by [`mat_vec`] (16 doubles: eight of the 16 SSE2
+/// registers, the rest for the column's values).
+const ROW_BLOCK: usize = 16;
 
 /// `out = A x` or `out = A x + B u`, the plant step's product, allocation-free and with
 /// nalgebra's `gemv` summation order, bit for bit: each `out[i]` is
@@ -130,10 +131,20 @@ pub fn mat_vec(out: &mut [f64], a: &DMatrix<f64>, x: &[f64], b: Option<(&DMatrix
         None => (&[], &[]),
     };
     let a = a.as_slice();
+    // As few passes over the columns as the registers allow (30 rows: 16 + 12 + 2; the 12
+    // outputs: one pass), each row's sum in the same order whatever the blocking.
     let mut i0 = 0;
     while i0 + ROW_BLOCK <= rows {
         row_block::<ROW_BLOCK>(out, a, x, b, u, i0);
         i0 += ROW_BLOCK;
+    }
+    if i0 + 12 <= rows {
+        row_block::<12>(out, a, x, b, u, i0);
+        i0 += 12;
+    }
+    if i0 + 8 <= rows {
+        row_block::<8>(out, a, x, b, u, i0);
+        i0 += 8;
     }
     if i0 + 4 <= rows {
         row_block::<4>(out, a, x, b, u, i0);
@@ -220,9 +231,9 @@ mod tests {
 
     #[test]
     fn mat_vec_gives_the_bits_of_nalgebra_gemv() {
-        // Every block size and remainder (rows 1..=19), with values whose sums round
+        // Every block size and remainder (rows 1..=40), with values whose sums round
         // differently in any other order, and both forms (A x, and A x + B u).
-        for rows in 1..=19 {
+        for rows in 1..=40 {
             for cols in [1, 2, 7, 30] {
                 let a = DMatrix::from_fn(rows, cols, |i, j| {
                     ((i * 31 + j * 17) % 13) as f64 * 0.37e-3 - 1.1e-3 + (j as f64).sin() * 1e3

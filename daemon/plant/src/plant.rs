@@ -187,6 +187,12 @@ pub struct PlantState {
     faults: PlantFaults,
     u: DVector<f64>,
     y: DVector<f64>,
+    /// What `y = C x` was computed from: the plant (see [`Plant::id`]) and the exact bits of
+    /// `x` then. The step reuses the sense's `y` when both still match (the loop senses and
+    /// steps the same `x`), and recomputes it otherwise, so a caller that changes `x` in
+    /// between (or steps the state with another plant) still gets `C x` of the `x` it stepped.
+    y_of: Option<u64>,
+    y_of_x: DVector<f64>,
     next: DVector<f64>,
     tmp: DVector<f64>,
 }
@@ -271,7 +277,13 @@ pub struct Plant {
     max_speed_rad_per_s: f64,
     initial_unbalance: Unbalance,
     pub description: String,
+    /// Distinct for every plant built (clones share it, and their `C`): which plant a state's
+    /// cached output belongs to.
+    id: u64,
 }
+
+/// Source of [`Plant`] ids.
+static NEXT_PLANT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 /// Smallest sliding speed resolved by the friction law (m/s): below it friction is
 /// proportional to the slip, which keeps the held contact force from chattering.
@@ -352,6 +364,7 @@ impl Plant {
                 magnitude_kg_m: spec.unbalance.magnitude_kg_m,
                 phase_rad: spec.unbalance.phase_deg.to_radians(),
             },
+            id: NEXT_PLANT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             description: format!(
                 "{}; {} states; {} AMB",
                 mech.description,
@@ -386,6 +399,8 @@ impl Plant {
             faults: PlantFaults::new(self.noise_seed),
             u: DVector::zeros(crate::step_lti::STEP_INPUTS.len()),
             y: DVector::zeros(self.c.nrows()),
+            y_of: None,
+            y_of_x: DVector::zeros(n),
             next: DVector::zeros(n),
             tmp: DVector::zeros(n),
         }
@@ -396,9 +411,22 @@ impl Plant {
         self.max_speed_rad_per_s
     }
 
-    /// `y = C x` into the state's output vector (nalgebra's `gemv` bits, see [`mat_vec`]).
+    /// `y = C x` into the state's output vector (nalgebra's `gemv` bits, see [`mat_vec`]);
+    /// kept when it is already `C x` of this plant and these exact bits of `x` (comparing 30
+    /// words costs a tenth of the product).
     fn output(&self, state: &mut PlantState) {
-        mat_vec(state.y.as_mut_slice(), &self.c, state.x.as_slice(), None);
+        let x = state.x.as_slice();
+        let unchanged = state.y_of == Some(self.id)
+            && x.iter()
+                .zip(state.y_of_x.as_slice())
+                .fold(0, |d, (a, b)| d | (a.to_bits() ^ b.to_bits()))
+                == 0;
+        if unchanged {
+            return;
+        }
+        mat_vec(state.y.as_mut_slice(), &self.c, x, None);
+        state.y_of_x.as_mut_slice().copy_from_slice(x);
+        state.y_of = Some(self.id);
     }
 
     /// Samples the sensors at `t_k` (draws the noise of this step: call once per step).
@@ -732,6 +760,14 @@ impl Plant {
     /// Whether this step may touch: in contact now, or within one step's travel of it.
     fn near_contact(&self, state: &PlantState) -> bool {
         let y = &state.y;
+        // `hypot(a, b) ≤ |a| + |b|`: with the sums below half the clearance (far more than
+        // any rounding) the exact test below is false, and the two `hypot`s are skipped. A
+        // NaN fails this comparison and takes the exact test, as before.
+        let bound = (y[output::TD_X].abs() + y[output::TD_Y].abs())
+            + 2.0 * (y[output::TD_VX].abs() + y[output::TD_VY].abs()) * self.step_s;
+        if !state.in_contact && bound < 0.5 * self.touchdown.radial_clearance_m {
+            return false;
+        }
         let r = y[output::TD_X].hypot(y[output::TD_Y]);
         let v = y[output::TD_VX].hypot(y[output::TD_VY]);
         state.in_contact || r + 2.0 * v * self.step_s >= self.touchdown.radial_clearance_m

@@ -416,7 +416,9 @@ pub(crate) fn own_noise(sensor: &Sensor, rng: &mut ChaCha8Rng) -> f64 {
 
 /// The converter's step (m) and top code.
 fn converter(sensor: &Sensor) -> (f64, i64) {
-    let lsb = 2.0 * sensor.adc_range_m / (2.0f64).powi(sensor.adc_bits as i32);
+    // 2^bits exactly, as `2f64.powi(bits)` gave it, without the call (bits ≤ 32 by the rig's
+    // validation; the `min` only keeps the shift defined).
+    let lsb = 2.0 * sensor.adc_range_m / (1u64 << sensor.adc_bits.min(63)) as f64;
     (lsb, (1i64 << (sensor.adc_bits - 1)) - 1)
 }
 
