@@ -173,9 +173,8 @@ fn row_block<const R: usize>(
     let mut acc = [0.0; R];
     let mut a_columns = a.chunks_exact(rows).zip(x);
     if let Some((column, &v)) = a_columns.next() {
-        let c = &column[i0..i0 + R];
-        for r in 0..R {
-            acc[r] = c[r] * v;
+        for (a, &m) in acc.iter_mut().zip(&column[i0..i0 + R]) {
+            *a = m * v;
         }
     }
     accumulate(&mut acc, a_columns, i0);
@@ -191,9 +190,13 @@ fn accumulate<'a, const R: usize>(
     i0: usize,
 ) {
     for (column, &v) in columns {
-        let c = &column[i0..i0 + R];
-        for r in 0..R {
-            acc[r] = c[r] * v + acc[r];
+        for (a, &m) in acc.iter_mut().zip(&column[i0..i0 + R]) {
+            // Written out, not `+=`: nalgebra's operand order `a·x + y`, so even a NaN's
+            // payload is the one `gemv` gives.
+            #[allow(clippy::assign_op_pattern)]
+            {
+                *a = m * v + *a;
+            }
         }
     }
 }

@@ -7,8 +7,13 @@
 //! cargo bench -p rotorhil-rt --bench tick_instructions --no-run
 //! valgrind --tool=callgrind --callgrind-out-file=/tmp/tick.cg \
 //!   --toggle-collect='tick_instructions::measure_*' target/release/deps/tick_instructions-*
-//! callgrind_annotate --inclusive=yes /tmp/tick.cg | grep measure_
+//! callgrind_annotate --inclusive=yes /tmp/tick.cg | grep 'measure_.*\['
 //! ```
+//!
+//! Each `measure_*` runs 10 000 operations: the tick (its loop also records each tick's
+//! command, a few instructions), the plant's sense + step replaying those commands, a bare
+//! nalgebra `gemv` and a bare `discrete::mat_vec` of the state size, and `DiscretePlant`'s
+//! step + output (the plant's `benches/step.rs`).
 //!
 //! Without valgrind it prints the wall time per operation (noisy under load).
 
@@ -17,6 +22,9 @@ use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};
 use rotorhil_plant::controller_spec::ControllerSpec;
+use rotorhil_plant::discrete::{mat_vec, DiscretePlant, PlantState as LinearState};
+use rotorhil_plant::lti::Lti;
+use rotorhil_plant::mechanical::{MechanicalModel, Supports};
 use rotorhil_plant::plant::{Command, Plant, PlantState};
 use rotorhil_plant::rig::Rig;
 use rotorhil_rt::controller_bridge::reference_controller;
@@ -49,6 +57,24 @@ fn measure_plant_sense_step(plant: &Plant, state: &mut PlantState, commands: &[C
     for c in commands {
         black_box(plant.sense(state));
         plant.step(state, black_box(c));
+    }
+}
+
+#[inline(never)]
+fn measure_discrete_step(plant: &DiscretePlant, state: &mut LinearState, u: &DVector<f64>) {
+    let mut y = DVector::zeros(plant.c.nrows());
+    for _ in 0..COUNT {
+        plant.step(state, black_box(u));
+        plant.output(state, &mut y);
+        black_box(&y);
+    }
+}
+
+#[inline(never)]
+fn measure_kernel(a: &DMatrix<f64>, x: &DVector<f64>, out: &mut DVector<f64>) {
+    for _ in 0..COUNT {
+        mat_vec(out.as_mut_slice(), a, black_box(x.as_slice()), None);
+        black_box(&out);
     }
 }
 
@@ -127,6 +153,18 @@ fn main() {
     let mut out = DVector::zeros(n);
     timed(&format!("bare nalgebra gemv {n}x{n}"), || {
         measure_matvec(&a, &x, &mut out)
+    });
+    timed(&format!("bare mat_vec kernel {n}x{n}"), || {
+        measure_kernel(&a, &x, &mut out)
+    });
+    // The step of benches/lockstep.rs and the plant's benches/step.rs: open loop, reduced.
+    let m = MechanicalModel::finite_element(&rig, Supports::Supported, false).expect("model");
+    let linear = DiscretePlant::zoh(&Lti::open_loop(&m, &rig).expect("lti"), speed, 50e-6);
+    let mut linear_state = LinearState::zeros(&linear);
+    linear_state.x[0] = 1e-6;
+    let u = DVector::from_element(linear.gamma.ncols(), 1e-3);
+    timed("DiscretePlant step + output (reduced)", || {
+        measure_discrete_step(&linear, &mut linear_state, &u)
     });
     // Timing by fastest batch (continuing the same levitated run; the plant alone replays the
     // commands of a stretch of the run recorded into `commands`).
