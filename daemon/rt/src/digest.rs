@@ -121,7 +121,7 @@ mod tests {
             coil_current_x_a: (f * 0.01).sin(),
             coil_current_y_a: -f,
             rotor_angle_rad: f * 1e-3,
-            in_contact: k % 3 == 0,
+            in_contact: k.is_multiple_of(3),
             ..SensorReadings::default()
         }
     }
