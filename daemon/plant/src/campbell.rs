@@ -1,6 +1,7 @@
 //! Campbell diagram: whirl frequencies against speed, the 1× line, and the critical speeds
 //! where forward or backward branches cross it.
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::lti::Lti;
@@ -47,31 +48,39 @@ pub struct CampbellOptions {
 /// 1e-6 × the maximum so each mode is already split into its forward and backward branch.
 pub fn campbell(lti: &Lti, options: &CampbellOptions) -> Result<Campbell, ModesError> {
     let points = options.points.max(2);
-    let mut speeds = Vec::with_capacity(points);
+    let speeds: Vec<f64> = (0..points)
+        .map(|k| options.max_speed_rpm * k as f64 / (points - 1) as f64)
+        .collect();
+    // Each speed is one independent eigen-analysis: spread over the cores, gathered in order,
+    // so the diagram is the same bits on any number of threads.
+    let per_speed: Vec<(Vec<f64>, Vec<f64>)> = (0..points)
+        .into_par_iter()
+        .map(|k| {
+            let eval_rpm = if k == 0 {
+                options.max_speed_rpm * 1e-6
+            } else {
+                speeds[k]
+            };
+            let ms = modes_with_planar_threshold(lti, eval_rpm * RAD_PER_S_PER_RPM, 0.0)?;
+            let keep = |w: Whirl| {
+                ms.iter()
+                    .filter(move |m| {
+                        m.whirl == w
+                            && m.frequency_hz > 0.0
+                            && m.frequency_hz <= options.max_frequency_hz
+                            && m.damping_ratio.abs() <= options.max_damping_ratio
+                    })
+                    .map(|m| m.frequency_hz)
+                    .collect::<Vec<f64>>()
+            };
+            Ok((keep(Whirl::Forward), keep(Whirl::Backward)))
+        })
+        .collect::<Result<_, ModesError>>()?;
     let mut forward: Vec<Vec<f64>> = Vec::new();
     let mut backward: Vec<Vec<f64>> = Vec::new();
-    for k in 0..points {
-        let rpm = options.max_speed_rpm * k as f64 / (points - 1) as f64;
-        speeds.push(rpm);
-        let eval_rpm = if k == 0 {
-            options.max_speed_rpm * 1e-6
-        } else {
-            rpm
-        };
-        let ms = modes_with_planar_threshold(lti, eval_rpm * RAD_PER_S_PER_RPM, 0.0)?;
-        let keep = |w: Whirl| {
-            ms.iter()
-                .filter(move |m| {
-                    m.whirl == w
-                        && m.frequency_hz > 0.0
-                        && m.frequency_hz <= options.max_frequency_hz
-                        && m.damping_ratio.abs() <= options.max_damping_ratio
-                })
-                .map(|m| m.frequency_hz)
-                .collect::<Vec<f64>>()
-        };
-        push_branches(&mut forward, keep(Whirl::Forward), k);
-        push_branches(&mut backward, keep(Whirl::Backward), k);
+    for (k, (f, b)) in per_speed.into_iter().enumerate() {
+        push_branches(&mut forward, f, k);
+        push_branches(&mut backward, b, k);
     }
     for branches in [&mut forward, &mut backward] {
         for b in branches.iter_mut() {

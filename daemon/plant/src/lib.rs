@@ -7,13 +7,13 @@
 //! built on it ([`modes`], [`campbell`]). Nothing here reads a clock or does I/O beyond loading
 //! the files it is asked to load.
 
-pub mod balance;
 pub mod beam;
 pub mod bounded_read;
 pub mod bounds;
 pub mod campbell;
 pub mod controller_spec;
 pub mod discrete;
+pub mod eigen;
 pub mod fault;
 pub mod iso;
 pub mod lti;
@@ -22,6 +22,7 @@ pub mod modal;
 pub mod modes;
 pub mod plant;
 pub mod plant_faults;
+pub mod residual;
 pub mod rig;
 pub mod rotor;
 pub mod rotor_file;

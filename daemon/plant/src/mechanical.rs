@@ -10,6 +10,7 @@
 use nalgebra::{DMatrix, DVector, RowDVector};
 
 use crate::modal::{ModalError, PlaneModes};
+use crate::residual::reduced_basis;
 use crate::rig::Rig;
 use crate::rotor::{block_diagonal, Dof, FreeFreeRotor};
 
@@ -181,9 +182,12 @@ impl MechanicalModel {
                 description: format!("FE full order, {} DOF", rotor.dof_count()),
             }
         } else {
-            let k = modes.count_below(spec.reduction.mode_cutoff_hz);
-            let phi = modes.shapes.columns(0, k).into_owned();
-            let w = modes.frequencies_rad_per_s.rows(0, k).into_owned();
+            let kept = modes.count_below(spec.reduction.mode_cutoff_hz);
+            let correction = spec.reduction.static_correction;
+            let basis = reduced_basis(&modes, kept, &attachment_dofs(spec), zeta, correction);
+            let k = kept + basis.residual_count;
+            let phi = basis.shapes;
+            let w = basis.frequencies_rad_per_s;
             let plane_polar = phi.transpose() * &rotor.plane_polar * &phi;
             let h = k;
             let mut g = DMatrix::zeros(2 * h, 2 * h);
@@ -201,20 +205,32 @@ impl MechanicalModel {
             MechanicalModel {
                 gravity_load_per_m_per_s2: gravity,
                 mass: DMatrix::identity(2 * h, 2 * h),
-                damping: block_diagonal(&DMatrix::from_diagonal(&w.map(|w| 2.0 * zeta * w))),
+                damping: block_diagonal(&basis.damping),
                 stiffness: block_diagonal(&DMatrix::from_diagonal(&w.map(|w| w * w))),
                 gyroscopic: g,
                 translation: block_diagonal_rect(&(&select * &phi)),
                 points: Vec::new(),
                 location_points: Vec::new(),
                 rigid_modes: rigid,
-                description: format!(
-                    "FE reduced: {} free-free modes per plane below {} Hz ({} rigid), {} DOF",
-                    k,
-                    spec.reduction.mode_cutoff_hz,
-                    modes.rigid_count,
-                    2 * k
-                ),
+                description: if correction {
+                    format!(
+                        "FE reduced: {} free-free modes per plane below {} Hz ({} rigid) and {} \
+                         residual-flexibility modes, {} DOF",
+                        kept,
+                        spec.reduction.mode_cutoff_hz,
+                        modes.rigid_count,
+                        basis.residual_count,
+                        2 * k
+                    )
+                } else {
+                    format!(
+                        "FE reduced: {} free-free modes per plane below {} Hz ({} rigid), {} DOF",
+                        k,
+                        spec.reduction.mode_cutoff_hz,
+                        modes.rigid_count,
+                        2 * k
+                    )
+                },
             }
         };
         model.points = rig
@@ -340,6 +356,23 @@ impl MechanicalModel {
         }
         Ok(model)
     }
+}
+
+/// One plane's translation DOF of every station where a force acts or a sensor reads (bushing,
+/// disk, AMB sensor, AMB force centre, touchdown), each once: where the residual-flexibility
+/// modes attach.
+fn attachment_dofs(spec: &crate::rig::RigSpec) -> Vec<usize> {
+    let mut stations = vec![
+        spec.bushing.station,
+        spec.unbalance.station,
+        spec.sensors.disk.station,
+        spec.sensors.amb.station,
+        spec.amb.force_station,
+        spec.touchdown.station,
+    ];
+    stations.sort_unstable();
+    stations.dedup();
+    stations.into_iter().map(|s| 2 * (s - 1)).collect()
 }
 
 /// `[[a, 0], [0, a]]` for a rectangular `a`.

@@ -1,13 +1,14 @@
 //! Eigen-analysis of a state-space model: every eigenvalue as a mode with its frequency,
 //! damping, whirl direction and whether it is a rigid-body motion.
 //!
-//! Eigenvalues come from the real Schur form; each mode's eigenvector from one shifted inverse
-//! iteration, from which the whirl direction is read at the rotor's points.
+//! Eigenvalues and eigenvectors come from one balanced real Schur decomposition
+//! ([`crate::eigen`]); the whirl direction and the rigid-body share are read from each mode's
+//! eigenvector at the rotor's points.
 
-use nalgebra::{Complex, DMatrix, DVector, Schur};
+use nalgebra::{Complex, DVector};
 use serde::Serialize;
 
-use crate::balance::balance;
+use crate::eigen::{eigen, EigenError};
 use crate::lti::Lti;
 
 /// Whirl direction of a mode relative to the spin.
@@ -41,10 +42,23 @@ pub struct Mode {
 pub enum ModesError {
     #[error("the eigenvalue iteration did not converge")]
     NoConvergence,
+    #[error("the state matrix has a non-finite entry")]
+    NotFinite,
+}
+
+impl From<EigenError> for ModesError {
+    fn from(e: EigenError) -> Self {
+        match e {
+            EigenError::NoConvergence => ModesError::NoConvergence,
+            EigenError::NotFinite => ModesError::NotFinite,
+        }
+    }
 }
 
 /// Share of kinetic energy in the rigid-body subspace above which a mode counts as rigid.
 const RIGID_SHARE: f64 = 0.99;
+/// A root within this many first-order error bounds (`κ ε ‖A‖`) of 0 is snapped to 0.
+const ZERO_SNAP: f64 = 100.0;
 /// `|r|` below which a mode counts as planar, `r ∈ [−1, 1]` being the whirl ratio.
 const PLANAR_WHIRL_RATIO: f64 = 1e-3;
 
@@ -62,44 +76,46 @@ pub fn modes_with_planar_threshold(
     speed_rad_per_s: f64,
     planar_threshold: f64,
 ) -> Result<Vec<Mode>, ModesError> {
-    let unbalanced = lti.a(speed_rad_per_s);
-    let scale = unbalanced.abs().max().max(1.0);
-    let (a, d) = balance(&unbalanced);
-    let schur = Schur::try_new(a.clone(), f64::EPSILON, 10_000).ok_or(ModesError::NoConvergence)?;
-    let unbalance =
-        |v: Option<DVector<Complex<f64>>>| v.map(|v| DVector::from_fn(v.len(), |i, _| v[i] * d[i]));
-    let eigenvalues = schur.complex_eigenvalues();
+    let a = lti.a(speed_rad_per_s);
+    let decomposition = eigen(&a)?;
+    let eigenvalues = &decomposition.values;
+    let classify = Classifier::new(&lti.mechanical);
+    let vector = |k: usize| decomposition.vectors.column(k).into_owned();
     // A rigid-body mode is a double root at 0 (a Jordan block), which rounding splits into a
-    // pair of size up to ~√(ε‖A‖), real or imaginary. Such roots are snapped to 0 and reported
-    // once per pair, so a free-free rotor shows one zero mode per rigid-body mode.
-    let zero_tolerance = 100.0 * (f64::EPSILON * scale).sqrt();
-    let zero_roots = eigenvalues
-        .iter()
-        .filter(|l| l.norm() < zero_tolerance)
-        .count();
+    // pair, real or imaginary, of size ~√(ε‖A‖). Such roots are snapped to 0 and reported once
+    // per pair, so a free-free rotor shows one zero mode per rigid-body mode. Which roots those
+    // are is decided by each root's own first-order error bound, not by one absolute size: a
+    // root within `ZERO_SNAP × κ × ε‖A‖` of 0 cannot be told from 0 by this decomposition
+    // (a split Jordan block has κ ~ 1/√ε, so its bound is its own size), while a genuine slow
+    // root, such as the free-free rotor's 1 Hz tilt nutation at speed, is well conditioned and
+    // kept however slow it is.
+    let is_zero = |k: usize| {
+        eigenvalues[k].norm()
+            <= ZERO_SNAP * decomposition.condition[k] * decomposition.backward_error
+    };
+    let zero_roots: Vec<usize> = (0..eigenvalues.len()).filter(|&k| is_zero(k)).collect();
     let mut out = Vec::new();
-    for _ in 0..zero_roots.div_ceil(2) {
-        let vector = unbalance(eigenvector(&a, Complex::new(0.0, 0.0)));
-        out.push(describe(
-            lti,
+    for pair in zero_roots.chunks(2) {
+        out.push(classify.describe(
             Complex::new(0.0, 0.0),
-            vector.as_ref(),
+            &vector(pair[0]),
             speed_rad_per_s,
             planar_threshold,
         ));
     }
-    for &lambda in eigenvalues.iter() {
-        if lambda.im < 0.0 || lambda.norm() < zero_tolerance {
+    for (k, &lambda) in eigenvalues.iter().enumerate() {
+        if lambda.im < 0.0 || is_zero(k) {
             continue;
         }
-        let vector = unbalance(eigenvector(&a, lambda));
-        out.push(describe(
-            lti,
-            lambda,
-            vector.as_ref(),
-            speed_rad_per_s,
-            planar_threshold,
-        ));
+        // Likewise a real part within the root's error bound is 0, not a growth: the undamped
+        // tilt nutation of a free-free rotor must not come out "unstable" by rounding.
+        let bound = ZERO_SNAP * decomposition.condition[k] * decomposition.backward_error;
+        let lambda = if lambda.re.abs() <= bound {
+            Complex::new(0.0, lambda.im)
+        } else {
+            lambda
+        };
+        out.push(classify.describe(lambda, &vector(k), speed_rad_per_s, planar_threshold));
     }
     out.sort_by(|p, q| {
         p.frequency_hz
@@ -110,103 +126,91 @@ pub fn modes_with_planar_threshold(
     Ok(out)
 }
 
-fn describe(
-    lti: &Lti,
-    lambda: Complex<f64>,
-    vector: Option<&DVector<Complex<f64>>>,
-    speed: f64,
-    planar: f64,
-) -> Mode {
-    let tau = std::f64::consts::TAU;
-    let magnitude = lambda.norm();
-    let (mut whirl, mut rigid) = (Whirl::None, false);
-    if let Some(v) = vector {
-        let mech = &lti.mechanical;
-        let m = mech.dof_count();
-        let q = v.rows(0, m).into_owned();
-        if lambda.im > 0.0 && speed != 0.0 {
-            whirl = whirl_of(mech, &q, planar);
-        }
-        rigid = rigid_share(mech, &q) >= RIGID_SHARE;
+/// Reads a mode's whirl and rigid-body share from its eigenvector, with the model's real
+/// matrices split once rather than converted to complex per mode.
+struct Classifier<'a> {
+    mech: &'a crate::mechanical::MechanicalModel,
+}
+
+impl<'a> Classifier<'a> {
+    fn new(mech: &'a crate::mechanical::MechanicalModel) -> Self {
+        Classifier { mech }
     }
-    Mode {
-        frequency_hz: lambda.im.abs() / tau,
-        natural_frequency_hz: magnitude / tau,
-        damping_ratio: if magnitude > 0.0 {
-            -lambda.re / magnitude
+
+    fn describe(
+        &self,
+        lambda: Complex<f64>,
+        vector: &DVector<Complex<f64>>,
+        speed: f64,
+        planar: f64,
+    ) -> Mode {
+        let tau = std::f64::consts::TAU;
+        let magnitude = lambda.norm();
+        let m = self.mech.dof_count();
+        let q_re = DVector::from_fn(m, |i, _| vector[i].re);
+        let q_im = DVector::from_fn(m, |i, _| vector[i].im);
+        let whirl = if lambda.im > 0.0 && speed != 0.0 {
+            self.whirl_of(&q_re, &q_im, planar)
         } else {
-            0.0
-        },
-        growth_rate_per_s: lambda.re,
-        whirl,
-        rigid,
-    }
-}
-
-/// Whirl from the translations `X_j`, `Y_j` of every point: with `x = Re(X e^{iωt})`, a forward
-/// (x → y, with the spin) circular orbit has `Y = −iX`, so `r = 2 Σ Im(X̄ Y) / Σ(|X|² + |Y|²)`
-/// is −1 for forward, +1 for backward and 0 for a planar mode.
-fn whirl_of(
-    mech: &crate::mechanical::MechanicalModel,
-    q: &DVector<Complex<f64>>,
-    planar: f64,
-) -> Whirl {
-    let t = mech.translation.map(|v| Complex::new(v, 0.0));
-    let u = t * q;
-    let p = mech.points.len();
-    let (mut cross, mut norm) = (0.0, 0.0);
-    for j in 0..p {
-        let (x, y) = (u[j], u[p + j]);
-        cross += (x.conj() * y).im;
-        norm += x.norm_sqr() + y.norm_sqr();
-    }
-    if norm == 0.0 {
-        return Whirl::None;
-    }
-    let r = 2.0 * cross / norm;
-    if r < -planar {
-        Whirl::Forward
-    } else if r > planar {
-        Whirl::Backward
-    } else {
-        Whirl::None
-    }
-}
-
-/// Kinetic-energy share of `q` in the rigid-body subspace `R` (M-orthonormal):
-/// `‖Rᵀ M q‖² / (qᴴ M q)`.
-fn rigid_share(mech: &crate::mechanical::MechanicalModel, q: &DVector<Complex<f64>>) -> f64 {
-    if mech.rigid_modes.ncols() == 0 {
-        return 0.0;
-    }
-    let mass = mech.mass.map(|v| Complex::new(v, 0.0));
-    let mq = &mass * q;
-    let total = q.dotc(&mq).re;
-    if total <= 0.0 {
-        return 0.0;
-    }
-    let r = mech.rigid_modes.map(|v| Complex::new(v, 0.0));
-    let proj = r.transpose() * mq;
-    proj.norm_squared() / total
-}
-
-/// One shifted inverse iteration `(A − μI) v = v₀` with `μ` a hair off `λ` (relative 1e-9):
-/// it converges to `λ`'s eigenvector in one or two solves because `μ` is so close.
-fn eigenvector(a: &DMatrix<f64>, lambda: Complex<f64>) -> Option<DVector<Complex<f64>>> {
-    let n = a.nrows();
-    let shift = lambda + Complex::new(1.0, 1.0) * (1e-9 * lambda.norm().max(1.0));
-    let m = a.map(|v| Complex::new(v, 0.0)) - DMatrix::<Complex<f64>>::identity(n, n) * shift;
-    let lu = m.lu();
-    let mut v = DVector::from_fn(n, |i, _| {
-        Complex::new(1.0 + (i as f64 * 0.618).fract(), 0.0)
-    });
-    for _ in 0..2 {
-        let w = lu.solve(&v)?;
-        let norm = w.norm();
-        if !norm.is_finite() || norm == 0.0 {
-            return None;
+            Whirl::None
+        };
+        let rigid = self.rigid_share(&q_re, &q_im) >= RIGID_SHARE;
+        Mode {
+            frequency_hz: lambda.im.abs() / tau,
+            natural_frequency_hz: magnitude / tau,
+            damping_ratio: if magnitude > 0.0 {
+                -lambda.re / magnitude
+            } else {
+                0.0
+            },
+            growth_rate_per_s: lambda.re,
+            whirl,
+            rigid,
         }
-        v = w / Complex::new(norm, 0.0);
     }
-    Some(v)
+
+    /// Whirl from the translations `X_j`, `Y_j` of every point: with `x = Re(X e^{iωt})`, a
+    /// forward (x → y, with the spin) circular orbit has `Y = −iX`, so
+    /// `r = 2 Σ Im(X̄ Y) / Σ(|X|² + |Y|²)` is −1 for forward, +1 for backward and 0 for a
+    /// planar mode.
+    fn whirl_of(&self, q_re: &DVector<f64>, q_im: &DVector<f64>, planar: f64) -> Whirl {
+        let t = &self.mech.translation;
+        let (u_re, u_im) = (t * q_re, t * q_im);
+        let p = self.mech.points.len();
+        let (mut cross, mut norm) = (0.0, 0.0);
+        for j in 0..p {
+            let x = Complex::new(u_re[j], u_im[j]);
+            let y = Complex::new(u_re[p + j], u_im[p + j]);
+            cross += (x.conj() * y).im;
+            norm += x.norm_sqr() + y.norm_sqr();
+        }
+        if norm == 0.0 {
+            return Whirl::None;
+        }
+        let r = 2.0 * cross / norm;
+        if r < -planar {
+            Whirl::Forward
+        } else if r > planar {
+            Whirl::Backward
+        } else {
+            Whirl::None
+        }
+    }
+
+    /// Kinetic-energy share of `q` in the rigid-body subspace `R` (M-orthonormal):
+    /// `‖Rᵀ M q‖² / (qᴴ M q)`.
+    fn rigid_share(&self, q_re: &DVector<f64>, q_im: &DVector<f64>) -> f64 {
+        let r = &self.mech.rigid_modes;
+        if r.ncols() == 0 {
+            return 0.0;
+        }
+        let mass = &self.mech.mass;
+        let (mq_re, mq_im) = (mass * q_re, mass * q_im);
+        let total = q_re.dot(&mq_re) + q_im.dot(&mq_im);
+        if total <= 0.0 {
+            return 0.0;
+        }
+        let (p_re, p_im) = (r.tr_mul(&mq_re), r.tr_mul(&mq_im));
+        (p_re.norm_squared() + p_im.norm_squared()) / total
+    }
 }

@@ -71,6 +71,10 @@ pub struct RigSection {
 pub struct Reduction {
     pub mode_cutoff_hz: f64,
     pub full_order: bool,
+    /// Adds residual-flexibility (static-correction) modes at the stations where forces act
+    /// and sensors read to the kept free-free modes (`crate::residual`). Off when absent.
+    #[serde(default)]
+    pub static_correction: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
