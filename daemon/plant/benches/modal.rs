@@ -1,8 +1,9 @@
 //! The modal analyses on the rig's FE model, open loop (bushing + AMB K_x), as the CLI runs
-//! them: `modes` at 2000 rpm, full order and reduced, and a Campbell diagram over N speeds
-//! (0–15 000 rpm, 1000 Hz, ζ ≤ 0.5, the `rotorhil campbell` defaults but for the point count).
+//! them: `modes` at 2000 rpm, full order and reduced, and a Campbell diagram over 300 speeds
+//! (0–15 000 rpm, 1000 Hz, ζ ≤ 0.5: the `rotorhil campbell` defaults).
 //!
-//! `cargo bench -p rotorhil-plant --bench modal`
+//! `cargo bench -p rotorhil-plant --bench modal` (the Campbell runs on every core through rayon;
+//! `RAYON_NUM_THREADS=1` for one thread).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use rotorhil_plant::campbell::{campbell, CampbellOptions, RAD_PER_S_PER_RPM};
@@ -22,7 +23,7 @@ fn bench_modal(c: &mut Criterion) {
         group.bench_function("modes_2000rpm", |b| {
             b.iter(|| modes(black_box(&lti), 2000.0 * RAD_PER_S_PER_RPM).expect("modes"))
         });
-        let points = if full { 30 } else { 300 };
+        let points = 300;
         let options = CampbellOptions {
             max_speed_rpm: 15_000.0,
             points,
