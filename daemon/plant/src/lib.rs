@@ -7,7 +7,6 @@
 //! built on it ([`modes`], [`campbell`]). Nothing here reads a clock or does I/O beyond loading
 //! the files it is asked to load.
 
-pub mod balance;
 pub mod beam;
 pub mod bounded_read;
 pub mod bounds;
@@ -15,6 +14,7 @@ pub mod campbell;
 pub mod controller_spec;
 pub mod discrete;
 pub mod discrete_loop;
+pub mod eigen;
 pub mod fault;
 pub mod iso;
 pub mod loop_campbell;
@@ -24,6 +24,7 @@ pub mod modal;
 pub mod modes;
 pub mod plant;
 pub mod plant_faults;
+pub mod residual;
 pub mod rig;
 pub mod rotor;
 pub mod rotor_file;
