@@ -1,11 +1,15 @@
 //! Campbell diagram: whirl frequencies against speed, the 1× line, and the critical speeds
-//! where forward or backward branches cross it.
+//! where forward or backward branches cross it, with the damping ratio of every branch point.
+//!
+//! [`campbell_of`] takes the modes at a speed from a function, so it serves any loop: the
+//! continuous model ([`campbell`], whose matrix is affine in the speed) and the discrete loop
+//! (`Φ = e^{AT}`, which is not).
 
 use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::lti::Lti;
-use crate::modes::{modes_with_planar_threshold, ModesError, Whirl};
+use crate::modes::{modes_with_planar_threshold, Mode, ModesError, Whirl};
 
 /// Revolutions per minute to rad/s.
 pub const RAD_PER_S_PER_RPM: f64 = std::f64::consts::TAU / 60.0;
@@ -42,18 +46,36 @@ pub struct CampbellOptions {
     pub max_damping_ratio: f64,
 }
 
+/// A Campbell diagram and the damping ratio of each branch point: `forward_damping_ratio[b][i]`
+/// belongs to `forward_hz[b][i]` (NaN, `null` in JSON, where that is NaN).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DampedCampbell {
+    #[serde(flatten)]
+    pub diagram: Campbell,
+    pub forward_damping_ratio: Vec<Vec<f64>>,
+    pub backward_damping_ratio: Vec<Vec<f64>>,
+}
+
 /// Computes the Campbell diagram of `lti` from 0 to `max_speed_rpm`.
-///
-/// At standstill no whirl direction exists; the first point is evaluated at a speed of
-/// 1e-6 × the maximum so each mode is already split into its forward and backward branch.
 pub fn campbell(lti: &Lti, options: &CampbellOptions) -> Result<Campbell, ModesError> {
+    campbell_of(options, |w| modes_with_planar_threshold(lti, w, 0.0)).map(|d| d.diagram)
+}
+
+/// The diagram from 0 to `options.max_speed_rpm`, `modes_at(speed_rad_per_s)` giving the
+/// modes at one speed (classified with a planar threshold of 0, as `campbell` does). At
+/// standstill it is evaluated at 1e-6 × the maximum speed so each mode has its direction.
+///
+/// Each speed is one independent eigen-analysis: the speeds are spread over the cores and
+/// gathered in order, so the diagram is the same bits on any number of threads.
+pub fn campbell_of<E: Send>(
+    options: &CampbellOptions,
+    modes_at: impl Fn(f64) -> Result<Vec<Mode>, E> + Sync,
+) -> Result<DampedCampbell, E> {
     let points = options.points.max(2);
     let speeds: Vec<f64> = (0..points)
         .map(|k| options.max_speed_rpm * k as f64 / (points - 1) as f64)
         .collect();
-    // Each speed is one independent eigen-analysis: spread over the cores, gathered in order,
-    // so the diagram is the same bits on any number of threads.
-    let per_speed: Vec<(Vec<f64>, Vec<f64>)> = (0..points)
+    let per_speed: Vec<(Vec<(f64, f64)>, Vec<(f64, f64)>)> = (0..points)
         .into_par_iter()
         .map(|k| {
             let eval_rpm = if k == 0 {
@@ -61,37 +83,38 @@ pub fn campbell(lti: &Lti, options: &CampbellOptions) -> Result<Campbell, ModesE
             } else {
                 speeds[k]
             };
-            let ms = modes_with_planar_threshold(lti, eval_rpm * RAD_PER_S_PER_RPM, 0.0)?;
+            let ms = modes_at(eval_rpm * RAD_PER_S_PER_RPM)?;
             let keep = |w: Whirl| {
                 ms.iter()
-                    .filter(move |m| {
+                    .filter(|m| {
                         m.whirl == w
                             && m.frequency_hz > 0.0
                             && m.frequency_hz <= options.max_frequency_hz
                             && m.damping_ratio.abs() <= options.max_damping_ratio
                     })
-                    .map(|m| m.frequency_hz)
-                    .collect::<Vec<f64>>()
+                    .map(|m| (m.frequency_hz, m.damping_ratio))
+                    .collect::<Vec<_>>()
             };
             Ok((keep(Whirl::Forward), keep(Whirl::Backward)))
         })
-        .collect::<Result<_, ModesError>>()?;
-    let mut forward: Vec<Vec<f64>> = Vec::new();
-    let mut backward: Vec<Vec<f64>> = Vec::new();
+        .collect::<Result<_, E>>()?;
+    let mut forward: Branches = Vec::new();
+    let mut backward: Branches = Vec::new();
     for (k, (f, b)) in per_speed.into_iter().enumerate() {
         push_branches(&mut forward, f, k);
         push_branches(&mut backward, b, k);
     }
     for branches in [&mut forward, &mut backward] {
         for b in branches.iter_mut() {
-            b.resize(points, f64::NAN);
+            b.resize(points, (f64::NAN, f64::NAN));
         }
     }
     let mut critical = Vec::new();
     for (whirl, branches) in [(Whirl::Forward, &forward), (Whirl::Backward, &backward)] {
-        for (branch, f) in branches.iter().enumerate() {
+        for (branch, b) in branches.iter().enumerate() {
+            let f: Vec<f64> = b.iter().map(|p| p.0).collect();
             critical.extend(
-                crossings(&speeds, f)
+                crossings(&speeds, &f)
                     .into_iter()
                     .map(|(speed_rpm, frequency_hz)| CriticalSpeed {
                         whirl,
@@ -103,24 +126,39 @@ pub fn campbell(lti: &Lti, options: &CampbellOptions) -> Result<Campbell, ModesE
         }
     }
     critical.sort_by(|a, b| a.speed_rpm.total_cmp(&b.speed_rpm));
-    Ok(Campbell {
-        speeds_rpm: speeds,
-        forward_hz: forward,
-        backward_hz: backward,
-        critical_speeds: critical,
+    let split = |branches: &Branches, part: fn(&(f64, f64)) -> f64| -> Vec<Vec<f64>> {
+        branches
+            .iter()
+            .map(|b| b.iter().map(part).collect())
+            .collect()
+    };
+    Ok(DampedCampbell {
+        diagram: Campbell {
+            speeds_rpm: speeds,
+            forward_hz: split(&forward, |p| p.0),
+            backward_hz: split(&backward, |p| p.0),
+            critical_speeds: critical,
+        },
+        forward_damping_ratio: split(&forward, |p| p.1),
+        backward_damping_ratio: split(&backward, |p| p.1),
     })
 }
 
-/// Appends this speed's sorted frequencies to the branches, opening new ones (NaN-padded).
-fn push_branches(branches: &mut Vec<Vec<f64>>, mut freqs: Vec<f64>, k: usize) {
-    freqs.sort_by(f64::total_cmp);
-    for (i, f) in freqs.into_iter().enumerate() {
+/// Per branch, `(frequency_hz, damping_ratio)` at each speed.
+type Branches = Vec<Vec<(f64, f64)>>;
+
+/// Appends this speed's modes, sorted by frequency, to the branches, opening new ones
+/// (NaN-padded).
+fn push_branches(branches: &mut Branches, mut modes: Vec<(f64, f64)>, k: usize) {
+    modes.sort_by(|p, q| p.0.total_cmp(&q.0));
+    let nan = (f64::NAN, f64::NAN);
+    for (i, m) in modes.into_iter().enumerate() {
         if i == branches.len() {
-            branches.push(vec![f64::NAN; k]);
+            branches.push(vec![nan; k]);
         }
         let b = &mut branches[i];
-        b.resize(k, f64::NAN);
-        b.push(f);
+        b.resize(k, nan);
+        b.push(m);
     }
 }
 
@@ -137,4 +175,48 @@ fn crossings(speeds_rpm: &[f64], f_hz: &[f64]) -> Vec<(f64, f64)> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::controller_spec::ControllerSpec;
+    use crate::mechanical::{MechanicalModel, Supports};
+    use crate::rig::Rig;
+
+    #[test]
+    fn the_damping_ratio_of_each_branch_point_is_that_of_its_mode() {
+        let rig = Rig::builtin().expect("rig");
+        let mech = MechanicalModel::finite_element(&rig, Supports::Supported, false).expect("fe");
+        let spec = ControllerSpec::resolve("B").expect("B");
+        let lti = Lti::closed_loop(&mech, &rig, &spec).expect("closed loop");
+        let options = CampbellOptions {
+            max_speed_rpm: 15_000.0,
+            points: 12,
+            max_frequency_hz: 1000.0,
+            max_damping_ratio: 0.5,
+        };
+        let damped = campbell_of(&options, |w| modes_with_planar_threshold(&lti, w, 0.0))
+            .expect("campbell_of");
+        // `campbell` is the same diagram without the damping.
+        assert_eq!(
+            serde_json::to_string(&damped.diagram).expect("json"),
+            serde_json::to_string(&campbell(&lti, &options).expect("campbell")).expect("json")
+        );
+        assert!(!damped.diagram.critical_speeds.is_empty());
+        // Each damping ratio is the one of the mode at that frequency.
+        let rpm = damped.diagram.speeds_rpm[5];
+        let ms = modes_with_planar_threshold(&lti, rpm * RAD_PER_S_PER_RPM, 0.0).expect("modes");
+        for (b, f) in damped.diagram.forward_hz.iter().enumerate() {
+            if f[5].is_nan() {
+                continue;
+            }
+            let m = ms
+                .iter()
+                .find(|m| m.whirl == Whirl::Forward && m.frequency_hz == f[5])
+                .expect("the branch's mode");
+            assert_eq!(damped.forward_damping_ratio[b][5], m.damping_ratio);
+            assert!(m.damping_ratio > 0.0 && m.damping_ratio <= 0.5);
+        }
+    }
 }

@@ -17,7 +17,6 @@ pub mod discrete_loop;
 pub mod eigen;
 pub mod fault;
 pub mod iso;
-pub mod loop_campbell;
 pub mod lti;
 pub mod mechanical;
 pub mod modal;

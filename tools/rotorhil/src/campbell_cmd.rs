@@ -4,8 +4,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use clap::Args;
-use rotorhil_plant::campbell::CampbellOptions;
-use rotorhil_plant::loop_campbell::{campbell_of, DampedCampbell};
+use rotorhil_plant::campbell::{campbell_of, CampbellOptions, DampedCampbell};
 use rotorhil_plant::modes::{modes_with_planar_threshold, Mode, Whirl};
 use serde::Serialize;
 
