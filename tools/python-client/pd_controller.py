@@ -84,6 +84,14 @@ class PdAxis:
         return max(-self.limit, min(self.limit, current))
 
 
+def _wait_spec(spec: str) -> rh.Wait:
+    """``--wait``: the client's mirror of the one wait-spec parser."""
+    try:
+        return rh.parse_wait(spec)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from e
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         description="A discrete PD on the AMB sensor, as an external controller of rotorhild "
@@ -145,8 +153,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="give up when no frame comes for this long (s; default %(default)s)",
     )
     p.add_argument(
-        "--busy-poll", action="store_true", help="spin instead of blocking on the sensor event"
+        "--wait",
+        default="hybrid",
+        type=_wait_spec,
+        help="how to wait for a frame: block, spin, or hybrid[:<N>us] (spin up to N us, default "
+        "200, then block on the sensor event; default %(default)s); see docs/protocol.md",
     )
+    # Deprecated: --wait spin (kept so existing scripts run).
+    p.add_argument("--busy-poll", action="store_true", help=argparse.SUPPRESS)
     return p.parse_args(argv)
 
 
@@ -180,14 +194,20 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         client = rh.ControllerClient(
-            rig=args.rig, prefix=args.prefix, name="rotorhil-pd-py", busy_poll=args.busy_poll
+            rig=args.rig,
+            prefix=args.prefix,
+            name="rotorhil-pd-py",
+            wait="spin" if args.busy_poll else str(args.wait),
         )
     except rh.ClientError as e:
         print(f"pd_controller: error: {e}", file=sys.stderr)
         return 1
     with client:
         # Scripts and tests may start the daemon once this line is out.
-        print(f"pd_controller: ready on rotorhil/{args.rig} (prefix {args.prefix})", file=sys.stderr)
+        print(
+            f"pd_controller: ready on rotorhil/{args.rig} (prefix {args.prefix}, wait {client.wait})",
+            file=sys.stderr,
+        )
         start = time.monotonic()
         try:
             stats = rh.run_controller(client, control, args.timeout, args.steps, reset)

@@ -10,7 +10,8 @@ Rust ``rotorhil_iceoryx2::ControllerClient``:
   of ``plugins/protocol/src/lib.rs`` and whose ``type_name()`` is the Rust ``#[type_name]``
   (iceoryx2 refuses to connect ports whose payload type names, sizes or alignments differ);
 - :class:`ControllerClient`, which opens the four services with the daemon's settings, waits
-  for the next frame (blocking on the event listener, or busy-polling), and sends commands;
+  for the next frame by a wait mode (:func:`parse_wait`: ``block`` on the event listener,
+  ``spin`` polling, or ``hybrid``, spin then block, the default), and sends commands;
 - :func:`run_controller`, the loop every controller needs: answer each frame once, in step
   order, and stop on the daemon's ``STATUS_FINAL`` frame.
 
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
+import os
 import sys
 import time
 from typing import Callable, Optional, Tuple
@@ -164,6 +166,108 @@ class ClientError(RuntimeError):
     """Opening the services, receiving or sending failed."""
 
 
+#: The spin budget of ``hybrid`` without a number (ns): ``WaitMode::DEFAULT_SPIN_NS`` of
+#: ``plugins/protocol/src/wait.rs``.
+DEFAULT_SPIN_NS = 200_000
+#: The largest ``hybrid:<N>us`` budget (µs): ``WaitMode::MAX_SPIN_US``.
+MAX_SPIN_US = 1_000_000
+#: How long a hybrid wait polls flat out before it yields between polls (ns):
+#: ``YIELD_AFTER_NS`` of ``plugins/protocol/src/wait.rs``.
+YIELD_AFTER_NS = 5_000
+#: The specs :func:`parse_wait` takes.
+WAIT_SYNTAX = "block, spin, hybrid or hybrid:<N>us"
+
+
+@dataclasses.dataclass(frozen=True)
+class Wait:
+    """How :meth:`ControllerClient.next_frame` waits: ``mode`` is ``"block"`` (on the
+    ``sensors-ready`` listener at once), ``"spin"`` (poll, never block: a busy core) or
+    ``"hybrid"`` (poll for ``spin_ns``, then block). See ``docs/protocol.md``, "Waiting"."""
+
+    mode: str
+    spin_ns: int = 0
+
+    def phase_at(self, waited_ns: int) -> str:
+        """What a wait that has gone on for ``waited_ns`` does before its next poll: ``"spin"``,
+        ``"yield"`` or ``"block"`` (``WaitMode::phase_at``: hybrid spins for
+        :data:`YIELD_AFTER_NS`, then yields between polls until its budget, then blocks)."""
+        if self.mode != "hybrid":
+            return self.mode
+        if waited_ns >= self.spin_ns:
+            return "block"
+        return "spin" if waited_ns < YIELD_AFTER_NS else "yield"
+
+    def spins_at(self, waited_ns: int) -> bool:
+        """Whether a wait that has gone on for ``waited_ns`` still polls without blocking."""
+        return self.phase_at(waited_ns) != "block"
+
+    def __str__(self) -> str:
+        return f"hybrid:{self.spin_ns // 1000}us" if self.mode == "hybrid" else self.mode
+
+
+def parse_wait(spec: str) -> Wait:
+    """Parses a wait spec exactly as ``WaitMode::parse`` of ``plugins/protocol/src/wait.rs``
+    does (the one parser of the daemon, ``rotorhil-ctrl`` and the C client; a test checks
+    that this one agrees): ``block``, ``spin``, ``hybrid`` (the default budget) or
+    ``hybrid:<N>us`` (N whole µs from 1 to :data:`MAX_SPIN_US`), case-insensitive, blanks
+    around the parts allowed. Raises :class:`ValueError` naming the spec."""
+    head = f"wait mode {_rust_debug(spec)}: "
+    s = spec.strip(_RUST_WHITESPACE)
+    low = s.lower() if s.isascii() else None
+    if low in ("block", "spin"):
+        return Wait(low)
+    if low == "hybrid":
+        return Wait("hybrid", DEFAULT_SPIN_NS)
+    if not (s[:7].isascii() and s[:7].lower() == "hybrid:"):
+        raise ValueError(head + "expected " + WAIT_SYNTAX)
+    budget = s[7:].strip(_RUST_WHITESPACE)
+    if budget[-2:].isascii() and budget[-2:].lower() == "us" and len(budget) >= 2:
+        number = budget[:-2]
+    elif budget.endswith("µs"):
+        number = budget[: -len("µs")]
+    else:
+        raise ValueError(head + "the spin budget is in µs, e.g. hybrid:200us")
+    number = number.strip(_RUST_WHITESPACE)
+    # Rust's u64 parse: ASCII digits with an optional '+', no blanks, no underscores.
+    digits = number[1:] if number.startswith("+") else number
+    if not (digits.isascii() and digits.isdigit()) or int(digits) >= 2**64:
+        raise ValueError(head + "the spin budget is a whole number of µs, e.g. hybrid:200us")
+    us = int(digits)
+    if not 1 <= us <= MAX_SPIN_US:
+        raise ValueError(
+            head + f"the spin budget is from 1 to {MAX_SPIN_US} µs (0 is `block`)"
+        )
+    return Wait("hybrid", us * 1000)
+
+
+#: What Rust's ``str::trim`` strips: Unicode White_Space.
+_RUST_WHITESPACE = (
+    "\t\n\x0b\x0c\r \x85\xa0\u1680\u2000\u2001\u2002\u2003\u2004\u2005\u2006"
+    "\u2007\u2008\u2009\u200a\u2028\u2029\u202f\u205f\u3000"
+)
+
+
+def _rust_debug(spec: str) -> str:
+    """The spec quoted as Rust's ``{:?}`` shows a plain string (for the same messages)."""
+    out = []
+    for ch in spec:
+        if ch in ('"', "\\"):
+            out.append("\\" + ch)
+        elif ch == "\t":
+            out.append("\\t")
+        elif ch == "\n":
+            out.append("\\n")
+        elif ch == "\r":
+            out.append("\\r")
+        elif ch == "\0":
+            out.append("\\0")
+        elif not ch.isprintable():
+            out.append(f"\\u{{{ord(ch):x}}}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
 def service_name(rig: str, leaf: str) -> str:
     """The service ``rotorhil/<rig>/<leaf>``."""
     return f"rotorhil/{rig}/{leaf}"
@@ -204,10 +308,12 @@ class ControllerClient:
         prefix: str = DEFAULT_PREFIX,
         name: str = "rotorhil-py",
         busy_poll: bool = False,
+        wait: str = "hybrid",
     ) -> None:
         self.rig = rig
         self.prefix = prefix
-        self.busy_poll = busy_poll
+        #: How :meth:`next_frame` waits (``busy_poll=True``, deprecated, is ``wait="spin"``).
+        self.wait = parse_wait("spin" if busy_poll else wait)
         #: Frames of another protocol version, dropped.
         self.wrong_version = 0
         #: Real-time frames passed over because a newer one was queued.
@@ -334,19 +440,26 @@ class ControllerClient:
                 newest = frame
 
     def next_frame(self, timeout_s: float) -> Optional[SensorFrame]:
-        """The next sensor frame to answer, waiting up to ``timeout_s``: blocking on the
-        ``sensors-ready`` listener, or spinning with ``busy_poll``. ``None`` when none came.
-        Lockstep frames come in order; behind real time, the newest one (see ``skipped``)."""
-        deadline = time.monotonic() + timeout_s
+        """The next sensor frame to answer, waiting up to ``timeout_s`` by :attr:`wait`:
+        polling the subscriber for the spin budget, then blocking on the ``sensors-ready``
+        listener. ``None`` when none came. Lockstep frames come in order; behind real time, the
+        newest one (see ``skipped``)."""
+        start = time.monotonic_ns()
+        timeout_ns = int(timeout_s * 1e9)
         while True:
             frame = self._newest_frame()
             if frame is not None:
                 return frame
-            left = deadline - time.monotonic()
-            if left <= 0.0:
+            waited = time.monotonic_ns() - start
+            if waited >= timeout_ns:
                 return None
-            if self.busy_poll:
+            phase = self.wait.phase_at(waited)
+            if phase == "spin":
                 continue
+            if phase == "yield":
+                os.sched_yield()  # a daemon on this CPU gets to run at once
+                continue
+            left = (timeout_ns - waited) * 1e-9
             try:
                 # Wakes on any notification; the activations themselves are not needed (the
                 # subscriber is drained above), and stale ones only cost one empty receive.

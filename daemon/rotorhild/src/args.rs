@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::{Parser, ValueEnum};
+use rotorhil_iceoryx2::WaitMode;
 use rotorhil_rt::cli_values::{number_in, seconds_in};
 
 /// How the loop is paced.
@@ -75,6 +76,11 @@ fn parse_steps(s: &str) -> Result<u64, String> {
 /// Every float-seconds flag goes through one checked parser (see `rotorhil_rt::cli_values`).
 fn wait_timeout_s(s: &str) -> Result<f64, String> {
     seconds_in(s, 0.000_1..=86_400.0)
+}
+
+/// `--wait`: the one wait-spec parser of every end (`rotorhil_protocol::wait`).
+fn wait_mode(s: &str) -> Result<WaitMode, String> {
+    WaitMode::parse(s).map_err(|e| e.to_string())
 }
 
 /// At least 1 ms: a zero wait would never look for the controller at all (and over CAN it is
@@ -171,8 +177,14 @@ pub struct Args {
     /// iceoryx2 prefix: daemon and controllers must use the same; parallel runs use their own.
     #[arg(long, default_value = "rotorhil")]
     pub iceoryx2_prefix: String,
-    /// Spin on the command stream instead of blocking on its event (lockstep, external).
-    #[arg(long)]
+    /// How a lockstep wait for an external controller's answer waits: block (on the event, or
+    /// poll(2) on CAN), spin (poll, a busy core), hybrid (spin up to the default 200 µs, then
+    /// block) or hybrid:<N>us. A lost or gone controller is never spun for. See
+    /// docs/protocol.md, "Waiting".
+    #[arg(long, value_name = "MODE", default_value_t = WaitMode::DEFAULT, value_parser = wait_mode)]
+    pub wait: WaitMode,
+    /// Deprecated: `--wait spin` (kept so existing scripts run).
+    #[arg(long, hide = true, conflicts_with = "wait")]
     pub busy_poll: bool,
     /// Lockstep: stop waiting for an external controller's answer after this long (s); the
     /// step goes on with the last good command and the answer counts late.
@@ -214,4 +226,15 @@ pub struct Args {
     /// the recorded sensor stream bit for bit; exits non-zero at the first difference.
     #[arg(long, value_name = "FILE")]
     pub replay: Option<PathBuf>,
+}
+
+impl Args {
+    /// The transport's wait: `--wait`, or `spin` for the deprecated `--busy-poll`.
+    pub fn wait_mode(&self) -> WaitMode {
+        if self.busy_poll {
+            WaitMode::Spin
+        } else {
+            self.wait
+        }
+    }
 }

@@ -141,7 +141,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
                 prefix: args.iceoryx2_prefix.clone(),
             };
             let mut t =
-                DaemonTransport::open(&endpoint, args.busy_poll, duration_s(args.wait_timeout_s))
+                DaemonTransport::open(&endpoint, args.wait_mode(), duration_s(args.wait_timeout_s))
                     .context("opening the iceoryx2 transport")?;
             t.set_lockstep(args.mode == Mode::Lockstep);
             t.set_reconnect_timeout(duration_s(args.connect_timeout_s));
@@ -401,6 +401,7 @@ fn can_source(args: &Args, spec: &str, rig: &Rig) -> anyhow::Result<(Source, Str
         eprintln!("rotorhild: warning: {w}");
     }
     t.set_reconnect_timeout(duration_s(args.connect_timeout_s));
+    t.set_wait_mode(args.wait_mode());
     Ok((Source::Can(t), description))
 }
 

@@ -9,7 +9,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use rotorhil_protocol::{
-    CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL, STATUS_LOCKSTEP,
+    CommandFrame, SensorFrame, WaitMode, WaitPhase, PROTOCOL_VERSION, STATUS_FINAL, STATUS_LOCKSTEP,
 };
 
 use crate::{iox, node, Endpoint, OpenError, Services};
@@ -42,7 +42,7 @@ pub struct ControllerClient {
     commands: Publisher<ipc::Service, CommandFrame, ()>,
     sensors_ready: Listener<ipc::Service>,
     commands_ready: Notifier<ipc::Service>,
-    busy_poll: bool,
+    wait_mode: WaitMode,
     /// Frames of another protocol version, dropped.
     pub wrong_version: u64,
     /// Real-time frames passed over because a newer one was already queued.
@@ -53,8 +53,9 @@ pub struct ControllerClient {
 }
 
 impl ControllerClient {
-    /// Opens (or creates, if the daemon is not up yet) the services of `endpoint`.
-    pub fn open(endpoint: &Endpoint, name: &str, busy_poll: bool) -> Result<Self, ClientError> {
+    /// Opens (or creates, if the daemon is not up yet) the services of `endpoint`; `wait_mode`
+    /// says how [`Self::next_frame`] waits.
+    pub fn open(endpoint: &Endpoint, name: &str, wait_mode: WaitMode) -> Result<Self, ClientError> {
         let node = node(endpoint, name)?;
         let services = Services::open(&node, endpoint)?;
         let sensors = services
@@ -93,7 +94,7 @@ impl ControllerClient {
             commands,
             sensors_ready,
             commands_ready,
-            busy_poll,
+            wait_mode,
             wrong_version: 0,
             skipped: 0,
             held: None,
@@ -110,8 +111,9 @@ impl ControllerClient {
                 >= 1
     }
 
-    /// The next sensor frame, waiting up to `timeout` (blocking on the event, or spinning with
-    /// `busy_poll`); `None` when none came. Lockstep frames ([`STATUS_LOCKSTEP`]) come in order,
+    /// The next sensor frame, waiting up to `timeout` by the client's [`WaitMode`] (polling the
+    /// subscriber for the spin budget, blocking on the `sensors-ready` event after it); `None`
+    /// when none came. Lockstep frames ([`STATUS_LOCKSTEP`]) come in order,
     /// every one; of real-time frames only the newest queued one (the others are counted in
     /// `skipped`): a controller behind real time answers the frame its answer can still serve.
     pub fn next_frame(&mut self, timeout: Duration) -> Result<Option<SensorFrame>, ClientError> {
@@ -152,14 +154,26 @@ impl ControllerClient {
             if left.is_zero() {
                 return Ok(None);
             }
-            if self.busy_poll {
+            let waited_ns = u64::try_from(start.elapsed().as_nanos()).unwrap_or(u64::MAX);
+            let phase = self.wait_mode.phase_at(waited_ns);
+            if phase == WaitPhase::Spin {
                 std::hint::spin_loop();
+            } else if phase == WaitPhase::Yield {
+                // A daemon on this CPU gets to run at once.
+                std::thread::yield_now();
             } else {
+                // The first block after a spin may return at once (notifications the spin did
+                // not consume); the next one then waits.
                 let _ = self
                     .sensors_ready
                     .timed_wait(|_| {}, left.min(Duration::from_millis(10)));
             }
         }
+    }
+
+    /// How [`Self::next_frame`] waits.
+    pub fn wait_mode(&self) -> WaitMode {
+        self.wait_mode
     }
 
     /// Sends a command frame as it is (any version: for tests of the daemon's checks).

@@ -12,7 +12,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use rotorhil_plant::plant::{Command, SensorReadings};
 use rotorhil_protocol::{
-    CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL, STATUS_LOCKSTEP,
+    CommandFrame, SensorFrame, WaitMode, WaitPhase, PROTOCOL_VERSION, STATUS_FINAL, STATUS_LOCKSTEP,
 };
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::CommandSource;
@@ -42,11 +42,19 @@ pub struct TransportCounters {
     /// The most command publishers seen at once (1: one controller; more: see the policy in
     /// `docs/protocol.md`, the first valid answer of each step wins).
     pub max_command_publishers: u64,
+    /// Lockstep waits for a live controller that went on past the spin budget and blocked on
+    /// the `commands-ready` event (all of them with `--wait block`, none with `spin`): how
+    /// often a hybrid wait gave the CPU back.
+    pub waits_blocked: u64,
 }
 
 /// Re-offer the awaited frames this often while a lockstep wait goes on: a controller that
 /// subscribed after they were published (history 0) gets them within this time.
 const REOFFER_EVERY: Duration = Duration::from_millis(10);
+
+/// The longest one block on `commands-ready` while a live controller's answer is awaited: the
+/// wait wakes this often to check its deadline, the stop flag and the re-offer period.
+const LIVE_BLOCK_SLICE: Duration = Duration::from_millis(1);
 
 /// Steps between two checks of the number of command publishers outside a wait.
 const PUBLISHER_CHECK_EVERY_STEPS: u64 = 1024;
@@ -71,7 +79,8 @@ pub struct DaemonTransport {
     commands: Subscriber<ipc::Service, CommandFrame, ()>,
     sensors_ready: Notifier<ipc::Service>,
     commands_ready: Listener<ipc::Service>,
-    busy_poll: bool,
+    /// How a wait for a live controller's answer waits (`--wait`).
+    wait_mode: WaitMode,
     /// The lockstep wait rule, shared with the CAN transport.
     wait: PeerWait,
     /// A stop signal ends the waits (see [`Self::set_stop_flag`]).
@@ -96,11 +105,13 @@ pub struct DaemonTransport {
 
 impl DaemonTransport {
     /// Creates (or opens) the services of `endpoint`. `wait_timeout` bounds one lockstep wait
-    /// (and is the reconnect budget until [`Self::set_reconnect_timeout`]); `busy_poll` spins
-    /// instead of blocking on the event while the controller is live. Refuses to start when another daemon publishes on the same prefix and rig.
+    /// (and is the reconnect budget until [`Self::set_reconnect_timeout`]); `wait_mode` says how
+    /// a wait for a live controller waits (a lost or gone one is never spun for: see
+    /// [`rotorhil_rt::peer_wait`]). Refuses to start when another daemon publishes on the same
+    /// prefix and rig.
     pub fn open(
         endpoint: &Endpoint,
-        busy_poll: bool,
+        wait_mode: WaitMode,
         wait_timeout: Duration,
     ) -> Result<Self, OpenError> {
         let node = node(endpoint, "rotorhild")?;
@@ -147,7 +158,7 @@ impl DaemonTransport {
             commands,
             sensors_ready,
             commands_ready,
-            busy_poll,
+            wait_mode,
             wait: PeerWait::new(wait_timeout, wait_timeout),
             stop: StopWait::default(),
             lockstep: false,
@@ -336,6 +347,7 @@ impl CommandSource for DaemonTransport {
     fn await_answer(&mut self, step: u64, sink: &mut CommandSink) {
         let mut start = Instant::now();
         let mut reoffered = start;
+        let mut blocked = false;
         loop {
             let was = self.wait.peer;
             self.drain(sink);
@@ -367,12 +379,22 @@ impl CommandSource for DaemonTransport {
                     self.reoffer(step, newest);
                 }
             }
-            match self.wait.poll_pause() {
-                None if self.busy_poll => std::hint::spin_loop(),
-                // Blocks until a controller notifies (or the pause ends): no spinning while
-                // a lost controller is held for.
-                pause => {
-                    let pause = pause.unwrap_or(Duration::from_millis(1));
+            let waited_ns = u64::try_from(now.duration_since(start).as_nanos()).unwrap_or(u64::MAX);
+            match (self.wait.poll_pause(), self.wait_mode.phase_at(waited_ns)) {
+                // A live controller within the spin budget: poll again at once, or after
+                // yielding the CPU (a controller on this CPU then runs at once).
+                (None, WaitPhase::Spin) => std::hint::spin_loop(),
+                (None, WaitPhase::Yield) => std::thread::yield_now(),
+                // Blocks until a controller notifies (or the pause ends): past the budget, and
+                // always while a lost controller is held for (never spun for). The first
+                // block after a spin may return at once (notifications the spin did not
+                // consume); the poll above then finds nothing and the next one blocks.
+                (pause, _) => {
+                    if pause.is_none() && !blocked {
+                        blocked = true;
+                        self.counters.waits_blocked += 1;
+                    }
+                    let pause = pause.unwrap_or(LIVE_BLOCK_SLICE);
                     let _ = self.commands_ready.timed_wait(|_| {}, pause);
                 }
             }

@@ -11,7 +11,11 @@
 //!   valid answer of each step).
 //! - `rotorhil/<rig>/sensors-ready` and `rotorhil/<rig>/commands-ready`: events. Each side
 //!   notifies after publishing, so the other can block on a listener (or a WaitSet it attaches
-//!   the listener to) instead of spinning; `busy_poll` spins instead, for the lowest latency.
+//!   the listener to) instead of spinning. Each end waits by a [`WaitMode`]: `block`, `spin`,
+//!   or `hybrid` (spin for a budget, then block; the lockstep default). A notification costs a
+//!   system call only when the listener has consumed the previous one (iceoryx2 keeps a
+//!   notified state in shared memory), so while both ends spin, notifying is an atomic
+//!   operation, and a hybrid end that blocks is still woken.
 //!
 //! Every process uses the configuration built by [`config`] (a per-run prefix isolates
 //! parallel runs and tests) and cleans up the resources of crashed nodes when it starts.
@@ -23,8 +27,8 @@ mod foreign_files;
 pub use client::{AnswerTracker, ClientError, ControllerClient, FrameKind};
 pub use daemon::{DaemonTransport, TransportCounters};
 pub use rotorhil_protocol::{
-    CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_AMB_ENABLED, STATUS_FINAL,
-    STATUS_IN_CONTACT, STATUS_LOCKSTEP,
+    CommandFrame, SensorFrame, WaitMode, WaitPhase, WaitSpecError, PROTOCOL_VERSION,
+    STATUS_AMB_ENABLED, STATUS_FINAL, STATUS_IN_CONTACT, STATUS_LOCKSTEP,
 };
 
 use iceoryx2::prelude::*;

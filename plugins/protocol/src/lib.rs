@@ -29,6 +29,9 @@ use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 pub mod can;
+pub mod wait;
+
+pub use wait::{WaitMode, WaitPhase, WaitSpecError, WaitSpecProblem};
 
 /// Version of both frames; a frame of another version is rejected.
 pub const PROTOCOL_VERSION: u16 = 1;

@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 
 use rotorhil_plant::plant::SensorReadings;
 use rotorhil_protocol::can::{self, CanPayload, Hello, PackedSample, MAX_PACKED_SAMPLES};
-use rotorhil_protocol::{CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL};
+use rotorhil_protocol::{CommandFrame, SensorFrame, WaitMode, PROTOCOL_VERSION, STATUS_FINAL};
 use rotorhil_rt::command_check::{CommandSink, SLOTS};
 use rotorhil_rt::lockstep::CommandSource;
 use socketcan::id::FdFlags;
@@ -123,6 +123,9 @@ pub struct CanCounters {
     pub reoffers: u64,
     /// HELLO frames sent before the first step (not in `frames_sent`).
     pub hellos_sent: u64,
+    /// Waits that went on past the spin budget and blocked on the socket (the daemon's
+    /// lockstep waits for a live controller; the controller's waits for a frame).
+    pub waits_blocked: u64,
 }
 
 fn open(iface: &str, ids: &[u16]) -> Result<CanFdSocket, CanError> {
@@ -233,6 +236,10 @@ pub struct DaemonCan {
     warnings: Vec<String>,
     /// A stop signal ends the waits (see [`Self::set_stop_flag`]).
     stop: StopWait,
+    /// How a wait for a live controller's answer waits ([`Self::set_wait_mode`]).
+    wait_mode: WaitMode,
+    /// A frame a blocking wait read, handled before the socket is read again.
+    woke_by: Option<CanAnyFrame>,
     pub counters: CanCounters,
 }
 
@@ -265,8 +272,17 @@ impl DaemonCan {
             answers: AnswerLog::default(),
             warnings: Vec::new(),
             stop: StopWait::default(),
+            wait_mode: WaitMode::DEFAULT,
+            woke_by: None,
             counters: CanCounters::default(),
         })
+    }
+
+    /// How a lockstep wait for a live controller waits (`--wait`; default hybrid): yielding
+    /// reads for the spin budget, then `poll(2)` on the socket. A lost or gone controller is
+    /// never spun for.
+    pub fn set_wait_mode(&mut self, mode: WaitMode) {
+        self.wait_mode = mode;
     }
 
     /// Parses `spec` (`IFACE[,classic|,packed=N][,divider=N]`, see [`CanSpec::parse`]) and opens
@@ -376,7 +392,10 @@ impl DaemonCan {
     /// The next received data frame (FD?, standard id, data, length); error frames counted.
     fn read(&mut self) -> Option<(bool, Option<u16>, [u8; 64], usize)> {
         loop {
-            let frame = self.socket.read_frame().ok()?;
+            let frame = match self.woke_by.take() {
+                Some(f) => f,
+                None => self.socket.read_frame().ok()?,
+            };
             self.counters.frames_received += 1;
             if matches!(frame, CanAnyFrame::Error(_)) {
                 self.counters.error_frames += 1;
@@ -531,6 +550,7 @@ impl CommandSource for DaemonCan {
     fn await_answer(&mut self, step: u64, sink: &mut CommandSink) {
         let mut start = Instant::now();
         let mut offered = start;
+        let mut blocked = false;
         loop {
             let was = self.wait.peer;
             self.drain(sink, step + 1);
@@ -557,7 +577,15 @@ impl CommandSource for DaemonCan {
                 self.reoffer(step);
                 offered = now;
             }
-            recovery::pause_between_polls(&self.wait);
+            let waited_ns = u64::try_from(now.duration_since(start).as_nanos()).unwrap_or(u64::MAX);
+            let pause = recovery::pause(&self.wait, self.wait_mode, waited_ns);
+            if let recovery::Pause::Block(_) = pause {
+                if !blocked {
+                    blocked = true;
+                    self.counters.waits_blocked += 1;
+                }
+            }
+            self.woke_by = recovery::take(pause, &self.socket);
         }
     }
 }
@@ -575,6 +603,10 @@ pub struct ControllerCan {
     new_run: bool,
     /// A HELLO of another layout (not answered): the daemon's settings, for the error.
     pub layout_mismatch: Option<Hello>,
+    /// How [`Self::next_frame`] waits ([`Self::set_wait_mode`]).
+    wait_mode: WaitMode,
+    /// A frame a blocking wait read, handled before the socket is read again.
+    woke_by: Option<CanAnyFrame>,
     pub counters: CanCounters,
 }
 
@@ -603,8 +635,16 @@ impl ControllerCan {
             run_id: None,
             new_run: false,
             layout_mismatch: None,
+            wait_mode: WaitMode::DEFAULT,
+            woke_by: None,
             counters: CanCounters::default(),
         })
+    }
+
+    /// How [`Self::next_frame`] waits (default hybrid): yielding reads for the spin budget,
+    /// then `poll(2)` on the socket.
+    pub fn set_wait_mode(&mut self, mode: WaitMode) {
+        self.wait_mode = mode;
     }
 
     /// After [`Self::next_frame`] returned a packed frame: its samples, oldest first (the
@@ -665,8 +705,13 @@ impl ControllerCan {
     /// FINAL frame). HELLOs are answered on the way.
     pub fn next_frame(&mut self, timeout: Duration, lsb_m: f64) -> Option<SensorFrame> {
         let mut start = Instant::now();
+        let mut blocked = false;
         loop {
-            while let Ok(frame) = self.socket.read_frame() {
+            while let Some(frame) = self
+                .woke_by
+                .take()
+                .or_else(|| self.socket.read_frame().ok())
+            {
                 self.counters.frames_received += 1;
                 if matches!(frame, CanAnyFrame::Error(_)) {
                     self.counters.error_frames += 1;
@@ -705,11 +750,25 @@ impl ControllerCan {
                     return Some(f);
                 }
             }
-            if start.elapsed() >= timeout {
+            let waited = start.elapsed();
+            if waited >= timeout {
                 return None;
             }
-            // Spin politely: a blocking read would need the socket switched per call.
-            std::thread::yield_now();
+            let waited_ns = u64::try_from(waited.as_nanos()).unwrap_or(u64::MAX);
+            if self.wait_mode.spins_at(waited_ns) {
+                // Spin politely: each read is a system call anyway, and on one CPU the daemon
+                // gets to run.
+                std::thread::yield_now();
+            } else {
+                if !blocked {
+                    blocked = true;
+                    self.counters.waits_blocked += 1;
+                }
+                self.woke_by = recovery::read_blocking(
+                    &self.socket,
+                    (timeout - waited).min(Duration::from_millis(10)),
+                );
+            }
         }
     }
 

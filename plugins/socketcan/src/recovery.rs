@@ -9,15 +9,62 @@
 
 pub use rotorhil_rt::peer_wait::{Peer, PeerWait, StopWait, NOT_LIVE_POLL_PAUSE, STOP_GRACE};
 
-/// Between two polls of a lockstep wait: yield while the controller is live (the answer
-/// latency of a live controller stays as it was), sleep [`NOT_LIVE_POLL_PAUSE`] while it is
-/// not (a hold may last the whole reconnect budget and must not burn a core).
-pub fn pause_between_polls(wait: &PeerWait) {
+use std::time::Duration;
+
+use rotorhil_protocol::WaitMode;
+use socketcan::{CanAnyFrame, CanFdSocket, Socket};
+
+/// The longest one blocking read of a wait: the wait wakes this often to check its deadline,
+/// the stop flag and the re-offer period (poll(2)'s timeout is in whole ms).
+pub const BLOCK_SLICE: Duration = Duration::from_millis(1);
+
+/// What a wait does between two reads of its non-blocking socket.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pause {
+    /// Yield and read again (spinning, politely: each read is a system call anyway, and on
+    /// one CPU the peer gets to run).
+    Spin,
+    /// Block in `poll(2)` on the socket for a frame, up to this long.
+    Block(Duration),
+    /// Sleep this long: a controller that is not live is never spun for.
+    Sleep(Duration),
+}
+
+/// Between two polls of a lockstep wait that has gone on for `waited_ns`: spin while the
+/// controller is live and `mode` still spins, block on the socket past the spin budget,
+/// sleep [`NOT_LIVE_POLL_PAUSE`] while the controller is not live (a hold may last the whole
+/// reconnect budget and must not burn a core).
+pub fn pause(wait: &PeerWait, mode: WaitMode, waited_ns: u64) -> Pause {
     match wait.poll_pause() {
-        // Spin politely: a blocking read would need the socket switched per call.
-        None => std::thread::yield_now(),
-        Some(pause) => std::thread::sleep(pause),
+        None if mode.spins_at(waited_ns) => Pause::Spin,
+        None => Pause::Block(BLOCK_SLICE),
+        Some(p) => Pause::Sleep(p),
     }
+}
+
+/// Does `p` on `socket`. A blocking pause returns as soon as a frame is there, with that
+/// frame (read, so the caller handles it before reading on); the others return none.
+pub fn take(p: Pause, socket: &CanFdSocket) -> Option<CanAnyFrame> {
+    match p {
+        Pause::Spin => {
+            std::thread::yield_now();
+            None
+        }
+        Pause::Sleep(d) => {
+            std::thread::sleep(d);
+            None
+        }
+        Pause::Block(d) => read_blocking(socket, d),
+    }
+}
+
+/// The next frame, blocking up to `timeout` (at least 1 ms, poll's unit) for it: socketcan's
+/// `poll(2)` then a read of the non-blocking socket. None on a timeout or an error (a signal):
+/// the caller decides again.
+pub fn read_blocking(socket: &CanFdSocket, timeout: Duration) -> Option<CanAnyFrame> {
+    socket
+        .read_frame_timeout(timeout.max(Duration::from_millis(1)))
+        .ok()
 }
 
 #[cfg(test)]
@@ -28,13 +75,29 @@ mod tests {
     #[test]
     fn a_lost_controller_is_polled_with_sleeps_and_counted_when_taken_back() {
         let mut w = PeerWait::new(Duration::from_secs(1), Duration::from_secs(2));
-        assert_eq!(w.poll_pause(), None, "live: yield, no sleep");
+        assert_eq!(pause(&w, WaitMode::Spin, 0), Pause::Spin, "live: spin");
         w.expired(Instant::now());
-        assert_eq!(w.poll_pause(), Some(NOT_LIVE_POLL_PAUSE));
+        for mode in [WaitMode::Spin, WaitMode::Block, WaitMode::DEFAULT] {
+            assert_eq!(
+                pause(&w, mode, 0),
+                Pause::Sleep(NOT_LIVE_POLL_PAUSE),
+                "{mode}"
+            );
+        }
         // Bounded: the pause is short against the 100 ms re-offer period and the budget.
         assert!(NOT_LIVE_POLL_PAUSE <= Duration::from_millis(1));
         assert!(NOT_LIVE_POLL_PAUSE >= Duration::from_micros(100));
         assert!(w.answered());
         assert_eq!((w.taken_back, w.wait_timeouts), (1, 1));
+    }
+
+    #[test]
+    fn a_hybrid_wait_for_a_live_controller_spins_its_budget_then_blocks_on_the_socket() {
+        let w = PeerWait::new(Duration::from_secs(1), Duration::from_secs(2));
+        let h = WaitMode::Hybrid { spin_ns: 50_000 };
+        assert_eq!(pause(&w, h, 49_999), Pause::Spin);
+        assert_eq!(pause(&w, h, 50_000), Pause::Block(BLOCK_SLICE));
+        assert_eq!(pause(&w, WaitMode::Block, 0), Pause::Block(BLOCK_SLICE));
+        assert_eq!(pause(&w, WaitMode::Spin, u64::MAX), Pause::Spin);
     }
 }

@@ -2,7 +2,11 @@
  * iceoryx2, the same loop as rotorhil-ctrl. Every sensor frame in, one command out, tagged
  * with the step it answers.
  *
- *   firmware [ICEORYX2_PREFIX]    (default prefix: "rotorhil", the daemon's default)
+ *   firmware [ICEORYX2_PREFIX [WAIT]]
+ *
+ * ICEORYX2_PREFIX defaults to "rotorhil" (the daemon's default); WAIT is how to wait for a
+ * frame, block, spin, hybrid or hybrid:<N>us (default hybrid: spin 200 us, then block on the
+ * sensor event; see docs/protocol.md, "Waiting").
  *
  * Build (from tools/client-c, after cargo build -p rotorhil-client-c):
  *   cc -O2 -I../../plugins/protocol/include -Iinclude examples/firmware.c \
@@ -20,7 +24,14 @@
 
 int main(int argc, char** argv) {
     const char* prefix = argc > 1 ? argv[1] : "rotorhil";
-    rotorhil_client* client = rotorhil_client_open("rk4", prefix, 0);
+    const char* wait = argc > 2 ? argv[2] : "hybrid";
+    int wait_mode = 0;
+    uint64_t spin_ns = 0;
+    if (rotorhil_wait_parse(wait, &wait_mode, &spin_ns) != 0) {
+        fprintf(stderr, "firmware.c: error: %s\n", rotorhil_last_error());
+        return 1;
+    }
+    rotorhil_client* client = rotorhil_client_open_wait("rk4", prefix, wait_mode, spin_ns);
     if (client == NULL) {
         fprintf(stderr, "firmware.c: error: %s\n", rotorhil_last_error());
         return 1;

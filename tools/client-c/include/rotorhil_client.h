@@ -31,12 +31,32 @@ typedef struct rotorhil_controller rotorhil_controller;
  * library; valid until the next failure on the same thread. Successful calls keep it. */
 const char* rotorhil_last_error(void);
 
+/* How rotorhil_client_next_frame waits for a frame (see docs/protocol.md, "Waiting"):
+ * BLOCK sleeps on the sensor event at once (no CPU, a kernel wake-up per frame); SPIN polls and
+ * never blocks (lowest latency, one busy core); HYBRID polls for a spin budget, then blocks
+ * (the speed of SPIN while the daemon answers within the budget; the default). */
+#define ROTORHIL_WAIT_BLOCK 0
+#define ROTORHIL_WAIT_SPIN 1
+#define ROTORHIL_WAIT_HYBRID 2
+
 /* Opens (or creates, if the daemon is not up yet) the iceoryx2 services of rig `rig_name`
  * (the rig file's rig.name, "rk4" for the built-in rig) under `iceoryx2_prefix` (the daemon's
- * --iceoryx2-prefix). busy_poll != 0 spins while waiting for frames instead of blocking on the
- * sensor event (lowest latency, one busy core). Returns NULL on failure. */
+ * --iceoryx2-prefix). busy_poll != 0 spins while waiting for frames (ROTORHIL_WAIT_SPIN);
+ * busy_poll == 0 waits hybrid with the default budget (200 us). Returns NULL on failure. */
 rotorhil_client* rotorhil_client_open(const char* rig_name, const char* iceoryx2_prefix,
                                       int busy_poll);
+
+/* As rotorhil_client_open, waiting by wait_mode (ROTORHIL_WAIT_BLOCK, _SPIN or _HYBRID) with a
+ * hybrid spin budget of spin_ns (0: the default, 200 us; at most 1 s; ignored for the other
+ * modes). Returns NULL on failure, a bad mode or budget included. */
+rotorhil_client* rotorhil_client_open_wait(const char* rig_name, const char* iceoryx2_prefix,
+                                           int wait_mode, uint64_t spin_ns);
+
+/* Parses a wait spec, "block", "spin", "hybrid" or "hybrid:<N>us" (the parser of rotorhild
+ * --wait and rotorhil-ctrl --wait), into *wait_mode and *spin_ns for
+ * rotorhil_client_open_wait. Returns 0 on success, -1 on a bad spec or a NULL argument (the
+ * message of rotorhil_last_error() names the spec; the outputs are untouched). */
+int rotorhil_wait_parse(const char* spec, int* wait_mode, uint64_t* spin_ns);
 
 /* Waits up to timeout_ns for the next sensor frame and writes it to *out. Frames of another
  * protocol version are dropped. Returns 1 when a frame was written, 0 on timeout (*out is

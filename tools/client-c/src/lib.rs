@@ -22,7 +22,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Duration;
 
 use rotorhil_controller::Controller;
-use rotorhil_iceoryx2::{ControllerClient, Endpoint};
+use rotorhil_iceoryx2::{ControllerClient, Endpoint, WaitMode};
 use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_protocol::SensorFrame;
 
@@ -104,9 +104,80 @@ pub extern "C" fn rotorhil_last_error() -> *const c_char {
     .unwrap_or(fallback)
 }
 
+/// `wait_mode` of [`rotorhil_client_open_wait`]: block on the sensor event at once.
+pub const ROTORHIL_WAIT_BLOCK: c_int = 0;
+/// `wait_mode`: poll and never block (a busy core).
+pub const ROTORHIL_WAIT_SPIN: c_int = 1;
+/// `wait_mode`: poll for `spin_ns`, then block (the default of `rotorhil_client_open`'s
+/// `busy_poll == 0` and of every lockstep end).
+pub const ROTORHIL_WAIT_HYBRID: c_int = 2;
+
+/// The wait mode of C's `(wait_mode, spin_ns)` pair, or why not. `spin_ns` counts for hybrid
+/// only: from 1 ns to [`WaitMode::MAX_SPIN_US`] µs, or 0 for the default budget.
+pub fn wait_mode_of(wait_mode: c_int, spin_ns: u64) -> Result<WaitMode, String> {
+    match wait_mode {
+        ROTORHIL_WAIT_BLOCK => Ok(WaitMode::Block),
+        ROTORHIL_WAIT_SPIN => Ok(WaitMode::Spin),
+        ROTORHIL_WAIT_HYBRID if spin_ns == 0 => Ok(WaitMode::DEFAULT),
+        ROTORHIL_WAIT_HYBRID if spin_ns <= WaitMode::MAX_SPIN_US * 1_000 => {
+            Ok(WaitMode::Hybrid { spin_ns })
+        }
+        ROTORHIL_WAIT_HYBRID => Err(format!(
+            "spin_ns {spin_ns}: the hybrid spin budget is at most {} ns (1 s)",
+            WaitMode::MAX_SPIN_US * 1_000
+        )),
+        other => Err(format!(
+            "wait_mode {other}: expected ROTORHIL_WAIT_BLOCK (0), ROTORHIL_WAIT_SPIN (1) or ROTORHIL_WAIT_HYBRID (2)"
+        )),
+    }
+}
+
+/// Parses a wait spec (`block`, `spin`, `hybrid`, `hybrid:<N>us`: the parser of `rotorhild
+/// --wait` and `rotorhil-ctrl --wait`) into `*wait_mode` and `*spin_ns` for
+/// [`rotorhil_client_open_wait`]. 0 on success, −1 on a bad spec or a NULL argument (the
+/// message names the spec); the outputs are untouched on failure.
+///
+/// # Safety
+/// `spec` is null or a NUL-terminated string; `wait_mode` and `spin_ns` are null or valid for
+/// writing.
+#[no_mangle]
+pub unsafe extern "C" fn rotorhil_wait_parse(
+    spec: *const c_char,
+    wait_mode: *mut c_int,
+    spin_ns: *mut u64,
+) -> c_int {
+    guard("rotorhil_wait_parse", -1, || {
+        // SAFETY: the caller's contract.
+        let text = unsafe { utf8_arg(spec, "spec") }?;
+        if wait_mode.is_null() || spin_ns.is_null() {
+            return Err(format!(
+                "{} is NULL",
+                if wait_mode.is_null() {
+                    "wait_mode"
+                } else {
+                    "spin_ns"
+                }
+            ));
+        }
+        let mode = WaitMode::parse(text).map_err(|e| e.to_string())?;
+        let (code, ns) = match mode {
+            WaitMode::Block => (ROTORHIL_WAIT_BLOCK, 0),
+            WaitMode::Spin => (ROTORHIL_WAIT_SPIN, 0),
+            WaitMode::Hybrid { spin_ns } => (ROTORHIL_WAIT_HYBRID, spin_ns),
+        };
+        // SAFETY: not null (checked), valid for writes by the caller's contract.
+        unsafe {
+            wait_mode.write(code);
+            spin_ns.write(ns);
+        }
+        Ok(0)
+    })
+}
+
 /// Opens (or creates, if the daemon is not up yet) the iceoryx2 services of rig `rig_name`
 /// under `iceoryx2_prefix` (the daemon's `--iceoryx2-prefix`). `busy_poll != 0` spins while
-/// waiting for frames instead of blocking on the sensor event. NULL on failure.
+/// waiting for frames; 0 waits hybrid (spins the default budget, then blocks on the sensor
+/// event). [`rotorhil_client_open_wait`] chooses the mode. NULL on failure.
 ///
 /// # Safety
 /// `rig_name` and `iceoryx2_prefix` are null or NUL-terminated strings.
@@ -116,7 +187,51 @@ pub unsafe extern "C" fn rotorhil_client_open(
     iceoryx2_prefix: *const c_char,
     busy_poll: c_int,
 ) -> *mut RotorhilClient {
-    guard("rotorhil_client_open", std::ptr::null_mut(), || {
+    let mode = if busy_poll != 0 {
+        WaitMode::Spin
+    } else {
+        WaitMode::DEFAULT
+    };
+    // SAFETY: the caller's contract, passed on.
+    unsafe { open_client("rotorhil_client_open", rig_name, iceoryx2_prefix, Ok(mode)) }
+}
+
+/// As [`rotorhil_client_open`], waiting by `wait_mode` (`ROTORHIL_WAIT_BLOCK`, `_SPIN` or
+/// `_HYBRID`) with a hybrid spin budget of `spin_ns` (0: the default, 200 µs). NULL on failure,
+/// a bad mode or budget included.
+///
+/// # Safety
+/// `rig_name` and `iceoryx2_prefix` are null or NUL-terminated strings.
+#[no_mangle]
+pub unsafe extern "C" fn rotorhil_client_open_wait(
+    rig_name: *const c_char,
+    iceoryx2_prefix: *const c_char,
+    wait_mode: c_int,
+    spin_ns: u64,
+) -> *mut RotorhilClient {
+    // SAFETY: the caller's contract, passed on.
+    unsafe {
+        open_client(
+            "rotorhil_client_open_wait",
+            rig_name,
+            iceoryx2_prefix,
+            wait_mode_of(wait_mode, spin_ns),
+        )
+    }
+}
+
+/// The body of both open functions.
+///
+/// # Safety
+/// `rig_name` and `iceoryx2_prefix` are null or NUL-terminated strings.
+unsafe fn open_client(
+    function: &str,
+    rig_name: *const c_char,
+    iceoryx2_prefix: *const c_char,
+    mode: Result<WaitMode, String>,
+) -> *mut RotorhilClient {
+    guard(function, std::ptr::null_mut(), || {
+        let mode = mode?;
         // SAFETY: the caller's contract.
         let rig = unsafe { utf8_arg(rig_name, "rig_name") }?;
         // SAFETY: the caller's contract.
@@ -125,7 +240,7 @@ pub unsafe extern "C" fn rotorhil_client_open(
             rig: rig.to_owned(),
             prefix: prefix.to_owned(),
         };
-        let inner = ControllerClient::open(&endpoint, NODE_NAME, busy_poll != 0)
+        let inner = ControllerClient::open(&endpoint, NODE_NAME, mode)
             .map_err(|e| format!("rig {rig:?}, prefix {prefix:?}: {e}"))?;
         Ok(Box::into_raw(Box::new(RotorhilClient { inner })))
     })

@@ -217,7 +217,7 @@ fn the_header_declares_every_exported_function() {
         .skip(1)
         .filter_map(|rest| rest.split('(').next())
         .collect();
-    assert_eq!(exported.len(), 8, "{exported:?}");
+    assert_eq!(exported.len(), 10, "{exported:?}");
     for name in exported {
         assert!(
             header.contains(&format!(" {name}(")) || header.contains(&format!("*{name}(")),
@@ -227,4 +227,100 @@ fn the_header_declares_every_exported_function() {
     assert!(header.contains("#include \"rotorhil_protocol.h\""));
     assert!(header.contains("typedef struct rotorhil_client rotorhil_client;"));
     assert!(header.contains("typedef struct rotorhil_controller rotorhil_controller;"));
+}
+
+#[test]
+fn the_header_gives_the_wait_modes_their_rust_values() {
+    let header = include_str!("../include/rotorhil_client.h");
+    for (name, value) in [
+        ("ROTORHIL_WAIT_BLOCK", ROTORHIL_WAIT_BLOCK),
+        ("ROTORHIL_WAIT_SPIN", ROTORHIL_WAIT_SPIN),
+        ("ROTORHIL_WAIT_HYBRID", ROTORHIL_WAIT_HYBRID),
+    ] {
+        assert!(
+            header.contains(&format!("#define {name} {value}\n")),
+            "the header lacks #define {name} {value}"
+        );
+    }
+}
+
+#[test]
+fn wait_specs_parse_through_the_shared_parser_and_bad_ones_name_the_spec() {
+    let (mut mode, mut ns) = (-7, 7u64);
+    // SAFETY: valid strings and outputs; null is what part of it tests.
+    unsafe {
+        for (spec, want) in [
+            (c"block", (ROTORHIL_WAIT_BLOCK, 0)),
+            (c"spin", (ROTORHIL_WAIT_SPIN, 0)),
+            (c"hybrid", (ROTORHIL_WAIT_HYBRID, WaitMode::DEFAULT_SPIN_NS)),
+            (c"hybrid:30us", (ROTORHIL_WAIT_HYBRID, 30_000)),
+        ] {
+            assert_eq!(rotorhil_wait_parse(spec.as_ptr(), &mut mode, &mut ns), 0);
+            assert_eq!((mode, ns), want, "{spec:?}");
+        }
+        for bad in [c"busy", c"hybrid:0us", c"hybrid:5ms", c""] {
+            assert_eq!(rotorhil_wait_parse(bad.as_ptr(), &mut mode, &mut ns), -1);
+            let text = last_error();
+            let spec = bad.to_str().expect("UTF-8");
+            assert!(
+                text.starts_with(&format!("rotorhil_wait_parse: wait mode {spec:?}: ")),
+                "{text}"
+            );
+            assert_eq!((mode, ns), (ROTORHIL_WAIT_HYBRID, 30_000), "untouched");
+        }
+        assert_eq!(
+            rotorhil_wait_parse(std::ptr::null(), &mut mode, &mut ns),
+            -1
+        );
+        assert_eq!(last_error(), "rotorhil_wait_parse: spec is NULL");
+        assert_eq!(
+            rotorhil_wait_parse(c"spin".as_ptr(), std::ptr::null_mut(), &mut ns),
+            -1
+        );
+        assert_eq!(last_error(), "rotorhil_wait_parse: wait_mode is NULL");
+    }
+}
+
+#[test]
+fn open_wait_takes_each_mode_and_refuses_a_bad_one() {
+    assert_eq!(wait_mode_of(ROTORHIL_WAIT_BLOCK, 99), Ok(WaitMode::Block));
+    assert_eq!(wait_mode_of(ROTORHIL_WAIT_SPIN, 0), Ok(WaitMode::Spin));
+    assert_eq!(wait_mode_of(ROTORHIL_WAIT_HYBRID, 0), Ok(WaitMode::DEFAULT));
+    assert_eq!(
+        wait_mode_of(ROTORHIL_WAIT_HYBRID, 500),
+        Ok(WaitMode::Hybrid { spin_ns: 500 })
+    );
+    let p = prefix("wait");
+    // SAFETY: valid strings; every client opened is closed.
+    unsafe {
+        for mode in [
+            ROTORHIL_WAIT_BLOCK,
+            ROTORHIL_WAIT_SPIN,
+            ROTORHIL_WAIT_HYBRID,
+        ] {
+            let c = rotorhil_client_open_wait(c"rk4".as_ptr(), p.as_ptr(), mode, 0);
+            assert!(!c.is_null(), "{}", last_error());
+            let mut frame = SensorFrame::default();
+            assert_eq!(rotorhil_client_next_frame(c, 2_000_000, &mut frame), 0);
+            rotorhil_client_close(c);
+        }
+        assert!(rotorhil_client_open_wait(c"rk4".as_ptr(), p.as_ptr(), 3, 0).is_null());
+        assert!(
+            last_error().starts_with("rotorhil_client_open_wait: wait_mode 3: expected"),
+            "{}",
+            last_error()
+        );
+        assert!(rotorhil_client_open_wait(
+            c"rk4".as_ptr(),
+            p.as_ptr(),
+            ROTORHIL_WAIT_HYBRID,
+            2_000_000_000
+        )
+        .is_null());
+        assert!(
+            last_error().starts_with("rotorhil_client_open_wait: spin_ns 2000000000"),
+            "{}",
+            last_error()
+        );
+    }
 }

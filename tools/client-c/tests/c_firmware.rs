@@ -151,34 +151,65 @@ fn the_c_firmware_over_shared_memory_gives_the_internal_digest() {
     let _serial = serial();
     let dir = scratch("digest");
     let firmware = compile_firmware(&dir);
-    let prefix = format!("rhctest{}d", std::process::id());
-    let mut daemon = Command::new(daemon_bin())
-        .args(["--mode", "lockstep", "--controller", "external"])
-        .args(["--steps", "20000", "--quiet", "--iceoryx2-prefix", &prefix])
-        .arg("--control-socket")
-        .arg(dir.join("ctl.sock"))
-        .arg("--summary-json")
-        .arg(dir.join("s.json"))
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("rotorhild starts");
-    let fw = Command::new(&firmware)
-        .arg(&prefix)
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the firmware starts");
-    assert!(daemon.wait().expect("rotorhild exits").success());
-    let out = fw.wait_with_output().expect("the firmware exits");
-    let err = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(out.status.success(), "firmware: {err}");
-    assert!(err.contains("firmware.c: answered 20000 frames"), "{err}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).expect("summary"))
-            .expect("JSON");
-    assert_eq!(
-        summary["sensor_digest"].as_str().expect("a digest"),
-        internal_digest("20000", &dir)
+    let internal = internal_digest("20000", &dir);
+    // Each wait mode on both ends (None: the firmware's default, hybrid): the same bits.
+    for (i, wait) in [None, Some("block"), Some("spin"), Some("hybrid:20us")]
+        .into_iter()
+        .enumerate()
+    {
+        let prefix = format!("rhctest{}d{i}", std::process::id());
+        let mut daemon = Command::new(daemon_bin());
+        daemon
+            .args(["--mode", "lockstep", "--controller", "external"])
+            .args(["--steps", "20000", "--quiet", "--iceoryx2-prefix", &prefix])
+            .arg("--control-socket")
+            .arg(dir.join("ctl.sock"))
+            .arg("--summary-json")
+            .arg(dir.join("s.json"))
+            .stdout(Stdio::null());
+        let mut fw = Command::new(&firmware);
+        fw.arg(&prefix).stderr(Stdio::piped());
+        if let Some(w) = wait {
+            daemon.args(["--wait", w]);
+            fw.arg(w);
+        }
+        let mut daemon = daemon.spawn().expect("rotorhild starts");
+        let fw = fw.spawn().expect("the firmware starts");
+        assert!(
+            daemon.wait().expect("rotorhild exits").success(),
+            "{wait:?}"
+        );
+        let out = fw.wait_with_output().expect("the firmware exits");
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        assert!(out.status.success(), "firmware {wait:?}: {err}");
+        assert!(err.contains("firmware.c: answered 20000 frames"), "{err}");
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).expect("summary"))
+                .expect("JSON");
+        assert_eq!(
+            summary["sensor_digest"].as_str().expect("a digest"),
+            internal,
+            "{wait:?}"
+        );
+        assert_eq!(summary["late_commands"], 0, "{wait:?}");
+    }
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn the_c_firmware_refuses_a_bad_wait_mode_naming_it() {
+    let _serial = serial();
+    let dir = scratch("badwait");
+    let firmware = compile_firmware(&dir);
+    let out = Command::new(&firmware)
+        .args(["rhctestnone", "hybrid:0us"])
+        .output()
+        .expect("the firmware runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("rotorhil_wait_parse: wait mode \"hybrid:0us\": "),
+        "{err}"
     );
-    assert_eq!(summary["late_commands"], 0);
     std::fs::remove_dir_all(dir).ok();
 }

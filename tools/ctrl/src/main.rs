@@ -8,7 +8,7 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use clap::Parser;
 use rotorhil_iceoryx2::PROTOCOL_VERSION;
-use rotorhil_iceoryx2::{AnswerTracker, ControllerClient, Endpoint, FrameKind};
+use rotorhil_iceoryx2::{AnswerTracker, ControllerClient, Endpoint, FrameKind, WaitMode};
 use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_plant::rig::Rig;
 
@@ -34,12 +34,33 @@ struct Args {
     /// iceoryx2 prefix; must match the daemon's.
     #[arg(long, default_value = "rotorhil")]
     iceoryx2_prefix: String,
-    /// Spin instead of blocking on the sensor event.
-    #[arg(long)]
+    /// How to wait for the next sensor frame: block (on the event, or poll(2) on CAN), spin
+    /// (poll, a busy core), hybrid (spin up to the default 200 µs, then block) or
+    /// hybrid:<N>us. See docs/protocol.md, "Waiting".
+    #[arg(long, value_name = "MODE", default_value_t = WaitMode::DEFAULT, value_parser = wait_mode)]
+    wait: WaitMode,
+    /// Deprecated: `--wait spin` (kept so existing scripts run).
+    #[arg(long, hide = true, conflicts_with = "wait")]
     busy_poll: bool,
     /// Give up when no frame comes for this long (s; from 0.001 to 86400).
     #[arg(long, default_value_t = 10.0)]
     timeout_s: f64,
+}
+
+/// `--wait`: the one wait-spec parser of every end (`rotorhil_protocol::wait`).
+fn wait_mode(s: &str) -> Result<WaitMode, String> {
+    WaitMode::parse(s).map_err(|e| e.to_string())
+}
+
+impl Args {
+    /// `--wait`, or `spin` for the deprecated `--busy-poll`.
+    fn wait_mode(&self) -> WaitMode {
+        if self.busy_poll {
+            WaitMode::Spin
+        } else {
+            self.wait
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -64,12 +85,12 @@ impl Client {
     fn open(
         transport: &str,
         endpoint: &Endpoint,
-        busy_poll: bool,
+        wait: WaitMode,
         rig: &Rig,
     ) -> anyhow::Result<Self> {
         if transport == "iceoryx2" {
             return Ok(Client::Iceoryx2(
-                ControllerClient::open(endpoint, "rotorhil-ctrl", busy_poll)
+                ControllerClient::open(endpoint, "rotorhil-ctrl", wait)
                     .context("opening iceoryx2")?,
             ));
         }
@@ -84,11 +105,10 @@ impl Client {
         let (iface, layout) = (spec.iface.as_str(), spec.layout);
         let s = &rig.spec.sensors.amb;
         let lsb_m = 2.0 * s.adc_range_m / 2f64.powi(s.adc_bits as i32);
-        Ok(Client::Can(
-            rotorhil_socketcan::ControllerCan::open(iface, layout)
-                .context("opening the CAN interface")?,
-            lsb_m,
-        ))
+        let mut can = rotorhil_socketcan::ControllerCan::open(iface, layout)
+            .context("opening the CAN interface")?;
+        can.set_wait_mode(wait);
+        Ok(Client::Can(can, lsb_m))
     }
 
     fn next_frame(
@@ -195,10 +215,14 @@ fn run(args: &Args) -> anyhow::Result<()> {
         rig: rig.spec.rig.name.clone(),
         prefix: args.iceoryx2_prefix.clone(),
     };
-    let mut client = Client::open(&args.transport, &endpoint, args.busy_poll, &rig)?;
+    let mut client = Client::open(&args.transport, &endpoint, args.wait_mode(), &rig)?;
     // Scripts and tests may start the daemon once this line is out (over CAN either order works:
     // the daemon repeats its HELLO until this process answers it).
-    eprintln!("rotorhil-ctrl: ready on {}", args.transport);
+    eprintln!(
+        "rotorhil-ctrl: ready on {} (wait {})",
+        args.transport,
+        args.wait_mode()
+    );
     let (mut frames, mut gaps): (u64, u64) = (0, 0);
     let mut earlier = Vec::with_capacity(8);
     let mut order = AnswerTracker::new();

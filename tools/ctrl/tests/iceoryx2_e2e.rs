@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use rotorhil_iceoryx2::{AnswerTracker, CommandFrame, ControllerClient, Endpoint, FrameKind};
+use rotorhil_iceoryx2::{
+    AnswerTracker, CommandFrame, ControllerClient, Endpoint, FrameKind, WaitMode,
+};
 
 /// The tests start real-time daemons and busy controllers: one at a time, so that none of
 /// them measures the others' load (a 2-core machine).
@@ -56,6 +58,11 @@ fn daemon(args: &[&str], prefix: &str, dir: &Path) -> Child {
 }
 
 fn ctrl(prefix: &str) -> Child {
+    ctrl_waiting(prefix, "hybrid")
+}
+
+/// `rotorhil-ctrl` waiting for frames by `wait` (`--wait`).
+fn ctrl_waiting(prefix: &str, wait: &str) -> Child {
     Command::new(ctrl_bin())
         .args([
             "--controller",
@@ -64,6 +71,8 @@ fn ctrl(prefix: &str) -> Child {
             prefix,
             "--timeout-s",
             "20",
+            "--wait",
+            wait,
         ])
         .stderr(Stdio::piped())
         .spawn()
@@ -103,59 +112,100 @@ fn internal_digest(steps: &str) -> String {
 #[test]
 fn a_controller_process_over_shared_memory_gives_the_internal_digest() {
     let _serial = serial();
-    let dir = scratch("digest");
-    let p = prefix("d");
-    let mut d = daemon(
-        &[
+    let internal = internal_digest("20000");
+    // Every wait mode on both ends (the deprecated --busy-poll is --wait spin): how the ends
+    // wait changes the speed, never a bit of the run.
+    let cases: [(&[&str], &str); 5] = [
+        (&["--wait", "block"], "block"),
+        (&["--wait", "spin"], "spin"),
+        (&["--wait", "hybrid"], "hybrid"),
+        (&["--wait", "hybrid:3us"], "hybrid:3us"),
+        (&["--busy-poll"], "spin"),
+    ];
+    for (i, (daemon_wait, ctrl_wait)) in cases.into_iter().enumerate() {
+        let case = format!("{} / {ctrl_wait}", daemon_wait.join(" "));
+        let dir = scratch(&format!("digest-{i}"));
+        let p = prefix(&format!("d{i}"));
+        let mut args = vec![
             "--mode",
             "lockstep",
             "--controller",
             "external",
             "--steps",
             "20000",
-        ],
-        &p,
-        &dir,
-    );
-    let c = ctrl(&p);
-    assert!(d.wait().expect("daemon exits").success());
-    let out = c.wait_with_output().expect("ctrl exits");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(
-        String::from_utf8_lossy(&out.stderr).contains("answered 20000 frames (0 gaps"),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let s = summary(&dir);
-    assert_eq!(
-        s["sensor_digest"].as_str().expect("digest"),
-        internal_digest("20000")
-    );
-    assert_eq!(s["late_commands"], 0);
-    // The answer to the last frame may arrive after the daemon has stopped listening.
-    let received = s["transport"]["commands_received"].as_u64().expect("count");
-    assert!((19_999..=20_000).contains(&received), "received {received}");
-    // The controller stamps its sends: its response time is sampled with the arrival (the
-    // newest answer a step drained), and it can only be shorter than the arrival the daemon
-    // notices (after its own next step).
-    let (response, arrival) = (
-        &s["latency"]["controller_response_ns"],
-        &s["latency"]["command_latency_ns"],
-    );
-    assert_eq!(response["count"], arrival["count"], "{response} {arrival}");
-    assert!(
-        response["count"].as_u64().expect("count") >= 5_000,
-        "{response}"
-    );
-    assert!(
-        response["p50"].as_u64().expect("p50") <= arrival["p50"].as_u64().expect("p50"),
-        "{response} {arrival}"
-    );
-    std::fs::remove_dir_all(dir).ok();
+        ];
+        args.extend_from_slice(daemon_wait);
+        let mut d = daemon(&args, &p, &dir);
+        let c = ctrl_waiting(&p, ctrl_wait);
+        assert!(d.wait().expect("daemon exits").success(), "{case}");
+        let out = c.wait_with_output().expect("ctrl exits");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{case}: {err}");
+        assert!(
+            err.contains("answered 20000 frames (0 gaps"),
+            "{case}: {err}"
+        );
+        let s = summary(&dir);
+        assert_eq!(
+            s["sensor_digest"].as_str().expect("digest"),
+            internal,
+            "{case}"
+        );
+        assert_eq!(s["late_commands"], 0, "{case}");
+        // The answer to the last frame may arrive after the daemon has stopped listening.
+        let received = s["transport"]["commands_received"].as_u64().expect("count");
+        assert!(
+            (19_999..=20_000).contains(&received),
+            "{case}: received {received}"
+        );
+        // The controller stamps its sends: its response time is sampled with the arrival (the
+        // newest answer a step drained), and it can only be shorter than the arrival the daemon
+        // notices (after its own next step).
+        let (response, arrival) = (
+            &s["latency"]["controller_response_ns"],
+            &s["latency"]["command_latency_ns"],
+        );
+        assert_eq!(
+            response["count"], arrival["count"],
+            "{case}: {response} {arrival}"
+        );
+        assert!(
+            response["count"].as_u64().expect("count") >= 5_000,
+            "{case}: {response}"
+        );
+        assert!(
+            response["p50"].as_u64().expect("p50") <= arrival["p50"].as_u64().expect("p50"),
+            "{case}: {response} {arrival}"
+        );
+        std::fs::remove_dir_all(dir).ok();
+    }
+}
+
+#[test]
+fn a_bad_wait_mode_is_refused_by_the_daemon_and_the_controller_naming_it() {
+    for bad in ["busy", "hybrid:0us", "hybrid:5ms"] {
+        let out = Command::new(daemon_bin())
+            .args([
+                "--mode",
+                "lockstep",
+                "--controller",
+                "external",
+                "--wait",
+                bad,
+            ])
+            .output()
+            .expect("runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{bad}");
+        assert!(err.contains(&format!("wait mode \"{bad}\": ")), "{err}");
+        let out = Command::new(ctrl_bin())
+            .args(["--wait", bad])
+            .output()
+            .expect("runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{bad}");
+        assert!(err.contains(&format!("wait mode \"{bad}\": ")), "{err}");
+    }
 }
 
 #[test]
@@ -183,7 +233,7 @@ fn garbage_on_the_wire_is_rejected_and_counted() {
             prefix: p.clone(),
         },
         "garbage",
-        false,
+        WaitMode::Block,
     )
     .expect("client");
     let mut answered = 0u64;

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use rotorhil_iceoryx2::{AnswerTracker, ControllerClient, Endpoint, FrameKind};
+use rotorhil_iceoryx2::{AnswerTracker, ControllerClient, Endpoint, FrameKind, WaitMode};
 use rotorhil_plant::controller_spec::ControllerSpec;
 
 mod common;
@@ -60,7 +60,7 @@ fn client(prefix: &str) -> ControllerClient {
             prefix: prefix.into(),
         },
         "recovery-test",
-        false,
+        WaitMode::Block,
     )
     .expect("client")
 }

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
 use rotorhil_iceoryx2::{
-    AnswerTracker, CommandFrame, ControllerClient, Endpoint, FrameKind, SensorFrame,
+    AnswerTracker, CommandFrame, ControllerClient, Endpoint, FrameKind, SensorFrame, WaitMode,
 };
 
 mod common;
@@ -74,7 +74,7 @@ fn a_second_daemon_and_a_second_controller_on_one_prefix_are_refused() {
     let _serial = serial();
     let dir = scratch("two");
     let p = prefix("t");
-    let watcher = ControllerClient::open(&endpoint(&p), "watcher", false);
+    let watcher = ControllerClient::open(&endpoint(&p), "watcher", WaitMode::Block);
     // The watcher holds the only command publisher: drop it once the daemon is seen, so the
     // real controller can connect.
     let watcher = watcher.expect("watcher");
@@ -151,7 +151,8 @@ fn extra_command_publishers_on_a_service_that_allows_them_are_counted() {
         let p = p.clone();
         let opened = std::sync::Arc::clone(&opened);
         std::thread::spawn(move || {
-            let mut c = ControllerClient::open(&endpoint(&p), name, false).expect("client");
+            let mut c =
+                ControllerClient::open(&endpoint(&p), name, WaitMode::Block).expect("client");
             opened.wait();
             let mut order = AnswerTracker::new();
             let mut answered = 0u64;

@@ -190,3 +190,73 @@ fn the_python_pd_controller_levitates_the_rotor_in_lockstep() {
     let peak_current = f(&s["peak_coil_current_a"]);
     assert!(peak_current <= max_current_a, "{peak_current} A");
 }
+
+/// Specs for the parser comparison: every mode, every error, and edge cases of case, blanks,
+/// units, signs and overflow.
+const WAIT_SPECS: [&str; 24] = [
+    "block",
+    "spin",
+    "hybrid",
+    "HYBRID",
+    " spin ",
+    "hybrid:50us",
+    "hybrid: 7 us",
+    "hybrid:1µs",
+    "hybrid:1000000us",
+    "hybrid:+5us",
+    "Hybrid:20US",
+    "",
+    "busy",
+    "blocking",
+    "hybrid50us",
+    "spin:5us",
+    "hybrid:",
+    "hybrid:50",
+    "hybrid:5ms",
+    "hybrid:us",
+    "hybrid:-5us",
+    "hybrid:2.5us",
+    "hybrid:0us",
+    "hybrid:99999999999999999999us",
+];
+
+#[test]
+fn the_python_wait_parser_agrees_with_the_rust_one() {
+    if let Err(why) = python_iceoryx2() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "python iceoryx2 0.10.0 is not installed, and CI must run this test: {why}"
+        );
+        eprintln!("skipped: python iceoryx2 0.10.0 not installed ({why})");
+        return;
+    }
+    let script = "import sys, json\n\
+                  sys.path.insert(0, sys.argv[1])\n\
+                  import rotorhil_client as rh\n\
+                  for spec in json.loads(sys.argv[2]):\n\
+                  \x20   try:\n\
+                  \x20       print('ok ' + str(rh.parse_wait(spec)))\n\
+                  \x20   except ValueError as e:\n\
+                  \x20       print('err ' + str(e))\n";
+    let out = Command::new(python())
+        .args(["-c", script])
+        .arg(repo_root().join("tools/python-client"))
+        .arg(serde_json::to_string(&WAIT_SPECS).expect("JSON"))
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).expect("UTF-8");
+    let python: Vec<&str> = text.lines().collect();
+    assert_eq!(python.len(), WAIT_SPECS.len(), "{text}");
+    for (spec, py) in WAIT_SPECS.iter().zip(python) {
+        let rust = match rotorhil_iceoryx2::WaitMode::parse(spec) {
+            Ok(m) => format!("ok {m}"),
+            Err(e) => format!("err {e}"),
+        };
+        assert_eq!(py, rust, "spec {spec:?}");
+    }
+}
