@@ -197,6 +197,14 @@ class Wait:
             return "block"
         return "spin" if waited_ns < YIELD_AFTER_NS else "yield"
 
+    def between(self, after_lockstep_frame: bool) -> "Wait":
+        """The mode to wait by for the next frame (``WaitMode::between``): this one after a
+        lockstep frame; after a real-time frame (one every step period) or before the first,
+        ``hybrid`` blocks at once."""
+        if self.mode == "hybrid" and not after_lockstep_frame:
+            return Wait("block")
+        return self
+
     def spins_at(self, waited_ns: int) -> bool:
         """Whether a wait that has gone on for ``waited_ns`` still polls without blocking."""
         return self.phase_at(waited_ns) != "block"
@@ -319,6 +327,8 @@ class ControllerClient:
         #: Real-time frames passed over because a newer one was queued.
         self.skipped = 0
         self._held: Optional[SensorFrame] = None
+        #: The last frame returned was a lockstep one (hybrid spins only then).
+        self._in_lockstep = False
         self._closed = False
         config = make_config(prefix)
         self._node = _open(
@@ -446,14 +456,16 @@ class ControllerClient:
         newest one (see ``skipped``)."""
         start = time.monotonic_ns()
         timeout_ns = int(timeout_s * 1e9)
+        wait = self.wait.between(self._in_lockstep)
         while True:
             frame = self._newest_frame()
             if frame is not None:
+                self._in_lockstep = bool(frame.status & STATUS_LOCKSTEP)
                 return frame
             waited = time.monotonic_ns() - start
             if waited >= timeout_ns:
                 return None
-            phase = self.wait.phase_at(waited)
+            phase = wait.phase_at(waited)
             if phase == "spin":
                 continue
             if phase == "yield":

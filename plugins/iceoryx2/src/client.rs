@@ -50,6 +50,9 @@ pub struct ControllerClient {
     /// A frame drained behind the newest real-time one that must not be skipped (a lockstep
     /// or final frame), returned by the next call.
     held: Option<SensorFrame>,
+    /// The last frame returned was a lockstep one: the daemon waits for the answer, so the
+    /// next frame follows within microseconds (see [`WaitMode::between`]).
+    in_lockstep: bool,
 }
 
 impl ControllerClient {
@@ -98,6 +101,7 @@ impl ControllerClient {
             wrong_version: 0,
             skipped: 0,
             held: None,
+            in_lockstep: false,
         })
     }
 
@@ -118,9 +122,11 @@ impl ControllerClient {
     /// `skipped`): a controller behind real time answers the frame its answer can still serve.
     pub fn next_frame(&mut self, timeout: Duration) -> Result<Option<SensorFrame>, ClientError> {
         if let Some(f) = self.held.take() {
+            self.in_lockstep = f.status & STATUS_LOCKSTEP != 0;
             return Ok(Some(f));
         }
         let start = Instant::now();
+        let mode = self.wait_mode.between(self.in_lockstep);
         loop {
             let mut newest: Option<SensorFrame> = None;
             while let Some(sample) = self
@@ -135,7 +141,10 @@ impl ControllerClient {
                 }
                 let in_order = f.status & (STATUS_LOCKSTEP | STATUS_FINAL) != 0;
                 match newest {
-                    None if in_order => return Ok(Some(f)),
+                    None if in_order => {
+                        self.in_lockstep = f.status & STATUS_LOCKSTEP != 0;
+                        return Ok(Some(f));
+                    }
                     None => newest = Some(f),
                     Some(_) if in_order => {
                         self.held = Some(f);
@@ -148,6 +157,7 @@ impl ControllerClient {
                 }
             }
             if newest.is_some() {
+                self.in_lockstep = false;
                 return Ok(newest);
             }
             let left = timeout.saturating_sub(start.elapsed());
@@ -155,7 +165,7 @@ impl ControllerClient {
                 return Ok(None);
             }
             let waited_ns = u64::try_from(start.elapsed().as_nanos()).unwrap_or(u64::MAX);
-            let phase = self.wait_mode.phase_at(waited_ns);
+            let phase = mode.phase_at(waited_ns);
             if phase == WaitPhase::Spin {
                 std::hint::spin_loop();
             } else if phase == WaitPhase::Yield {

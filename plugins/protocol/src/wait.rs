@@ -95,6 +95,19 @@ impl WaitMode {
         }
     }
 
+    /// The mode a controller waits by for its next frame: this one after a lockstep frame
+    /// (the daemon waits for the answer, so the next frame follows within microseconds);
+    /// after a real-time frame, or before the first, `hybrid` blocks at once. Real-time frames
+    /// come one per step period (50 µs), so a spin budget longer than that would spin all the
+    /// time and take a core from the daemon; choose `spin` for that. `block` and `spin` are
+    /// kept as they are.
+    pub fn between(self, after_lockstep_frame: bool) -> WaitMode {
+        match self {
+            WaitMode::Hybrid { .. } if !after_lockstep_frame => WaitMode::Block,
+            other => other,
+        }
+    }
+
     /// Whether a wait that has gone on for `waited_ns` still polls without blocking.
     pub fn spins_at(self, waited_ns: u64) -> bool {
         self.phase_at(waited_ns) != WaitPhase::Block
@@ -262,6 +275,16 @@ mod tests {
         }
         // A multi-byte character where the prefix would end must not split it.
         assert!(WaitMode::parse("hybri€:5us").is_err());
+    }
+
+    #[test]
+    fn a_controller_spins_hybrid_only_between_lockstep_frames() {
+        let h = WaitMode::Hybrid { spin_ns: 9_000 };
+        assert_eq!(h.between(true), h);
+        assert_eq!(h.between(false), WaitMode::Block);
+        for m in [WaitMode::Spin, WaitMode::Block] {
+            assert_eq!((m.between(true), m.between(false)), (m, m));
+        }
     }
 
     #[test]

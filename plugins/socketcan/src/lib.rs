@@ -607,6 +607,8 @@ pub struct ControllerCan {
     wait_mode: WaitMode,
     /// A frame a blocking wait read, handled before the socket is read again.
     woke_by: Option<CanAnyFrame>,
+    /// The status of the last frame returned (a hybrid wait spins only after a lockstep one).
+    last_status: u16,
     pub counters: CanCounters,
 }
 
@@ -637,6 +639,7 @@ impl ControllerCan {
             layout_mismatch: None,
             wait_mode: WaitMode::DEFAULT,
             woke_by: None,
+            last_status: 0,
             counters: CanCounters::default(),
         })
     }
@@ -747,6 +750,7 @@ impl ControllerCan {
                 };
                 if let Some(f) = got {
                     self.last_step = f.step;
+                    self.last_status = f.status;
                     return Some(f);
                 }
             }
@@ -755,7 +759,8 @@ impl ControllerCan {
                 return None;
             }
             let waited_ns = u64::try_from(waited.as_nanos()).unwrap_or(u64::MAX);
-            if self.wait_mode.spins_at(waited_ns) {
+            let lockstep = self.last_status & rotorhil_protocol::STATUS_LOCKSTEP != 0;
+            if self.wait_mode.between(lockstep).spins_at(waited_ns) {
                 // Spin politely: each read is a system call anyway, and on one CPU the daemon
                 // gets to run.
                 std::thread::yield_now();
