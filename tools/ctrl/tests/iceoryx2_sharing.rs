@@ -174,9 +174,23 @@ fn extra_command_publishers_on_a_service_that_allows_them_are_counted() {
     };
     let (a, b) = (run("first", 0.0), run("second", 0.1));
     opened.wait();
-    let mut d = daemon(&["--steps", "3000", "--wait-timeout-s", "5"], &p, &dir)
-        .spawn()
-        .expect("starts");
+    // The daemon blocks for each answer: a spinning one steps at the pace of the faster
+    // controller, and the slower one (both block here) then falls more than its 16-frame
+    // buffer behind and answers only the frames it still sees.
+    let mut d = daemon(
+        &[
+            "--steps",
+            "3000",
+            "--wait-timeout-s",
+            "5",
+            "--wait",
+            "block",
+        ],
+        &p,
+        &dir,
+    )
+    .spawn()
+    .expect("starts");
     assert!(d.wait().expect("exits").success());
     let (a, b) = (a.join().expect("first"), b.join().expect("second"));
     let s = summary(&dir);

@@ -139,6 +139,9 @@ struct Run {
     late: u64,
     daemon: cpu::Used,
     controller: Option<cpu::Used>,
+    /// The daemon's own p50s (ns): the whole tick (plant, publish, wait), the publish, publish →
+    /// the controller's stamped send, publish → the daemon has the answer.
+    p50_ns: [Option<u64>; 4],
 }
 
 fn scratch(tag: &str) -> anyhow::Result<PathBuf> {
@@ -202,6 +205,13 @@ fn run(
         loop_wall_s: s["wall_time_s"].as_f64().unwrap_or(f64::NAN),
         digest: s["sensor_digest"].as_str().unwrap_or("").to_owned(),
         late: s["late_commands"].as_u64().unwrap_or(u64::MAX),
+        p50_ns: [
+            "step_compute_ns",
+            "transport_send_ns",
+            "controller_response_ns",
+            "command_latency_ns",
+        ]
+        .map(|k| s["latency"][k]["p50"].as_u64()),
         daemon: daemon_used,
         controller: controller_used,
     })
@@ -265,6 +275,17 @@ pub fn bench(
                         cpu_cell(&r.daemon),
                         r.controller.as_ref().map_or("-".into(), cpu_cell),
                         r.late,
+                    );
+                    let us =
+                        |v: Option<u64>| v.map_or("-".into(), |n| format!("{:.2}", n as f64 / 1e3));
+                    println!(
+                        "{:<8} {:<16} p50 µs: tick {} = publish {} + … ; publish → controller's send {}; publish → answer in the daemon {}",
+                        "",
+                        "",
+                        us(r.p50_ns[0]),
+                        us(r.p50_ns[1]),
+                        us(r.p50_ns[2]),
+                        us(r.p50_ns[3]),
                     );
                 }
                 Err(e) => println!("{:<8} {:<16} failed: {e:#}", short(wait), c.name()),
