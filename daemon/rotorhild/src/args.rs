@@ -178,7 +178,7 @@ pub struct Args {
     #[arg(long, default_value = "rotorhil")]
     pub iceoryx2_prefix: String,
     /// How a lockstep wait for an external controller's answer waits: block (on the event, or
-    /// poll(2) on CAN), spin (poll, a busy core), hybrid (spin up to the default 200 µs, then
+    /// poll(2) on CAN), spin (poll, a busy core), hybrid (poll up to the default 200 µs, yielding the CPU after 5 µs, then
     /// block) or hybrid:<N>us. A lost or gone controller is never spun for. See
     /// docs/protocol.md, "Waiting".
     #[arg(long, value_name = "MODE", default_value_t = WaitMode::DEFAULT, value_parser = wait_mode)]

@@ -35,7 +35,7 @@ struct Args {
     #[arg(long, default_value = "rotorhil")]
     iceoryx2_prefix: String,
     /// How to wait for the next sensor frame: block (on the event, or poll(2) on CAN), spin
-    /// (poll, a busy core), hybrid (spin up to the default 200 µs, then block) or
+    /// (poll, a busy core), hybrid (poll up to the default 200 µs, yielding the CPU after 5 µs, then block) or
     /// hybrid:<N>us. See docs/protocol.md, "Waiting".
     #[arg(long, value_name = "MODE", default_value_t = WaitMode::DEFAULT, value_parser = wait_mode)]
     wait: WaitMode,
