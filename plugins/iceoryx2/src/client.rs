@@ -9,7 +9,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use rotorhil_protocol::{
-    CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL, STATUS_LOCKSTEP,
+    CommandFrame, SensorFrame, WaitMode, WaitPhase, PROTOCOL_VERSION, STATUS_FINAL, STATUS_LOCKSTEP,
 };
 
 use crate::{iox, node, Endpoint, OpenError, Services};
@@ -42,7 +42,7 @@ pub struct ControllerClient {
     commands: Publisher<ipc::Service, CommandFrame, ()>,
     sensors_ready: Listener<ipc::Service>,
     commands_ready: Notifier<ipc::Service>,
-    busy_poll: bool,
+    wait_mode: WaitMode,
     /// Frames of another protocol version, dropped.
     pub wrong_version: u64,
     /// Real-time frames passed over because a newer one was already queued.
@@ -50,11 +50,15 @@ pub struct ControllerClient {
     /// A frame drained behind the newest real-time one that must not be skipped (a lockstep
     /// or final frame), returned by the next call.
     held: Option<SensorFrame>,
+    /// The last frame returned was a lockstep one: the daemon waits for the answer, so the
+    /// next frame follows within microseconds (see [`WaitMode::between`]).
+    in_lockstep: bool,
 }
 
 impl ControllerClient {
-    /// Opens (or creates, if the daemon is not up yet) the services of `endpoint`.
-    pub fn open(endpoint: &Endpoint, name: &str, busy_poll: bool) -> Result<Self, ClientError> {
+    /// Opens (or creates, if the daemon is not up yet) the services of `endpoint`; `wait_mode`
+    /// says how [`Self::next_frame`] waits.
+    pub fn open(endpoint: &Endpoint, name: &str, wait_mode: WaitMode) -> Result<Self, ClientError> {
         let node = node(endpoint, name)?;
         let services = Services::open(&node, endpoint)?;
         let sensors = services
@@ -93,10 +97,11 @@ impl ControllerClient {
             commands,
             sensors_ready,
             commands_ready,
-            busy_poll,
+            wait_mode,
             wrong_version: 0,
             skipped: 0,
             held: None,
+            in_lockstep: false,
         })
     }
 
@@ -110,15 +115,18 @@ impl ControllerClient {
                 >= 1
     }
 
-    /// The next sensor frame, waiting up to `timeout` (blocking on the event, or spinning with
-    /// `busy_poll`); `None` when none came. Lockstep frames ([`STATUS_LOCKSTEP`]) come in order,
+    /// The next sensor frame, waiting up to `timeout` by the client's [`WaitMode`] (polling the
+    /// subscriber for the spin budget, blocking on the `sensors-ready` event after it); `None`
+    /// when none came. Lockstep frames ([`STATUS_LOCKSTEP`]) come in order,
     /// every one; of real-time frames only the newest queued one (the others are counted in
     /// `skipped`): a controller behind real time answers the frame its answer can still serve.
     pub fn next_frame(&mut self, timeout: Duration) -> Result<Option<SensorFrame>, ClientError> {
         if let Some(f) = self.held.take() {
+            self.in_lockstep = f.status & STATUS_LOCKSTEP != 0;
             return Ok(Some(f));
         }
         let start = Instant::now();
+        let mode = self.wait_mode.between(self.in_lockstep);
         loop {
             let mut newest: Option<SensorFrame> = None;
             while let Some(sample) = self
@@ -133,7 +141,10 @@ impl ControllerClient {
                 }
                 let in_order = f.status & (STATUS_LOCKSTEP | STATUS_FINAL) != 0;
                 match newest {
-                    None if in_order => return Ok(Some(f)),
+                    None if in_order => {
+                        self.in_lockstep = f.status & STATUS_LOCKSTEP != 0;
+                        return Ok(Some(f));
+                    }
                     None => newest = Some(f),
                     Some(_) if in_order => {
                         self.held = Some(f);
@@ -146,20 +157,33 @@ impl ControllerClient {
                 }
             }
             if newest.is_some() {
+                self.in_lockstep = false;
                 return Ok(newest);
             }
             let left = timeout.saturating_sub(start.elapsed());
             if left.is_zero() {
                 return Ok(None);
             }
-            if self.busy_poll {
+            let waited_ns = u64::try_from(start.elapsed().as_nanos()).unwrap_or(u64::MAX);
+            let phase = mode.phase_at(waited_ns);
+            if phase == WaitPhase::Spin {
                 std::hint::spin_loop();
+            } else if phase == WaitPhase::Yield {
+                // A daemon on this CPU gets to run at once.
+                std::thread::yield_now();
             } else {
+                // The first block after a spin may return at once (notifications the spin did
+                // not consume); the next one then waits.
                 let _ = self
                     .sensors_ready
                     .timed_wait(|_| {}, left.min(Duration::from_millis(10)));
             }
         }
+    }
+
+    /// How [`Self::next_frame`] waits.
+    pub fn wait_mode(&self) -> WaitMode {
+        self.wait_mode
     }
 
     /// Sends a command frame as it is (any version: for tests of the daemon's checks).

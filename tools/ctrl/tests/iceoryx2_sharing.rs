@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
 use rotorhil_iceoryx2::{
-    AnswerTracker, CommandFrame, ControllerClient, Endpoint, FrameKind, SensorFrame,
+    AnswerTracker, CommandFrame, ControllerClient, Endpoint, FrameKind, SensorFrame, WaitMode,
 };
 
 mod common;
@@ -74,7 +74,7 @@ fn a_second_daemon_and_a_second_controller_on_one_prefix_are_refused() {
     let _serial = serial();
     let dir = scratch("two");
     let p = prefix("t");
-    let watcher = ControllerClient::open(&endpoint(&p), "watcher", false);
+    let watcher = ControllerClient::open(&endpoint(&p), "watcher", WaitMode::Block);
     // The watcher holds the only command publisher: drop it once the daemon is seen, so the
     // real controller can connect.
     let watcher = watcher.expect("watcher");
@@ -151,7 +151,8 @@ fn extra_command_publishers_on_a_service_that_allows_them_are_counted() {
         let p = p.clone();
         let opened = std::sync::Arc::clone(&opened);
         std::thread::spawn(move || {
-            let mut c = ControllerClient::open(&endpoint(&p), name, false).expect("client");
+            let mut c =
+                ControllerClient::open(&endpoint(&p), name, WaitMode::Block).expect("client");
             opened.wait();
             let mut order = AnswerTracker::new();
             let mut answered = 0u64;
@@ -173,9 +174,23 @@ fn extra_command_publishers_on_a_service_that_allows_them_are_counted() {
     };
     let (a, b) = (run("first", 0.0), run("second", 0.1));
     opened.wait();
-    let mut d = daemon(&["--steps", "3000", "--wait-timeout-s", "5"], &p, &dir)
-        .spawn()
-        .expect("starts");
+    // The daemon blocks for each answer: a spinning one steps at the pace of the faster
+    // controller, and the slower one (both block here) then falls more than its 16-frame
+    // buffer behind and answers only the frames it still sees.
+    let mut d = daemon(
+        &[
+            "--steps",
+            "3000",
+            "--wait-timeout-s",
+            "5",
+            "--wait",
+            "block",
+        ],
+        &p,
+        &dir,
+    )
+    .spawn()
+    .expect("starts");
     assert!(d.wait().expect("exits").success());
     let (a, b) = (a.join().expect("first"), b.join().expect("second"));
     let s = summary(&dir);
