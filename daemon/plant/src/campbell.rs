@@ -75,7 +75,8 @@ pub fn campbell_of<E: Send>(
     let speeds: Vec<f64> = (0..points)
         .map(|k| options.max_speed_rpm * k as f64 / (points - 1) as f64)
         .collect();
-    let per_speed: Vec<(Vec<(f64, f64)>, Vec<(f64, f64)>)> = (0..points)
+    // Per speed, the kept (frequency, damping ratio) pairs of each direction.
+    let per_speed: Vec<(Points, Points)> = (0..points)
         .into_par_iter()
         .map(|k| {
             let eval_rpm = if k == 0 {
@@ -143,6 +144,9 @@ pub fn campbell_of<E: Send>(
         backward_damping_ratio: split(&backward, |p| p.1),
     })
 }
+
+/// `(frequency_hz, damping_ratio)` of the modes of one direction at one speed.
+type Points = Vec<(f64, f64)>;
 
 /// Per branch, `(frequency_hz, damping_ratio)` at each speed.
 type Branches = Vec<Vec<(f64, f64)>>;

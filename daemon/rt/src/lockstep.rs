@@ -429,9 +429,6 @@ impl<'p> Stepper<'p> {
         }
         let k = state.step;
         let readings = self.plant.sense(state);
-        self.digest.update(&readings);
-        self.stats.update(&readings);
-        observe(&readings, state);
         self.sink.published(k);
         // What the link makes of the frame (only the controller sees it: digest, statistics
         // and recording have the plant's own frame).
@@ -444,6 +441,11 @@ impl<'p> Stepper<'p> {
                 source.on_frame(&frame, &mut self.sink);
             }
         }
+        // The frame is out: the digest, the statistics and the observer run while an external
+        // controller computes its answer, off the lockstep round trip's critical path.
+        self.digest.update(&readings);
+        self.stats.update(&readings);
+        observe(&readings, state);
         if self.waits_for_answers {
             if let Some(needed) = self.sink.needed_for(k) {
                 if self.sink.expects_answer(needed) && !self.sink.has_answer(needed) {
