@@ -84,6 +84,52 @@ class PdAxis:
         return max(-self.limit, min(self.limit, current))
 
 
+def pd_pair(
+    kp: float,
+    kd: float,
+    step_s: float,
+    rate_lowpass_hz: float,
+    limit: float,
+    ki_x: float = 0.0,
+    ki_y: float = 0.0,
+):
+    """Both axes of :class:`PdAxis` in one function on plain floats, for the per-frame path:
+    ``step(x, y) -> (current_x, current_y)``, the same arithmetic in the same order (so the
+    same bits) as ``PdAxis(..., ki_x).step(x), PdAxis(..., ki_y).step(y)``, with the state in
+    closure cells instead of attributes."""
+    alpha = PdAxis(kp, kd, step_s, rate_lowpass_hz, limit).alpha
+    neg_limit = -limit
+    isfinite = math.isfinite
+    last_x = last_y = None
+    rate_x = rate_y = 0.0
+    integral_x = integral_y = 0.0
+
+    def step(x: float, y: float) -> tuple[float, float]:
+        nonlocal last_x, last_y, rate_x, rate_y, integral_x, integral_y
+        if not isfinite(x):
+            x = 0.0 if last_x is None else last_x
+        if last_x is not None:
+            rate_x += alpha * ((x - last_x) / step_s - rate_x)
+        last_x = x
+        cx = -(kp * x + kd * rate_x + integral_x)
+        if abs(cx) < limit:
+            integral_x += ki_x * x * step_s
+        if not isfinite(y):
+            y = 0.0 if last_y is None else last_y
+        if last_y is not None:
+            rate_y += alpha * ((y - last_y) / step_s - rate_y)
+        last_y = y
+        cy = -(kp * y + kd * rate_y + integral_y)
+        if abs(cy) < limit:
+            integral_y += ki_y * y * step_s
+        # max(-limit, min(limit, c)), NaN included, without the two calls.
+        cx = cx if cx < limit else limit
+        cy = cy if cy < limit else limit
+        return (cx if cx > neg_limit else neg_limit), (cy if cy > neg_limit else neg_limit)
+
+    return step
+
+
 def _wait_spec(spec: str) -> rh.Wait:
     """``--wait``: the client's mirror of the one wait-spec parser."""
     try:
@@ -167,30 +213,38 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     step_s = args.step_ns * 1e-9
-    def new_axes() -> list[PdAxis]:
-        return [
-            PdAxis(
-                args.kp_a_per_m,
-                args.kd_a_s_per_m,
-                step_s,
-                args.rate_lowpass_hz,
-                args.max_current_a,
-                ki,
-            )
-            for ki in (0.0, args.ki_y_a_per_m_s)
-        ]
 
-    axes = new_axes()
+    def new_pd():
+        return pd_pair(
+            args.kp_a_per_m,
+            args.kd_a_s_per_m,
+            step_s,
+            args.rate_lowpass_hz,
+            args.max_current_a,
+            0.0,
+            args.ki_y_a_per_m_s,
+        )
+
+    pd = new_pd()
     peak = 0.0
 
     def reset() -> None:
         # A new run (the daemon restarted): the filter and the integral start over.
-        axes[:] = new_axes()
+        nonlocal pd
+        pd = new_pd()
 
     def control(frame: rh.SensorFrame) -> tuple[float, float]:
         nonlocal peak
-        peak = max(peak, abs(frame.amb_x_m), abs(frame.amb_y_m))
-        return axes[0].step(frame.amb_x_m), axes[1].step(frame.amb_y_m)
+        x = frame.amb_x_m
+        y = frame.amb_y_m
+        # peak = max(peak, |x|, |y|), without the call.
+        a = abs(x)
+        if a > peak:
+            peak = a
+        a = abs(y)
+        if a > peak:
+            peak = a
+        return pd(x, y)
 
     try:
         client = rh.ControllerClient(

@@ -32,6 +32,7 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import os
+import struct
 import sys
 import time
 from typing import Callable, Optional, Tuple
@@ -160,6 +161,18 @@ def _check_layout() -> None:
 
 
 _check_layout()
+
+#: ``CommandFrame`` as ``struct`` packs it (native byte order, no padding: the ``#[repr(C)]``
+#: layout above; the 6 pad bytes are the zeroed ``reserved``): what :meth:`ControllerClient.send`
+#: writes straight into the loaned shared-memory sample, without a ``ctypes`` object per frame.
+_COMMAND_STRUCT = struct.Struct("=H6xQQdd")
+assert _COMMAND_STRUCT.size == ctypes.sizeof(CommandFrame)
+
+#: The ``iceoryx2`` calls of the per-frame path, unbound (the wheel's Python wrappers
+#: ``send_copy`` and ``Sample.payload`` cost about 1.5 and 2 µs a frame in asserts, casts and
+#: ``POINTER`` objects; the underlying calls are what they wrap).
+_assume_init = getattr(iox2.SampleMutUninit, "__assume_init")
+_sample_mut_send = iox2.SampleMut.send
 
 
 class ClientError(RuntimeError):
@@ -389,6 +402,17 @@ class ControllerClient:
             lambda: self._commands_ready_service.notifier_builder().create(),
         )
 
+        # The calls of the per-frame path, bound once.
+        self._receive = self._sensors.receive
+        self._loan_uninit = getattr(self._commands, "__loan_uninit")
+        self._notify = self._commands_ready.notify
+        #: The sample the next command goes into and a buffer over its payload: loaned after
+        #: each send, while the daemon computes its step, so that the round trip does not wait
+        #: for the loan (``None`` when that loan failed; :meth:`send` then loans at once).
+        self._loan: Optional[object] = None
+        self._loan_buf: Optional[ctypes.Array] = None
+        self._preloan()
+
     def __enter__(self) -> "ControllerClient":
         return self
 
@@ -400,6 +424,9 @@ class ControllerClient:
         if self._closed:
             return
         self._closed = True
+        loan, self._loan, self._loan_buf = self._loan, None, None
+        if loan is not None:
+            loan.delete()  # the sample loaned for the next command, before its publisher
         for port in (self._commands_ready, self._sensors_ready, self._commands, self._sensors):
             port.delete()
         self._node = None
@@ -410,33 +437,48 @@ class ControllerClient:
         commands = self._command_service.dynamic_config
         return sensors.number_of_publishers >= 1 and commands.number_of_subscribers >= 1
 
+    @staticmethod
+    def _frame_of(sample: object) -> Optional[SensorFrame]:
+        """A copy of a received sample's frame (the sample released at once), ``None`` when it
+        is of another protocol version."""
+        frame = _sensor_frame_copy(_sensor_frame_at(sample.payload_ptr))
+        sample.delete()
+        return frame if frame.version == PROTOCOL_VERSION else None
+
     def try_frame(self) -> Optional[SensorFrame]:
         """The next received frame of this protocol version, without waiting (a copy, so the
         shared-memory sample is released at once); ``None`` when none is there."""
+        receive = self._receive
         while True:
             try:
-                sample = self._sensors.receive()
+                sample = receive()
             except Exception as e:
                 raise ClientError(f"iceoryx2 receive failed: {type(e).__name__}: {e}") from e
             if sample is None:
                 return None
-            frame = SensorFrame.from_buffer_copy(sample.payload().contents)
-            sample.delete()
-            if frame.version == PROTOCOL_VERSION:
+            frame = self._frame_of(sample)
+            if frame is not None:
                 return frame
             self.wrong_version += 1
 
-    def _newest_frame(self) -> Optional[SensorFrame]:
+    def _newest_frame(self, sample: Optional[object] = None) -> Optional[SensorFrame]:
         """The next frame to answer without waiting: lockstep (and final) frames in order, of
-        real-time frames only the newest queued one (the others counted in ``skipped``)."""
+        real-time frames only the newest queued one (the others counted in ``skipped``).
+        ``sample``: one received already (then nothing is held)."""
         if self._held is not None:
             frame, self._held = self._held, None
             return frame
         newest = None
         while True:
-            frame = self.try_frame()
-            if frame is None:
-                return newest
+            if sample is None:
+                frame = self.try_frame()
+                if frame is None:
+                    return newest
+            else:
+                frame, sample = self._frame_of(sample), None
+                if frame is None:
+                    self.wrong_version += 1
+                    continue
             in_order = frame.status & (STATUS_LOCKSTEP | STATUS_FINAL)
             if newest is None:
                 if in_order:
@@ -454,22 +496,55 @@ class ControllerClient:
         polling the subscriber for the spin budget, then blocking on the ``sensors-ready``
         listener. ``None`` when none came. Lockstep frames come in order; behind real time, the
         newest one (see ``skipped``)."""
-        start = time.monotonic_ns()
+        frame = None
+        if self._held is None:
+            try:
+                sample = self._receive()
+            except Exception as e:
+                raise ClientError(f"iceoryx2 receive failed: {type(e).__name__}: {e}") from e
+            if sample is not None:
+                frame = self._newest_frame(sample)
+        if frame is None:
+            frame = self._wait_frame(timeout_s)
+            if frame is None:
+                return None
+        self._in_lockstep = bool(frame.status & STATUS_LOCKSTEP)
+        return frame
+
+    def _wait_frame(self, timeout_s: float) -> Optional[SensorFrame]:
+        """:meth:`next_frame` once no frame was there: the wait by the phases of
+        :meth:`Wait.phase_at`, as thresholds on the time waited so far."""
+        monotonic_ns = time.monotonic_ns
+        start = monotonic_ns()
         timeout_ns = int(timeout_s * 1e9)
         wait = self.wait.between(self._in_lockstep)
+        never = timeout_ns + 1
+        if wait.mode == "spin":
+            block_after, yield_after = never, never
+        elif wait.mode == "block":
+            block_after, yield_after = 0, 0
+        else:
+            block_after, yield_after = wait.spin_ns, YIELD_AFTER_NS
+        receive = self._receive
+        sched_yield = os.sched_yield
         while True:
-            frame = self._newest_frame()
-            if frame is not None:
-                self._in_lockstep = bool(frame.status & STATUS_LOCKSTEP)
-                return frame
-            waited = time.monotonic_ns() - start
+            if self._held is not None:
+                return self._newest_frame()
+            try:
+                sample = receive()
+            except Exception as e:
+                raise ClientError(f"iceoryx2 receive failed: {type(e).__name__}: {e}") from e
+            if sample is not None:
+                frame = self._newest_frame(sample)
+                if frame is not None:
+                    return frame
+                continue  # only frames of another version: poll again at once
+            waited = monotonic_ns() - start
             if waited >= timeout_ns:
                 return None
-            phase = wait.phase_at(waited)
-            if phase == "spin":
-                continue
-            if phase == "yield":
-                os.sched_yield()  # a daemon on this CPU gets to run at once
+            if waited < block_after:  # phase "spin", or "yield" from yield_after on
+                if waited >= yield_after:
+                    sched_yield()  # a daemon on this CPU gets to run at once
                 continue
             left = (timeout_ns - waited) * 1e-9
             try:
@@ -479,20 +554,76 @@ class ControllerClient:
             except iox2.ListenerWaitError:
                 pass  # interrupted (a signal): poll again
 
-    def send_frame(self, frame: CommandFrame) -> None:
-        """Sends a command frame as it is and notifies ``commands-ready``."""
+    def _preloan(self) -> None:
+        """Loans the sample of the next command now (best effort: :meth:`send` loans one when
+        this failed)."""
         try:
-            self._commands.send_copy(frame)
+            loan = self._loan_uninit()
+            self._loan_buf = _CommandBytes.from_address(loan.payload_ptr)
+            self._loan = loan
+        except Exception:
+            self._loan = self._loan_buf = None
+
+    def _take_loan(self) -> Tuple[object, ctypes.Array]:
+        """The loaned sample for the command to send now, and a buffer over its payload."""
+        loan, buf = self._loan, self._loan_buf
+        if loan is None:
+            try:
+                loan = self._loan_uninit()
+            except Exception as e:
+                raise ClientError(f"iceoryx2 send failed: {type(e).__name__}: {e}") from e
+            buf = _CommandBytes.from_address(loan.payload_ptr)
+        self._loan = self._loan_buf = None
+        return loan, buf
+
+    def _send_loan(self, loan: object) -> None:
+        """Sends the written sample, notifies ``commands-ready`` and loans the next sample."""
+        try:
+            _sample_mut_send(_assume_init(loan))
         except Exception as e:
             raise ClientError(f"iceoryx2 send failed: {type(e).__name__}: {e}") from e
         try:
-            self._commands_ready.notify()
+            self._notify()
         except Exception:
             pass  # a lost wake-up only delays the daemon by its 1 ms poll
+        self._preloan()  # the daemon is stepping now: the loan is off the round trip
+
+    def send_frame(self, frame: CommandFrame) -> None:
+        """Sends a command frame as it is and notifies ``commands-ready``."""
+        if ctypes.sizeof(frame) != ctypes.sizeof(CommandFrame):
+            raise TypeError(f"send_frame: a CommandFrame is needed, not {type(frame).__name__}")
+        loan, buf = self._take_loan()
+        ctypes.memmove(buf, ctypes.byref(frame), ctypes.sizeof(CommandFrame))
+        self._send_loan(loan)
 
     def send(self, answers_step: int, current_x_a: float, current_y_a: float) -> None:
-        """Sends the command answering the sensor frame ``answers_step``."""
-        self.send_frame(CommandFrame.new(answers_step, current_x_a, current_y_a))
+        """Sends the command answering the sensor frame ``answers_step``: the frame of
+        :meth:`CommandFrame.new`, packed straight into the loaned sample (no ``CommandFrame``
+        object). Raises :class:`TypeError` for a step that is no ``u64`` or currents that are
+        no floats."""
+        loan = self._loan
+        if loan is None:
+            loan, buf = self._take_loan()
+        else:
+            buf = self._loan_buf
+            self._loan = self._loan_buf = None
+        try:
+            _pack_command(
+                buf, 0, PROTOCOL_VERSION, answers_step, _monotonic_ns(), current_x_a, current_y_a
+            )
+        except struct.error as e:
+            self._loan, self._loan_buf = loan, buf  # unsent: kept for the next command
+            raise TypeError(f"send: {e}") from e
+        self._send_loan(loan)
+
+
+#: A view of a received sensor frame (``SensorFrame.from_address``) and its copy.
+_sensor_frame_at = SensorFrame.from_address
+_sensor_frame_copy = SensorFrame.from_buffer_copy
+#: The bytes of a loaned command sample, as :meth:`ControllerClient.send` packs them.
+_CommandBytes = ctypes.c_char * ctypes.sizeof(CommandFrame)
+_pack_command = _COMMAND_STRUCT.pack_into
+_monotonic_ns = time.monotonic_ns
 
 
 @dataclasses.dataclass
@@ -529,37 +660,54 @@ def run_controller(
     ``STATUS_FINAL`` frame, ``max_frames`` answers, or no frame for ``timeout_s`` seconds
     (``RunStats.final`` is then ``False``). A frame with another ``run_id`` than before starts
     a new run (the daemon restarted: its steps begin at 0 again): what was answered is
-    forgotten, a line is logged to stderr, and ``on_new_run()`` resets the controller's state."""
+    forgotten, a line is logged to stderr, and ``on_new_run()`` resets the controller's state.
+
+    The loop is the round trip of a lockstep run, so it keeps its state in locals (written to
+    the returned :class:`RunStats` at the end, also when ``step`` raises)."""
     stats = RunStats()
-    while max_frames is None or stats.frames < max_frames:
-        frame = client.next_frame(timeout_s)
-        if frame is None:
-            return stats
-        if frame.run_id != 0 and frame.run_id != stats.run_id:
-            if stats.run_id is not None:
-                print(
-                    f"rotorhil_client: a new run (id {frame.run_id:08x}, was {stats.run_id:08x}) "
-                    f"starts at step {frame.step}: the controller's state is reset",
-                    file=sys.stderr,
-                )
-                stats.new_runs += 1
-                stats.last_step = None
-                if on_new_run is not None:
-                    on_new_run()
-            stats.run_id = frame.run_id
-        if frame.status & STATUS_FINAL:
-            stats.final = True
-            return stats
-        if stats.last_step is not None:
-            if frame.step <= stats.last_step:
-                stats.repeated += 1
-                continue
-            if frame.step != stats.last_step + 1:
-                stats.gaps += 1
-        stats.last_step = frame.step
-        if frame.status & STATUS_IN_CONTACT:
-            stats.in_contact += 1
-        current_x_a, current_y_a = step(frame)
-        client.send(frame.step, current_x_a, current_y_a)
-        stats.frames += 1
+    next_frame = client.next_frame
+    send = client.send
+    frames = gaps = repeated = in_contact = new_runs = 0
+    last_step: Optional[int] = None
+    run_id: Optional[int] = None
+    final = False
+    try:
+        while max_frames is None or frames < max_frames:
+            frame = next_frame(timeout_s)
+            if frame is None:
+                break
+            frame_run = frame.run_id
+            if frame_run != run_id and frame_run != 0:
+                if run_id is not None:
+                    print(
+                        f"rotorhil_client: a new run (id {frame_run:08x}, was {run_id:08x}) "
+                        f"starts at step {frame.step}: the controller's state is reset",
+                        file=sys.stderr,
+                    )
+                    new_runs += 1
+                    last_step = None
+                    if on_new_run is not None:
+                        on_new_run()
+                run_id = frame_run
+            status = frame.status
+            if status & STATUS_FINAL:
+                final = True
+                break
+            frame_step = frame.step
+            if last_step is not None:
+                if frame_step <= last_step:
+                    repeated += 1
+                    continue
+                if frame_step != last_step + 1:
+                    gaps += 1
+            last_step = frame_step
+            if status & STATUS_IN_CONTACT:
+                in_contact += 1
+            current_x_a, current_y_a = step(frame)
+            send(frame_step, current_x_a, current_y_a)
+            frames += 1
+    finally:
+        stats.frames, stats.gaps, stats.repeated, stats.final = frames, gaps, repeated, final
+        stats.last_step, stats.in_contact = last_step, in_contact
+        stats.run_id, stats.new_runs = run_id, new_runs
     return stats
