@@ -171,7 +171,9 @@ assert _COMMAND_STRUCT.size == ctypes.sizeof(CommandFrame)
 #: The ``iceoryx2`` calls of the per-frame path, unbound (the wheel's Python wrappers
 #: ``send_copy`` and ``Sample.payload`` cost about 1.5 and 2 µs a frame in asserts, casts and
 #: ``POINTER`` objects; the underlying calls are what they wrap).
-_assume_init = getattr(iox2.SampleMutUninit, "__assume_init")
+#: (``__loan_uninit`` and ``__assume_init`` are the wheel's own names for them in 0.10.0; the
+#: public wrappers stand in should a wheel lack them.)
+_assume_init = getattr(iox2.SampleMutUninit, "__assume_init", iox2.SampleMutUninit.assume_init)
 _sample_mut_send = iox2.SampleMut.send
 
 
@@ -404,7 +406,7 @@ class ControllerClient:
 
         # The calls of the per-frame path, bound once.
         self._receive = self._sensors.receive
-        self._loan_uninit = getattr(self._commands, "__loan_uninit")
+        self._loan_uninit = getattr(self._commands, "__loan_uninit", self._commands.loan_uninit)
         self._notify = self._commands_ready.notify
         #: The sample the next command goes into and a buffer over its payload: loaned after
         #: each send, while the daemon computes its step, so that the round trip does not wait
