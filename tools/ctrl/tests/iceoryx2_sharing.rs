@@ -210,10 +210,11 @@ fn extra_command_publishers_on_a_service_that_allows_them_are_counted() {
         "a warning names the second publisher: {}",
         s["warnings"]
     );
-    // One answer per step was applied; the other controller's were counted, not applied.
+    // One answer per step was applied (whichever came first: either controller may win a
+    // step); every other answer was counted, not applied.
     let r = &s["rejected_commands"];
     let counted = r["duplicate_step"].as_u64().expect("n") + r["stale_step"].as_u64().expect("n");
-    assert!(counted + 10 >= a.min(b), "{r}");
+    assert!(counted + 10 >= (a + b).saturating_sub(3000), "{a} + {b} answers: {r}");
     assert!(a.min(b) >= 2500, "both answered: {a} {b}");
     std::fs::remove_dir_all(dir).ok();
 }

@@ -260,3 +260,31 @@ fn the_python_wait_parser_agrees_with_the_rust_one() {
         assert_eq!(py, rust, "spec {spec:?}");
     }
 }
+
+/// The Python client's own unit tests (`tools/python-client/test_client.py`: the exact bytes
+/// of a command, loans not leaked, the frame order rules, every wait mode's timeout, the fast
+/// PD against the reference one), against an in-process stand-in for the daemon.
+#[test]
+fn the_python_clients_unit_tests_pass() {
+    if let Err(why) = python_iceoryx2() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "python iceoryx2 0.10.0 is not installed, and CI must run this test \
+             (python3 -m pip install iceoryx2==0.10.0): {why}"
+        );
+        eprintln!("skipped: python iceoryx2 0.10.0 not installed ({why})");
+        return;
+    }
+    let dir = repo_root().join("tools/python-client");
+    let out = Command::new(python())
+        .current_dir(&dir)
+        .args(["-m", "unittest", "-v", "test_client"])
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "{}/test_client.py failed:\n{}",
+        dir.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
