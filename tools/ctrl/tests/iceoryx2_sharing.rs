@@ -214,7 +214,10 @@ fn extra_command_publishers_on_a_service_that_allows_them_are_counted() {
     // step); every other answer was counted, not applied.
     let r = &s["rejected_commands"];
     let counted = r["duplicate_step"].as_u64().expect("n") + r["stale_step"].as_u64().expect("n");
-    assert!(counted + 10 >= (a + b).saturating_sub(3000), "{a} + {b} answers: {r}");
+    assert!(
+        counted + 10 >= (a + b).saturating_sub(3000),
+        "{a} + {b} answers: {r}"
+    );
     assert!(a.min(b) >= 2500, "both answered: {a} {b}");
     std::fs::remove_dir_all(dir).ok();
 }
