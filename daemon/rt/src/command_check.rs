@@ -241,7 +241,7 @@ impl CommandSink {
                 self.newest_answered
                     .map_or(answers_step, |n| n.max(answers_step)),
             );
-            let answer = if self.link.drops_command() {
+            let answer = if self.link.drops_command(answers_step) {
                 Answer::CommandDropped
             } else {
                 Answer::Valid(candidate)

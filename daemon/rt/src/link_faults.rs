@@ -68,11 +68,23 @@ enum Freeze {
     On(SensorReadings),
 }
 
+/// A `drop_commands` fault: the steps whose answers it discards, `from_step` (the step it
+/// was applied at) up to `until_step` (the step it was cleared at, none while active). The
+/// answered step decides, not the arrival: an external controller's answer to the step
+/// before the fault arrives during the fault's first step, an in-process controller's
+/// before it, and both must give the same run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CommandDrop {
+    fraction: f64,
+    from_step: u64,
+    until_step: Option<u64>,
+}
+
 /// The active link faults and their generator.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinkFaults {
     drop_frames: Option<f64>,
-    drop_commands: Option<f64>,
+    drop_commands: Option<CommandDrop>,
     duplicate_frames: Option<f64>,
     extra_delay_steps: u64,
     freeze: Freeze,
@@ -94,11 +106,18 @@ impl LinkFaults {
         }
     }
 
-    /// Applies a link fault (replacing one of its kind); false for a plant fault.
-    pub fn apply(&mut self, fault: &Fault) -> bool {
+    /// Applies a link fault at the boundary before `step` (replacing one of its kind); false
+    /// for a plant fault.
+    pub fn apply(&mut self, fault: &Fault, step: u64) -> bool {
         match *fault {
             Fault::DropFrames { fraction } => self.drop_frames = Some(fraction),
-            Fault::DropCommands { fraction } => self.drop_commands = Some(fraction),
+            Fault::DropCommands { fraction } => {
+                self.drop_commands = Some(CommandDrop {
+                    fraction,
+                    from_step: step,
+                    until_step: None,
+                })
+            }
             Fault::DuplicateFrames { fraction } => self.duplicate_frames = Some(fraction),
             Fault::CommandDelay { delay_steps } => self.extra_delay_steps = delay_steps.into(),
             Fault::FreezeInput {} => self.freeze = Freeze::Armed,
@@ -107,15 +126,19 @@ impl LinkFaults {
         true
     }
 
-    /// Clears the link faults `target` names (none for a plant kind).
-    pub fn clear(&mut self, target: &FaultTarget) {
+    /// Clears the link faults `target` names (none for a plant kind) at the boundary before
+    /// `step`.
+    pub fn clear(&mut self, target: &FaultTarget, step: u64) {
         let all = target.fault == FaultKind::All;
         let hit = |k: FaultKind| all || target.fault == k;
         if hit(FaultKind::DropFrames) {
             self.drop_frames = None;
         }
         if hit(FaultKind::DropCommands) {
-            self.drop_commands = None;
+            // Answers to the steps it covered may still arrive: they are still dropped.
+            if let Some(d) = &mut self.drop_commands {
+                d.until_step.get_or_insert(step);
+            }
         }
         if hit(FaultKind::DuplicateFrames) {
             self.duplicate_frames = None;
@@ -176,12 +199,16 @@ impl LinkFaults {
         FrameFate::Deliver
     }
 
-    /// Whether an answer that arrived is discarded (a draw while `drop_commands` is active).
-    pub fn drops_command(&mut self) -> bool {
-        let Some(f) = self.drop_commands else {
+    /// Whether an answer to `answers_step` is discarded (a draw when `drop_commands` covers
+    /// that step).
+    pub fn drops_command(&mut self, answers_step: u64) -> bool {
+        let Some(d) = self.drop_commands else {
             return false;
         };
-        let dropped = self.draw(f);
+        if answers_step < d.from_step || d.until_step.is_some_and(|u| answers_step >= u) {
+            return false;
+        }
+        let dropped = self.draw(d.fraction);
         self.counters.dropped_commands += u64::from(dropped);
         dropped
     }
@@ -197,18 +224,18 @@ mod tests {
         let fresh = a.clone();
         for _ in 0..100 {
             assert_eq!(a.frame_fate(), FrameFate::Deliver);
-            assert!(!a.drops_command());
+            assert!(!a.drops_command(0));
         }
         assert_eq!(a, fresh, "nothing drawn without a fault");
-        a.apply(&Fault::DropFrames { fraction: 0.25 });
+        a.apply(&Fault::DropFrames { fraction: 0.25 }, 0);
         let dropped = (0..20_000)
             .filter(|_| a.frame_fate() == FrameFate::Drop)
             .count();
         assert!((4_500..5_500).contains(&dropped), "{dropped}");
-        a.clear(&FaultTarget::ALL);
-        a.apply(&Fault::DropFrames { fraction: 1.0 });
+        a.clear(&FaultTarget::ALL, 0);
+        a.apply(&Fault::DropFrames { fraction: 1.0 }, 0);
         assert!((0..1000).all(|_| a.frame_fate() == FrameFate::Drop));
-        a.apply(&Fault::DropFrames { fraction: 0.0 });
+        a.apply(&Fault::DropFrames { fraction: 0.0 }, 0);
         assert!((0..1000).all(|_| a.frame_fate() == FrameFate::Deliver));
     }
 
@@ -225,20 +252,37 @@ mod tests {
             r
         };
         assert_eq!(l.frame_for(&frame(1)), frame(1));
-        assert!(l.apply(&Fault::FreezeInput {}));
+        assert!(l.apply(&Fault::FreezeInput {}, 0));
         assert_eq!(l.frame_for(&frame(2)), frame(2));
         let got = l.frame_for(&frame(5));
         assert_eq!(
             (got.step, got.time_ns, got.amb_x.value_m),
             (5, 250_000, 2e-6)
         );
-        l.clear(&FaultTarget {
-            fault: FaultKind::FreezeInput,
-            channel: None,
-            axis: None,
-        });
+        l.clear(
+            &FaultTarget {
+                fault: FaultKind::FreezeInput,
+                channel: None,
+                axis: None,
+            },
+            0,
+        );
         assert_eq!(l.frame_for(&frame(6)), frame(6));
         assert_eq!(l.counters.frozen_steps, 2);
-        assert!(!l.apply(&Fault::PowerLoss {}));
+        assert!(!l.apply(&Fault::PowerLoss {}, 0));
+    }
+
+    #[test]
+    fn a_command_drop_covers_the_answered_steps_of_its_window_whenever_they_arrive() {
+        let mut l = LinkFaults::new(1);
+        assert!(l.apply(&Fault::DropCommands { fraction: 1.0 }, 100));
+        // The answer to step 99 arriving during step 100 was sent before the fault.
+        assert!(!l.drops_command(99));
+        assert!(l.drops_command(100));
+        l.clear(&FaultTarget::ALL, 200);
+        // The answer to step 199 arriving after the clear answers a step the fault covered.
+        assert!(l.drops_command(199));
+        assert!(!l.drops_command(200));
+        assert_eq!(l.counters.dropped_commands, 2);
     }
 }

@@ -339,7 +339,7 @@ impl<'p> Stepper<'p> {
             }
             Event::ClearFault { target } => {
                 self.plant.clear_faults(state, &target);
-                self.sink.link.clear(&target);
+                self.sink.link.clear(&target, state.step);
                 self.clears.cancel_covered(&target);
                 self.sink.link.counters.cleared += 1;
             }
@@ -391,7 +391,7 @@ impl<'p> Stepper<'p> {
             self.sink.link.counters.refused += 1;
             return false;
         }
-        if !self.sink.link.apply(&fault) {
+        if !self.sink.link.apply(&fault, state.step) {
             self.plant.apply_fault(state, &fault);
         }
         self.sink.link.counters.applied += 1;
