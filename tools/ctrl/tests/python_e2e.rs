@@ -52,6 +52,21 @@ fn python_iceoryx2() -> Result<(), String> {
     }
 }
 
+/// True (after saying so) when the wheel is missing and the test must skip; under CI a
+/// missing wheel fails the test instead.
+fn wheel_missing() -> bool {
+    let Err(why) = python_iceoryx2() else {
+        return false;
+    };
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "python iceoryx2 0.10.0 is not installed, and CI must run this test \
+         (python3 -m pip install iceoryx2==0.10.0): {why}"
+    );
+    eprintln!("skipped: python iceoryx2 0.10.0 not installed ({why})");
+    true
+}
+
 /// Waits for `child` up to `deadline`, killing it when the time is up.
 fn wait_until(child: &mut Child, deadline: Instant, what: &str) -> ExitStatus {
     loop {
@@ -69,13 +84,7 @@ fn wait_until(child: &mut Child, deadline: Instant, what: &str) -> ExitStatus {
 
 #[test]
 fn the_python_pd_controller_levitates_the_rotor_in_lockstep() {
-    if let Err(why) = python_iceoryx2() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "python iceoryx2 0.10.0 is not installed, and CI must run this test \
-             (python3 -m pip install iceoryx2==0.10.0): {why}"
-        );
-        eprintln!("skipped: python iceoryx2 0.10.0 not installed ({why})");
+    if wheel_missing() {
         return;
     }
     let rig = Rig::builtin().expect("the built-in rig");
@@ -222,12 +231,7 @@ const WAIT_SPECS: [&str; 24] = [
 
 #[test]
 fn the_python_wait_parser_agrees_with_the_rust_one() {
-    if let Err(why) = python_iceoryx2() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "python iceoryx2 0.10.0 is not installed, and CI must run this test: {why}"
-        );
-        eprintln!("skipped: python iceoryx2 0.10.0 not installed ({why})");
+    if wheel_missing() {
         return;
     }
     let script = "import sys, json\n\
@@ -266,13 +270,7 @@ fn the_python_wait_parser_agrees_with_the_rust_one() {
 /// PD against the reference one), against an in-process stand-in for the daemon.
 #[test]
 fn the_python_clients_unit_tests_pass() {
-    if let Err(why) = python_iceoryx2() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "python iceoryx2 0.10.0 is not installed, and CI must run this test \
-             (python3 -m pip install iceoryx2==0.10.0): {why}"
-        );
-        eprintln!("skipped: python iceoryx2 0.10.0 not installed ({why})");
+    if wheel_missing() {
         return;
     }
     let dir = repo_root().join("tools/python-client");
