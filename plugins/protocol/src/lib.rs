@@ -29,6 +29,7 @@ use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 pub mod can;
+pub mod v2;
 pub mod wait;
 
 pub use wait::{WaitMode, WaitPhase, WaitSpecError, WaitSpecProblem};
