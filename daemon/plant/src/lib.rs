@@ -18,6 +18,7 @@ pub mod eigen;
 pub mod fault;
 pub mod iso;
 pub mod lti;
+pub mod manifest;
 pub mod mechanical;
 pub mod modal;
 pub mod modes;
