@@ -9,7 +9,9 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::lti::Lti;
-use crate::modes::{modes_with_planar_threshold, Mode, ModesError, Whirl};
+use nalgebra::Complex;
+
+use crate::modes::{modes_kept, Mode, ModesError, Whirl};
 
 /// Revolutions per minute to rad/s.
 pub const RAD_PER_S_PER_RPM: f64 = std::f64::consts::TAU / 60.0;
@@ -46,6 +48,29 @@ pub struct CampbellOptions {
     pub max_damping_ratio: f64,
 }
 
+impl CampbellOptions {
+    /// Whether a root `λ` is drawn: a positive frequency up to `max_frequency_hz` and `|ζ|` up
+    /// to `max_damping_ratio`, computed as [`Mode`] computes them (so filtering the roots
+    /// first keeps exactly the modes the diagram keeps).
+    pub fn keeps_root(&self, lambda: Complex<f64>) -> bool {
+        let frequency_hz = lambda.im.abs() / std::f64::consts::TAU;
+        let magnitude = lambda.norm();
+        let damping_ratio = if magnitude > 0.0 {
+            -lambda.re / magnitude
+        } else {
+            0.0
+        };
+        self.keeps(frequency_hz, damping_ratio)
+    }
+
+    /// Whether a mode of this frequency and damping ratio is drawn.
+    fn keeps(&self, frequency_hz: f64, damping_ratio: f64) -> bool {
+        frequency_hz > 0.0
+            && frequency_hz <= self.max_frequency_hz
+            && damping_ratio.abs() <= self.max_damping_ratio
+    }
+}
+
 /// A Campbell diagram and the damping ratio of each branch point: `forward_damping_ratio[b][i]`
 /// belongs to `forward_hz[b][i]` (NaN, `null` in JSON, where that is NaN).
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -58,7 +83,10 @@ pub struct DampedCampbell {
 
 /// Computes the Campbell diagram of `lti` from 0 to `max_speed_rpm`.
 pub fn campbell(lti: &Lti, options: &CampbellOptions) -> Result<Campbell, ModesError> {
-    campbell_of(options, |w| modes_with_planar_threshold(lti, w, 0.0)).map(|d| d.diagram)
+    campbell_of(options, |w| {
+        modes_kept(lti, w, 0.0, |lambda| options.keeps_root(lambda))
+    })
+    .map(|d| d.diagram)
 }
 
 /// The diagram from 0 to `options.max_speed_rpm`, `modes_at(speed_rad_per_s)` giving the
@@ -87,12 +115,7 @@ pub fn campbell_of<E: Send>(
             let ms = modes_at(eval_rpm * RAD_PER_S_PER_RPM)?;
             let keep = |w: Whirl| {
                 ms.iter()
-                    .filter(|m| {
-                        m.whirl == w
-                            && m.frequency_hz > 0.0
-                            && m.frequency_hz <= options.max_frequency_hz
-                            && m.damping_ratio.abs() <= options.max_damping_ratio
-                    })
+                    .filter(|m| m.whirl == w && options.keeps(m.frequency_hz, m.damping_ratio))
                     .map(|m| (m.frequency_hz, m.damping_ratio))
                     .collect::<Vec<_>>()
             };
@@ -186,6 +209,7 @@ mod tests {
     use super::*;
     use crate::controller_spec::ControllerSpec;
     use crate::mechanical::{MechanicalModel, Supports};
+    use crate::modes::modes_with_planar_threshold;
     use crate::rig::Rig;
 
     #[test]

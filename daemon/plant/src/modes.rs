@@ -76,6 +76,20 @@ pub fn modes_with_planar_threshold(
     speed_rad_per_s: f64,
     planar_threshold: f64,
 ) -> Result<Vec<Mode>, ModesError> {
+    modes_kept(lti, speed_rad_per_s, planar_threshold, |_| true)
+}
+
+/// [`modes_with_planar_threshold`] of only the roots `keep` accepts (given each root `λ` as
+/// reported: rounding-level roots snapped to 0, a rounding-level real part to 0). The same
+/// modes as the unfiltered call with the others left out, but a left-out root costs no
+/// eigenvector classification: a full-order Campbell diagram keeps a few dozen of its
+/// hundreds of roots.
+pub fn modes_kept(
+    lti: &Lti,
+    speed_rad_per_s: f64,
+    planar_threshold: f64,
+    keep: impl Fn(Complex<f64>) -> bool,
+) -> Result<Vec<Mode>, ModesError> {
     let a = lti.a(speed_rad_per_s);
     let decomposition = eigen(&a)?;
     let eigenvalues = &decomposition.values;
@@ -95,7 +109,8 @@ pub fn modes_with_planar_threshold(
     };
     let zero_roots: Vec<usize> = (0..eigenvalues.len()).filter(|&k| is_zero(k)).collect();
     let mut out = Vec::new();
-    for pair in zero_roots.chunks(2) {
+    let zero = Complex::new(0.0, 0.0);
+    for pair in zero_roots.chunks(2).filter(|_| keep(zero)) {
         out.push(classify.describe(
             Complex::new(0.0, 0.0),
             &vector(pair[0]),
@@ -115,6 +130,9 @@ pub fn modes_with_planar_threshold(
         } else {
             lambda
         };
+        if !keep(lambda) {
+            continue;
+        }
         out.push(classify.describe(lambda, &vector(k), speed_rad_per_s, planar_threshold));
     }
     out.sort_by(|p, q| {

@@ -24,6 +24,9 @@ pub fn run(
 ) -> u64 {
     use std::sync::atomic::Ordering;
     let t_start = now_ns();
+    // `started` and `now_ns` read the same clock (CLOCK_MONOTONIC): the wall time since
+    // `started` is this offset plus the loop's own reading, one clock read per step fewer.
+    let started_ns = started.elapsed().as_nanos() as u64;
     let mut k = 0;
     // The stop flag is read every step (one relaxed load): a step can take a whole
     // `--wait-timeout-s` with a controller that stalls, so checking every 1024th step could
@@ -46,7 +49,7 @@ pub fn run(
             state,
             stepper,
             0,
-            started.elapsed().as_nanos() as u64,
+            started_ns + t1.saturating_sub(t_start),
         );
     }
     k

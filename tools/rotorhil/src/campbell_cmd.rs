@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use rotorhil_plant::campbell::{campbell_of, CampbellOptions, DampedCampbell};
-use rotorhil_plant::modes::{modes_with_planar_threshold, Mode, Whirl};
+use rotorhil_plant::modes::{modes_kept, Mode, Whirl};
 use serde::Serialize;
 
 use crate::model_args::{LoopInfo, ModelArgs};
@@ -75,7 +75,7 @@ pub fn run(out: &mut String, args: &CampbellArgs) -> anyhow::Result<()> {
     } else {
         let lti = built.lti_for_modes()?;
         campbell_of(&options, |omega| {
-            modes_with_planar_threshold(&lti, omega, 0.0)
+            modes_kept(&lti, omega, 0.0, |lambda| options.keeps_root(lambda))
         })?
     };
     let diagram = &damped.diagram;
