@@ -15,7 +15,7 @@ use rotorhil_rt::lockstep::InternalController;
 /// not the converter; `gravity` off when false.
 pub fn ideal_sensor_rig(gravity: bool) -> Rig {
     let mut rig = Rig::builtin().expect("built-in rig");
-    for s in [&mut rig.spec.sensors.amb, &mut rig.spec.sensors.disk] {
+    for s in rig.spec.sensor.iter_mut() {
         s.noise_rms_m = 0.0;
         s.adc_bits = 32;
     }
@@ -28,7 +28,7 @@ pub fn ideal_sensor_rig(gravity: bool) -> Rig {
 /// Controller `name` (`A`/`B`) discretised for `plant`, limited to the amplifier's range.
 pub fn internal_controller(rig: &Rig, plant: &Plant, name: &str) -> InternalController {
     let spec = ControllerSpec::resolve(name).expect("built-in controller");
-    let max = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let max = rig.max_control_current_a();
     InternalController(
         rotorhil_rt::controller_bridge::reference_controller(&spec, plant.step_s, max)
             .expect("valid design"),
@@ -83,19 +83,19 @@ pub fn discrete_unbalance_response(
     let out = |s| d.output_index(s).expect("output");
     let mut m = DMatrix::<Complex<f64>>::identity(n, n) * z - d.phi.map(c);
     for (k, axis) in [Axis::X, Axis::Y].into_iter().enumerate() {
-        let gamma_u = d.gamma.column(idx(Signal::AmbCurrent(axis))).map(c);
-        let c_s = d.c.row(out(Signal::AmbSensor(axis))).map(c);
+        let gamma_u = d.gamma.column(idx(Signal::Current(axis as u8))).map(c);
+        let c_s = d.c.row(out(Signal::Sensor(axis as u8))).map(c);
         m -= gamma_u * c_s * g[k];
     }
-    let me = rig.spec.unbalance.magnitude_kg_m * omega * omega;
+    let me = rig.spec.unbalance[0].magnitude_kg_m * omega * omega;
     let f = d.gamma.column(idx(Signal::DiskForce(Axis::X))).map(c) * c(me)
         + d.gamma.column(idx(Signal::DiskForce(Axis::Y))).map(c) * Complex::new(0.0, -me);
     let x: DVector<Complex<f64>> = m.lu().solve(&f).expect("regular");
     let amp = |s| (d.c.row(out(s)).map(c) * &x)[0].norm();
     [
-        amp(Signal::AmbSensor(Axis::X)),
-        amp(Signal::AmbSensor(Axis::Y)),
-        amp(Signal::DiskProbe(Axis::X)),
-        amp(Signal::DiskProbe(Axis::Y)),
+        amp(Signal::Sensor(0)),
+        amp(Signal::Sensor(1)),
+        amp(Signal::Sensor(2)),
+        amp(Signal::Sensor(3)),
     ]
 }

@@ -142,9 +142,15 @@ fn energy_is_conserved_without_damping_and_with_the_amb_as_a_spring() {
     // by less than 0.1 % over 1 s.
     let mut rig = ideal_sensor_rig(false);
     rig.spec.shaft_damping.modal_damping_ratio = 0.0;
-    rig.spec.bushing.damping_x_n_s_per_m = 0.0;
-    rig.spec.bushing.damping_y_n_s_per_m = 0.0;
-    rig.spec.unbalance.magnitude_kg_m = 0.0;
+    rig.spec
+        .linear_bearing_mut(0)
+        .expect("the bushing")
+        .cxx_n_s_per_m = 0.0;
+    rig.spec
+        .linear_bearing_mut(0)
+        .expect("the bushing")
+        .cyy_n_s_per_m = 0.0;
+    rig.spec.unbalance[0].magnitude_kg_m = 0.0;
     let mut mech = MechanicalModel::finite_element(&rig, Supports::BushingOnly, false).expect("fe");
     for axis in [Axis::X, Axis::Y] {
         mech.add_spring(Location::AmbForce, axis, 5e4, 0.0)
@@ -307,7 +313,7 @@ fn the_eq_2_1_force_law_levitates_under_controller_b_too() {
     // still holds the rotor: after 1 s at 2000 rpm the AMB orbit stays within 30 µm and the
     // rotor never touches down.
     let mut rig = ideal_sensor_rig(true);
-    rig.spec.amb.force_model = rotorhil_plant::rig::AmbForceModel::ForceLaw;
+    rig.spec.amb_mut(0).expect("an AMB").force_model = rotorhil_plant::rig::AmbForceModel::ForceLaw;
     let plant = Plant::new(&rig, false).expect("plant");
     assert!(
         plant.description.contains("force-law"),

@@ -91,11 +91,8 @@ fn the_builtin_rig_file_parses() {
 
 #[test]
 fn unknown_key_is_a_toml_error_naming_the_key() {
-    let text = builtin_with(
-        "stiffness_x_n_per_m = 175.0e3",
-        "stifness_x_n_per_m = 175.0e3",
-    );
-    assert_toml(&parse_err(&text), &["stifness_x_n_per_m", "unknown field"]);
+    let text = builtin_with("kxx_n_per_m = 175.0e3", "kxxx_n_per_m = 175.0e3");
+    assert_toml(&parse_err(&text), &["kxxx_n_per_m", "unknown field"]);
 }
 
 #[test]
@@ -103,7 +100,7 @@ fn missing_section_is_a_toml_error_naming_the_section() {
     let start = BUILTIN_RIG_TOML
         .find("[shaft_damping]")
         .expect("[shaft_damping]");
-    let end = BUILTIN_RIG_TOML.find("[bushing]").expect("[bushing]");
+    let end = BUILTIN_RIG_TOML.find("[[bearing]]").expect("[[bearing]]");
     let section = &BUILTIN_RIG_TOML[start..end];
     let text = builtin_with(section, "");
     assert_toml(&parse_err(&text), &["shaft_damping", "missing field"]);
@@ -129,14 +126,15 @@ fn unknown_force_model_is_a_toml_error_naming_the_key_and_the_choices() {
 
 #[test]
 fn negative_bushing_stiffness_is_invalid() {
-    let text = builtin_with(
-        "stiffness_x_n_per_m = 175.0e3",
-        "stiffness_x_n_per_m = -175.0e3",
-    );
+    let text = builtin_with("kxx_n_per_m = 175.0e3", "kxx_n_per_m = -175.0e3");
+    // The error names the line of the key in the file.
+    let line = 1 + BUILTIN_RIG_TOML[..BUILTIN_RIG_TOML.find("kxx_n_per_m").expect("kxx")]
+        .matches('\n')
+        .count();
     assert_invalid(
         &parse_err(&text),
-        "bushing.stiffness_x_n_per_m",
-        &["-175000", ">= 0"],
+        "bearing.bushing.kxx_n_per_m",
+        &["-175000", ">= 0", &format!("line {line}:")],
     );
 }
 
@@ -148,7 +146,7 @@ fn positive_amb_position_stiffness_is_invalid() {
     );
     assert_invalid(
         &parse_err(&text),
-        "amb.position_stiffness_n_per_m",
+        "bearing.amb.position_stiffness_n_per_m",
         &["21000", "< 0"],
     );
 }
@@ -158,7 +156,7 @@ fn nan_amplifier_bandwidth_is_invalid() {
     let text = builtin_with("bandwidth_hz = 1000.0", "bandwidth_hz = nan");
     assert_invalid(
         &parse_err(&text),
-        "amplifier.bandwidth_hz",
+        "bearing.amb.amplifier.bandwidth_hz",
         &["NaN", "finite"],
     );
 }
@@ -189,8 +187,8 @@ fn touchdown_clearance_not_below_the_amb_gap_is_invalid() {
         );
         assert_invalid(
             &parse_err(&text),
-            "touchdown.radial_clearance_m",
-            &["amb.nominal_gap_m", "0.00040155"],
+            "touchdown.amb.radial_clearance_m",
+            &["bearing.amb.nominal_gap_m", "0.00040155"],
         );
     }
 }
@@ -200,23 +198,23 @@ fn bias_current_above_the_current_limit_is_invalid() {
     let text = builtin_with("bias_current_a = 0.5", "bias_current_a = 3.5");
     assert_invalid(
         &parse_err(&text),
-        "amb.bias_current_a",
-        &["3.5", "amplifier.current_limit_a = 3"],
+        "bearing.amb.bias_current_a",
+        &["3.5", "bearing.amb.amplifier.current_limit_a = 3"],
     );
 }
 
 #[test]
 fn zero_adc_bits_is_invalid_for_each_sensor() {
-    // The first `adc_bits = 16` is [sensors.amb], the second [sensors.disk].
+    // The first `adc_bits = 16` is sensor amb_x, the last disk_y.
     let amb = patched(BUILTIN_RIG_TOML, "adc_bits = 16", "adc_bits = 0", true);
-    assert_invalid(&parse_err(&amb), "sensors.amb.adc_bits", &["1 to 32 bits"]);
+    assert_invalid(&parse_err(&amb), "sensor.amb_x.adc_bits", &["1 to 32 bits"]);
     let disk = BUILTIN_RIG_TOML
         .rsplit_once("adc_bits = 16")
         .map(|(head, tail)| format!("{head}adc_bits = 0{tail}"))
         .expect("adc_bits");
     assert_invalid(
         &parse_err(&disk),
-        "sensors.disk.adc_bits",
+        "sensor.disk_y.adc_bits",
         &["1 to 32 bits"],
     );
 }
@@ -226,13 +224,13 @@ fn station_beyond_the_rotor_is_invalid() {
     let rotor = parse_rotor_file(BUILTIN_ROTOR_FILE, "r.txt").expect("built-in rotor file");
     assert_eq!(rotor.stations.len(), 30);
     for (station, value) in [("station = 31", "31"), ("station = 0", "0")] {
-        let text = builtin_with("station = 26", station);
+        let text = patched(BUILTIN_RIG_TOML, "station = 26", station, true);
         let spec = RigSpec::parse(&text, SOURCE).expect("station numbers are checked later");
         let err = Rig::from_parts(SOURCE.to_owned(), spec, rotor.clone())
             .expect_err("a station outside the rotor must be rejected");
         assert_invalid(
             &err,
-            "sensors.amb.station",
+            "sensor.amb_x.station",
             &[&format!("= {value}:"), "1..=30", "r.txt"],
         );
     }

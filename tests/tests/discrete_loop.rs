@@ -20,7 +20,7 @@ use rotorhil_tests::{ideal_sensor_rig, internal_controller};
 
 fn controller(rig: &Rig, name: &str) -> Controller {
     let spec = ControllerSpec::resolve(name).expect("built-in controller");
-    let max = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let max = rig.max_control_current_a();
     let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
     rotorhil_rt::controller_bridge::reference_controller(&spec, step_s, max).expect("valid")
 }
@@ -267,8 +267,8 @@ fn a_lockstep_tap_is_the_discrete_loop_stepped_by_its_matrices() {
     ] {
         let (w, y) = tap(rpm, name, axis, 4000);
         let dl = discrete_loop(&rig, name, rpm, 1);
-        let input = dl.input_index(Signal::AmbCurrent(a)).expect("input");
-        let output = dl.output_index(Signal::AmbSensor(a)).expect("output");
+        let input = dl.input_index(Signal::Current(a as u8)).expect("input");
+        let output = dl.output_index(Signal::Sensor(a as u8)).expect("output");
         let mut x = nalgebra::DVector::zeros(dl.phi.nrows());
         let peak = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let mut worst = 0.0f64;
@@ -329,7 +329,11 @@ fn the_discrete_loop_matches_the_transfer_function_model_of_the_sweep() {
                 let (closed, _) = tf.response(cur, f).expect("tf");
                 let s_tf = tf.sensitivity(cur, f).expect("tf");
                 let y = dl
-                    .frequency_response(Signal::AmbCurrent(axis), Signal::AmbSensor(axis), &[f])
+                    .frequency_response(
+                        Signal::Current(axis as u8),
+                        Signal::Sensor(axis as u8),
+                        &[f],
+                    )
                     .expect("phi")[0];
                 let s = dl.sensitivity(axis, f).expect("phi");
                 worst = worst

@@ -114,7 +114,7 @@ fn each_sensor_fault_shows_on_its_channel_from_its_step_and_clear_restores() {
     let rig = ideal_sensor_rig(false);
     let plant = Plant::new(&rig, false).expect("plant");
     let base = run(&plant, &rig, 2000.0, 6_000, &[]);
-    let lsb = 2.0 * rig.spec.sensors.disk.adc_range_m / 2f64.powi(32);
+    let lsb = 2.0 * rig.spec.sensor[2].adc_range_m / 2f64.powi(32);
     let t = plant.step_s;
     for f in sensor_faults(DISK_X) {
         let r = run(
@@ -212,7 +212,7 @@ fn sensor_faults_in_the_loop_read_the_true_displacement_through_the_fault() {
     let rig = ideal_sensor_rig(false);
     let plant = Plant::new(&rig, false).expect("plant");
     let base = run(&plant, &rig, 2000.0, 6_000, &[]);
-    let lsb = 2.0 * rig.spec.sensors.amb.adc_range_m / 2f64.powi(32);
+    let lsb = 2.0 * rig.spec.sensor[0].adc_range_m / 2f64.powi(32);
     for f in [
         Fault::SensorOffset {
             channel: SensorChannel::AmbX,
@@ -333,7 +333,7 @@ fn each_plant_fault_acts_from_the_step_after_its_boundary() {
     // healthy one, frame K0 + 1 differs. The impulse likewise. Both AMB models.
     for model in [AmbForceModel::Linear, AmbForceModel::ForceLaw] {
         let mut rig = ideal_sensor_rig(false);
-        rig.spec.amb.force_model = model;
+        rig.spec.amb_mut(0).expect("an AMB").force_model = model;
         each_plant_fault_acts_from_the_step_after(&rig);
     }
 }
@@ -462,7 +462,7 @@ fn power_loss_at_speed_drops_the_rotor_onto_the_touchdown_bearing() {
 fn a_lowered_current_limit_caps_the_control_current_until_cleared() {
     let rig = Rig::builtin().expect("rig");
     let plant = Plant::new(&rig, false).expect("plant");
-    let bias = rig.spec.amb.bias_current_a;
+    let bias = rig.spec.amb(0).expect("an AMB").bias_current_a;
     let base = run(&plant, &rig, 2000.0, 10_000, &[]);
     let peak = |fr: &[SensorReadings]| {
         fr.iter()
@@ -507,7 +507,8 @@ fn a_lowered_bandwidth_makes_the_coil_current_lag_at_the_new_time_constant() {
             plant.step(&mut state, &command);
             i.push(state.x[n - 2]);
         }
-        let w = std::f64::consts::TAU * bandwidth_hz.unwrap_or(rig.spec.amplifier.bandwidth_hz);
+        let w = std::f64::consts::TAU
+            * bandwidth_hz.unwrap_or(rig.spec.amb(0).expect("an AMB").amplifier.bandwidth_hz);
         for (k, &ik) in i.iter().enumerate() {
             let want = 0.1 * (1.0 - (-w * k as f64 * plant.step_s).exp());
             assert!((ik - want).abs() < 1e-12, "step {k}: {ik} vs {want}");
@@ -524,7 +525,7 @@ fn a_lowered_bandwidth_makes_the_coil_current_lag_at_the_new_time_constant() {
 
 /// The eq. 2.1 force of one magnet with per-coil currents, from the rig data.
 fn eq_2_1(rig: &Rig, x: f64, top_a: f64, bottom_a: f64) -> f64 {
-    let a = &rig.spec.amb;
+    let a = rig.spec.amb(0).expect("an AMB");
     let k = 4e-7
         * std::f64::consts::PI
         * f64::from(a.coil_turns).powi(2)
@@ -539,10 +540,10 @@ fn eq_2_1(rig: &Rig, x: f64, top_a: f64, bottom_a: f64) -> f64 {
 fn an_open_coil_and_a_lost_bias_follow_eq_2_1_in_both_amb_models() {
     for model in [AmbForceModel::Linear, AmbForceModel::ForceLaw] {
         let mut rig = ideal_sensor_rig(false);
-        rig.spec.amb.force_model = model;
+        rig.spec.amb_mut(0).expect("an AMB").force_model = model;
         let plant = Plant::new(&rig, false).expect("plant");
         let n = plant.state_count();
-        let ib = rig.spec.amb.bias_current_a;
+        let ib = rig.spec.amb(0).expect("an AMB").bias_current_a;
         let mut state = plant.initial_state(0.0);
         state.x[n - 2] = 0.2;
         state.x[n - 1] = -0.1;
@@ -592,7 +593,7 @@ fn linear_and_force_law_plants_agree_on_an_open_coil_axis() {
     let mut moved = Vec::new();
     for model in [AmbForceModel::Linear, AmbForceModel::ForceLaw] {
         let mut rig = ideal_sensor_rig(false);
-        rig.spec.amb.force_model = model;
+        rig.spec.amb_mut(0).expect("an AMB").force_model = model;
         let plant = Plant::new(&rig, false).expect("plant");
         let mut state = plant.initial_state(0.0);
         plant.apply_fault(
@@ -621,7 +622,7 @@ fn linear_and_force_law_plants_agree_on_an_open_coil_axis() {
 fn an_extra_unbalance_opposite_the_present_one_cancels_it_and_clearing_restores_it() {
     let rig = ideal_sensor_rig(false);
     let plant = Plant::new(&rig, false).expect("plant");
-    let u = &rig.spec.unbalance;
+    let u = &rig.spec.unbalance[0];
     let f = Fault::UnbalanceChange {
         magnitude_kg_m: u.magnitude_kg_m,
         phase_deg: u.phase_deg + 180.0,

@@ -5,7 +5,7 @@ use nalgebra::DVector;
 use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_plant::fault::{Fault, FaultTarget};
 use rotorhil_plant::lti::{Lti, Signal};
-use rotorhil_plant::mechanical::{Axis, MechanicalModel, Supports};
+use rotorhil_plant::mechanical::{MechanicalModel, Supports};
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
 use rotorhil_rt::lockstep::{LockstepOptions, Stepper};
@@ -16,7 +16,7 @@ fn an_impulse_on_the_three_mass_model_changes_the_nearest_mass_velocity_by_j_ove
     let rig = Rig::builtin().expect("rig");
     let mech = MechanicalModel::three_mass(&rig, Supports::Supported).expect("three-mass");
     let plant = Plant::from_mechanical(&rig, &mech).expect("plant");
-    let t = &rig.spec.three_mass;
+    let t = rig.spec.three_mass.as_ref().expect("Table III");
     // Coordinates [x_l, x_m, x_r, y_l, y_m, y_r]; velocities are states 6..12. The disk
     // (14) acts on the middle mass, the AMB station (28) on the right one, the bushing (2) on
     // the left one.
@@ -114,10 +114,7 @@ fn static_response(rig: &Rig, station: usize) -> (f64, f64) {
         .copy_from(&(&m_inv * mech.translation.row(station - 1).transpose()));
     let x = cl.a(0.0).lu().solve(&b).expect("regular");
     let out = |s| -(cl.c.row(cl.output_index(s).expect("output")) * &x)[0];
-    (
-        out(Signal::AmbSensor(Axis::X)),
-        out(Signal::DiskProbe(Axis::X)),
-    )
+    (out(Signal::Sensor(0)), out(Signal::Sensor(2)))
 }
 
 #[test]

@@ -40,7 +40,7 @@ fn no_fault_runs_keep_the_bits_of_before_fault_injection() {
     let rig = Rig::builtin().expect("rig");
     let linear = Plant::new(&rig, false).expect("plant");
     let mut law_rig = Rig::builtin().expect("rig");
-    law_rig.spec.amb.force_model = AmbForceModel::ForceLaw;
+    law_rig.spec.amb_mut(0).expect("an AMB").force_model = AmbForceModel::ForceLaw;
     let law = Plant::new(&law_rig, false).expect("plant");
     let three = Plant::from_mechanical(
         &rig,

@@ -67,7 +67,7 @@ fn check(text: &str) -> Result<(), String> {
     let rig = Rig::from_parts("mutated.toml".into(), spec, rotor).map_err(|e| e.to_string())?;
     let plant = Plant::new(&rig, false).map_err(|e| format!("plant: {e}"))?;
     let controller = ControllerSpec::resolve("B").expect("built-in B");
-    let max = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let max = rig.max_control_current_a();
     let c = reference_controller(&controller, plant.step_s, max)
         .map_err(|e| format!("controller: {e}"))?;
     let mut source = InternalController(c);
@@ -158,7 +158,7 @@ fn a_refused_number_is_told_with_file_key_value_and_range() {
         .to_string();
     for needle in [
         "my-rig.toml",
-        "`amplifier.bandwidth_hz`",
+        "`bearing.amb.amplifier.bandwidth_hz`",
         "1e300",
         "[1, 1e6]",
         "PWM",
@@ -281,7 +281,7 @@ fn an_in_range_but_unstable_rig_stops_at_a_reported_plant_fault() {
     let rotor = parse_rotor_file(BUILTIN_ROTOR_FILE, "rotor").expect("built-in rotor");
     let rig = Rig::from_parts("mutated.toml".into(), spec, rotor).expect("rig");
     let plant = Plant::new(&rig, false).expect("plant");
-    let max = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let max = rig.max_control_current_a();
     let controller = ControllerSpec::resolve("B").expect("built-in B");
     let c = reference_controller(&controller, plant.step_s, max).expect("controller");
     let mut state = plant.initial_state(0.0);

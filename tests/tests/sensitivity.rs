@@ -24,7 +24,7 @@ fn check(controller: &str, axis: CurrentAxis) {
     let run = InProcessRun {
         plan,
         speed_rpm: 0.0,
-        max_current_a: rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a,
+        max_current_a: rig.max_control_current_a(),
         keep_unbalance: false,
     };
     let measured = measure_in_process(&plant, ctl, &run).expect("measured");

@@ -158,7 +158,7 @@ fn amplifier_bandwidth_decision_barely_moves_the_first_mode() {
     let c = ControllerSpec::resolve("B").expect("B");
     let mut firsts = Vec::new();
     for bw in [500.0, 1000.0, 2000.0] {
-        r.spec.amplifier.bandwidth_hz = bw;
+        r.spec.amb_mut(0).expect("an AMB").amplifier.bandwidth_hz = bw;
         let fe = MechanicalModel::finite_element(&r, Supports::Supported, false).expect("fe");
         let ms = modes(&Lti::closed_loop(&fe, &r, &c).expect("cl"), 0.0).expect("modes");
         firsts.push(oscillating(&ms, 0.3)[0].frequency_hz);

@@ -14,6 +14,9 @@ use serde::Deserialize;
 pub const BUILTIN_CONTROLLER_A: &str = include_str!("../../../config/controller-a.toml");
 /// The built-in controller B (designed on the FE model).
 pub const BUILTIN_CONTROLLER_B: &str = include_str!("../../../config/controller-b.toml");
+/// The built-in controller B2: B per axis with its own sections for the two-AMB rig's
+/// motor-end AMB (`config/controller-b2.toml`).
+pub const BUILTIN_CONTROLLER_B2: &str = include_str!("../../../config/controller-b2.toml");
 
 /// Errors of loading a controller file.
 #[derive(Debug, thiserror::Error)]
@@ -50,7 +53,10 @@ pub struct AxisController {
     pub notch_damping_ratio: f64,
 }
 
-/// A controller file.
+/// A controller file. The reference controller is decentralised: each AMB axis of the rig
+/// has its own section, driving the axis from its own position sensor. `[x]` and `[y]` are the
+/// sections of the horizontal and vertical axes (Table VII's two); an `[axis.<name>]` section
+/// (the axis's name, i.e. its position sensor's) replaces them for that one axis.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSpec {
@@ -58,6 +64,9 @@ pub struct ControllerSpec {
     pub total_gain: f64,
     pub x: AxisController,
     pub y: AxisController,
+    /// Sections of single axes by name, overriding `[x]` / `[y]` for them.
+    #[serde(default)]
+    pub axis: std::collections::BTreeMap<String, AxisController>,
 }
 
 /// Effective SI gains of one axis (after the total gain).
@@ -152,12 +161,32 @@ impl ControllerSpec {
         Self::parse(&text, &path.display().to_string())
     }
 
-    /// `A` or `B` name the built-in controllers of Table VII; anything else is a path.
+    /// `A` or `B` name the built-in controllers of Table VII, `B2` the two-AMB rig's;
+    /// anything else is a path.
     pub fn resolve(name_or_path: &str) -> Result<Self, ControllerError> {
         match name_or_path {
             "A" | "a" => Self::parse(BUILTIN_CONTROLLER_A, "<built-in config/controller-a.toml>"),
             "B" | "b" => Self::parse(BUILTIN_CONTROLLER_B, "<built-in config/controller-b.toml>"),
+            "B2" | "b2" => Self::parse(
+                BUILTIN_CONTROLLER_B2,
+                "<built-in config/controller-b2.toml>",
+            ),
             path => Self::load(Path::new(path)),
+        }
+    }
+
+    /// The section of the AMB axis called `name` at `angle_rad` from x: its own
+    /// `[axis.<name>]` if the file has one, else `[x]` for an axis nearer horizontal than
+    /// vertical (|cos| ≥ |sin|, so the thesis's 0° axis) and `[y]` for the others (the weight
+    /// carried by `[y]`'s integral is vertical).
+    pub fn for_axis(&self, name: &str, angle_rad: f64) -> &AxisController {
+        if let Some(c) = self.axis.get(name) {
+            return c;
+        }
+        if angle_rad.cos().abs() >= angle_rad.sin().abs() {
+            &self.x
+        } else {
+            &self.y
         }
     }
 
@@ -201,7 +230,10 @@ impl ControllerSpec {
             "the damping ratios every discrete section is tested stable for",
         );
         let k = self.total_gain * MICROMETRES_PER_METRE;
-        for (axis, c) in [("x", &self.x), ("y", &self.y)] {
+        let sections = [("x".to_owned(), &self.x), ("y".to_owned(), &self.y)]
+            .into_iter()
+            .chain(self.axis.iter().map(|(n, c)| (format!("axis.{n}"), c)));
+        for (axis, c) in sections {
             let gains = [
                 (
                     "kp_a_per_um",

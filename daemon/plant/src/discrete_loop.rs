@@ -112,11 +112,11 @@ impl DiscreteLoop {
             let nc = model.order;
             let g = plant
                 .gamma
-                .column(plant.input_index(Signal::AmbCurrent(axis))?)
+                .column(plant.input_index(Signal::Current(axis as u8))?)
                 .into_owned();
             let cs = plant
                 .c
-                .row(plant.output_index(Signal::AmbSensor(axis))?)
+                .row(plant.output_index(Signal::Sensor(axis as u8))?)
                 .into_owned();
             let xi = n + if a == 0 { 0 } else { orders[0] };
             let LinearModel {
@@ -296,7 +296,7 @@ impl DiscreteLoop {
     /// The ISO 14839-3 sensitivity `S = u/w = 1/(1 + L)` on `axis`: the applied command per
     /// current injected on top of it, both loops closed.
     pub fn sensitivity(&self, axis: Axis, frequency_hz: f64) -> Result<Complex<f64>, LtiError> {
-        let i = self.input_index(Signal::AmbCurrent(axis))?;
+        let i = self.input_index(Signal::Current(axis as u8))?;
         let row = &self.command_rows[match axis {
             Axis::X => 0,
             Axis::Y => 1,

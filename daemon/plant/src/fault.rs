@@ -260,14 +260,16 @@ impl FaultLimits {
     /// it from the rig's speed range and rated force).
     pub fn from_rig(rig: &Rig, max_unbalance_kg_m: f64) -> Self {
         let s = &rig.spec;
-        let rated_n = s.amb.current_stiffness_n_per_a.abs()
-            * (s.amplifier.current_limit_a - s.amb.bias_current_a).max(0.0);
+        let rated_n = s.rated_force_n();
         let step_s = s.rig.time_step_ns as f64 * 1e-9;
         FaultLimits {
             station_count: rig.rotor.stations.len(),
             nyquist_hz: 0.5 / step_s,
-            current_limit_a: s.amplifier.current_limit_a,
-            adc_range_m: s.sensors.amb.adc_range_m.max(s.sensors.disk.adc_range_m),
+            current_limit_a: s
+                .ambs()
+                .map(|a| a.amplifier.current_limit_a)
+                .fold(0.0, f64::max),
+            adc_range_m: s.sensor.iter().map(|x| x.adc_range_m).fold(0.0, f64::max),
             max_force_n: FORCE_MULTIPLE_OF_RATED * rated_n.max(1.0),
             max_unbalance_kg_m,
             step_s,

@@ -150,10 +150,15 @@ impl StabilityBoundaries {
     }
 }
 
-/// `C_min` of a rig: the touchdown bearing's radial clearance (m), the smallest gap the
-/// rotor can close (the rig file checks it is below the AMB gap).
+/// `C_min` of a rig: the smallest touchdown bearing's radial clearance (m), the smallest gap
+/// the rotor can close (the rig file checks each is below its AMB's gap); infinite for a rig
+/// without one.
 pub fn c_min_m(rig: &Rig) -> f64 {
-    rig.spec.touchdown.radial_clearance_m
+    rig.spec
+        .touchdown
+        .iter()
+        .map(|t| t.radial_clearance_m)
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// The zone of `value` against three increasing boundaries: below the first is A, and a
@@ -287,7 +292,7 @@ mod tests {
         let r = orbit_peak_radius_m(&[3e-6, 0.0, -1e-6], &[4e-6, -2e-6, 0.0]);
         assert!((r - 5e-6).abs() < 1e-18);
         let rig = Rig::builtin().unwrap();
-        assert_eq!(c_min_m(&rig), rig.spec.touchdown.radial_clearance_m);
-        assert!(c_min_m(&rig) < rig.spec.amb.nominal_gap_m);
+        assert_eq!(c_min_m(&rig), rig.spec.touchdown[0].radial_clearance_m);
+        assert!(c_min_m(&rig) < rig.spec.amb(0).expect("an AMB").nominal_gap_m);
     }
 }

@@ -5,7 +5,6 @@
 //! gyroscopic part `A_Ω`. The first `2m` states are always the mechanical `[q, q̇]`.
 
 use std::fmt;
-use std::str::FromStr;
 
 use nalgebra::{Complex, DMatrix, DVector};
 
@@ -13,22 +12,23 @@ use crate::controller_spec::{ControllerSpec, SisoStateSpace};
 use crate::mechanical::{Axis, Location, MechanicalModel, ModelError};
 use crate::rig::Rig;
 
-/// A named input or output of a state-space model.
+/// A named input or output of a state-space model. Sensors and AMB axes are numbered in rig
+/// order ([`crate::rig::RigSpec::sensor_channels`], [`crate::rig::RigSpec::amb_axes`]);
+/// [`Lti::signal_name`] names them by the rig's names.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Signal {
-    /// Input: AMB control current command (open loop) or a current injected on top of the
-    /// controller's command (closed loop, like the rig analyser's sine sweep), A.
-    AmbCurrent(Axis),
-    /// Input: a force at the unbalance plane (the disk), N.
+    /// Input: the current command of AMB axis `k` (open loop) or a current injected on top of
+    /// the controller's command (closed loop, like the rig analyser's sine sweep), A.
+    Current(u8),
+    /// Input: a force at the (first) unbalance plane (the RK-4 disk), N.
     DiskForce(Axis),
-    /// Input: a force at the AMB force centre, N (the mechanical model's actuator input).
-    AmbForce(Axis),
-    /// Output: displacement at the AMB sensor, m.
-    AmbSensor(Axis),
-    /// Output: displacement at the disk probes, m.
-    DiskProbe(Axis),
-    /// Output: the coil control current delivered by the amplifier, A.
-    CoilCurrent(Axis),
+    /// Input: a force at AMB axis `k`'s force centre along its direction, N (the mechanical
+    /// model's actuator input).
+    AxisForce(u8),
+    /// Output: displacement read by sensor `k` along its direction, m.
+    Sensor(u8),
+    /// Output: the coil control current of AMB axis `k` delivered by its amplifier, A.
+    CoilCurrent(u8),
     /// Input: a force at the touchdown bearing's station, N.
     TouchdownForce(Axis),
     /// Input: gravity along −y, m/s² (the rig's `gravity_m_per_s2`).
@@ -42,56 +42,29 @@ pub enum Signal {
 }
 
 impl Signal {
-    /// Every signal, for listing names in messages.
-    pub const ALL: [Signal; 21] = [
-        Signal::AmbCurrent(Axis::X),
-        Signal::AmbCurrent(Axis::Y),
-        Signal::DiskForce(Axis::X),
-        Signal::DiskForce(Axis::Y),
-        Signal::AmbForce(Axis::X),
-        Signal::AmbForce(Axis::Y),
-        Signal::AmbSensor(Axis::X),
-        Signal::AmbSensor(Axis::Y),
-        Signal::DiskProbe(Axis::X),
-        Signal::DiskProbe(Axis::Y),
-        Signal::CoilCurrent(Axis::X),
-        Signal::CoilCurrent(Axis::Y),
-        Signal::TouchdownForce(Axis::X),
-        Signal::TouchdownForce(Axis::Y),
-        Signal::Gravity,
-        Signal::TouchdownPosition(Axis::X),
-        Signal::TouchdownPosition(Axis::Y),
-        Signal::TouchdownVelocity(Axis::X),
-        Signal::TouchdownVelocity(Axis::Y),
-        Signal::AmbForcePosition(Axis::X),
-        Signal::AmbForcePosition(Axis::Y),
-    ];
-
     /// SI unit of the signal.
     pub fn unit(self) -> &'static str {
         match self {
-            Signal::AmbCurrent(_) | Signal::CoilCurrent(_) => "A",
-            Signal::DiskForce(_) | Signal::AmbForce(_) | Signal::TouchdownForce(_) => "N",
-            Signal::AmbSensor(_)
-            | Signal::DiskProbe(_)
-            | Signal::TouchdownPosition(_)
-            | Signal::AmbForcePosition(_) => "m",
+            Signal::Current(_) | Signal::CoilCurrent(_) => "A",
+            Signal::DiskForce(_) | Signal::AxisForce(_) | Signal::TouchdownForce(_) => "N",
+            Signal::Sensor(_) | Signal::TouchdownPosition(_) | Signal::AmbForcePosition(_) => "m",
             Signal::TouchdownVelocity(_) => "m/s",
             Signal::Gravity => "m/s^2",
         }
     }
 }
 
+/// The rig-free name: channels by number (`sensor-2`, `current-0`); [`Lti::signal_name`] gives
+/// the rig's names.
 impl fmt::Display for Signal {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let (name, axis) = match self {
             Signal::Gravity => return write!(f, "gravity"),
-            Signal::AmbCurrent(a) => ("amb-current", a),
+            Signal::Current(k) => return write!(f, "current-{k}"),
+            Signal::AxisForce(k) => return write!(f, "force-{k}"),
+            Signal::Sensor(k) => return write!(f, "sensor-{k}"),
+            Signal::CoilCurrent(k) => return write!(f, "coil-current-{k}"),
             Signal::DiskForce(a) => ("disk-force", a),
-            Signal::AmbForce(a) => ("amb-force", a),
-            Signal::AmbSensor(a) => ("amb-sensor", a),
-            Signal::DiskProbe(a) => ("disk-probe", a),
-            Signal::CoilCurrent(a) => ("coil-current", a),
             Signal::TouchdownForce(a) => ("touchdown-force", a),
             Signal::TouchdownPosition(a) => ("touchdown-position", a),
             Signal::TouchdownVelocity(a) => ("touchdown-velocity", a),
@@ -102,19 +75,6 @@ impl fmt::Display for Signal {
             Axis::Y => "y",
         };
         write!(f, "{name}-{axis}")
-    }
-}
-
-impl FromStr for Signal {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Signal::ALL
-            .into_iter()
-            .find(|sig| sig.to_string() == s)
-            .ok_or_else(|| {
-                let names: Vec<String> = Signal::ALL.iter().map(|s| s.to_string()).collect();
-                format!("unknown signal `{s}`; expected one of {}", names.join(", "))
-            })
     }
 }
 
@@ -148,8 +108,8 @@ pub struct Lti {
 }
 
 impl Lti {
-    /// The mechanical model alone: states `[q, q̇]`, force inputs at the disk and the AMB,
-    /// displacement outputs.
+    /// The mechanical model alone: states `[q, q̇]`, force inputs along every AMB axis and at
+    /// the (first) unbalance plane, one displacement output per sensor (rig order).
     pub fn mechanical(model: &MechanicalModel) -> Result<Self, LtiError> {
         let m = model.dof_count();
         let m_inv = model
@@ -169,38 +129,30 @@ impl Lti {
             .view_mut((m, m), (m, m))
             .copy_from(&(-&m_inv * &model.gyroscopic));
 
-        let inputs = vec![
-            Signal::AmbForce(Axis::X),
-            Signal::AmbForce(Axis::Y),
-            Signal::DiskForce(Axis::X),
-            Signal::DiskForce(Axis::Y),
-        ];
+        let mut inputs: Vec<Signal> = (0..model.axes.len())
+            .map(|k| Signal::AxisForce(k as u8))
+            .collect();
+        let disk = model.point_of(Location::Unbalance).is_ok();
+        if disk {
+            inputs.extend([Signal::DiskForce(Axis::X), Signal::DiskForce(Axis::Y)]);
+        }
         let mut b = DMatrix::zeros(2 * m, inputs.len());
         for (j, sig) in inputs.iter().enumerate() {
-            let (loc, axis) = match *sig {
-                Signal::AmbForce(a) => (Location::AmbForce, a),
-                Signal::DiskForce(a) => (Location::Unbalance, a),
+            let t = match *sig {
+                Signal::AxisForce(k) => model.channel_row(&model.axes[usize::from(k)]),
+                Signal::DiskForce(a) => model.translation_row(Location::Unbalance, a)?,
                 _ => unreachable!("only force inputs are listed above"),
             };
-            let t = model.translation_row(loc, axis)?;
             b.view_mut((m, j), (m, 1))
                 .copy_from(&(&m_inv * t.transpose()));
         }
-        let outputs = vec![
-            Signal::AmbSensor(Axis::X),
-            Signal::AmbSensor(Axis::Y),
-            Signal::DiskProbe(Axis::X),
-            Signal::DiskProbe(Axis::Y),
-        ];
+        let outputs: Vec<Signal> = (0..model.sensors.len())
+            .map(|k| Signal::Sensor(k as u8))
+            .collect();
         let mut c = DMatrix::zeros(outputs.len(), 2 * m);
-        for (i, sig) in outputs.iter().enumerate() {
-            let (loc, axis) = match *sig {
-                Signal::AmbSensor(a) => (Location::AmbSensor, a),
-                Signal::DiskProbe(a) => (Location::DiskProbe, a),
-                _ => unreachable!("only displacement outputs are listed above"),
-            };
+        for (i, sensor) in model.sensors.iter().enumerate() {
             c.view_mut((i, 0), (1, m))
-                .copy_from(&model.translation_row(loc, axis)?);
+                .copy_from(&model.channel_row(sensor));
         }
         let d = DMatrix::zeros(outputs.len(), inputs.len());
         Ok(Lti {
@@ -215,44 +167,50 @@ impl Lti {
         })
     }
 
-    /// The open loop of the thesis (eq. 3.12): current commands through first-order amplifiers
-    /// (`i̇ = ω_a (u − i)`) to the force `K_i i` at the AMB force centre. Inputs: the current
-    /// commands and the disk forces; outputs: sensors, disk probes and the coil currents.
+    /// The open loop of the thesis (eq. 3.12), for every AMB axis: current commands through
+    /// first-order amplifiers (`i̇ = ω_a (u − i)`) to the force `K_i i` along the axis at its
+    /// AMB's force centre. Inputs: the current commands (axis order) and the disk forces;
+    /// outputs: the sensors (rig order) and the coil currents (axis order).
     pub fn open_loop(model: &MechanicalModel, rig: &Rig) -> Result<Self, LtiError> {
         let mech = Self::mechanical(model)?;
         let n = mech.a0.nrows();
-        let wa = std::f64::consts::TAU * rig.spec.amplifier.bandwidth_hz;
-        let ki = rig.spec.amb.current_stiffness_n_per_a;
-        let ns = n + 2;
+        let axes = rig.spec.amb_axes();
+        let na = axes.len();
+        let ns = n + na;
         let mut a0 = DMatrix::zeros(ns, ns);
         a0.view_mut((0, 0), (n, n)).copy_from(&mech.a0);
         let mut a_speed = DMatrix::zeros(ns, ns);
         a_speed.view_mut((0, 0), (n, n)).copy_from(&mech.a_speed);
-        let inputs = vec![
-            Signal::AmbCurrent(Axis::X),
-            Signal::AmbCurrent(Axis::Y),
-            Signal::DiskForce(Axis::X),
-            Signal::DiskForce(Axis::Y),
-        ];
+        let mut inputs: Vec<Signal> = (0..na).map(|k| Signal::Current(k as u8)).collect();
+        let disk_inputs: Vec<Signal> = mech
+            .inputs
+            .iter()
+            .copied()
+            .filter(|s| matches!(s, Signal::DiskForce(_)))
+            .collect();
+        inputs.extend(&disk_inputs);
         let mut b = DMatrix::zeros(ns, inputs.len());
-        for (k, axis) in [Axis::X, Axis::Y].into_iter().enumerate() {
-            let col = mech.input_index(Signal::AmbForce(axis))?;
+        for (k, axis) in axes.iter().enumerate() {
+            let wa = std::f64::consts::TAU * axis.amplifier_bandwidth_hz;
+            let col = mech.input_index(Signal::AxisForce(k as u8))?;
             let amp = n + k;
             a0.view_mut((0, amp), (n, 1))
-                .copy_from(&(mech.b.column(col) * ki));
+                .copy_from(&(mech.b.column(col) * axis.current_stiffness_n_per_a));
             a0[(amp, amp)] = -wa;
             b[(amp, k)] = wa;
-            let disk = mech.input_index(Signal::DiskForce(axis))?;
-            b.view_mut((0, 2 + k), (n, 1))
+        }
+        for (j, sig) in disk_inputs.iter().enumerate() {
+            let disk = mech.input_index(*sig)?;
+            b.view_mut((0, na + j), (n, 1))
                 .copy_from(&mech.b.column(disk));
         }
         let mut outputs = mech.outputs.clone();
-        outputs.push(Signal::CoilCurrent(Axis::X));
-        outputs.push(Signal::CoilCurrent(Axis::Y));
+        outputs.extend((0..na).map(|k| Signal::CoilCurrent(k as u8)));
         let mut c = DMatrix::zeros(outputs.len(), ns);
         c.view_mut((0, 0), (mech.c.nrows(), n)).copy_from(&mech.c);
-        c[(mech.c.nrows(), n)] = 1.0;
-        c[(mech.c.nrows() + 1, n + 1)] = 1.0;
+        for k in 0..na {
+            c[(mech.c.nrows() + k, n + k)] = 1.0;
+        }
         let d = DMatrix::zeros(outputs.len(), inputs.len());
         Ok(Lti {
             a0,
@@ -266,19 +224,85 @@ impl Lti {
         })
     }
 
-    /// The open loop closed by `controller` on both axes: `u = w − G(s) y_sensor`, with `w`
-    /// the injected current (the `AmbCurrent` inputs keep their names).
+    /// The open loop closed by `controller`, decentralised: each AMB axis `k` (axis order) has
+    /// its own section of the controller ([`ControllerSpec::for_axis`]) from its own position
+    /// sensor, `u_k = w_k − G_k(s) y_sensor(k)`, with `w` the injected current (the `Current`
+    /// inputs keep their names).
     pub fn closed_loop(
         model: &MechanicalModel,
         rig: &Rig,
         controller: &ControllerSpec,
     ) -> Result<Self, LtiError> {
         let mut lti = Self::open_loop(model, rig)?;
-        for axis in [Axis::X, Axis::Y] {
-            let ss = controller.axis(axis).state_space(controller.total_gain);
-            lti = lti.with_feedback(&ss, Signal::AmbSensor(axis), Signal::AmbCurrent(axis))?;
+        for (k, axis) in rig.spec.amb_axes().iter().enumerate() {
+            let ss = controller
+                .for_axis(&axis.name, axis.angle_rad)
+                .state_space(controller.total_gain);
+            lti = lti.with_feedback(
+                &ss,
+                Signal::Sensor(axis.sensor as u8),
+                Signal::Current(k as u8),
+            )?;
         }
         Ok(lti)
+    }
+
+    /// The rig's name of a signal of this model: a sensor by its name (`disk_x`), an AMB axis
+    /// by its axis name (`current-amb_x`, `coil-current-amb_x`, `force-amb_x`), the others by
+    /// their rig-free name.
+    pub fn signal_name(&self, signal: Signal) -> String {
+        let m = &self.mechanical;
+        let axis = |k: u8| m.axes.get(usize::from(k)).map(|c| c.name.clone());
+        let named = match signal {
+            Signal::Sensor(k) => m.sensors.get(usize::from(k)).map(|c| c.name.clone()),
+            Signal::Current(k) => axis(k).map(|n| format!("current-{n}")),
+            Signal::CoilCurrent(k) => axis(k).map(|n| format!("coil-current-{n}")),
+            Signal::AxisForce(k) => axis(k).map(|n| format!("force-{n}")),
+            _ => None,
+        };
+        named.unwrap_or_else(|| signal.to_string())
+    }
+
+    /// The input or output of this model called `name` (its [`Lti::signal_name`] or rig-free
+    /// name). The names of the first version are accepted for the thesis rig's channels:
+    /// `amb-sensor-x` (`amb_x`), `disk-probe-x` (`disk_x`), `amb-current-x`
+    /// (`current-amb_x`), `coil-current-x`, `amb-force-x`, and their `-y`.
+    pub fn signal_by_name(&self, name: &str) -> Result<Signal, String> {
+        let alias = match name {
+            "amb-sensor-x" => "amb_x".to_owned(),
+            "amb-sensor-y" => "amb_y".to_owned(),
+            "disk-probe-x" => "disk_x".to_owned(),
+            "disk-probe-y" => "disk_y".to_owned(),
+            other => match other.strip_suffix("-x").or(other.strip_suffix("-y")) {
+                Some(base @ ("amb-current" | "coil-current" | "amb-force")) => {
+                    let axis = format!("amb_{}", &other[other.len() - 1..]);
+                    match base {
+                        "amb-current" => format!("current-{axis}"),
+                        "coil-current" => format!("coil-current-{axis}"),
+                        _ => format!("force-{axis}"),
+                    }
+                }
+                _ => other.to_owned(),
+            },
+        };
+        self.inputs
+            .iter()
+            .chain(&self.outputs)
+            .copied()
+            .find(|&s| self.signal_name(s) == alias || s.to_string() == alias)
+            .ok_or_else(|| {
+                let names = |l: &[Signal]| {
+                    l.iter()
+                        .map(|&s| self.signal_name(s))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                };
+                format!(
+                    "unknown signal `{name}`; inputs: {}; outputs: {}",
+                    names(&self.inputs),
+                    names(&self.outputs)
+                )
+            })
     }
 
     /// Negative feedback `input = w − K(s) · output` around a plant with no feedthrough from

@@ -1,58 +1,63 @@
 //! The protocol-2 manifest of a rig: what each channel of its frames is.
 //!
-//! Channel order is the frame's order: sensors `amb_x, amb_y, disk_x, disk_y`, current axes
-//! `amb_x, amb_y` (the AMB's two radial axes, each with the AMB sensor channel of its
-//! direction as its position sensor).
+//! Channel order is the frame's order, the rig's: sensors in `[[sensor]]` order, current axes
+//! in `[[bearing]]` then `axis_angles_deg` order, each axis linked to its position sensor
+//! ([`crate::rig::RigSpec::sensor_channels`], [`crate::rig::RigSpec::amb_axes`]). The rig
+//! file refuses more channels than a frame carries, so every channel has its slot.
 
 use rotorhil_protocol::v2::{
     name_field, AxisChannel, Manifest, SensorChannel, KIND_RADIAL, NAME_LEN, NO_INDEX,
 };
 
-use crate::rig::{Rig, Sensor};
+use crate::rig::Rig;
 
 /// The manifest of `rig`'s frames, with its id set.
 pub fn manifest(rig: &Rig) -> Manifest {
     let spec = &rig.spec;
-    let half_pi = std::f64::consts::FRAC_PI_2;
+    let sensors = spec.sensor_channels();
+    let axes = spec.amb_axes();
     let mut m = Manifest {
-        sensor_count: 4,
-        axis_count: 2,
+        sensor_count: sensors.len().min(m_sensors()) as u8,
+        axis_count: axes.len().min(m_axes()) as u8,
         step_ns: spec.rig.time_step_ns,
         rig_name: name_or_truncated(&spec.rig.name),
         ..Manifest::default()
     };
-    let sensors: [(&str, &Sensor, f64, u8); 4] = [
-        ("amb_x", &spec.sensors.amb, 0.0, 0),
-        ("amb_y", &spec.sensors.amb, half_pi, 1),
-        ("disk_x", &spec.sensors.disk, 0.0, NO_INDEX),
-        ("disk_y", &spec.sensors.disk, half_pi, NO_INDEX),
-    ];
-    for (slot, (name, s, angle_rad, axis)) in m.sensors.iter_mut().zip(sensors) {
+    let index = |i: Option<usize>| i.and_then(|i| u8::try_from(i).ok()).unwrap_or(NO_INDEX);
+    for (slot, s) in m.sensors.iter_mut().zip(&sensors) {
         *slot = SensorChannel {
-            name: name_or_truncated(name),
+            name: name_or_truncated(&s.name),
             station: s.station as u16,
             kind: KIND_RADIAL,
             adc_bits: s.adc_bits as u8,
-            axis,
-            angle_rad,
-            metres_per_code: 2.0 * s.adc_range_m / (1u64 << s.adc_bits.min(63)) as f64,
-            range_m: s.adc_range_m,
+            axis: index(s.axis),
+            angle_rad: s.angle_rad,
+            metres_per_code: s.metres_per_code,
+            range_m: s.range_m,
             ..SensorChannel::default()
         };
     }
-    for (i, (name, angle_rad)) in [("amb_x", 0.0), ("amb_y", half_pi)].into_iter().enumerate() {
-        m.axes[i] = AxisChannel {
-            name: name_or_truncated(name),
-            station: spec.amb.force_station as u16,
+    for (slot, a) in m.axes.iter_mut().zip(&axes) {
+        *slot = AxisChannel {
+            name: name_or_truncated(&a.name),
+            station: a.station as u16,
             kind: KIND_RADIAL,
-            bearing: 0,
-            sensor: i as u8,
-            angle_rad,
-            current_limit_a: spec.amplifier.current_limit_a,
+            bearing: index(Some(a.amb)),
+            sensor: index(Some(a.sensor)),
+            angle_rad: a.angle_rad,
+            current_limit_a: a.current_limit_a,
             ..AxisChannel::default()
         };
     }
     m.with_id()
+}
+
+fn m_sensors() -> usize {
+    rotorhil_protocol::v2::MAX_SENSORS
+}
+
+fn m_axes() -> usize {
+    rotorhil_protocol::v2::MAX_AXES
 }
 
 /// A name field; a rig name longer than the field keeps its first [`NAME_LEN`] bytes (cut at
@@ -91,6 +96,34 @@ mod tests {
         assert_eq!(m.sensors()[0].metres_per_code, 2e-3 / 65536.0);
         assert_eq!(m.rig_name(), "rk4");
         assert_eq!(m.id, m.compute_id());
+    }
+
+    #[test]
+    fn the_two_amb_rig_has_six_sensors_and_four_axes() {
+        let rig = Rig::builtin_two_amb().expect("rig");
+        let m = manifest(&rig);
+        let names: Vec<&str> = m.sensors().iter().map(|c| name_str(&c.name)).collect();
+        assert_eq!(
+            names,
+            ["amb1_x", "amb1_y", "amb2_x", "amb2_y", "disk_x", "disk_y"]
+        );
+        let axes: Vec<(&str, u16, u8, u8)> = m
+            .axes()
+            .iter()
+            .map(|a| (name_str(&a.name), a.station, a.bearing, a.sensor))
+            .collect();
+        assert_eq!(
+            axes,
+            [
+                ("amb1_x", 2, 0, 0),
+                ("amb1_y", 2, 0, 1),
+                ("amb2_x", 28, 1, 2),
+                ("amb2_y", 28, 1, 3)
+            ]
+        );
+        assert_eq!(m.sensors()[4].axis, NO_INDEX);
+        assert_eq!(m.sensors()[3].axis, 3);
+        assert_eq!(m.rig_name(), "rk4-two-amb");
     }
 
     #[test]

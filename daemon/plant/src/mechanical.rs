@@ -14,11 +14,13 @@ use crate::residual::reduced_basis;
 use crate::rig::Rig;
 use crate::rotor::{block_diagonal, Dof, FreeFreeRotor};
 
-/// A lateral direction. `y` is vertical (gravity acts along −y), `x` horizontal.
+/// A lateral direction. `y` is vertical (gravity acts along −y), `x` horizontal. On the
+/// thesis layout, `X as u8` / `Y as u8` are also the AMB axis and sensor numbers of the AMB's
+/// own channels (axes 0 and 1, sensors 0 and 1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Axis {
-    X,
-    Y,
+    X = 0,
+    Y = 1,
 }
 
 /// A point of the rig that a signal or force refers to.
@@ -43,10 +45,25 @@ pub enum Location {
 pub enum Supports {
     /// No supports at all.
     FreeFree,
-    /// The bushing and the AMB's negative position stiffness `K_x` (open loop).
+    /// The linear bearings and every AMB's negative position stiffness `K_x` along each of its
+    /// axes (open loop).
     Supported,
-    /// The bushing only: the AMB force comes from the force law, outside the linear model.
+    /// The linear bearings only (the RK-4 bushing): the AMB force comes from the force law,
+    /// outside the linear model.
     BushingOnly,
+}
+
+/// A channel of the rig on the model: a sensor (what it reads) or an AMB axis (where and
+/// along which direction its force acts), in rig order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Channel {
+    /// The rig's name (a sensor's name; an AMB axis is named after its position sensor).
+    pub name: String,
+    /// Point index (see [`MechanicalModel::points`]).
+    pub point: usize,
+    /// `(cos, sin)` of its direction from x toward y, exact at multiples of 90°
+    /// ([`crate::rig_layout::direction`]).
+    pub direction: (f64, f64),
 }
 
 /// One point where translations are known, by index into the translation rows.
@@ -69,6 +86,10 @@ pub struct MechanicalModel {
     pub points: Vec<Point>,
     /// Point index of each [`Location`].
     location_points: Vec<(Location, usize)>,
+    /// The rig's sensors, in rig order: output `Sensor(k)` of the state-space models.
+    pub sensors: Vec<Channel>,
+    /// The rig's AMB current axes, in rig order: input `Current(k)` / `AxisForce(k)`.
+    pub axes: Vec<Channel>,
     /// M-orthonormal basis of the free-free rigid-body motions, in generalised coordinates
     /// (`m × r`, possibly `r = 0`).
     pub rigid_modes: DMatrix<f64>,
@@ -87,6 +108,8 @@ pub enum ModelError {
     Modal(#[from] ModalError),
     #[error("the model has no point for {0:?}")]
     NoSuchLocation(Location),
+    #[error("the rig has no [three_mass] table (Table III's approximation exists for the thesis rig only)")]
+    NoThreeMass,
 }
 
 impl MechanicalModel {
@@ -116,6 +139,103 @@ impl MechanicalModel {
             Axis::Y => self.points.len() + p,
         };
         Ok(self.translation.row(row).into_owned())
+    }
+
+    /// The row of `T` giving the translation of a channel's point along its direction:
+    /// exactly the x or y row for a 0° or 90° channel.
+    pub fn channel_row(&self, channel: &Channel) -> RowDVector<f64> {
+        let p = self.points.len();
+        let x = self.translation.row(channel.point);
+        let y = self.translation.row(p + channel.point);
+        match channel.direction {
+            (c, s) if s == 0.0 => x * c,
+            (c, s) if c == 0.0 => y * s,
+            (c, s) => x * c + y * s,
+        }
+    }
+
+    /// Adds `f = −k (d_a·u) d_b − c (d_a·u̇) d_b` at a point, `d_a`, `d_b` unit directions: one
+    /// term of a bearing's stiffness and damping matrices.
+    fn add_coupling(
+        &mut self,
+        point: usize,
+        from: (f64, f64),
+        to: (f64, f64),
+        stiffness_n_per_m: f64,
+        damping_n_s_per_m: f64,
+    ) {
+        let ch = |direction| Channel {
+            name: String::new(),
+            point,
+            direction,
+        };
+        let ta = self.channel_row(&ch(from));
+        let tb = self.channel_row(&ch(to));
+        let tt = tb.transpose() * &ta;
+        self.stiffness += &tt * stiffness_n_per_m;
+        self.damping += &tt * damping_n_s_per_m;
+    }
+
+    /// The linear bearings' `K` and `C` (cross terms only when nonzero), then, with
+    /// `Supported`, every AMB axis's `K_x` along its direction: in rig order, x before y.
+    fn add_supports(
+        &mut self,
+        rig: &Rig,
+        supports: Supports,
+        point_of_station: impl Fn(usize) -> usize,
+    ) {
+        if supports == Supports::FreeFree {
+            return;
+        }
+        let (x, y) = ((1.0, 0.0), (0.0, 1.0));
+        for b in rig.spec.linear_bearings() {
+            let p = point_of_station(b.station);
+            self.add_coupling(p, x, x, b.kxx_n_per_m, b.cxx_n_s_per_m);
+            if b.kxy_n_per_m != 0.0 || b.cxy_n_s_per_m != 0.0 {
+                self.add_coupling(p, y, x, b.kxy_n_per_m, b.cxy_n_s_per_m);
+            }
+            if b.kyx_n_per_m != 0.0 || b.cyx_n_s_per_m != 0.0 {
+                self.add_coupling(p, x, y, b.kyx_n_per_m, b.cyx_n_s_per_m);
+            }
+            self.add_coupling(p, y, y, b.kyy_n_per_m, b.cyy_n_s_per_m);
+        }
+        if supports == Supports::Supported {
+            for a in rig.spec.ambs() {
+                let p = point_of_station(a.force_station);
+                for &deg in &a.axis_angles_deg {
+                    let d = crate::rig_layout::direction(deg);
+                    self.add_coupling(p, d, d, a.position_stiffness_n_per_m, 0.0);
+                }
+            }
+        }
+    }
+
+    /// The rig's sensor and AMB-axis channels on this model's points.
+    fn set_channels(&mut self, rig: &Rig, point_of_station: impl Fn(usize) -> usize) {
+        let spec = &rig.spec;
+        self.sensors = spec
+            .sensor
+            .iter()
+            .map(|s| Channel {
+                name: s.name.clone(),
+                point: point_of_station(s.station),
+                direction: crate::rig_layout::direction(s.angle_deg),
+            })
+            .collect();
+        self.axes = spec
+            .ambs()
+            .flat_map(|a| {
+                let p = point_of_station(a.force_station);
+                a.axis_angles_deg
+                    .iter()
+                    .zip(&a.sensors)
+                    .map(move |(&deg, name)| Channel {
+                        name: name.clone(),
+                        point: p,
+                        direction: crate::rig_layout::direction(deg),
+                    })
+            })
+            .collect();
     }
 
     /// Adds a spring and damper to ground at `location` along `axis`.
@@ -173,6 +293,8 @@ impl MechanicalModel {
                 translation: block_diagonal_rect(&select),
                 points: Vec::new(),
                 location_points: Vec::new(),
+                sensors: Vec::new(),
+                axes: Vec::new(),
                 rigid_modes: block_diagonal_rect(&rigid_plane),
                 gravity_load_per_m_per_s2: {
                     let mut g = DVector::zeros(2 * plane_dofs);
@@ -211,6 +333,8 @@ impl MechanicalModel {
                 translation: block_diagonal_rect(&(&select * &phi)),
                 points: Vec::new(),
                 location_points: Vec::new(),
+                sensors: Vec::new(),
+                axes: Vec::new(),
                 rigid_modes: rigid,
                 description: if correction {
                     format!(
@@ -242,47 +366,24 @@ impl MechanicalModel {
                 station: s.number,
             })
             .collect();
-        model.location_points = vec![
-            (Location::Bushing, spec.bushing.station - 1),
-            (Location::Unbalance, spec.unbalance.station - 1),
-            (Location::DiskProbe, spec.sensors.disk.station - 1),
-            (Location::AmbSensor, spec.sensors.amb.station - 1),
-            (Location::AmbForce, spec.amb.force_station - 1),
-            (Location::Touchdown, spec.touchdown.station - 1),
-        ];
+        model.location_points = location_stations(spec)
+            .into_iter()
+            .map(|(l, station)| (l, station - 1))
+            .collect();
         debug_assert_eq!(rotor.dof(0, Dof::Y), plane_dofs);
-        if supports != Supports::FreeFree {
-            let b = &spec.bushing;
-            model.add_spring(
-                Location::Bushing,
-                Axis::X,
-                b.stiffness_x_n_per_m,
-                b.damping_x_n_s_per_m,
-            )?;
-            model.add_spring(
-                Location::Bushing,
-                Axis::Y,
-                b.stiffness_y_n_per_m,
-                b.damping_y_n_s_per_m,
-            )?;
-        }
-        if supports == Supports::Supported {
-            for axis in [Axis::X, Axis::Y] {
-                model.add_spring(
-                    Location::AmbForce,
-                    axis,
-                    spec.amb.position_stiffness_n_per_m,
-                    0.0,
-                )?;
-            }
-        }
+        model.set_channels(rig, |station| station - 1);
+        model.add_supports(rig, supports, |station| station - 1);
         Ok(model)
     }
 
     /// The approximate three-mass model of section 3.2 (Table III), eq. 3.4–3.6, both planes.
     /// Coordinates `[x_l, x_m, x_r, y_l, y_m, y_r]`; the AMB sensor is collocated with the force.
     pub fn three_mass(rig: &Rig, supports: Supports) -> Result<Self, ModelError> {
-        let t = &rig.spec.three_mass;
+        let t = rig
+            .spec
+            .three_mass
+            .as_ref()
+            .ok_or(ModelError::NoThreeMass)?;
         let plane_m = DMatrix::from_diagonal(&DVector::from_vec(vec![
             t.left_mass_kg,
             t.middle_mass_kg,
@@ -324,6 +425,8 @@ impl MechanicalModel {
                 (Location::AmbForce, 2),
                 (Location::Touchdown, 2),
             ],
+            sensors: Vec::new(),
+            axes: Vec::new(),
             rigid_modes: block_diagonal_rect(&rigid_plane),
             gravity_load_per_m_per_s2: DVector::from_vec(vec![
                 0.0,
@@ -335,6 +438,11 @@ impl MechanicalModel {
             ]),
             description: "three-mass model (Table III), 6 DOF".to_owned(),
         };
+        // Each station acts on the nearest mass along the shaft (the masses sit at the first
+        // linear bearing, the first unbalance and the first AMB's force centre): the AMB
+        // sensors on the right mass, collocated, as in the thesis.
+        let nearest = crate::station_force::nearest_mass(rig, &model);
+        model.set_channels(rig, |station| nearest[station - 1]);
         for axis in [Axis::X, Axis::Y] {
             if supports != Supports::FreeFree {
                 // Table III has one bushing value for both axes.
@@ -346,30 +454,59 @@ impl MechanicalModel {
                 )?;
             }
             if supports == Supports::Supported {
-                model.add_spring(
-                    Location::AmbForce,
-                    axis,
-                    rig.spec.amb.position_stiffness_n_per_m,
-                    0.0,
-                )?;
+                if let Some(a) = rig.spec.amb(0) {
+                    model.add_spring(
+                        Location::AmbForce,
+                        axis,
+                        a.position_stiffness_n_per_m,
+                        0.0,
+                    )?;
+                }
             }
         }
         Ok(model)
     }
 }
 
-/// One plane's translation DOF of every station where a force acts or a sensor reads (bushing,
-/// disk, AMB sensor, AMB force centre, touchdown), each once: where the residual-flexibility
+/// The stations of the named [`Location`]s the rig has: the first linear bearing, the first
+/// unbalance, the first AMB's force centre, its first sensor and touchdown bearing, and the
+/// first sensor of no AMB (the thesis's disk probes).
+pub(crate) fn location_stations(spec: &crate::rig::RigSpec) -> Vec<(Location, usize)> {
+    let mut v = Vec::new();
+    if let Some(b) = spec.linear_bearings().next() {
+        v.push((Location::Bushing, b.station));
+    }
+    if let Some(u) = spec.unbalance.first() {
+        v.push((Location::Unbalance, u.station));
+    }
+    let amb_sensors: Vec<&str> = spec
+        .ambs()
+        .flat_map(|a| a.sensors.iter().map(String::as_str))
+        .collect();
+    if let Some(s) = spec
+        .sensor
+        .iter()
+        .find(|s| !amb_sensors.contains(&s.name.as_str()))
+    {
+        v.push((Location::DiskProbe, s.station));
+    }
+    if let Some(a) = spec.amb(0) {
+        if let Some(s) = a.sensors.first().and_then(|n| spec.sensor_named(n)) {
+            v.push((Location::AmbSensor, s.station));
+        }
+        v.push((Location::AmbForce, a.force_station));
+        if let Some(t) = spec.touchdown.iter().find(|t| t.bearing == a.name) {
+            v.push((Location::Touchdown, t.station));
+        }
+    }
+    v
+}
+
+/// One plane's translation DOF of every station where a force acts or a sensor reads (bearings,
+/// sensors, touchdown bearings, unbalances), each once: where the residual-flexibility
 /// modes attach.
 fn attachment_dofs(spec: &crate::rig::RigSpec) -> Vec<usize> {
-    let mut stations = vec![
-        spec.bushing.station,
-        spec.unbalance.station,
-        spec.sensors.disk.station,
-        spec.sensors.amb.station,
-        spec.amb.force_station,
-        spec.touchdown.station,
-    ];
+    let mut stations: Vec<usize> = spec.station_keys().into_iter().map(|(_, s)| s).collect();
     stations.sort_unstable();
     stations.dedup();
     stations.into_iter().map(|s| 2 * (s - 1)).collect()

@@ -60,6 +60,12 @@ pub enum PlantError {
     Model(#[from] ModelError),
     #[error(transparent)]
     Lti(#[from] LtiError),
+    /// The rig's channel layout is not the one this version's time-domain plant steps.
+    #[error("{source_name}: {message}")]
+    Layout {
+        source_name: String,
+        message: String,
+    },
 }
 
 /// Exact ZOH matrices at the speeds of a uniform grid.
@@ -272,7 +278,8 @@ pub struct Plant {
     gravity_m_per_s2: f64,
     touchdown: crate::rig::Touchdown,
     shaft_radius_at_touchdown_m: f64,
-    sensors: [Sensor; 2],
+    /// The four channels' sensors: AMB x, AMB y, disk x, disk y (rig sensors 1 to 4).
+    sensors: [Sensor; 4],
     noise_seed: u64,
     max_speed_rad_per_s: f64,
     initial_unbalance: Unbalance,
@@ -280,6 +287,18 @@ pub struct Plant {
     /// Distinct for every plant built (clones share it, and their `C`): which plant a state's
     /// cached output belongs to.
     id: u64,
+}
+
+/// The AMB of a rig with the thesis layout, or the layout error.
+fn thesis_amb(rig: &Rig) -> Result<&crate::rig::Amb, PlantError> {
+    let layout = |message| PlantError::Layout {
+        source_name: rig.source.clone(),
+        message,
+    };
+    rig.spec.has_thesis_layout().map_err(layout)?;
+    rig.spec
+        .amb(0)
+        .ok_or_else(|| layout("the rig has no AMB".to_owned()))
 }
 
 /// Source of [`Plant`] ids.
@@ -291,9 +310,12 @@ const FRICTION_SLIP_SCALE_M_PER_S: f64 = 1e-3;
 
 impl Plant {
     /// Builds the plant of `rig` (reduced or full order as the rig says, or `full_order`).
+    /// The rig must have the thesis layout ([`crate::rig::RigSpec::has_thesis_layout`]);
+    /// another layout is refused with a message saying what this version steps.
     pub fn new(rig: &Rig, full_order: bool) -> Result<Self, PlantError> {
         let spec = &rig.spec;
-        let linear_amb = spec.amb.force_model == AmbForceModel::Linear;
+        let amb = thesis_amb(rig)?;
+        let linear_amb = amb.force_model == AmbForceModel::Linear;
         let supports = if linear_amb {
             Supports::Supported
         } else {
@@ -310,7 +332,8 @@ impl Plant {
     /// Builds the plant around a given mechanical model (FE or three-mass).
     pub fn from_mechanical(rig: &Rig, mech: &MechanicalModel) -> Result<Self, PlantError> {
         let spec = &rig.spec;
-        let linear_amb = spec.amb.force_model == AmbForceModel::Linear;
+        let amb = thesis_amb(rig)?;
+        let linear_amb = amb.force_model == AmbForceModel::Linear;
         let lti = Lti::for_step(mech, rig, linear_amb)?;
         let step_ns = spec.rig.time_step_ns;
         let step_s = step_ns as f64 * 1e-9;
@@ -319,9 +342,11 @@ impl Plant {
         let substeps = spec.plant.touchdown_substeps;
         let grid = SpeedGrid::new(&lti, step_s, max_speed, grid_step);
         let sub_grid = SpeedGrid::new(&lti, step_s / substeps as f64, max_speed, grid_step);
-        let amb = &spec.amb;
+        let amplifier = &amb.amplifier;
+        let touchdown = &spec.touchdown[0];
+        let unbalance = &spec.unbalance[0];
         let mu0 = 4.0e-7 * std::f64::consts::PI;
-        let td_station = &rig.rotor.stations[spec.touchdown.station - 1];
+        let td_station = &rig.rotor.stations[touchdown.station - 1];
         let m_inv = mech
             .mass
             .clone()
@@ -329,8 +354,7 @@ impl Plant {
             .ok_or(LtiError::SingularMass)?;
         Ok(Plant {
             current_stiffness_n_per_a: amb.current_stiffness_n_per_a,
-            amplifier_pole_factor: (-std::f64::consts::TAU * spec.amplifier.bandwidth_hz * step_s)
-                .exp(),
+            amplifier_pole_factor: (-std::f64::consts::TAU * amplifier.bandwidth_hz * step_s).exp(),
             kicks: StationKicks::new(rig, mech, &m_inv),
             step_ns,
             step_s,
@@ -349,20 +373,20 @@ impl Plant {
                 bias_a: amb.bias_current_a,
             },
             position_stiffness_n_per_m: amb.position_stiffness_n_per_m,
-            max_control_current_a: spec.amplifier.current_limit_a - amb.bias_current_a,
+            max_control_current_a: amplifier.current_limit_a - amb.bias_current_a,
             bias_a: amb.bias_current_a,
-            supply_v: spec.amplifier.supply_voltage_v,
-            resistance_ohm: spec.amplifier.coil_resistance_ohm,
-            inductance_h: spec.amplifier.coil_inductance_h,
+            supply_v: amplifier.supply_voltage_v,
+            resistance_ohm: amplifier.coil_resistance_ohm,
+            inductance_h: amplifier.coil_inductance_h,
             gravity_m_per_s2: spec.rig.gravity_m_per_s2,
-            touchdown: spec.touchdown.clone(),
+            touchdown: touchdown.clone(),
             shaft_radius_at_touchdown_m: td_station.outer_diameter_m / 2.0,
-            sensors: [spec.sensors.amb.clone(), spec.sensors.disk.clone()],
+            sensors: [0, 1, 2, 3].map(|k| spec.sensor[k].clone()),
             noise_seed: spec.plant.noise_seed,
             max_speed_rad_per_s: max_speed,
             initial_unbalance: Unbalance {
-                magnitude_kg_m: spec.unbalance.magnitude_kg_m,
-                phase_rad: spec.unbalance.phase_deg.to_radians(),
+                magnitude_kg_m: unbalance.magnitude_kg_m,
+                phase_rad: unbalance.phase_deg.to_radians(),
             },
             id: NEXT_PLANT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             description: format!(
@@ -436,14 +460,14 @@ impl Plant {
     pub fn sense(&self, state: &mut PlantState) -> SensorReadings {
         self.output(state);
         let y = &state.y;
-        let [amb, disk] = &self.sensors;
+        let [ax, ay, dx, dy] = &self.sensors;
         let rng = &mut state.rng;
         let f = &mut state.faults;
         let (k, t) = (state.step, self.step_s);
-        let amb_x = f.sample(SensorChannel::AmbX, amb, y[output::AMB_X], k, t, rng);
-        let amb_y = f.sample(SensorChannel::AmbY, amb, y[output::AMB_Y], k, t, rng);
-        let disk_x = f.sample(SensorChannel::DiskX, disk, y[output::DISK_X], k, t, rng);
-        let disk_y = f.sample(SensorChannel::DiskY, disk, y[output::DISK_Y], k, t, rng);
+        let amb_x = f.sample(SensorChannel::AmbX, ax, y[output::AMB_X], k, t, rng);
+        let amb_y = f.sample(SensorChannel::AmbY, ay, y[output::AMB_Y], k, t, rng);
+        let disk_x = f.sample(SensorChannel::DiskX, dx, y[output::DISK_X], k, t, rng);
+        let disk_y = f.sample(SensorChannel::DiskY, dy, y[output::DISK_Y], k, t, rng);
         f.end_sense();
         SensorReadings {
             step: state.step,
@@ -855,7 +879,7 @@ mod tests {
         // dF/dI_c and -dF/dx at the origin are the eq. 2.5 / 2.6 values (≈ 11.4 N/A and
         // −1.4e4 N/m with Table II), within 1e-6 relative by central differences.
         let rig = Rig::builtin().expect("rig");
-        let a = &rig.spec.amb;
+        let a = rig.spec.amb(0).expect("the built-in rig has an AMB");
         let law = ForceLaw {
             factor: 4.0e-7
                 * std::f64::consts::PI
@@ -897,6 +921,8 @@ mod tests {
     #[test]
     fn adc_quantises_and_clamps() {
         let s = Sensor {
+            name: "amb_x".into(),
+            angle_deg: 0.0,
             station: 26,
             gain: 1.0,
             offset_m: 0.0,

@@ -41,7 +41,7 @@ impl StationKicks {
         let point_of_station: Vec<usize> = if p == stations {
             (0..stations).collect()
         } else {
-            nearest_points(rig, mech)
+            nearest_mass(rig, mech)
         };
         let mut x = DMatrix::zeros(m, stations);
         let mut y = DMatrix::zeros(m, stations);
@@ -70,7 +70,7 @@ impl StationKicks {
 
 /// For a model with fewer points than stations (the three-mass model): each station's nearest
 /// point along the shaft, the points sitting at the bushing, disk and AMB-force stations.
-fn nearest_points(rig: &Rig, mech: &MechanicalModel) -> Vec<usize> {
+pub(crate) fn nearest_mass(rig: &Rig, mech: &MechanicalModel) -> Vec<usize> {
     let st = &rig.rotor.stations;
     let mut z = Vec::with_capacity(st.len());
     let mut acc = 0.0;
@@ -78,18 +78,19 @@ fn nearest_points(rig: &Rig, mech: &MechanicalModel) -> Vec<usize> {
         z.push(acc);
         acc += s.element_length_m;
     }
-    let spec = &rig.spec;
-    let anchors: Vec<(usize, f64)> = [
-        (Location::Bushing, spec.bushing.station),
-        (Location::Unbalance, spec.unbalance.station),
-        (Location::AmbForce, spec.amb.force_station),
-    ]
-    .into_iter()
-    .filter_map(|(loc, station)| {
-        let pt = mech.point_of(loc).ok()?;
-        Some((pt, z.get(station.wrapping_sub(1)).copied()?))
-    })
-    .collect();
+    let anchors: Vec<(usize, f64)> = crate::mechanical::location_stations(&rig.spec)
+        .into_iter()
+        .filter(|(l, _)| {
+            matches!(
+                l,
+                Location::Bushing | Location::Unbalance | Location::AmbForce
+            )
+        })
+        .filter_map(|(loc, station)| {
+            let pt = mech.point_of(loc).ok()?;
+            Some((pt, z.get(station.wrapping_sub(1)).copied()?))
+        })
+        .collect();
     z.iter()
         .map(|&zs| {
             anchors

@@ -9,15 +9,15 @@
 use nalgebra::DMatrix;
 
 use crate::lti::{Lti, LtiError, Signal};
-use crate::mechanical::{Axis, Location, MechanicalModel};
+use crate::mechanical::{Axis, Location, MechanicalModel, ModelError};
 use crate::rig::Rig;
 
 /// Inputs of the step model, in column order.
 pub const STEP_INPUTS: [Signal; 9] = [
-    Signal::AmbCurrent(Axis::X),
-    Signal::AmbCurrent(Axis::Y),
-    Signal::AmbForce(Axis::X),
-    Signal::AmbForce(Axis::Y),
+    Signal::Current(0),
+    Signal::Current(1),
+    Signal::AxisForce(0),
+    Signal::AxisForce(1),
     Signal::DiskForce(Axis::X),
     Signal::DiskForce(Axis::Y),
     Signal::TouchdownForce(Axis::X),
@@ -27,12 +27,12 @@ pub const STEP_INPUTS: [Signal; 9] = [
 
 /// Outputs of the step model, in row order.
 pub const STEP_OUTPUTS: [Signal; 12] = [
-    Signal::AmbSensor(Axis::X),
-    Signal::AmbSensor(Axis::Y),
-    Signal::DiskProbe(Axis::X),
-    Signal::DiskProbe(Axis::Y),
-    Signal::CoilCurrent(Axis::X),
-    Signal::CoilCurrent(Axis::Y),
+    Signal::Sensor(0),
+    Signal::Sensor(1),
+    Signal::Sensor(2),
+    Signal::Sensor(3),
+    Signal::CoilCurrent(0),
+    Signal::CoilCurrent(1),
     Signal::TouchdownPosition(Axis::X),
     Signal::TouchdownPosition(Axis::Y),
     Signal::TouchdownVelocity(Axis::X),
@@ -54,8 +54,13 @@ impl Lti {
         let m = model.dof_count();
         let n = 2 * m;
         let ns = n + 2;
-        let wa = std::f64::consts::TAU * rig.spec.amplifier.bandwidth_hz;
-        let ki = rig.spec.amb.current_stiffness_n_per_a;
+        // The thesis layout (checked by `Plant::new`): one AMB, its axes x and y.
+        let amb = rig
+            .spec
+            .amb(0)
+            .ok_or(ModelError::NoSuchLocation(Location::AmbForce))?;
+        let wa = std::f64::consts::TAU * amb.amplifier.bandwidth_hz;
+        let ki = amb.current_stiffness_n_per_a;
         let m_inv = model
             .mass
             .clone()
@@ -90,12 +95,15 @@ impl Lti {
         let mut c = DMatrix::zeros(STEP_OUTPUTS.len(), ns);
         for (row, sig) in STEP_OUTPUTS.iter().enumerate() {
             match *sig {
-                Signal::AmbSensor(a) => c
-                    .view_mut((row, 0), (1, m))
-                    .copy_from(&model.translation_row(Location::AmbSensor, a)?),
-                Signal::DiskProbe(a) => c
-                    .view_mut((row, 0), (1, m))
-                    .copy_from(&model.translation_row(Location::DiskProbe, a)?),
+                Signal::Sensor(k) => c.view_mut((row, 0), (1, m)).copy_from(
+                    &model.channel_row(model.sensors.get(usize::from(k)).ok_or(
+                        LtiError::NoSuchSignal {
+                            kind: "sensor",
+                            signal: *sig,
+                            available: format!("{} sensors", model.sensors.len()),
+                        },
+                    )?),
+                ),
                 Signal::TouchdownPosition(a) => c
                     .view_mut((row, 0), (1, m))
                     .copy_from(&model.translation_row(Location::Touchdown, a)?),
@@ -105,8 +113,7 @@ impl Lti {
                 Signal::AmbForcePosition(a) => c
                     .view_mut((row, 0), (1, m))
                     .copy_from(&model.translation_row(Location::AmbForce, a)?),
-                Signal::CoilCurrent(Axis::X) => c[(row, n)] = 1.0,
-                Signal::CoilCurrent(Axis::Y) => c[(row, n + 1)] = 1.0,
+                Signal::CoilCurrent(k) => c[(row, n + usize::from(k))] = 1.0,
                 _ => unreachable!("STEP_OUTPUTS lists outputs only"),
             }
         }

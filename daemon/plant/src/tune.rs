@@ -14,7 +14,7 @@
 use nalgebra::{DMatrix, DVector, RowDVector};
 
 use crate::lti::{Lti, LtiError, Signal};
-use crate::mechanical::{Axis, MechanicalModel};
+use crate::mechanical::MechanicalModel;
 use crate::rig::Rig;
 
 /// Settings of the cost (thesis defaults in [`CostSettings::default`]).
@@ -48,11 +48,11 @@ impl Default for CostSettings {
 #[derive(Debug, Clone)]
 pub struct PdTuning {
     a_open: DMatrix<f64>,
-    /// Per axis (x, y): the current-command column, and the sensor displacement and velocity
-    /// rows.
-    b_current: [DVector<f64>; 2],
-    c_position: [DVector<f64>; 2],
-    c_velocity: [DVector<f64>; 2],
+    /// Per AMB axis (rig order): the current-command column, and its position sensor's
+    /// displacement and velocity rows.
+    b_current: Vec<DVector<f64>>,
+    c_position: Vec<DVector<f64>>,
+    c_velocity: Vec<DVector<f64>>,
 }
 
 /// The impulse response's cost at one gain pair.
@@ -69,34 +69,39 @@ impl PdTuning {
     pub fn new(model: &MechanicalModel, rig: &Rig) -> Result<Self, LtiError> {
         let lti = Lti::open_loop(model, rig)?;
         let m = model.dof_count();
-        let axis_parts = |axis| -> Result<_, LtiError> {
+        let axis_parts = |k: usize, sensor: usize| -> Result<_, LtiError> {
             let b = lti
                 .b
-                .column(lti.input_index(Signal::AmbCurrent(axis))?)
+                .column(lti.input_index(Signal::Current(k as u8))?)
                 .into_owned();
             let c = lti
                 .c
-                .row(lti.output_index(Signal::AmbSensor(axis))?)
+                .row(lti.output_index(Signal::Sensor(sensor as u8))?)
                 .into_owned();
             // States are [q, q̇, amplifiers]: the sensor's velocity reads q̇ as c reads q.
             let mut v = RowDVector::zeros(c.ncols());
             v.columns_mut(m, m).copy_from(&c.columns(0, m));
             Ok((b, c.transpose(), v.transpose()))
         };
-        let (bx, cx, vx) = axis_parts(Axis::X)?;
-        let (by, cy, vy) = axis_parts(Axis::Y)?;
-        Ok(PdTuning {
+        let mut tuning = PdTuning {
             a_open: lti.a(0.0),
-            b_current: [bx, by],
-            c_position: [cx, cy],
-            c_velocity: [vx, vy],
-        })
+            b_current: Vec::new(),
+            c_position: Vec::new(),
+            c_velocity: Vec::new(),
+        };
+        for (k, axis) in rig.spec.amb_axes().iter().enumerate() {
+            let (b, c, v) = axis_parts(k, axis.sensor)?;
+            tuning.b_current.push(b);
+            tuning.c_position.push(c);
+            tuning.c_velocity.push(v);
+        }
+        Ok(tuning)
     }
 
     /// The closed loop `A_c = A − Σ B [K_P K_D] C` (eq. 4.2), gains in SI (A/m, A·s/m).
     pub fn closed_loop(&self, kp_a_per_m: f64, kd_a_s_per_m: f64) -> DMatrix<f64> {
         let mut a = self.a_open.clone();
-        for k in 0..2 {
+        for k in 0..self.b_current.len() {
             let gain = &self.c_position[k] * kp_a_per_m + &self.c_velocity[k] * kd_a_s_per_m;
             a -= &self.b_current[k] * gain.transpose();
         }

@@ -123,7 +123,7 @@ fn unbalance_response_m_per_kg_m(lti: &Lti, rpm: f64) -> f64 {
     let w = rpm * RAD_PER_S_PER_RPM;
     let f = [w / std::f64::consts::TAU];
     let h = |input| {
-        lti.frequency_response(input, Signal::DiskProbe(Axis::X), w, &f)
+        lti.frequency_response(input, Signal::Sensor(2), w, &f)
             .expect("response")[0]
     };
     let (hxx, hxy) = (h(Signal::DiskForce(Axis::X)), h(Signal::DiskForce(Axis::Y)));

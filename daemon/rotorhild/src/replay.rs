@@ -164,7 +164,7 @@ pub fn run(args: &Args, path: &Path) -> anyhow::Result<()> {
         steps,
         input_delay_steps: info.input_delay_steps as usize,
         events: replayed_events(&summary.events),
-        max_current_a: rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a,
+        max_current_a: rig.max_control_current_a(),
         safe_action: None,
         answer_stride_steps: 1,
     };

@@ -115,7 +115,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     // the default: a signal ends it), so a stop signal from here on ends the run cleanly.
     let signals = StopSignals::install()?;
     let plant = Plant::new(&rig, false).context("building the plant")?;
-    let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let max_current = rig.max_control_current_a();
     let (mut source, controller_name) = match &args.controller {
         ControllerChoice::Internal(name) => {
             let spec = ControllerSpec::resolve(name).context("loading the controller")?;

@@ -206,8 +206,11 @@ impl DiscreteLoopModel {
             (Axis::X, self.controller.x.frequency_response(frequency_hz)),
             (Axis::Y, self.controller.y.frequency_response(frequency_hz)),
         ] {
-            let gamma = d.gamma.column(d.input_index(Signal::AmbCurrent(a))?).map(c);
-            let sensor = d.c.row(d.output_index(Signal::AmbSensor(a))?).map(c);
+            let gamma = d
+                .gamma
+                .column(d.input_index(Signal::Current(a as u8))?)
+                .map(c);
+            let sensor = d.c.row(d.output_index(Signal::Sensor(a as u8))?).map(c);
             let g = Complex::new(g.re, g.im) / z;
             m += &gamma * &sensor * g;
             loops.push((gamma, sensor, g));

@@ -121,10 +121,10 @@ fn run_and_check(
         // typed (2.3 s, not 2.3000000000000003 s).
         duration_s: (steps as f64 * step_s * 1e9).round() / 1e9,
         step_s,
-        touchdown_clearance_m: rig.spec.touchdown.radial_clearance_m,
+        touchdown_clearance_m: rig.spec.touchdown[0].radial_clearance_m,
         // The recorded coil current is the control current I_c, which the amplifier stops at
         // its coil limit minus the bias (each coil carries I_b ± I_c within [0, limit]).
-        current_limit_a: rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a,
+        current_limit_a: rig.max_control_current_a(),
         summary,
         bless: opts.bless,
     };

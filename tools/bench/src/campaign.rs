@@ -31,8 +31,9 @@ pub enum CampaignKind {
     Random,
 }
 
-/// `[[campaign.parameter]]`: a rig key (`bushing.stiffness_x_n_per_m`, `amb.current_stiffness_n_per_a`,
-/// `sensors.amb.gain`, `amplifier.bandwidth_hz`, `plant.noise_seed`, …) or `input_delay_steps`.
+/// `[[campaign.parameter]]`: a rig key (`bearing.bushing.kxx_n_per_m`,
+/// `bearing.amb.current_stiffness_n_per_a`, `sensor.amb_x|amb_y.gain`,
+/// `bearing.amb.amplifier.bandwidth_hz`, `plant.noise_seed`, …) or `input_delay_steps`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Parameter {
@@ -195,7 +196,7 @@ impl CampaignSpec {
     }
 }
 
-/// A variant's case name: `levitate[bushing.stiffness_x_n_per_m=+20%,plant.noise_seed=3]`.
+/// A variant's case name: `levitate[bearing.bushing.kxx_n_per_m=+20%,plant.noise_seed=3]`.
 pub fn variant_name(scenario: &str, variant: &Variant) -> String {
     let parts: Vec<String> = variant
         .iter()

@@ -67,13 +67,22 @@ pub fn write_variant_rig(
     Ok(Some(path))
 }
 
+/// Writes one campaign change. A key addresses a list entry by its name
+/// (`bearing.amb.current_stiffness_n_per_a`, `sensor.amb_x.gain`, see
+/// `rotorhil_plant::rig_keys`); `a|b` in the name part changes several entries alike
+/// (`sensor.amb_x|amb_y.gain`: both probes of the AMB ring).
 fn set_number(doc: &mut toml_edit::DocumentMut, key: &str, change: Change) -> Result<(), String> {
-    let mut item = doc.as_item_mut();
-    for part in key.split('.') {
-        item = item
-            .get_mut(part)
-            .ok_or_else(|| "not a key of the rig file".to_owned())?;
+    let parts: Vec<&str> = key.split('.').collect();
+    if let Some(i) = parts.iter().position(|p| p.contains('|')) {
+        for name in parts[i].split('|') {
+            let mut one = parts.clone();
+            one[i] = name;
+            set_number(doc, &one.join("."), change)?;
+        }
+        return Ok(());
     }
+    let item = rotorhil_plant::rig_keys::find_mut(doc.as_item_mut(), key)
+        .ok_or_else(|| "not a key of the rig file".to_owned())?;
     let value = item
         .as_value()
         .ok_or_else(|| "not a number in the rig file".to_owned())?;

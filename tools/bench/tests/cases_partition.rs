@@ -18,7 +18,7 @@ fn scenario(name: &str, campaign: &str) -> Arc<Scenario> {
     )
 }
 
-const GRID: &str = "[campaign]\nkind = \"grid\"\n[[campaign.parameter]]\nkey = \"bushing.stiffness_x_n_per_m\"\npercent = [-20, 0, 20]\n[[campaign.parameter]]\nkey = \"input_delay_steps\"\nvalues = [1, 2]\n";
+const GRID: &str = "[campaign]\nkind = \"grid\"\n[[campaign.parameter]]\nkey = \"bearing.bushing.kxx_n_per_m\"\npercent = [-20, 0, 20]\n[[campaign.parameter]]\nkey = \"input_delay_steps\"\nvalues = [1, 2]\n";
 
 #[test]
 fn a_grid_gives_every_combination_named_by_its_parameters() {
@@ -27,15 +27,15 @@ fn a_grid_gives_every_combination_named_by_its_parameters() {
     assert_eq!(cases.len(), 7);
     assert!(names.contains(&"lev"));
     assert!(
-        names.contains(&"lev[bushing.stiffness_x_n_per_m=+20%,input_delay_steps=2]"),
+        names.contains(&"lev[bearing.bushing.kxx_n_per_m=+20%,input_delay_steps=2]"),
         "{names:?}"
     );
-    assert!(names.contains(&"lev[bushing.stiffness_x_n_per_m=-20%,input_delay_steps=1]"));
+    assert!(names.contains(&"lev[bearing.bushing.kxx_n_per_m=-20%,input_delay_steps=1]"));
 }
 
 #[test]
 fn random_draws_are_seeded_and_within_their_spread() {
-    let text = "[campaign]\nkind = \"random\"\ndraws = 50\nseed = 7\n[[campaign.parameter]]\nkey = \"sensors.amb.gain\"\nspread_percent = 5\n";
+    let text = "[campaign]\nkind = \"random\"\ndraws = 50\nseed = 7\n[[campaign.parameter]]\nkey = \"sensor.amb_x|amb_y.gain\"\nspread_percent = 5\n";
     let a = expand(&[scenario("r", text)]).unwrap();
     let b = expand(&[scenario("r", text)]).unwrap();
     assert_eq!(

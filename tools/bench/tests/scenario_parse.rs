@@ -93,7 +93,7 @@ fn bad_values_name_their_keys() {
             "check[0].expected",
         ),
         (
-            "name = \"x\"\nduration_s = 1.0\n[campaign]\nkind = \"random\"\n[[campaign.parameter]]\nkey = \"amb.bias_current_a\"\nspread_percent = 5\n",
+            "name = \"x\"\nduration_s = 1.0\n[campaign]\nkind = \"random\"\n[[campaign.parameter]]\nkey = \"bearing.amb.bias_current_a\"\nspread_percent = 5\n",
             "campaign.draws",
         ),
         (

@@ -103,7 +103,7 @@ impl Client {
         let spec = rotorhil_socketcan::CanSpec::parse(spec)
             .with_context(|| format!("--transport {transport}"))?;
         let (iface, layout) = (spec.iface.as_str(), spec.layout);
-        let s = &rig.spec.sensors.amb;
+        let s = &rig.spec.sensor[0];
         let lsb_m = 2.0 * s.adc_range_m / 2f64.powi(s.adc_bits as i32);
         let mut can = rotorhil_socketcan::ControllerCan::open(iface, layout)
             .context("opening the CAN interface")?;
@@ -204,7 +204,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
     let spec = ControllerSpec::resolve(&args.controller).context("loading the controller")?;
     let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
-    let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let max_current = rig.max_control_current_a();
     let timeout = frame_timeout(args.timeout_s)?;
     let new_controller = || {
         rotorhil_rt::controller_bridge::reference_controller(&spec, step_s, max_current)

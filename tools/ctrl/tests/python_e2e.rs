@@ -88,8 +88,8 @@ fn the_python_pd_controller_levitates_the_rotor_in_lockstep() {
         return;
     }
     let rig = Rig::builtin().expect("the built-in rig");
-    let clearance_m = rig.spec.touchdown.radial_clearance_m;
-    let max_current_a = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let clearance_m = rig.spec.touchdown[0].radial_clearance_m;
+    let max_current_a = rig.max_control_current_a();
 
     let dir = std::env::temp_dir().join(format!("rotorhil-python-e2e-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");

@@ -333,7 +333,7 @@ fn a_stall_longer_than_the_wait_timeout_costs_one_late_step_not_the_run() {
     let rig = rotorhil_plant::rig::Rig::builtin_or_load(None).expect("rig");
     let spec = rotorhil_plant::controller_spec::ControllerSpec::resolve("B").expect("B");
     let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
-    let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let max_current = rig.max_control_current_a();
     let mut ctrl = rotorhil_socketcan::ControllerCan::open(&iface, rotorhil_socketcan::Layout::Fd)
         .expect("controller socket");
     let controller = std::thread::spawn(move || {

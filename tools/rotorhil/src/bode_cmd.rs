@@ -25,11 +25,13 @@ pub struct BodeArgs {
     pub model: ModelArgs,
     /// Input signal (amb-current-x|y: the current command, or the current injected on top of
     /// the controller in closed loop; disk-force-x|y).
+    /// On any rig: current-<axis>, disk-force-x|y; the thesis rig's names are accepted.
     #[arg(long, default_value = "amb-current-x")]
-    pub input: Signal,
-    /// Output signal (amb-sensor-x|y, disk-probe-x|y, coil-current-x|y).
+    pub input: String,
+    /// Output signal (amb-sensor-x|y, disk-probe-x|y, coil-current-x|y; on any rig the
+    /// sensor's name from the rig file, coil-current-<axis>).
     #[arg(long, default_value = "amb-sensor-x")]
-    pub output: Signal,
+    pub output: String,
     /// Rotor speed (rpm).
     #[arg(long, default_value_t = 0.0)]
     pub speed_rpm: f64,
@@ -83,8 +85,8 @@ pub(crate) fn continuous_sensitivity(
 ) -> Result<Vec<Complex<f64>>, LtiError> {
     let k = spec.axis(axis).state_space(spec.total_gain);
     let t = closed.frequency_response(
-        Signal::AmbCurrent(axis),
-        Signal::AmbSensor(axis),
+        Signal::Current(axis as u8),
+        Signal::Sensor(axis as u8),
         speed_rad_per_s,
         frequencies_hz,
     )?;
@@ -127,8 +129,14 @@ pub fn run(out: &mut String, args: &BodeArgs) -> anyhow::Result<()> {
     let freqs: Vec<f64> = (0..args.points)
         .map(|k| args.min_hz * ratio.powi(k as i32))
         .collect();
+    let input = lti
+        .signal_by_name(&args.input)
+        .map_err(anyhow::Error::msg)?;
+    let output = lti
+        .signal_by_name(&args.output)
+        .map_err(anyhow::Error::msg)?;
     if args.sensitivity {
-        return sensitivity(out, args, &built, &lti, &freqs);
+        return sensitivity(out, args, input, &built, &lti, &freqs);
     }
     let mut above_nyquist = 0;
     let (freqs, h) = if built.is_discrete() {
@@ -142,15 +150,11 @@ pub fn run(out: &mut String, args: &BodeArgs) -> anyhow::Result<()> {
             "--min-hz {} is at or above the Nyquist frequency of the discrete loop ({nyquist} Hz)",
             args.min_hz
         );
-        let h = dl.frequency_response(args.input, args.output, &inside)?;
+        let h = dl.frequency_response(input, output, &inside)?;
         (inside, h)
     } else {
-        let h = lti.frequency_response(
-            args.input,
-            args.output,
-            args.speed_rpm * RAD_PER_S_PER_RPM,
-            &freqs,
-        )?;
+        let h =
+            lti.frequency_response(input, output, args.speed_rpm * RAD_PER_S_PER_RPM, &freqs)?;
         (freqs, h)
     };
     let points: Vec<ResponsePoint> = freqs
@@ -162,7 +166,7 @@ pub fn run(out: &mut String, args: &BodeArgs) -> anyhow::Result<()> {
             phase_deg: h.arg().to_degrees(),
         })
         .collect();
-    let unit = format!("{}/{}", args.output.unit(), args.input.unit());
+    let unit = format!("{}/{}", output.unit(), input.unit());
     if let Some(path) = &args.csv {
         write_csv(path, &points, &unit)?;
     }
@@ -208,6 +212,7 @@ pub fn run(out: &mut String, args: &BodeArgs) -> anyhow::Result<()> {
 fn sensitivity(
     out: &mut String,
     args: &BodeArgs,
+    input: Signal,
     built: &crate::model_args::BuiltModel,
     lti: &Lti,
     freqs: &[f64],
@@ -215,11 +220,12 @@ fn sensitivity(
     let crate::model_args::LoopKind::ClosedLoop(spec) = &built.loop_kind else {
         anyhow::bail!("--sensitivity needs --closed-loop A|B|FILE");
     };
-    let (plane, axis) = match args.input {
-        Signal::AmbCurrent(PlaneAxis::X) => (PlaneAxis::X, CurrentAxis::X),
-        Signal::AmbCurrent(PlaneAxis::Y) => (PlaneAxis::Y, CurrentAxis::Y),
-        other => anyhow::bail!(
-            "--sensitivity: --input {other} is not amb-current-x or amb-current-y (the axis of the loop)"
+    let (plane, axis) = match input {
+        Signal::Current(0) => (PlaneAxis::X, CurrentAxis::X),
+        Signal::Current(1) => (PlaneAxis::Y, CurrentAxis::Y),
+        _ => anyhow::bail!(
+            "--sensitivity: --input {} is not amb-current-x or amb-current-y (the axis of the loop)",
+            args.input
         ),
     };
     let omega = args.speed_rpm * RAD_PER_S_PER_RPM;

@@ -223,8 +223,7 @@ impl BuiltModel {
             anyhow::bail!("--discrete needs --closed-loop A|B|FILE");
         };
         let step_s = self.rig.spec.rig.time_step_ns as f64 * 1e-9;
-        let max_current =
-            self.rig.spec.amplifier.current_limit_a - self.rig.spec.amb.bias_current_a;
+        let max_current = self.rig.max_control_current_a();
         let controller =
             rotorhil_rt::controller_bridge::reference_controller(spec, step_s, max_current)
                 .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;

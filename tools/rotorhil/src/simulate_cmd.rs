@@ -108,7 +108,7 @@ pub fn run(out: &mut String, args: &SimulateArgs) -> anyhow::Result<()> {
     );
     let spec = ControllerSpec::resolve(&args.controller).context("loading the controller")?;
     let plant = Plant::new(&rig, false).context("building the plant")?;
-    let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let max_current = rig.max_control_current_a();
     let controller = || {
         reference_controller(&spec, plant.step_s, max_current)
             .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))

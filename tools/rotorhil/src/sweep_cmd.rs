@@ -143,7 +143,7 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
     );
     let spec = ControllerSpec::resolve(&args.controller).context("loading the controller")?;
     let plant = Plant::new(&rig, false).context("building the plant")?;
-    let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let max_current = rig.max_control_current_a();
     let controller = reference_controller(&spec, plant.step_s, max_current)
         .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
     let (axis, plane) = if args.axis == "y" {
@@ -203,8 +203,8 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
                 crate::bode_cmd::continuous_sensitivity(&closed_lti, &spec, plane, omega, freqs)?
             }
             _ => continuous.frequency_response(
-                Signal::AmbCurrent(plane),
-                Signal::AmbSensor(plane),
+                Signal::Current(plane as u8),
+                Signal::Sensor(plane as u8),
                 omega,
                 freqs,
             )?,

@@ -127,7 +127,7 @@ fn a_recorded_daemon_sweep_gives_the_model_sensitivity() {
     let rig = Rig::builtin().expect("rig");
     let plant = Plant::new(&rig, false).expect("plant");
     let spec = rotorhil_plant::controller_spec::ControllerSpec::resolve("B").expect("B");
-    let max = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let max = rig.max_control_current_a();
     let ctl =
         rotorhil_rt::controller_bridge::reference_controller(&spec, plant.step_s, max).expect("B");
     let model = DiscreteLoopModel::new(&rig, &ctl, 0.0).expect("model");

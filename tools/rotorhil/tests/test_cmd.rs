@@ -203,7 +203,7 @@ fn a_variant_rig_out_of_range_is_refused_naming_the_campaign() {
     let f = dir.join("v.toml");
     std::fs::write(
         &f,
-        "name = \"v\"\nduration_s = 0.02\n[campaign]\nkind = \"grid\"\n[[campaign.parameter]]\nkey = \"amplifier.bandwidth_hz\"\npercent = [0, 1e9]\n[[check]]\nkind = \"touchdown_contacts\"\nmax_count = 0\n",
+        "name = \"v\"\nduration_s = 0.02\n[campaign]\nkind = \"grid\"\n[[campaign.parameter]]\nkey = \"bearing.amb.amplifier.bandwidth_hz\"\npercent = [0, 1e9]\n[[check]]\nkind = \"touchdown_contacts\"\nmax_count = 0\n",
     )
     .unwrap();
     let o = rotorhil_test(&[f.to_str().unwrap()], &dir.join("out"));

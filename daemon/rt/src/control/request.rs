@@ -90,14 +90,13 @@ impl Limits {
         let s = &rig.spec;
         let max_speed_rpm = s.plant.max_speed_rpm;
         let omega_max = max_speed_rpm * std::f64::consts::TAU / 60.0;
-        let rated_force_n = s.amb.current_stiffness_n_per_a.abs()
-            * (s.amplifier.current_limit_a - s.amb.bias_current_a).max(0.0);
+        let rated_force_n = s.rated_force_n();
         let by_force = UNBALANCE_FORCE_MULTIPLE * rated_force_n / (omega_max * omega_max);
         // The rig's own unbalance is always allowed back, whatever its AMB can carry.
-        let mut max_unbalance_kg_m = by_force.max(s.unbalance.magnitude_kg_m.abs());
+        let mut max_unbalance_kg_m = by_force.max(s.largest_unbalance_kg_m());
         if !max_unbalance_kg_m.is_finite() {
             // No speed range (ω = 0): no force to bound; fall back to a fixed multiple.
-            max_unbalance_kg_m = 100.0 * s.unbalance.magnitude_kg_m.abs();
+            max_unbalance_kg_m = 100.0 * s.largest_unbalance_kg_m();
         }
         Limits {
             max_speed_rpm,
@@ -504,7 +503,7 @@ mod tests {
         // 10 · 11.74 N/A · 2.5 A / (1570.8 rad/s)² = 1.1895e-4 kg·m, rounded down.
         assert_eq!(l.max_unbalance_kg_m, 1.18e-4, "{l:?}");
         assert_eq!(num(l.max_unbalance_kg_m), "1.18e-4");
-        assert!(l.max_unbalance_kg_m > 5.0 * rig.spec.unbalance.magnitude_kg_m);
+        assert!(l.max_unbalance_kg_m > 5.0 * rig.spec.unbalance[0].magnitude_kg_m);
         assert_eq!(l.max_speed_rpm, 15000.0);
         assert_eq!(l.max_accel_rpm_per_s, 150_000.0);
         assert_eq!(l.max_injection_hz, 10_000.0);
