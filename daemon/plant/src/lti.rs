@@ -85,6 +85,9 @@ pub enum LtiError {
     Model(#[from] ModelError),
     #[error("the mass matrix is singular")]
     SingularMass,
+    /// A model of the time-domain plant asked of a rig whose layout it does not step.
+    #[error("{0}")]
+    Layout(String),
     #[error("this model has no {kind} `{signal}`; it has {available}")]
     NoSuchSignal {
         kind: &'static str,

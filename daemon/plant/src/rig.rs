@@ -137,12 +137,141 @@ pub struct ShaftDamping {
     pub modal_damping_ratio: f64,
 }
 
-/// A `[[bearing]]`: its kind decides its keys.
+/// A `[[bearing]]`: its kind decides its keys. Read through [`BearingRow`] (one flat table,
+/// not serde's internally tagged enum, which buffers the entry and so loses toml's key names
+/// and lines in its errors).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
+#[serde(try_from = "BearingRow")]
 pub enum Bearing {
     Linear(LinearBearing),
     Amb(Amb),
+}
+
+/// A `[[bearing]]` as written: every key of either kind, checked against its `kind` by
+/// `TryFrom` (a missing key, or a key of the other kind, is an error naming it).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BearingRow {
+    name: String,
+    kind: BearingKind,
+    station: Option<usize>,
+    kxx_n_per_m: Option<f64>,
+    kxy_n_per_m: Option<f64>,
+    kyx_n_per_m: Option<f64>,
+    kyy_n_per_m: Option<f64>,
+    cxx_n_s_per_m: Option<f64>,
+    cxy_n_s_per_m: Option<f64>,
+    cyx_n_s_per_m: Option<f64>,
+    cyy_n_s_per_m: Option<f64>,
+    force_station: Option<usize>,
+    force_model: Option<AmbForceModel>,
+    current_stiffness_n_per_a: Option<f64>,
+    position_stiffness_n_per_m: Option<f64>,
+    coil_turns: Option<u32>,
+    pole_area_m2: Option<f64>,
+    nominal_gap_m: Option<f64>,
+    pole_angle_deg: Option<f64>,
+    bias_current_a: Option<f64>,
+    saturation_current_a: Option<f64>,
+    axis_angles_deg: Option<Vec<f64>>,
+    sensors: Option<Vec<String>>,
+    amplifier: Option<Amplifier>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum BearingKind {
+    Linear,
+    Amb,
+}
+
+impl TryFrom<BearingRow> for Bearing {
+    type Error = String;
+
+    fn try_from(r: BearingRow) -> Result<Self, String> {
+        let name = r.name.clone();
+        let need = |key: &str, kind: &str| {
+            format!("bearing `{name}` (kind = \"{kind}\"): missing key `{key}`")
+        };
+        macro_rules! req {
+            ($f:ident, $kind:literal) => {
+                r.$f.clone().ok_or_else(|| need(stringify!($f), $kind))?
+            };
+        }
+        macro_rules! forbid {
+            ($kind:literal, $($f:ident),*) => {
+                $(if r.$f.is_some() {
+                    return Err(format!(
+                        "bearing `{name}`: key `{}` is not a key of kind = \"{}\"",
+                        stringify!($f),
+                        $kind
+                    ));
+                })*
+            };
+        }
+        match r.kind {
+            BearingKind::Linear => {
+                forbid!(
+                    "linear",
+                    force_station,
+                    force_model,
+                    current_stiffness_n_per_a,
+                    position_stiffness_n_per_m,
+                    coil_turns,
+                    pole_area_m2,
+                    nominal_gap_m,
+                    pole_angle_deg,
+                    bias_current_a,
+                    saturation_current_a,
+                    axis_angles_deg,
+                    sensors,
+                    amplifier
+                );
+                Ok(Bearing::Linear(LinearBearing {
+                    name: r.name.clone(),
+                    station: req!(station, "linear"),
+                    kxx_n_per_m: req!(kxx_n_per_m, "linear"),
+                    kxy_n_per_m: r.kxy_n_per_m.unwrap_or(0.0),
+                    kyx_n_per_m: r.kyx_n_per_m.unwrap_or(0.0),
+                    kyy_n_per_m: req!(kyy_n_per_m, "linear"),
+                    cxx_n_s_per_m: req!(cxx_n_s_per_m, "linear"),
+                    cxy_n_s_per_m: r.cxy_n_s_per_m.unwrap_or(0.0),
+                    cyx_n_s_per_m: r.cyx_n_s_per_m.unwrap_or(0.0),
+                    cyy_n_s_per_m: req!(cyy_n_s_per_m, "linear"),
+                }))
+            }
+            BearingKind::Amb => {
+                forbid!(
+                    "amb",
+                    station,
+                    kxx_n_per_m,
+                    kxy_n_per_m,
+                    kyx_n_per_m,
+                    kyy_n_per_m,
+                    cxx_n_s_per_m,
+                    cxy_n_s_per_m,
+                    cyx_n_s_per_m,
+                    cyy_n_s_per_m
+                );
+                Ok(Bearing::Amb(Amb {
+                    name: r.name.clone(),
+                    force_station: req!(force_station, "amb"),
+                    force_model: req!(force_model, "amb"),
+                    current_stiffness_n_per_a: req!(current_stiffness_n_per_a, "amb"),
+                    position_stiffness_n_per_m: req!(position_stiffness_n_per_m, "amb"),
+                    coil_turns: req!(coil_turns, "amb"),
+                    pole_area_m2: req!(pole_area_m2, "amb"),
+                    nominal_gap_m: req!(nominal_gap_m, "amb"),
+                    pole_angle_deg: req!(pole_angle_deg, "amb"),
+                    bias_current_a: req!(bias_current_a, "amb"),
+                    saturation_current_a: req!(saturation_current_a, "amb"),
+                    axis_angles_deg: req!(axis_angles_deg, "amb"),
+                    sensors: req!(sensors, "amb"),
+                    amplifier: req!(amplifier, "amb"),
+                }))
+            }
+        }
+    }
 }
 
 impl Bearing {

@@ -52,9 +52,9 @@ fn steps(key: &str) -> Vec<Step<'_>> {
         }
         path.push_str(part);
         if let Some(i) = index {
+            // `bearing[0].name`: the entry by position, not by name.
             out.push(Step::Index(i));
-        }
-        if let Some(field) = selector_of(&path) {
+        } else if let Some(field) = selector_of(&path) {
             if let Some(value) = parts.next() {
                 out.push(Step::Entry { field, value });
             }

@@ -54,7 +54,8 @@ impl Lti {
         let m = model.dof_count();
         let n = 2 * m;
         let ns = n + 2;
-        // The thesis layout (checked by `Plant::new`): one AMB, its axes x and y.
+        // The thesis layout (also checked by `Plant::new`): one AMB, its axes x and y.
+        rig.spec.has_thesis_layout().map_err(LtiError::Layout)?;
         let amb = rig
             .spec
             .amb(0)

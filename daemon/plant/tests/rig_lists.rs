@@ -228,6 +228,10 @@ fn campaign_keys_find_their_line() {
         })
     );
     assert_eq!(line_of_key(BUILTIN_RIG_TOML, "sensor.nope.gain"), None);
+    assert_eq!(
+        line_of_key(BUILTIN_RIG_TOML, "sensor[2].name"),
+        line("name = \"disk_x\"")
+    );
     // Every number the bounds list has a line in the file.
     let spec = RigSpec::parse(BUILTIN_RIG_TOML, SOURCE).expect("rig");
     for (key, _, _) in spec.number_bounds() {
