@@ -148,8 +148,8 @@ impl MechanicalModel {
         let x = self.translation.row(channel.point);
         let y = self.translation.row(p + channel.point);
         match channel.direction {
-            (c, s) if s == 0.0 => x * c,
-            (c, s) if c == 0.0 => y * s,
+            (c, 0.0) => x * c,
+            (0.0, s) => y * s,
             (c, s) => x * c + y * s,
         }
     }

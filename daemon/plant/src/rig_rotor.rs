@@ -42,7 +42,7 @@ impl RotorTable {
     /// Errors are `(key, value, expected)`.
     pub(crate) fn validate(&self) -> Result<(), (String, String, String)> {
         let n = self.station.len();
-        if n < 2 || n > MAX_STATIONS {
+        if !(2..=MAX_STATIONS).contains(&n) {
             return Err((
                 "rotor.station".into(),
                 format!("{n} stations"),
@@ -59,7 +59,8 @@ impl RotorTable {
                     "expected 0 on the last station and more than 0 on every other".into(),
                 ));
             }
-            if !(s.inner_diameter_m < s.outer_diameter_m) {
+            if s.inner_diameter_m.partial_cmp(&s.outer_diameter_m) != Some(std::cmp::Ordering::Less)
+            {
                 return Err((
                     key("inner_diameter_m"),
                     crate::bounds::value_text(s.inner_diameter_m),
