@@ -29,10 +29,12 @@ pub fn ideal_sensor_rig(gravity: bool) -> Rig {
 pub fn internal_controller(rig: &Rig, plant: &Plant, name: &str) -> InternalController {
     let spec = ControllerSpec::resolve(name).expect("built-in controller");
     let max = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
-    InternalController(
+    InternalController::new(
         rotorhil_rt::controller_bridge::reference_controller(&spec, plant.step_s, max)
             .expect("valid design"),
+        &rotorhil_plant::manifest::manifest(rig),
     )
+    .expect("the RK-4 manifest has the controller's two axes")
 }
 
 /// Least-squares fit of `a + b cos(ωt) + c sin(ωt)`; returns the amplitude `√(b² + c²)`.
@@ -72,8 +74,8 @@ pub fn discrete_unbalance_response(
     let f_hz = omega / std::f64::consts::TAU;
     let n = d.phi.nrows();
     let z = Complex::from_polar(1.0, omega * plant.step_s);
-    let kx = controller.0.x.frequency_response(f_hz);
-    let ky = controller.0.y.frequency_response(f_hz);
+    let kx = controller.axis(0).frequency_response(f_hz);
+    let ky = controller.axis(1).frequency_response(f_hz);
     // u = −G(z) z⁻¹ y_sensor per axis.
     let g = [
         Complex::new(-kx.re, -kx.im) / z,
@@ -98,4 +100,30 @@ pub fn discrete_unbalance_response(
         amp(Signal::DiskProbe(Axis::X)),
         amp(Signal::DiskProbe(Axis::Y)),
     ]
+}
+
+/// The RK-4 readings a frame carries (`amb_x, amb_y, disk_x, disk_y`; axes x, y): the inverse
+/// of `rotorhil_rt::wire::frame_v2`, for tests written against the plant's named channels.
+pub fn readings_of(
+    f: &rotorhil_protocol::v2::SensorFrame,
+) -> rotorhil_plant::plant::SensorReadings {
+    use rotorhil_plant::plant::Sample;
+    let s = |i: usize| Sample {
+        code: f.sensor_code[i],
+        value_m: f.sensor_m[i],
+    };
+    rotorhil_plant::plant::SensorReadings {
+        step: f.step,
+        time_ns: f.sim_time_ns,
+        amb_x: s(0),
+        amb_y: s(1),
+        disk_x: s(2),
+        disk_y: s(3),
+        coil_current_x_a: f.coil_current_a[0],
+        coil_current_y_a: f.coil_current_a[1],
+        speed_rad_per_s: f.speed_rad_per_s,
+        rotor_angle_rad: f.rotor_angle_rad,
+        in_contact: f.status & rotorhil_protocol::STATUS_IN_CONTACT != 0,
+        amb_enabled: f.status & rotorhil_protocol::STATUS_AMB_ENABLED != 0,
+    }
 }

@@ -6,7 +6,7 @@ use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_plant::lti::Lti;
 use rotorhil_plant::mechanical::{Axis, Location, MechanicalModel, Supports};
 use rotorhil_plant::modes::modes;
-use rotorhil_plant::plant::{Plant, PlantState, SensorReadings};
+use rotorhil_plant::plant::{Plant, PlantState};
 use rotorhil_rt::lockstep::{run_lockstep, Event, LockstepOptions, ScheduledEvent};
 use rotorhil_tests::{
     discrete_unbalance_response, ideal_sensor_rig, internal_controller, sine_amplitude,
@@ -20,6 +20,9 @@ fn options(steps: u64, events: Vec<ScheduledEvent>) -> LockstepOptions {
         max_current_a: 2.5,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(
+            &rotorhil_plant::rig::Rig::builtin().expect("rig"),
+        ),
     }
 }
 
@@ -34,17 +37,12 @@ fn unbalance_orbits_match_the_discrete_frequency_response_within_half_a_percent(
         let settle = 60_000u64;
         let window = 20_000u64;
         let mut samples: [Vec<(f64, f64)>; 4] = Default::default();
-        let mut observe = |r: &SensorReadings, _: &PlantState| {
+        let mut observe = |r: &rotorhil_protocol::v2::SensorFrame, _: &PlantState| {
             if r.step >= settle {
-                let t = r.time_ns as f64 * 1e-9;
-                for (k, v) in [
-                    r.amb_x.value_m,
-                    r.amb_y.value_m,
-                    r.disk_x.value_m,
-                    r.disk_y.value_m,
-                ]
-                .into_iter()
-                .enumerate()
+                let t = r.sim_time_ns as f64 * 1e-9;
+                for (k, v) in [r.sensor_m[0], r.sensor_m[1], r.sensor_m[2], r.sensor_m[3]]
+                    .into_iter()
+                    .enumerate()
                 {
                     samples[k].push((t, v));
                 }
@@ -119,7 +117,7 @@ fn free_decay_rings_at_the_closed_loop_first_mode() {
         &mut state,
         &mut ctl,
         &options(8_000, vec![]),
-        &mut |r, _| trace.push((r.time_ns as f64 * 1e-9, r.amb_x.value_m)),
+        &mut |r, _| trace.push((r.sim_time_ns as f64 * 1e-9, r.sensor_m[0])),
     );
     // Upward zero crossings after 50 ms (the fast modes have died out by then).
     let ups: Vec<f64> = trace
@@ -202,19 +200,19 @@ fn levitation_from_the_touchdown_bearing_and_drop() {
         &mut |r, s| {
             assert!(s.x.iter().all(|v| v.is_finite()), "NaN at step {}", r.step);
             if r.step < 6_000 {
-                lowest = lowest.min(r.amb_y.value_m);
+                lowest = lowest.min(r.sensor_m[1]);
             }
             if (20_000..50_000).contains(&r.step) {
-                settled_max = settled_max.max(r.amb_y.value_m.abs());
-                contact_while_levitated |= r.in_contact;
+                settled_max = settled_max.max(r.sensor_m[1].abs());
+                contact_while_levitated |= r.status & rotorhil_protocol::STATUS_IN_CONTACT != 0;
             }
             if r.step == 20_000 {
-                sag_at_1s = r.amb_y.value_m;
+                sag_at_1s = r.sensor_m[1];
             }
             if r.step == 48_000 {
-                sag_at_2_4s = r.amb_y.value_m;
+                sag_at_2_4s = r.sensor_m[1];
             }
-            final_y = r.amb_y.value_m;
+            final_y = r.sensor_m[1];
         },
     );
     assert!(
@@ -246,7 +244,7 @@ fn bad_commands_are_rejected_counted_and_the_loop_keeps_stepping() {
     impl rotorhil_rt::lockstep::CommandSource for Garbage {
         fn on_frame(
             &mut self,
-            r: &SensorReadings,
+            r: &rotorhil_protocol::v2::SensorFrame,
             sink: &mut rotorhil_rt::command_check::CommandSink,
         ) {
             let mut c = self.0.command(r);
@@ -294,9 +292,9 @@ fn bad_commands_are_rejected_counted_and_the_loop_keeps_stepping() {
     assert_eq!(out.late_commands, count(&|i| i % 13 == 0 && i < 20_000));
     assert!(state.x.iter().all(|v| v.is_finite()));
     assert!(
-        out.stats.amb_sensor_x.max_abs_m < 50e-6,
+        out.stats.channels.get("amb_x").expect("amb_x").max_abs_m < 50e-6,
         "held commands keep it levitated: {:?}",
-        out.stats.amb_sensor_x
+        out.stats.channels.get("amb_x")
     );
 }
 
@@ -324,7 +322,7 @@ fn the_eq_2_1_force_law_levitates_under_controller_b_too() {
         &options(40_000, vec![]),
         &mut |r, _| {
             if r.step >= 20_000 {
-                late_max = late_max.max(r.amb_x.value_m.abs());
+                late_max = late_max.max(r.sensor_m[0].abs());
             }
         },
     );

@@ -47,11 +47,19 @@ fn publishing_snapshots_that_nobody_takes_does_not_allocate() {
         max_unbalance_kg_m: 1.18e-4,
         max_injection_hz: 10_000.0,
     };
-    let (server, port) = ControlServer::start(&dir.join("ctl.sock"), limits).expect("starts");
+    let (server, port) = ControlServer::start(
+        &dir.join("ctl.sock"),
+        limits,
+        &rotorhil_protocol::v2::Manifest::default(),
+    )
+    .expect("starts");
     let before = ALLOCATIONS.with(Cell::get);
     for step in 0..100_000 {
         port.publish(Snapshot {
-            step,
+            frame: rotorhil_protocol::v2::SensorFrame {
+                step,
+                ..Default::default()
+            },
             ..Snapshot::default()
         });
     }

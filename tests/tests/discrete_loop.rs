@@ -120,6 +120,7 @@ fn tap(rpm: f64, name: &str, axis: CurrentAxis, steps: usize) -> (Vec<f64>, Vec<
         max_current_a: 2.5,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(&rig),
     };
     let mut stepper = Stepper::new(&plant, &options);
     let mut state = plant.initial_state(rpm * RAD_PER_S_PER_RPM);
@@ -144,11 +145,14 @@ fn tap(rpm: f64, name: &str, axis: CurrentAxis, steps: usize) -> (Vec<f64>, Vec<
             );
         }
         let r = stepper.tick(&mut state, &mut source, &mut |_, _| {});
-        assert!(!r.in_contact, "the tap must not touch down");
+        assert!(
+            !(r.status & rotorhil_protocol::STATUS_IN_CONTACT != 0),
+            "the tap must not touch down"
+        );
         w.push(stepper.last_command().1 .1);
         y.push(match axis {
-            CurrentAxis::X => r.amb_x.value_m,
-            CurrentAxis::Y => r.amb_y.value_m,
+            CurrentAxis::X => r.sensor_m[0],
+            CurrentAxis::Y => r.sensor_m[1],
         });
     }
     assert!(y.iter().all(|v| v.abs() < 1e-4), "the tap must stay small");

@@ -3,7 +3,7 @@
 //! released" at the right steps, with the counts, drained from the ring after the run.
 
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
-use rotorhil_plant::plant::{Command, Plant, SensorReadings};
+use rotorhil_plant::plant::{Command, Plant};
 use rotorhil_plant::rig::Rig;
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::{CommandSource, InternalController, LockstepOptions, Stepper};
@@ -17,7 +17,7 @@ struct Intermittent {
 }
 
 impl CommandSource for Intermittent {
-    fn on_frame(&mut self, r: &SensorReadings, sink: &mut CommandSink) {
+    fn on_frame(&mut self, r: &rotorhil_protocol::v2::SensorFrame, sink: &mut CommandSink) {
         let c = self.inner.command(r);
         if !self.silent.contains(&r.step) {
             sink.submit(r.step, c);
@@ -40,6 +40,7 @@ fn a_pausing_controller_gives_lost_safe_back_released_events() {
         max_current_a: 2.5,
         safe_action: Some((200, Command::default())),
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(&rig),
     };
     let mut state = plant.initial_state(1000.0 * RAD_PER_S_PER_RPM);
     let mut stepper = Stepper::new(&plant, &options);
@@ -92,6 +93,7 @@ fn a_controller_that_misses_now_and_then_is_one_logged_episode() {
         max_current_a: 2.5,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(&rig),
     };
     let mut state = plant.initial_state(1000.0 * RAD_PER_S_PER_RPM);
     let mut stepper = Stepper::new(&plant, &options);
@@ -135,7 +137,7 @@ struct Sparse {
 }
 
 impl CommandSource for Sparse {
-    fn on_frame(&mut self, r: &SensorReadings, sink: &mut CommandSink) {
+    fn on_frame(&mut self, r: &rotorhil_protocol::v2::SensorFrame, sink: &mut CommandSink) {
         let c = self.inner.command(r);
         if !((300..6000).contains(&r.step) && r.step.is_multiple_of(300)) {
             sink.submit(r.step, c);

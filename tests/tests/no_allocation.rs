@@ -85,6 +85,9 @@ fn the_step_loop_does_not_allocate_over_100_000_steps() {
         controller: "internal:B".to_owned(),
         mode: "lockstep".to_owned(),
         state_count: plant.state_count(),
+        manifest: rotorhil_rt::manifest_json::ManifestJson::of(
+            &rotorhil_plant::manifest::manifest(&rotorhil_plant::rig::Rig::builtin().expect("rig")),
+        ),
     };
     let (mut port, recorder) = rotorhil_record::start(&file, &info).expect("recording");
     port.set_blocking(true);
@@ -95,6 +98,7 @@ fn the_step_loop_does_not_allocate_over_100_000_steps() {
         max_current_a: 2.5,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(&rig),
     };
     let (mut first, mut last) = (None, 0);
     let out = run_lockstep(&plant, &mut state, &mut ctl, &options, &mut |r, s| {

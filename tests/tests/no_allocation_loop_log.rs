@@ -7,7 +7,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
-use rotorhil_plant::plant::{Command, Plant, SensorReadings};
+use rotorhil_plant::plant::{Command, Plant};
 use rotorhil_plant::rig::Rig;
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::{CommandSource, Event, InternalController, LockstepOptions, Stepper};
@@ -49,7 +49,7 @@ struct Intermittent {
 }
 
 impl CommandSource for Intermittent {
-    fn on_frame(&mut self, r: &SensorReadings, sink: &mut CommandSink) {
+    fn on_frame(&mut self, r: &rotorhil_protocol::v2::SensorFrame, sink: &mut CommandSink) {
         let c = self.inner.command(r);
         if !self.silent.contains(&r.step) {
             sink.submit(r.step, c);
@@ -72,6 +72,7 @@ fn the_loop_log_pushes_without_allocating() {
         max_current_a: 2.5,
         safe_action: Some((200, Command::default())),
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(&rig),
     };
     let mut state = plant.initial_state(1000.0 * RAD_PER_S_PER_RPM);
     let mut stepper = Stepper::new(&plant, &options);

@@ -18,6 +18,9 @@ fn options(steps: u64, events: Vec<ScheduledEvent>) -> LockstepOptions {
         max_current_a: 2.5,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(
+            &rotorhil_plant::rig::Rig::builtin().expect("rig"),
+        ),
     }
 }
 

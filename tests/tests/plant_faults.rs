@@ -36,6 +36,7 @@ fn run(plant: &Plant, rig: &Rig, rpm: f64, steps: u64, acts: &[(u64, Act)]) -> R
         max_current_a: 2.5,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(&rig),
     };
     let mut stepper = Stepper::new(plant, &opts);
     let (mut frames, mut truth) = (Vec::new(), Vec::new());
@@ -47,7 +48,7 @@ fn run(plant: &Plant, rig: &Rig, rpm: f64, steps: u64, acts: &[(u64, Act)]) -> R
             }
         }
         stepper.tick(&mut state, &mut ctl, &mut |r, s| {
-            frames.push(*r);
+            frames.push(rotorhil_tests::readings_of(r));
             truth.push(plant.displacements(s));
         });
     }

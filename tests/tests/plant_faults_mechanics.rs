@@ -139,6 +139,7 @@ fn a_held_force_deflects_the_levitated_rotor_by_the_static_closed_loop_response(
             max_current_a: 2.5,
             safe_action: None,
             answer_stride_steps: 1,
+            manifest: rotorhil_plant::manifest::manifest(&rig),
         };
         let mut stepper = Stepper::new(&plant, &opts);
         let f = Fault::ForceStep {
@@ -155,7 +156,7 @@ fn a_held_force_deflects_the_levitated_rotor_by_the_static_closed_loop_response(
                 plant.clear_faults(&mut state, &FaultTarget::ALL);
             }
             let r = stepper.tick(&mut state, &mut ctl, &mut |_, _| {});
-            disk_x.push(r.disk_x.value_m);
+            disk_x.push(r.sensor_m[2]);
         }
         let mean = |a: usize, b: usize| disk_x[a..b].iter().sum::<f64>() / (b - a) as f64;
         let held = mean(28_000, 30_000);

@@ -109,6 +109,7 @@ fn plant_faults_apply_clear_sense_and_step_without_allocating() {
         max_current_a: 2.5,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(&rig),
     };
     let mut stepper = Stepper::new(&plant, &opts);
     let (mut first, mut last) = (0, 0);

@@ -70,7 +70,8 @@ fn check(text: &str) -> Result<(), String> {
     let max = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
     let c = reference_controller(&controller, plant.step_s, max)
         .map_err(|e| format!("controller: {e}"))?;
-    let mut source = InternalController(c);
+    let mut source = InternalController::new(c, &rotorhil_plant::manifest::manifest(&rig))
+        .expect("the RK-4 manifest has both axes");
     let mut state = plant.initial_state(3000.0 * RAD_PER_S_PER_RPM);
     let options = LockstepOptions {
         steps: 2000,
@@ -79,6 +80,7 @@ fn check(text: &str) -> Result<(), String> {
         max_current_a: max,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(&rig),
     };
     let out = run_lockstep(&plant, &mut state, &mut source, &options, &mut |_, _| {});
     // A value in range can still make an unstable plant (a position stiffness of −2.1e8 N/m,
@@ -292,11 +294,13 @@ fn an_in_range_but_unstable_rig_stops_at_a_reported_plant_fault() {
         max_current_a: max,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(&rig),
     };
     let out = run_lockstep(
         &plant,
         &mut state,
-        &mut InternalController(c),
+        &mut InternalController::new(c, &rotorhil_plant::manifest::manifest(&rig))
+            .expect("the RK-4 manifest has both axes"),
         &options,
         &mut |_, _| {},
     );

@@ -15,7 +15,7 @@ use rotorhil_tests::internal_controller;
 fn check(controller: &str, axis: CurrentAxis) {
     let rig = Rig::builtin().expect("built-in rig");
     let plant = Plant::new(&rig, false).expect("plant");
-    let ctl = internal_controller(&rig, &plant, controller).0;
+    let ctl = internal_controller(&rig, &plant, controller);
     // 0.85 s dwells (0.6 s settling: the first mode near 30 Hz rings for a while) at 14
     // log-spaced frequencies over the loop's bandwidth; 0.2 s of levitation first, for
     // gravity's transient.
@@ -27,8 +27,12 @@ fn check(controller: &str, axis: CurrentAxis) {
         max_current_a: rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a,
         keep_unbalance: false,
     };
+    let pair = rotorhil_controller::Controller {
+        x: *ctl.axis(0),
+        y: *ctl.axis(1),
+    };
     let measured = measure_in_process(&plant, ctl, &run).expect("measured");
-    let model = DiscreteLoopModel::new(&rig, &ctl, 0.0).expect("model");
+    let model = DiscreteLoopModel::new(&rig, &pair, 0.0).expect("model");
     let modelled: Vec<SensitivityPoint> = measured
         .iter()
         .map(|p| {

@@ -19,7 +19,7 @@ fn settings() -> RunSettings {
 fn runs_repeat_bit_for_bit_and_match_the_frequency_domain_at_2000_rpm() {
     let rig = ideal_sensor_rig(false);
     let plant = Plant::new(&rig, false).expect("plant");
-    let ctl = || internal_controller(&rig, &plant, "B").0;
+    let ctl = || internal_controller(&rig, &plant, "B");
     let a = run_at_speed(&plant, ctl(), 2000.0, &settings());
     let b = run_at_speed(&plant, ctl(), 2000.0, &settings());
     assert_eq!(a.cost_x.to_bits(), b.cost_x.to_bits());
@@ -58,7 +58,7 @@ fn the_run_up_peaks_near_the_closed_loop_critical_speed() {
     let plant = Plant::new(&rig, false).expect("plant");
     let env = run_up(
         &plant,
-        internal_controller(&rig, &plant, "B").0,
+        internal_controller(&rig, &plant, "B"),
         3000.0,
         200.0,
         0.1,

@@ -10,10 +10,14 @@ use rotorhil_tests::{ideal_sensor_rig, internal_controller};
 fn check(speed_rpm: f64, axis: CurrentAxis) {
     let rig = ideal_sensor_rig(false);
     let plant = Plant::new(&rig, false).expect("plant");
-    let ctl = internal_controller(&rig, &plant, "B").0;
+    let ctl = internal_controller(&rig, &plant, "B");
     let frequencies: Vec<f64> = (0..12)
         .map(|i| 10.0 * (80f64).powf(i as f64 / 11.0))
         .collect();
+    let pair = rotorhil_controller::Controller {
+        x: *ctl.axis(0),
+        y: *ctl.axis(1),
+    };
     let points = run_sweep(
         &plant,
         ctl,
@@ -28,7 +32,7 @@ fn check(speed_rpm: f64, axis: CurrentAxis) {
             keep_unbalance: false,
         },
     );
-    let model = DiscreteLoopModel::new(&rig, &ctl, speed_rpm).expect("model");
+    let model = DiscreteLoopModel::new(&rig, &pair, speed_rpm).expect("model");
     let mut worst = (0.0f64, 0.0f64);
     for p in &points {
         let (closed, open) = model.response(axis, p.frequency_hz).expect("model");

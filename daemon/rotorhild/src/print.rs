@@ -37,11 +37,13 @@ pub fn write_summary(out: &mut impl Write, s: &Summary) -> std::io::Result<()> {
     writeln!(out, "  plant: {}", s.plant)?;
     writeln!(
         out,
-        "  AMB sensor max |x| {:.3} µm |y| {:.3} µm; disk max |x| {:.3} µm |y| {:.3} µm; peak coil current {:.3} A; touchdown contacts {}",
-        s.sensors.amb_sensor_x.max_abs_m * 1e6,
-        s.sensors.amb_sensor_y.max_abs_m * 1e6,
-        s.sensors.disk_probe_x.max_abs_m * 1e6,
-        s.sensors.disk_probe_y.max_abs_m * 1e6,
+        "  max |value| {}; peak coil current {:.3} A; touchdown contacts {}",
+        s.sensors
+            .channels
+            .iter()
+            .map(|(name, c)| format!("{name} {:.3} µm", c.max_abs_m * 1e6))
+            .collect::<Vec<_>>()
+            .join(", "),
         s.peak_coil_current_a,
         s.touchdown_contacts
     )?;

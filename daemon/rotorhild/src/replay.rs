@@ -10,9 +10,10 @@ use std::path::Path;
 
 use anyhow::{bail, ensure, Context};
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
-use rotorhil_plant::plant::{Plant, SensorReadings};
+use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
-use rotorhil_record::{RecordError, RecordingReader, SensorMsg, Step};
+use rotorhil_protocol::v2::SensorFrame;
+use rotorhil_record::{RecordError, RecordingReader, Step};
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::{
     CommandSource, Event, LockstepOptions, ScheduledEvent, Stepper, MAX_INPUT_DELAY_STEPS,
@@ -61,7 +62,7 @@ impl Recorded {
 }
 
 impl CommandSource for Recorded {
-    fn on_frame(&mut self, r: &SensorReadings, sink: &mut CommandSink) {
+    fn on_frame(&mut self, r: &SensorFrame, sink: &mut CommandSink) {
         self.read_to(r.step + self.delay);
         while self.ahead.front().is_some_and(|s| s.sensor.step < r.step) {
             self.ahead.pop_front();
@@ -69,7 +70,7 @@ impl CommandSource for Recorded {
         let same = self
             .ahead
             .front()
-            .is_some_and(|s| s.sensor.step == r.step && s.sensor.same_bits(&SensorMsg::from(r)));
+            .is_some_and(|s| rotorhil_rt::wire::same_bits(&s.sensor, r));
         if !same {
             self.mismatched += 1;
             self.first_mismatch.get_or_insert(r.step);
@@ -159,6 +160,14 @@ pub fn run(args: &Args, path: &Path) -> anyhow::Result<()> {
         info.state_count,
         plant.state_count()
     );
+    let manifest = rotorhil_plant::manifest::manifest(&rig);
+    ensure!(
+        manifest.id == reader.manifest().id,
+        "{}: the recording's manifest (id {:#010x}) is not this rig's (id {:#010x})",
+        path.display(),
+        reader.manifest().id,
+        manifest.id
+    );
     let steps = summary.steps_recorded;
     let options = LockstepOptions {
         steps,
@@ -167,6 +176,7 @@ pub fn run(args: &Args, path: &Path) -> anyhow::Result<()> {
         max_current_a: rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest,
     };
     let mut state = plant.initial_state(info.speed_rpm * RAD_PER_S_PER_RPM);
     let mut source = Recorded {

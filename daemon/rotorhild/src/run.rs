@@ -115,16 +115,16 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     // the default: a signal ends it), so a stop signal from here on ends the run cleanly.
     let signals = StopSignals::install()?;
     let plant = Plant::new(&rig, false).context("building the plant")?;
+    let manifest = rotorhil_plant::manifest::manifest(&rig);
     let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
     let (mut source, controller_name) = match &args.controller {
         ControllerChoice::Internal(name) => {
             let spec = ControllerSpec::resolve(name).context("loading the controller")?;
             let c = reference_controller(&spec, plant.step_s, max_current)
                 .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
-            (
-                Source::Internal(InternalController(c)),
-                format!("internal:{}", spec.name),
-            )
+            let c = InternalController::new(c, &manifest)
+                .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
+            (Source::Internal(c), format!("internal:{}", spec.name))
         }
         ControllerChoice::External if args.transport.starts_with("socketcan:") => {
             can_source(args, &args.transport["socketcan:".len()..], &rig)?
@@ -190,6 +190,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
                 rotorhil_plant::plant::Command::default(),
             )),
         },
+        manifest,
     };
     let mut state = plant.initial_state(args.speed_rpm * RAD_PER_S_PER_RPM);
     let mut stepper = Stepper::new(&plant, &options);
@@ -211,6 +212,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
                 controller: controller_name.clone(),
                 mode: format!("{:?}", args.mode).to_lowercase(),
                 state_count: plant.state_count(),
+                manifest: rotorhil_rt::manifest_json::ManifestJson::of(&manifest),
             };
             Some(crate::outputs::start_recording(
                 path,
@@ -226,8 +228,9 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     let (mut histograms, hlog_writer) =
         histogram_log::start(args.histograms.as_deref(), interval_ns, Some(latency_tx))
             .context("starting the histogram writer (--histograms)")?;
-    let printer = (!args.quiet)
-        .then(|| std::thread::spawn(move || crate::status::print_status(rx, latency_rx, step_ns)));
+    let printer = (!args.quiet).then(|| {
+        std::thread::spawn(move || crate::status::print_status(rx, latency_rx, step_ns, &manifest))
+    });
 
     let socket = rotorhil_rt::control::socket_path::daemon_socket_path(
         args.control_socket.as_deref(),
@@ -236,7 +239,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         &args.iceoryx2_prefix,
     )
     .context("choosing the control socket")?;
-    let (control, port) = ControlServer::start(&socket, event_limits)
+    let (control, port) = ControlServer::start(&socket, event_limits, &manifest)
         .with_context(|| format!("starting the control API on {}", socket.display()))?;
     let links = LoopLinks {
         observer: recording
@@ -246,7 +249,8 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         control: Some(&port),
         status_every: STATUS_EVERY_STEPS,
         stop: &stop,
-        window_max_m2: std::cell::Cell::new((0.0, 0.0)),
+        planes: rotorhil_rt::sensor_planes::Planes::new(&manifest),
+        window_max_m2: std::cell::Cell::new([0.0; rotorhil_protocol::v2::MAX_SENSORS]),
     };
     let mut warnings = source.warnings();
     let mut pacing = None;

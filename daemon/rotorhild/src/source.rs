@@ -8,7 +8,7 @@ use rotorhil_iceoryx2::DaemonTransport;
 use rotorhil_socketcan::DaemonCan;
 
 use crate::summary::TransportSummary;
-use rotorhil_plant::plant::SensorReadings;
+use rotorhil_protocol::v2::SensorFrame;
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::{CommandSource, InternalController};
 
@@ -25,9 +25,9 @@ impl Source {
     pub fn finish(&mut self, step: u64) {
         match self {
             Source::Internal(_) => {}
-            Source::Iceoryx2(t) => t.publish_final(&SensorReadings {
+            Source::Iceoryx2(t) => t.publish_final(&SensorFrame {
                 step,
-                ..SensorReadings::default()
+                ..SensorFrame::default()
             }),
             Source::Can(t) => t.publish_final(step),
         }
@@ -81,11 +81,11 @@ impl Source {
 }
 
 impl CommandSource for Source {
-    fn on_frame(&mut self, readings: &SensorReadings, sink: &mut CommandSink) {
+    fn on_frame(&mut self, frame: &SensorFrame, sink: &mut CommandSink) {
         match self {
-            Source::Internal(c) => c.on_frame(readings, sink),
-            Source::Iceoryx2(t) => t.on_frame(readings, sink),
-            Source::Can(t) => t.on_frame(readings, sink),
+            Source::Internal(c) => c.on_frame(frame, sink),
+            Source::Iceoryx2(t) => t.on_frame(frame, sink),
+            Source::Can(t) => t.on_frame(frame, sink),
         }
     }
 

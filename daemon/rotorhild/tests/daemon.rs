@@ -108,7 +108,11 @@ fn lockstep_runs_repeat_and_realtime_equals_lockstep_with_delay_one() {
     ] {
         assert!(!a[key].is_null(), "summary lacks {key}");
     }
-    assert!(a["sensors"]["amb_sensor_x"]["rms_m"].as_f64().expect("rms") > 0.0);
+    // Every sensor channel by its manifest name.
+    for name in ["amb_x", "amb_y", "disk_x", "disk_y"] {
+        let rms = &a["sensors"]["channels"][name]["rms_m"];
+        assert!(rms.as_f64().expect("rms") > 0.0, "{name}: {}", a["sensors"]);
+    }
     assert!(
         rt["latency"]["wake_lateness_ns"]["count"]
             .as_u64()

@@ -26,8 +26,11 @@ fn bench_lockstep(c: &mut Criterion) {
     let rig = Rig::builtin().expect("rig");
     let plant = Plant::new(&rig, false).expect("plant");
     let spec = ControllerSpec::resolve("B").expect("B");
-    let mut source =
-        InternalController(reference_controller(&spec, plant.step_s, 2.5).expect("design"));
+    let mut source = InternalController::new(
+        reference_controller(&spec, plant.step_s, 2.5).expect("design"),
+        &rotorhil_plant::manifest::manifest(&rig),
+    )
+    .expect("the RK-4 manifest has both axes");
     let options = LockstepOptions {
         steps: u64::MAX,
         input_delay_steps: 1,
@@ -35,6 +38,7 @@ fn bench_lockstep(c: &mut Criterion) {
         max_current_a: 2.5,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(&rig),
     };
     let mut state = plant.initial_state(2000.0 * std::f64::consts::TAU / 60.0);
     let mut stepper = Stepper::new(&plant, &options);

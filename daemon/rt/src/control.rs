@@ -29,53 +29,66 @@ pub use request::{parse_request, EventLimits, Limits, Request, MAX_INJECTION_A};
 pub use server::{ControlServer, MAX_CLIENTS};
 
 use crossbeam_channel::{Receiver, Sender, TrySendError};
-use rotorhil_plant::plant::{PlantState, SensorReadings};
-use serde::Serialize;
+use rotorhil_plant::plant::PlantState;
+use rotorhil_protocol::v2::{name_str, Manifest, SensorFrame};
+use rotorhil_protocol::{STATUS_AMB_ENABLED, STATUS_IN_CONTACT};
 
 use crate::lockstep::{Event, Stepper};
 
-/// The newest state of the run, for `stats`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+/// The newest state of the run, for `stats`: the step's frame and the loop's counters. The
+/// server names the frame's channels by the run's manifest ([`Snapshot::to_json`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Snapshot {
-    pub step: u64,
-    pub sim_time_s: f64,
-    pub speed_rpm: f64,
-    pub amb_enabled: bool,
-    pub in_contact: bool,
+    pub frame: SensorFrame,
     pub touchdown_contacts: u64,
-    pub amb_sensor_x_m: f64,
-    pub amb_sensor_y_m: f64,
-    pub disk_probe_x_m: f64,
-    pub disk_probe_y_m: f64,
-    pub coil_current_x_a: f64,
-    pub coil_current_y_a: f64,
     pub missed_deadlines: u64,
     pub rejected_commands: u64,
 }
 
 impl Snapshot {
     pub fn new(
-        r: &SensorReadings,
+        frame: &SensorFrame,
         state: &PlantState,
         missed_deadlines: u64,
         rejected_commands: u64,
     ) -> Self {
         Snapshot {
-            step: r.step,
-            sim_time_s: r.time_ns as f64 * 1e-9,
-            speed_rpm: r.speed_rad_per_s * 60.0 / std::f64::consts::TAU,
-            amb_enabled: r.amb_enabled,
-            in_contact: r.in_contact,
+            frame: *frame,
             touchdown_contacts: state.touchdown_contacts,
-            amb_sensor_x_m: r.amb_x.value_m,
-            amb_sensor_y_m: r.amb_y.value_m,
-            disk_probe_x_m: r.disk_x.value_m,
-            disk_probe_y_m: r.disk_y.value_m,
-            coil_current_x_a: r.coil_current_x_a,
-            coil_current_y_a: r.coil_current_y_a,
             missed_deadlines,
             rejected_commands,
         }
+    }
+
+    /// The `stats` answer: step, time, speed, status, every sensor channel (m) and current
+    /// axis (A) by its manifest name, the manifest id, and the counters.
+    pub fn to_json(&self, manifest: &Manifest) -> serde_json::Value {
+        let f = &self.frame;
+        let sensors: serde_json::Map<String, serde_json::Value> = manifest
+            .sensors()
+            .iter()
+            .zip(f.sensors_m())
+            .map(|(c, v)| (name_str(&c.name).to_owned(), (*v).into()))
+            .collect();
+        let currents: serde_json::Map<String, serde_json::Value> = manifest
+            .axes()
+            .iter()
+            .zip(f.currents_a())
+            .map(|(c, v)| (name_str(&c.name).to_owned(), (*v).into()))
+            .collect();
+        serde_json::json!({
+            "step": f.step,
+            "sim_time_s": f.sim_time_ns as f64 * 1e-9,
+            "speed_rpm": f.speed_rad_per_s * 60.0 / std::f64::consts::TAU,
+            "amb_enabled": f.status & STATUS_AMB_ENABLED != 0,
+            "in_contact": f.status & STATUS_IN_CONTACT != 0,
+            "touchdown_contacts": self.touchdown_contacts,
+            "manifest_id": f.manifest_id,
+            "sensor_m": sensors,
+            "coil_current_a": currents,
+            "missed_deadlines": self.missed_deadlines,
+            "rejected_commands": self.rejected_commands,
+        })
     }
 }
 

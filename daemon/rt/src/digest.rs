@@ -7,7 +7,8 @@
 //! is the one of hashing each frame on its own, and large updates let BLAKE3 hash several
 //! 1 KiB chunks at once with SIMD (a 114-byte update per step costs several times more).
 
-use rotorhil_plant::plant::SensorReadings;
+use rotorhil_protocol::v2::SensorFrame;
+use rotorhil_protocol::{STATUS_AMB_ENABLED, STATUS_IN_CONTACT};
 
 /// 64-bit words hashed per frame (each field on its own: no two fields folded into one word,
 /// so no two different frames can hash the same words).
@@ -48,29 +49,30 @@ impl SensorDigest {
     }
 
     /// Adds one frame: every field's exact bits, little-endian, in a fixed order.
-    pub fn update(&mut self, r: &SensorReadings) {
+    pub fn update(&mut self, f: &SensorFrame) {
         let mut buf = [0u8; FRAME_BYTES];
+        let (m, c, i) = (&f.sensor_m, &f.sensor_code, &f.coil_current_a);
         let words: [u64; WORDS] = [
-            r.step,
-            r.time_ns,
-            u64::from(r.amb_x.code as u32),
-            u64::from(r.amb_y.code as u32),
-            u64::from(r.disk_x.code as u32),
-            u64::from(r.disk_y.code as u32),
-            r.amb_x.value_m.to_bits(),
-            r.amb_y.value_m.to_bits(),
-            r.disk_x.value_m.to_bits(),
-            r.disk_y.value_m.to_bits(),
-            r.coil_current_x_a.to_bits(),
-            r.coil_current_y_a.to_bits(),
-            r.speed_rad_per_s.to_bits(),
-            r.rotor_angle_rad.to_bits(),
+            f.step,
+            f.sim_time_ns,
+            u64::from(c[0] as u32),
+            u64::from(c[1] as u32),
+            u64::from(c[2] as u32),
+            u64::from(c[3] as u32),
+            m[0].to_bits(),
+            m[1].to_bits(),
+            m[2].to_bits(),
+            m[3].to_bits(),
+            i[0].to_bits(),
+            i[1].to_bits(),
+            f.speed_rad_per_s.to_bits(),
+            f.rotor_angle_rad.to_bits(),
         ];
         for (i, w) in words.iter().enumerate() {
             buf[8 * i..8 * i + 8].copy_from_slice(&w.to_le_bytes());
         }
-        buf[8 * WORDS] = u8::from(r.in_contact);
-        buf[8 * WORDS + 1] = u8::from(r.amb_enabled);
+        buf[8 * WORDS] = u8::from(f.status & STATUS_IN_CONTACT != 0);
+        buf[8 * WORDS + 1] = u8::from(f.status & STATUS_AMB_ENABLED != 0);
         self.push(&buf);
         self.frames += 1;
     }
@@ -107,23 +109,37 @@ impl SensorDigest {
 mod tests {
     use super::*;
 
-    fn digest(r: &SensorReadings) -> String {
+    fn digest(f: &SensorFrame) -> String {
         let mut d = SensorDigest::new();
-        d.update(r);
+        d.update(f);
         d.hex()
     }
 
-    fn frame(k: u64) -> SensorReadings {
+    fn frame(k: u64) -> SensorFrame {
         let f = k as f64;
-        SensorReadings {
+        let mut fr = SensorFrame {
             step: k,
-            time_ns: k * 50_000,
-            coil_current_x_a: (f * 0.01).sin(),
-            coil_current_y_a: -f,
+            sim_time_ns: k * 50_000,
+            sensor_count: 4,
+            axis_count: 2,
             rotor_angle_rad: f * 1e-3,
-            in_contact: k.is_multiple_of(3),
-            ..SensorReadings::default()
-        }
+            status: if k.is_multiple_of(3) {
+                STATUS_IN_CONTACT
+            } else {
+                0
+            },
+            ..SensorFrame::default()
+        };
+        fr.coil_current_a[0] = (f * 0.01).sin();
+        fr.coil_current_a[1] = -f;
+        fr
+    }
+
+    fn with_currents(x: f64, y: f64) -> SensorFrame {
+        let mut f = frame(0);
+        f.coil_current_a[0] = x;
+        f.coil_current_a[1] = y;
+        f
     }
 
     #[test]
@@ -153,17 +169,10 @@ mod tests {
 
     #[test]
     fn swapping_the_two_coil_currents_changes_the_digest() {
-        let r = SensorReadings {
-            coil_current_x_a: 0.25,
-            coil_current_y_a: -1.5,
-            ..SensorReadings::default()
-        };
-        let swapped = SensorReadings {
-            coil_current_x_a: r.coil_current_y_a,
-            coil_current_y_a: r.coil_current_x_a,
-            ..r
-        };
-        assert_ne!(digest(&r), digest(&swapped));
+        assert_ne!(
+            digest(&with_currents(0.25, -1.5)),
+            digest(&with_currents(-1.5, 0.25))
+        );
     }
 
     #[test]
@@ -173,16 +182,9 @@ mod tests {
         let folded = x.to_bits() ^ y.to_bits().rotate_left(32);
         let other_y = 0.5f64;
         let other_x = f64::from_bits(folded ^ other_y.to_bits().rotate_left(32));
-        let a = SensorReadings {
-            coil_current_x_a: x,
-            coil_current_y_a: y,
-            ..SensorReadings::default()
-        };
-        let b = SensorReadings {
-            coil_current_x_a: other_x,
-            coil_current_y_a: other_y,
-            ..SensorReadings::default()
-        };
-        assert_ne!(digest(&a), digest(&b));
+        assert_ne!(
+            digest(&with_currents(x, y)),
+            digest(&with_currents(other_x, other_y))
+        );
     }
 }

@@ -26,7 +26,7 @@
 use rand_chacha::ChaCha8Rng;
 use rand_core::{RngCore, SeedableRng};
 use rotorhil_plant::fault::{Fault, FaultKind, FaultTarget};
-use rotorhil_plant::plant::SensorReadings;
+use rotorhil_protocol::v2::SensorFrame;
 use serde::Serialize;
 
 /// Mixed into the rig's noise seed so the link's draws are not the sensors' noise.
@@ -65,7 +65,7 @@ enum Freeze {
     Off,
     /// Set: the next frame is the one that is frozen.
     Armed,
-    On(SensorReadings),
+    On(SensorFrame),
 }
 
 /// A `drop_commands` fault: the steps whose answers it discards, `from_step` (the step it
@@ -163,7 +163,7 @@ impl LinkFaults {
     }
 
     /// The frame the controller gets for `readings` (frozen, or the frame itself).
-    pub fn frame_for(&mut self, readings: &SensorReadings) -> SensorReadings {
+    pub fn frame_for(&mut self, readings: &SensorFrame) -> SensorFrame {
         match self.freeze {
             Freeze::Off => *readings,
             Freeze::Armed => {
@@ -173,9 +173,9 @@ impl LinkFaults {
             }
             Freeze::On(frozen) => {
                 self.counters.frozen_steps += 1;
-                SensorReadings {
+                SensorFrame {
                     step: readings.step,
-                    time_ns: readings.time_ns,
+                    sim_time_ns: readings.sim_time_ns,
                     ..frozen
                 }
             }
@@ -243,12 +243,13 @@ mod tests {
     fn a_frozen_frame_keeps_its_values_with_the_current_step_and_time() {
         let mut l = LinkFaults::new(0);
         let frame = |k: u64| {
-            let mut r = SensorReadings {
+            let mut r = SensorFrame {
                 step: k,
-                time_ns: k * 50_000,
+                sim_time_ns: k * 50_000,
+                sensor_count: 4,
                 ..Default::default()
             };
-            r.amb_x.value_m = k as f64 * 1e-6;
+            r.sensor_m[0] = k as f64 * 1e-6;
             r
         };
         assert_eq!(l.frame_for(&frame(1)), frame(1));
@@ -256,7 +257,7 @@ mod tests {
         assert_eq!(l.frame_for(&frame(2)), frame(2));
         let got = l.frame_for(&frame(5));
         assert_eq!(
-            (got.step, got.time_ns, got.amb_x.value_m),
+            (got.step, got.sim_time_ns, got.sensor_m[0]),
             (5, 250_000, 2e-6)
         );
         l.clear(

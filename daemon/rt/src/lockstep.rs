@@ -3,7 +3,9 @@
 //! digital controller whose output appears one sample later). Until the first answers arrive
 //! the command is zero. As fast as the controller allows, and deterministic.
 
-use rotorhil_plant::plant::{Command, Plant, PlantState, SensorReadings};
+use rotorhil_controller::{AxisController, Controller};
+use rotorhil_plant::plant::{Command, Plant, PlantState};
+use rotorhil_protocol::v2::{self, Manifest, SensorFrame, MAX_AXES};
 use serde::{Deserialize, Serialize};
 
 use std::sync::Arc;
@@ -14,6 +16,7 @@ use crate::fault_clears::PendingClears;
 use crate::link_faults::{FaultCounters, FrameFate, LinkFaults};
 use crate::loop_log::{LoopEventKind, LoopLog, StepCounters, TransitionWatch};
 use crate::stats::RunStats;
+use crate::wire;
 
 /// The longest input delay the loop supports (steps).
 pub const MAX_INPUT_DELAY_STEPS: usize = 64;
@@ -22,8 +25,9 @@ pub const MAX_INPUT_DELAY_STEPS: usize = 64;
 /// controller in another process.
 pub trait CommandSource {
     /// Sees the frame of step `k` (publishes it, for a transport) and submits whatever
-    /// answers it has, each tagged with the step it answers.
-    fn on_frame(&mut self, readings: &SensorReadings, sink: &mut CommandSink);
+    /// answers it has, each tagged with the step it answers. The frame's channels are in the
+    /// order of the run's manifest; `run_id` and the publish time are the transport's to set.
+    fn on_frame(&mut self, frame: &SensorFrame, sink: &mut CommandSink);
 
     /// Lockstep only: return once the answer to `step` is in `sink`, or when it never will be
     /// (the peer is gone); the step then counts it late. In-process sources answer at once.
@@ -46,24 +50,91 @@ pub struct LatencySample {
     pub controller_response_ns: Option<u64>,
 }
 
-/// The reference controller run in-process on the AMB sensor readings.
-pub struct InternalController(pub rotorhil_controller::Controller);
+/// The reference controller run in-process, decentralised as industrial AMB controllers are:
+/// one [`AxisController`] per current axis of the manifest, axis `i` reading the sensor channel
+/// `manifest.axes[i].sensor` and driving current `i`.
+#[derive(Debug, Clone)]
+pub struct InternalController {
+    axes: Vec<AxisController>,
+    /// The sensor channel of each axis (index into the frame's `sensor_m`).
+    sensors: Vec<usize>,
+    /// The manifest it was made for (an in-process run's [`LockstepOptions::manifest`]).
+    manifest: Manifest,
+}
 
 impl InternalController {
-    /// One controller step on a frame.
-    pub fn command(&mut self, r: &SensorReadings) -> Command {
-        let (x, y) = self.0.step(r.amb_x.value_m, r.amb_y.value_m);
-        Command {
-            current_x_a: x,
-            current_y_a: y,
+    /// One controller per axis of `manifest`, in its axis order; an error when the counts
+    /// differ or an axis has no position sensor in the manifest.
+    pub fn per_axis(axes: Vec<AxisController>, manifest: &Manifest) -> Result<Self, String> {
+        let links = manifest.axes();
+        if axes.len() != links.len() {
+            return Err(format!(
+                "the controller has {} axes but the rig's manifest has {} current axes",
+                axes.len(),
+                links.len()
+            ));
         }
+        let mut sensors = Vec::with_capacity(links.len());
+        for a in links {
+            let s = usize::from(a.sensor);
+            if s >= manifest.sensors().len() {
+                return Err(format!(
+                    "current axis {} of the rig's manifest has no position sensor (sensor index {})",
+                    v2::name_str(&a.name),
+                    a.sensor
+                ));
+            }
+            sensors.push(s);
+        }
+        Ok(InternalController {
+            axes,
+            sensors,
+            manifest: *manifest,
+        })
+    }
+
+    /// The RK-4 reference controller (`x`, `y`) on a manifest with those two axes.
+    pub fn new(controller: Controller, manifest: &Manifest) -> Result<Self, String> {
+        Self::per_axis(vec![controller.x, controller.y], manifest)
+    }
+
+    /// The manifest whose axes it controls.
+    pub fn manifest(&self) -> &Manifest {
+        &self.manifest
+    }
+
+    /// The controller of axis `i` (manifest order).
+    pub fn axis(&self, i: usize) -> &AxisController {
+        &self.axes[i]
+    }
+
+    /// The controllers of every axis (manifest order).
+    pub fn axes(&self) -> &[AxisController] {
+        &self.axes
+    }
+
+    /// One controller step on a frame: each axis's current (A), in manifest axis order, into
+    /// `out`; returns how many.
+    pub fn currents(&mut self, f: &SensorFrame, out: &mut [f64; MAX_AXES]) -> usize {
+        let n = self.axes.len().min(MAX_AXES);
+        for (i, (axis, &s)) in self.axes.iter_mut().zip(&self.sensors).take(n).enumerate() {
+            out[i] = axis.step(f.sensor_m[s]);
+        }
+        n
+    }
+
+    /// One controller step on a frame, as the plant's command.
+    pub fn command(&mut self, f: &SensorFrame) -> Command {
+        let mut out = [0.0; MAX_AXES];
+        let n = self.currents(f, &mut out);
+        wire::plant_command(&out[..n])
     }
 }
 
 impl CommandSource for InternalController {
-    fn on_frame(&mut self, r: &SensorReadings, sink: &mut CommandSink) {
-        let c = self.command(r);
-        sink.submit(r.step, c);
+    fn on_frame(&mut self, f: &SensorFrame, sink: &mut CommandSink) {
+        let c = self.command(f);
+        sink.submit(f.step, c);
     }
 }
 
@@ -210,6 +281,8 @@ pub struct LockstepOptions {
     pub safe_action: Option<(u64, Command)>,
     /// Only every n-th step is published and answered (a CAN divider or sample packing).
     pub answer_stride_steps: u64,
+    /// What the frames' channels are (`rotorhil_plant::manifest::manifest` of the rig).
+    pub manifest: Manifest,
 }
 
 /// The body of one step, shared by every pacing mode: due events, sensors, digest and
@@ -218,6 +291,7 @@ pub struct LockstepOptions {
 /// nothing.
 pub struct Stepper<'p> {
     plant: &'p Plant,
+    manifest: Manifest,
     events: Vec<ScheduledEvent>,
     next_event: usize,
     applied_events: Vec<ScheduledEvent>,
@@ -250,6 +324,7 @@ impl<'p> Stepper<'p> {
         events.sort_by_key(|e| e.step);
         Stepper {
             plant,
+            manifest: options.manifest,
             applied_events: Vec::with_capacity(events.len() + EVENT_LOG_CAPACITY),
             unlogged_events: 0,
             events,
@@ -267,7 +342,7 @@ impl<'p> Stepper<'p> {
             },
             waits_for_answers: true,
             digest: SensorDigest::new(),
-            stats: RunStats::default(),
+            stats: RunStats::new(&options.manifest),
             steps: 0,
             injection: None,
             last_command: Command::default(),
@@ -414,8 +489,8 @@ impl<'p> Stepper<'p> {
         &mut self,
         state: &mut PlantState,
         source: &mut dyn CommandSource,
-        observe: &mut dyn FnMut(&SensorReadings, &PlantState),
-    ) -> SensorReadings {
+        observe: &mut dyn FnMut(&SensorFrame, &PlantState),
+    ) -> SensorFrame {
         // The ends of durations first, so a fault scheduled at the step its predecessor ends
         // stays on.
         while let Some(target) = self.clears.take_due(state.step) {
@@ -428,24 +503,25 @@ impl<'p> Stepper<'p> {
             self.next_event += 1;
         }
         let k = state.step;
-        let readings = self.plant.sense(state);
+        // The one conversion of the plant's readings per step: everything below sees this frame.
+        let frame = wire::frame_v2(&self.plant.sense(state), &self.manifest, 0, 0);
         self.sink.published(k);
         // What the link makes of the frame (only the controller sees it: digest, statistics
         // and recording have the plant's own frame).
-        let frame = self.sink.link.frame_for(&readings);
+        let delivered = self.sink.link.frame_for(&frame);
         match self.sink.link.frame_fate() {
-            FrameFate::Deliver => source.on_frame(&frame, &mut self.sink),
+            FrameFate::Deliver => source.on_frame(&delivered, &mut self.sink),
             FrameFate::Drop => self.sink.frame_dropped(k),
             FrameFate::Duplicate => {
-                source.on_frame(&frame, &mut self.sink);
-                source.on_frame(&frame, &mut self.sink);
+                source.on_frame(&delivered, &mut self.sink);
+                source.on_frame(&delivered, &mut self.sink);
             }
         }
         // The frame is out: the digest, the statistics and the observer run while an external
         // controller computes its answer, off the lockstep round trip's critical path.
-        self.digest.update(&readings);
-        self.stats.update(&readings);
-        observe(&readings, state);
+        self.digest.update(&frame);
+        self.stats.update(&frame);
+        observe(&frame, state);
         if self.waits_for_answers {
             if let Some(needed) = self.sink.needed_for(k) {
                 if self.sink.expects_answer(needed) && !self.sink.has_answer(needed) {
@@ -471,7 +547,12 @@ impl<'p> Stepper<'p> {
             let after = self.counters(state, k);
             self.watch.stepped(log, k, before, after);
         }
-        readings
+        frame
+    }
+
+    /// The run's manifest: what the frames' channels are.
+    pub fn manifest(&self) -> &Manifest {
+        &self.manifest
     }
 
     /// Applies `event` now, at the boundary before the next step, and logs it with that step
@@ -559,7 +640,7 @@ pub fn run_lockstep(
     state: &mut PlantState,
     source: &mut dyn CommandSource,
     options: &LockstepOptions,
-    observe: &mut dyn FnMut(&SensorReadings, &PlantState),
+    observe: &mut dyn FnMut(&SensorFrame, &PlantState),
 ) -> LockstepOutcome {
     let mut stepper = Stepper::new(plant, options);
     for _ in 0..options.steps {

@@ -13,7 +13,8 @@ use std::time::Duration;
 
 use nix::sys::time::TimeSpec;
 use nix::time::{clock_gettime, clock_nanosleep, ClockId, ClockNanosleepFlags};
-use rotorhil_plant::plant::{PlantState, SensorReadings};
+use rotorhil_plant::plant::PlantState;
+use rotorhil_protocol::v2::{SensorFrame, MAX_SENSORS};
 
 use crate::control::{ControlPort, Snapshot};
 use crate::histogram_log::HistogramRecorder;
@@ -21,6 +22,7 @@ use crate::histograms::Metric;
 use crate::lockstep::{CommandSource, Stepper};
 pub use crate::pacing::Wait;
 pub use crate::rt_setup::setup_current_thread;
+use crate::sensor_planes::Planes;
 
 /// What to do when a deadline is missed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -54,11 +56,12 @@ pub struct SetupReport {
 /// A snapshot for the status line, sent off the RT thread.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Status {
-    pub readings: SensorReadings,
+    pub frame: SensorFrame,
     pub missed_deadlines: u64,
     pub wall_ns: u64,
-    /// Largest AMB-sensor and disk-probe |r| (m) over the steps since the previous snapshot.
-    pub window_max_m: (f64, f64),
+    /// Largest |r| of each measurement plane ([`Planes`]) over the steps since the previous
+    /// snapshot (m).
+    pub window_max_m: [f64; MAX_SENSORS],
 }
 
 /// Counters of a real-time run.
@@ -104,8 +107,8 @@ fn wait_for(deadline_ns: u64, wait: Wait) -> u64 {
 
 /// Sees every step after it was stepped (a recorder): must neither block nor allocate.
 pub trait StepObserver {
-    /// `readings` were sensed at the start of the step; `state` is after it.
-    fn stepped(&mut self, readings: &SensorReadings, stepper: &Stepper<'_>, state: &PlantState);
+    /// `frame` was sensed at the start of the step; `state` is after it.
+    fn stepped(&mut self, frame: &SensorFrame, stepper: &Stepper<'_>, state: &PlantState);
 }
 
 /// The loop's links to the other threads, each optional and none blocking.
@@ -118,8 +121,10 @@ pub struct LoopLinks<'a> {
     pub control: Option<&'a ControlPort>,
     pub status_every: u64,
     pub stop: &'a AtomicBool,
-    /// Largest squared AMB and disk |r| since the last snapshot (for [`Status::window_max_m`]).
-    pub window_max_m2: std::cell::Cell<(f64, f64)>,
+    /// The measurement planes whose |r| the status line shows.
+    pub planes: Planes,
+    /// Largest squared |r| of each plane since the last snapshot (for [`Status::window_max_m`]).
+    pub window_max_m2: std::cell::Cell<[f64; MAX_SENSORS]>,
 }
 
 impl LoopLinks<'_> {
@@ -134,28 +139,25 @@ impl LoopLinks<'_> {
     pub fn after_step(
         &self,
         k: u64,
-        readings: &SensorReadings,
+        frame: &SensorFrame,
         state: &PlantState,
         stepper: &Stepper<'_>,
         missed: u64,
         wall_ns: u64,
     ) {
         if let Some(o) = self.observer {
-            o.borrow_mut().stepped(readings, stepper, state);
+            o.borrow_mut().stepped(frame, stepper, state);
         }
-        let r = readings;
-        let (amb, disk) = self.window_max_m2.get();
-        self.window_max_m2.set((
-            amb.max(r.amb_x.value_m * r.amb_x.value_m + r.amb_y.value_m * r.amb_y.value_m),
-            disk.max(r.disk_x.value_m * r.disk_x.value_m + r.disk_y.value_m * r.disk_y.value_m),
-        ));
+        let mut window = self.window_max_m2.get();
+        self.planes.track_max_r2(frame, &mut window);
+        self.window_max_m2.set(window);
         // `rotorhil ctl stats` gets a fresh snapshot every few ms of simulated time, also in a
         // slow lockstep run (an emulated CAN bus steps a few hundred times a second); the offer
         // is a non-blocking swap of a small Copy value.
         if k.is_multiple_of(SNAPSHOT_EVERY_STEPS) {
             if let Some(c) = self.control {
                 c.publish(Snapshot::new(
-                    readings,
+                    frame,
                     state,
                     missed,
                     stepper.rejections().total(),
@@ -166,12 +168,12 @@ impl LoopLinks<'_> {
             return;
         }
         if let Some(tx) = self.status {
-            let (amb, disk) = self.window_max_m2.replace((0.0, 0.0));
+            let window = self.window_max_m2.replace([0.0; MAX_SENSORS]);
             let _ = tx.try_send(Status {
-                readings: *readings,
+                frame: *frame,
                 missed_deadlines: missed,
                 wall_ns,
-                window_max_m: (amb.sqrt(), disk.sqrt()),
+                window_max_m: window.map(f64::sqrt),
             });
         }
     }
@@ -213,7 +215,7 @@ pub fn run_realtime(
         }
         links.before_step(stepper, state);
         let t0 = now_ns();
-        let readings = stepper.tick(state, source, &mut |_, _| {});
+        let frame = stepper.tick(state, source, &mut |_, _| {});
         let t1 = now_ns();
         histograms.record(Metric::StepCompute, t1 - t0);
         if let Some(age) = stepper.applied_age_steps() {
@@ -225,7 +227,7 @@ pub fn run_realtime(
         counters.steps = k;
         links.after_step(
             k,
-            &readings,
+            &frame,
             state,
             stepper,
             counters.missed_deadlines,

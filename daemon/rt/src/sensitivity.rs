@@ -16,7 +16,6 @@ use nalgebra::Complex;
 use rotorhil_plant::iso::{iso14839_3_zone, StabilityBoundaries, Zone};
 use serde::Serialize;
 
-use rotorhil_controller::Controller;
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::plant::Plant;
 
@@ -185,7 +184,11 @@ pub struct InProcessRun {
 /// Runs `run.plan` on `plant` with `controller` in the loop, lockstep in this process with
 /// the daemon's one step of input delay, and returns the plan axis's per-step commands from
 /// step 0 to the plan's end (for [`measure`]).
-pub fn run_plan(plant: &Plant, controller: Controller, run: &InProcessRun) -> Vec<AxisStep> {
+pub fn run_plan(
+    plant: &Plant,
+    controller: InternalController,
+    run: &InProcessRun,
+) -> Vec<AxisStep> {
     let options = LockstepOptions {
         steps: u64::MAX,
         input_delay_steps: 1,
@@ -193,6 +196,7 @@ pub fn run_plan(plant: &Plant, controller: Controller, run: &InProcessRun) -> Ve
         max_current_a: run.max_current_a,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: *controller.manifest(),
     };
     let mut stepper = Stepper::new(plant, &options);
     let mut state = plant.initial_state(run.speed_rpm * RAD_PER_S_PER_RPM);
@@ -205,7 +209,7 @@ pub fn run_plan(plant: &Plant, controller: Controller, run: &InProcessRun) -> Ve
             },
         );
     }
-    let mut source = InternalController(controller);
+    let mut source = controller;
     let end = run.plan.end_step();
     let mut out = Vec::with_capacity(end as usize);
     for k in 0..end {
@@ -230,7 +234,7 @@ pub fn run_plan(plant: &Plant, controller: Controller, run: &InProcessRun) -> Ve
 /// [`run_plan`] then [`measure`]: the measured sensitivity of `controller` on `plant`.
 pub fn measure_in_process(
     plant: &Plant,
-    controller: Controller,
+    controller: InternalController,
     run: &InProcessRun,
 ) -> Result<Vec<SensitivityPoint>, SensitivityError> {
     measure(&run_plan(plant, controller, run), &run.plan, plant.step_s)

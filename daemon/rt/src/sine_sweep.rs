@@ -77,7 +77,11 @@ fn window(frequency_hz: f64, step_s: f64, min_steps: u64) -> (u64, u64) {
 }
 
 /// Runs the sweep on `plant` with `controller` in the loop, as the daemon steps it.
-pub fn run_sweep(plant: &Plant, controller: Controller, s: &SweepSettings) -> Vec<SweepPoint> {
+pub fn run_sweep(
+    plant: &Plant,
+    controller: InternalController,
+    s: &SweepSettings,
+) -> Vec<SweepPoint> {
     let options = LockstepOptions {
         steps: u64::MAX,
         input_delay_steps: 1,
@@ -85,10 +89,11 @@ pub fn run_sweep(plant: &Plant, controller: Controller, s: &SweepSettings) -> Ve
         max_current_a: s.max_current_a,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: *controller.manifest(),
     };
     let mut stepper = Stepper::new(plant, &options);
     let mut state = plant.initial_state(s.speed_rpm * RAD_PER_S_PER_RPM);
-    let mut source = InternalController(controller);
+    let mut source = controller;
     if !s.keep_unbalance {
         stepper.apply_now(
             &mut state,
@@ -124,9 +129,10 @@ pub fn run_sweep(plant: &Plant, controller: Controller, s: &SweepSettings) -> Ve
             let (command, injection) = stepper.last_command();
             let applied = with_injection(command, injection);
             let injected = injection.1;
+            // Axis x is the AMB sensor channel 0 (`amb_x`), y channel 1 (`amb_y`).
             let (sensor, command) = match s.axis {
-                CurrentAxis::X => (r.amb_x.value_m, applied.current_x_a),
-                CurrentAxis::Y => (r.amb_y.value_m, applied.current_y_a),
+                CurrentAxis::X => (r.sensor_m[0], applied.current_x_a),
+                CurrentAxis::Y => (r.sensor_m[1], applied.current_y_a),
             };
             let e = Complex::from_polar(1.0, -step_angle * j as f64);
             y += e * sensor;

@@ -8,9 +8,9 @@
 //! decides), by the trapezoidal rule over the recorded samples, as the thesis evaluated Table
 //! VIII.
 
-use rotorhil_controller::Controller;
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
-use rotorhil_plant::plant::{Plant, SensorReadings};
+use rotorhil_plant::plant::Plant;
+use rotorhil_protocol::v2::{Manifest, SensorFrame};
 use serde::Serialize;
 
 use crate::lockstep::{run_lockstep, Event, InternalController, LockstepOptions, ScheduledEvent};
@@ -39,15 +39,17 @@ pub struct Sample {
 }
 
 impl Sample {
-    fn of(r: &SensorReadings, t0_s: f64) -> Self {
+    /// The sample of a frame of the RK-4 channel order (`amb_x, amb_y, disk_x, disk_y`; axes
+    /// x, y).
+    fn of(r: &SensorFrame, t0_s: f64) -> Self {
         Sample {
-            time_s: r.time_ns as f64 * 1e-9 - t0_s,
-            amb_x_m: r.amb_x.value_m,
-            amb_y_m: r.amb_y.value_m,
-            disk_x_m: r.disk_x.value_m,
-            disk_y_m: r.disk_y.value_m,
-            current_x_a: r.coil_current_x_a,
-            current_y_a: r.coil_current_y_a,
+            time_s: r.sim_time_ns as f64 * 1e-9 - t0_s,
+            amb_x_m: r.sensor_m[0],
+            amb_y_m: r.sensor_m[1],
+            disk_x_m: r.sensor_m[2],
+            disk_y_m: r.sensor_m[3],
+            current_x_a: r.coil_current_a[0],
+            current_y_a: r.coil_current_a[1],
         }
     }
 }
@@ -86,7 +88,12 @@ pub struct EnvelopePoint {
     pub disk_y_m: f64,
 }
 
-fn options(steps: u64, events: Vec<ScheduledEvent>, max_current_a: f64) -> LockstepOptions {
+fn options(
+    steps: u64,
+    events: Vec<ScheduledEvent>,
+    max_current_a: f64,
+    manifest: &Manifest,
+) -> LockstepOptions {
     LockstepOptions {
         steps,
         input_delay_steps: 1,
@@ -94,6 +101,7 @@ fn options(steps: u64, events: Vec<ScheduledEvent>, max_current_a: f64) -> Locks
         max_current_a,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: *manifest,
     }
 }
 
@@ -141,7 +149,7 @@ pub fn window_cost(samples: &[(f64, f64, f64)], w1: f64, w2: f64) -> f64 {
 /// Runs `controller` at `speed_rpm`: `settle_s` to steady state, then `record_s` recorded.
 pub fn run_at_speed(
     plant: &Plant,
-    controller: Controller,
+    controller: InternalController,
     speed_rpm: f64,
     s: &RunSettings,
 ) -> SpeedRun {
@@ -149,14 +157,15 @@ pub fn run_at_speed(
     let settle = (s.settle_s / plant.step_s).round() as u64;
     let record = (s.record_s / plant.step_s).round() as u64 + 1;
     let mut state = plant.initial_state(omega);
-    let mut source = InternalController(controller);
+    let manifest = *controller.manifest();
+    let mut source = controller;
     let t0 = settle as f64 * plant.step_s;
     let mut samples = Vec::with_capacity(record as usize);
     run_lockstep(
         plant,
         &mut state,
         &mut source,
-        &options(settle + record, Vec::new(), s.max_current_a),
+        &options(settle + record, Vec::new(), s.max_current_a, &manifest),
         &mut |r, _| {
             if r.step >= settle {
                 samples.push(Sample::of(r, t0));
@@ -186,7 +195,7 @@ pub fn run_at_speed(
 /// `window_s` (half the peak-to-peak in each), against the speed at the window's middle.
 pub fn run_up(
     plant: &Plant,
-    controller: Controller,
+    controller: InternalController,
     to_rpm: f64,
     accel_rpm_per_s: f64,
     window_s: f64,
@@ -196,7 +205,8 @@ pub fn run_up(
     let steps = (ramp_s / plant.step_s).round() as u64;
     let window = ((window_s / plant.step_s).round() as usize).max(2);
     let mut state = plant.initial_state(0.0);
-    let mut source = InternalController(controller);
+    let manifest = *controller.manifest();
+    let mut source = controller;
     let events = vec![ScheduledEvent {
         step: 0,
         event: Event::SetSpeed {
@@ -212,14 +222,10 @@ pub fn run_up(
         plant,
         &mut state,
         &mut source,
-        &options(steps, events, max_current_a),
+        &options(steps, events, max_current_a, &manifest),
         &mut |r, _| {
-            let v = [
-                r.amb_x.value_m,
-                r.amb_y.value_m,
-                r.disk_x.value_m,
-                r.disk_y.value_m,
-            ];
+            // The RK-4 order: amb_x, amb_y, disk_x, disk_y.
+            let v = [r.sensor_m[0], r.sensor_m[1], r.sensor_m[2], r.sensor_m[3]];
             for k in 0..4 {
                 lo[k] = lo[k].min(v[k]);
                 hi[k] = hi[k].max(v[k]);

@@ -1,40 +1,46 @@
-//! A sensor frame of the wire protocol from the loop's readings, for every transport.
+//! The loop's one frame: the protocol-2 [`v2::SensorFrame`] made from the plant's readings
+//! ([`frame_v2`]), the version-1 frame the transports still send ([`sensor_frame_v1`]), and the
+//! plant's two-current command from per-axis currents ([`plant_command`]). Each conversion is
+//! here once, so the channel order of the RK-4 rig (see `rotorhil_plant::manifest`) is written
+//! down in one file.
 
-use rotorhil_plant::plant::SensorReadings;
+use rotorhil_plant::plant::{Command, SensorReadings};
 use rotorhil_protocol::{v2, SensorFrame, PROTOCOL_VERSION, STATUS_AMB_ENABLED, STATUS_IN_CONTACT};
 
-/// The frame of `r`, with `extra_status` bits (e.g. `STATUS_FINAL`) and the publish time.
-pub fn sensor_frame(
-    r: &SensorReadings,
-    extra_status: u16,
-    publish_monotonic_ns: u64,
-) -> SensorFrame {
-    let mut status = extra_status;
-    if r.amb_enabled {
-        status |= STATUS_AMB_ENABLED;
-    }
-    if r.in_contact {
-        status |= STATUS_IN_CONTACT;
-    }
+/// The version-1 frame of a v2 frame (the transports speak version 1 on the wire until they
+/// move to version 2): channels 0–3 are `amb_x, amb_y, disk_x, disk_y` and axes 0–1 are x and
+/// y, the RK-4 order of [`frame_v2`]; `status`, `run_id` and the publish time are copied, and a
+/// transport adds its own bits.
+pub fn sensor_frame_v1(f: &v2::SensorFrame) -> SensorFrame {
     SensorFrame {
         version: PROTOCOL_VERSION,
-        status,
-        run_id: 0,
-        step: r.step,
-        sim_time_ns: r.time_ns,
-        publish_monotonic_ns,
-        amb_x_m: r.amb_x.value_m,
-        amb_y_m: r.amb_y.value_m,
-        disk_x_m: r.disk_x.value_m,
-        disk_y_m: r.disk_y.value_m,
-        amb_x_code: r.amb_x.code,
-        amb_y_code: r.amb_y.code,
-        disk_x_code: r.disk_x.code,
-        disk_y_code: r.disk_y.code,
-        coil_current_x_a: r.coil_current_x_a,
-        coil_current_y_a: r.coil_current_y_a,
-        speed_rad_per_s: r.speed_rad_per_s,
-        rotor_angle_rad: r.rotor_angle_rad,
+        status: f.status,
+        run_id: f.run_id,
+        step: f.step,
+        sim_time_ns: f.sim_time_ns,
+        publish_monotonic_ns: f.publish_monotonic_ns,
+        amb_x_m: f.sensor_m[0],
+        amb_y_m: f.sensor_m[1],
+        disk_x_m: f.sensor_m[2],
+        disk_y_m: f.sensor_m[3],
+        amb_x_code: f.sensor_code[0],
+        amb_y_code: f.sensor_code[1],
+        disk_x_code: f.sensor_code[2],
+        disk_y_code: f.sensor_code[3],
+        coil_current_x_a: f.coil_current_a[0],
+        coil_current_y_a: f.coil_current_a[1],
+        speed_rad_per_s: f.speed_rad_per_s,
+        rotor_angle_rad: f.rotor_angle_rad,
+    }
+}
+
+/// The plant's command from per-axis control currents in manifest axis order (A): axis 0 is
+/// the AMB's x, axis 1 its y (the order [`frame_v2`] reports the currents in); missing axes
+/// are 0.
+pub fn plant_command(currents_a: &[f64]) -> Command {
+    Command {
+        current_x_a: currents_a.first().copied().unwrap_or(0.0),
+        current_y_a: currents_a.get(1).copied().unwrap_or(0.0),
     }
 }
 
@@ -74,6 +80,24 @@ pub fn frame_v2(
     f.coil_current_a[0] = r.coil_current_x_a;
     f.coil_current_a[1] = r.coil_current_y_a;
     f
+}
+
+/// Whether two frames carry the same deterministic content bit for bit (`==` would call
+/// `-0.0` and `0.0` equal and NaN unequal): everything but `run_id` and the publish time, and
+/// only the array entries in use.
+pub fn same_bits(a: &v2::SensorFrame, b: &v2::SensorFrame) -> bool {
+    (a.version, a.status, a.step, a.sim_time_ns) == (b.version, b.status, b.step, b.sim_time_ns)
+        && (a.sensor_count, a.axis_count, a.manifest_id)
+            == (b.sensor_count, b.axis_count, b.manifest_id)
+        && a.speed_rad_per_s.to_bits() == b.speed_rad_per_s.to_bits()
+        && a.rotor_angle_rad.to_bits() == b.rotor_angle_rad.to_bits()
+        && a.codes() == b.codes()
+        && f64_bits_eq(a.sensors_m(), b.sensors_m())
+        && f64_bits_eq(a.currents_a(), b.currents_a())
+}
+
+fn f64_bits_eq(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 #[cfg(test)]

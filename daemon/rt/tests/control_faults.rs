@@ -9,7 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use rotorhil_plant::plant::{Plant, SensorReadings};
+use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::control::{ControlServer, EventLimits};
@@ -17,7 +17,7 @@ use rotorhil_rt::lockstep::{CommandSource, Event, LockstepOptions, LockstepOutco
 
 struct Zero;
 impl CommandSource for Zero {
-    fn on_frame(&mut self, r: &SensorReadings, sink: &mut CommandSink) {
+    fn on_frame(&mut self, r: &rotorhil_protocol::v2::SensorFrame, sink: &mut CommandSink) {
         sink.submit(r.step, Default::default());
     }
 }
@@ -37,8 +37,12 @@ fn faults_land_are_logged_and_bad_ones_are_refused_while_the_loop_goes_on() {
     std::fs::create_dir_all(&dir).expect("dir");
     let path = dir.join("ctl.sock");
     let rig = Rig::builtin().expect("rig");
-    let (server, port) =
-        ControlServer::start(&path, EventLimits::from_rig(&rig, 1)).expect("starts");
+    let (server, port) = ControlServer::start(
+        &path,
+        EventLimits::from_rig(&rig, 1),
+        &rotorhil_plant::manifest::manifest(&rig),
+    )
+    .expect("starts");
     let stop = Arc::new(AtomicBool::new(false));
     let loop_stop = Arc::clone(&stop);
     // The loop on its own thread, servicing the port at every step boundary (slowed down a
@@ -52,6 +56,7 @@ fn faults_land_are_logged_and_bad_ones_are_refused_while_the_loop_goes_on() {
             max_current_a: 2.5,
             safe_action: None,
             answer_stride_steps: 1,
+            manifest: rotorhil_plant::manifest::manifest(&rig),
         };
         let mut state = plant.initial_state(0.0);
         let mut stepper = Stepper::new(&plant, &options);

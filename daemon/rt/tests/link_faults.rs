@@ -3,7 +3,7 @@
 //! step), counted, and reproducible from the seed.
 
 use rotorhil_plant::fault::{Fault, FaultKind, FaultTarget};
-use rotorhil_plant::plant::{Command, Plant, SensorReadings};
+use rotorhil_plant::plant::{Command, Plant};
 use rotorhil_plant::rig::Rig;
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::{CommandSource, Event, LockstepOptions, ScheduledEvent, Stepper};
@@ -24,8 +24,8 @@ fn answer(k: u64) -> Command {
 }
 
 impl CommandSource for Echo {
-    fn on_frame(&mut self, r: &SensorReadings, sink: &mut CommandSink) {
-        self.seen.push((r.step, r.amb_x.value_m));
+    fn on_frame(&mut self, r: &rotorhil_protocol::v2::SensorFrame, sink: &mut CommandSink) {
+        self.seen.push((r.step, r.sensor_m[0]));
         sink.submit(r.step, answer(r.step));
     }
     fn await_answer(&mut self, step: u64, _sink: &mut CommandSink) {
@@ -57,6 +57,7 @@ fn run(steps: u64, delay: usize, events: Vec<ScheduledEvent>, seed: u64) -> Run 
         max_current_a: 2.5,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(&rig),
     };
     let mut state = plant.initial_state(0.0);
     let mut stepper = Stepper::new(&plant, &options);
@@ -301,6 +302,7 @@ fn a_lost_link_reaches_the_safe_action() {
         max_current_a: 2.5,
         safe_action: Some((20, Command::default())),
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(&rig),
     };
     let mut state = plant.initial_state(0.0);
     let mut stepper = Stepper::new(&plant, &options);

@@ -55,7 +55,11 @@ fn the_step_loop_does_not_allocate_with_faults_active() {
     let rig = Rig::builtin().expect("rig");
     let plant = Plant::new(&rig, false).expect("plant");
     let spec = ControllerSpec::resolve("B").expect("B");
-    let mut ctl = InternalController(reference_controller(&spec, plant.step_s, 2.5).expect("B"));
+    let mut ctl = InternalController::new(
+        reference_controller(&spec, plant.step_s, 2.5).expect("B"),
+        &rotorhil_plant::manifest::manifest(&rig),
+    )
+    .expect("the RK-4 manifest has both axes");
     let mut state = plant.initial_state(0.0);
     let mut events = vec![
         at(1000, Fault::DropFrames { fraction: 0.2 }, Some(0.5)),
@@ -106,6 +110,7 @@ fn the_step_loop_does_not_allocate_with_faults_active() {
         max_current_a: 2.5,
         safe_action: None,
         answer_stride_steps: 1,
+        manifest: rotorhil_plant::manifest::manifest(&rig),
     };
     let (mut first, mut last) = (None, 0);
     let out = run_lockstep(&plant, &mut state, &mut ctl, &options, &mut |r, _| {

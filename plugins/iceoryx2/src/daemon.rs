@@ -10,7 +10,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use rotorhil_plant::plant::{Command, SensorReadings};
+use rotorhil_plant::plant::Command;
+use rotorhil_protocol::v2;
 use rotorhil_protocol::{
     CommandFrame, SensorFrame, WaitMode, WaitPhase, PROTOCOL_VERSION, STATUS_FINAL, STATUS_LOCKSTEP,
 };
@@ -222,10 +223,12 @@ impl DaemonTransport {
     }
 
     /// Publishes a frame (the status may carry [`STATUS_FINAL`]) and notifies.
-    pub fn publish(&mut self, r: &SensorReadings, extra_status: u16) {
+    pub fn publish(&mut self, r: &v2::SensorFrame, extra_status: u16) {
         let t0 = now_ns();
         let lockstep = if self.lockstep { STATUS_LOCKSTEP } else { 0 };
-        let mut frame = rotorhil_rt::wire::sensor_frame(r, extra_status | lockstep, t0);
+        let mut frame = rotorhil_rt::wire::sensor_frame_v1(r);
+        frame.status |= extra_status | lockstep;
+        frame.publish_monotonic_ns = t0;
         frame.run_id = self.run_id;
         if extra_status & STATUS_FINAL == 0 {
             self.recent[(r.step % RECENT as u64) as usize] = frame;
@@ -263,7 +266,7 @@ impl DaemonTransport {
 
     /// Tells controllers the run is over (a frame with [`STATUS_FINAL`]), and warns about
     /// extra command publishers.
-    pub fn publish_final(&mut self, r: &SensorReadings) {
+    pub fn publish_final(&mut self, r: &v2::SensorFrame) {
         self.publish(r, STATUS_FINAL);
         if self.counters.max_command_publishers > 1 {
             eprintln!(
@@ -329,7 +332,7 @@ fn new_run_id() -> u32 {
 }
 
 impl CommandSource for DaemonTransport {
-    fn on_frame(&mut self, readings: &SensorReadings, sink: &mut CommandSink) {
+    fn on_frame(&mut self, readings: &v2::SensorFrame, sink: &mut CommandSink) {
         self.publish(readings, 0);
         self.drain(sink);
         if readings.step.is_multiple_of(PUBLISHER_CHECK_EVERY_STEPS) {

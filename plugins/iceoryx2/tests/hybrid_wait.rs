@@ -6,7 +6,7 @@
 use std::time::{Duration, Instant};
 
 use rotorhil_iceoryx2::{ControllerClient, DaemonTransport, Endpoint, WaitMode};
-use rotorhil_plant::plant::SensorReadings;
+use rotorhil_protocol::{v2, STATUS_AMB_ENABLED};
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::CommandSource;
 
@@ -19,12 +19,12 @@ fn thread_cpu_ns() -> u64 {
         .expect("sum_exec_runtime")
 }
 
-fn readings(step: u64) -> SensorReadings {
-    SensorReadings {
+fn readings(step: u64) -> v2::SensorFrame {
+    v2::SensorFrame {
         step,
-        time_ns: step * 50_000,
-        amb_enabled: true,
-        ..SensorReadings::default()
+        sim_time_ns: step * 50_000,
+        status: STATUS_AMB_ENABLED,
+        ..v2::SensorFrame::default()
     }
 }
 

@@ -7,8 +7,9 @@
 //! When the writer falls behind and no empty batch is left, the step is dropped and counted,
 //! and the count is written into the file and reported: nothing is lost silently.
 //!
-//! Topics: `/rotorhil/sensors`, `/rotorhil/command`, `/rotorhil/state`; metadata records
-//! `rotorhil.run` (at the start: rig, fingerprint, step, speed, delay) and
+//! Topics: `/rotorhil/sensors` (the protocol-2 frame), `/rotorhil/command`, `/rotorhil/state`;
+//! metadata records `rotorhil.run` (at the start: rig, fingerprint, step, speed, delay, and the
+//! run's manifest, which names the frames' channels) and
 //! `rotorhil.summary` (at the end: steps, losses, events, the sensor digest).
 //! [`RecordingReader`] reads a file back for replay and export step by step (memory bounded by
 //! one chunk), with a clear error for a truncated or corrupt one; [`read`] collects it whole.
@@ -20,7 +21,7 @@ mod state_read;
 mod summary_read;
 mod writer;
 
-pub use messages::{CommandMsg, RunInfo, SensorMsg, StateMsg, Summary, FORMAT};
+pub use messages::{CommandMsg, RunInfo, StateMsg, Summary, FORMAT};
 pub use reader::{read, Recording, RecordingReader, Step};
 pub use summary_read::{MAX_STATE_COUNT, RECORD_LENGTH_LIMIT};
 pub use writer::{start, RecordPort, Recorder, RecordingOutcome};

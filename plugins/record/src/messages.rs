@@ -1,81 +1,87 @@
 //! The messages of a recording, as JSON (exact: `f64`s are written shortest-round-trip and read
 //! with `float_roundtrip`, so a value read back has the bits that were written).
 
-use rotorhil_plant::plant::{Command, SensorReadings};
+use rotorhil_plant::plant::Command;
+use rotorhil_protocol::v2::{SensorFrame, MAX_AXES, MAX_SENSORS, PROTOCOL_VERSION};
 use rotorhil_rt::lockstep::{CurrentAxis, ScheduledEvent};
+use rotorhil_rt::manifest_json::ManifestJson;
 use serde::{Deserialize, Serialize};
 
-/// One step's sensor frame: everything the plant's `sense` returned.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct SensorMsg {
-    pub step: u64,
-    pub time_ns: u64,
-    pub amb_x_m: f64,
-    pub amb_y_m: f64,
-    pub disk_x_m: f64,
-    pub disk_y_m: f64,
-    pub amb_x_code: i32,
-    pub amb_y_code: i32,
-    pub disk_x_code: i32,
-    pub disk_y_code: i32,
-    pub coil_current_x_a: f64,
-    pub coil_current_y_a: f64,
-    pub speed_rad_per_s: f64,
-    pub rotor_angle_rad: f64,
-    pub in_contact: bool,
-    pub amb_enabled: bool,
+/// One step's frame on `/rotorhil/sensors`: the v2 frame's deterministic fields and the array
+/// entries in use (the run id and publish time are no part of a recording).
+#[derive(Serialize)]
+struct FrameJson<'a> {
+    step: u64,
+    sim_time_ns: u64,
+    status: u16,
+    manifest_id: u32,
+    speed_rad_per_s: f64,
+    rotor_angle_rad: f64,
+    sensor_m: &'a [f64],
+    sensor_code: &'a [i32],
+    coil_current_a: &'a [f64],
 }
 
-impl From<&SensorReadings> for SensorMsg {
-    fn from(r: &SensorReadings) -> Self {
-        SensorMsg {
-            step: r.step,
-            time_ns: r.time_ns,
-            amb_x_m: r.amb_x.value_m,
-            amb_y_m: r.amb_y.value_m,
-            disk_x_m: r.disk_x.value_m,
-            disk_y_m: r.disk_y.value_m,
-            amb_x_code: r.amb_x.code,
-            amb_y_code: r.amb_y.code,
-            disk_x_code: r.disk_x.code,
-            disk_y_code: r.disk_y.code,
-            coil_current_x_a: r.coil_current_x_a,
-            coil_current_y_a: r.coil_current_y_a,
-            speed_rad_per_s: r.speed_rad_per_s,
-            rotor_angle_rad: r.rotor_angle_rad,
-            in_contact: r.in_contact,
-            amb_enabled: r.amb_enabled,
-        }
-    }
+/// [`FrameJson`] read back.
+#[derive(Deserialize)]
+struct FrameRead {
+    step: u64,
+    sim_time_ns: u64,
+    status: u16,
+    manifest_id: u32,
+    speed_rad_per_s: f64,
+    rotor_angle_rad: f64,
+    sensor_m: Vec<f64>,
+    sensor_code: Vec<i32>,
+    coil_current_a: Vec<f64>,
 }
 
-impl SensorMsg {
-    /// Equal bit for bit (`==` would call `-0.0` and `0.0` equal).
-    pub fn same_bits(&self, other: &SensorMsg) -> bool {
-        let f = |m: &SensorMsg| {
-            [
-                m.amb_x_m,
-                m.amb_y_m,
-                m.disk_x_m,
-                m.disk_y_m,
-                m.coil_current_x_a,
-                m.coil_current_y_a,
-                m.speed_rad_per_s,
-                m.rotor_angle_rad,
-            ]
-            .map(f64::to_bits)
-        };
-        let i = |m: &SensorMsg| {
-            (
-                m.step,
-                m.time_ns,
-                [m.amb_x_code, m.amb_y_code, m.disk_x_code, m.disk_y_code],
-                m.in_contact,
-                m.amb_enabled,
-            )
-        };
-        f(self) == f(other) && i(self) == i(other)
+/// Writes `f` as its `/rotorhil/sensors` message.
+pub(crate) fn write_frame<W: std::io::Write>(w: W, f: &SensorFrame) -> serde_json::Result<()> {
+    serde_json::to_writer(
+        w,
+        &FrameJson {
+            step: f.step,
+            sim_time_ns: f.sim_time_ns,
+            status: f.status,
+            manifest_id: f.manifest_id,
+            speed_rad_per_s: f.speed_rad_per_s,
+            rotor_angle_rad: f.rotor_angle_rad,
+            sensor_m: f.sensors_m(),
+            sensor_code: f.codes(),
+            coil_current_a: f.currents_a(),
+        },
+    )
+}
+
+/// Reads a `/rotorhil/sensors` message back into the frame (`run_id` and the publish time
+/// zero); an error says what does not fit.
+pub(crate) fn read_frame(data: &[u8]) -> Result<SensorFrame, String> {
+    let r: FrameRead = serde_json::from_slice(data).map_err(|e| e.to_string())?;
+    let n = r.sensor_m.len();
+    if n > MAX_SENSORS || r.sensor_code.len() != n || r.coil_current_a.len() > MAX_AXES {
+        return Err(format!(
+            "{n} sensor values, {} codes and {} currents (at most {MAX_SENSORS} sensors with a code each, and {MAX_AXES} currents)",
+            r.sensor_code.len(),
+            r.coil_current_a.len()
+        ));
     }
+    let mut f = SensorFrame {
+        version: PROTOCOL_VERSION,
+        status: r.status,
+        step: r.step,
+        sim_time_ns: r.sim_time_ns,
+        sensor_count: n as u8,
+        axis_count: r.coil_current_a.len() as u8,
+        manifest_id: r.manifest_id,
+        speed_rad_per_s: r.speed_rad_per_s,
+        rotor_angle_rad: r.rotor_angle_rad,
+        ..SensorFrame::default()
+    };
+    f.sensor_m[..n].copy_from_slice(&r.sensor_m);
+    f.sensor_code[..n].copy_from_slice(&r.sensor_code);
+    f.coil_current_a[..r.coil_current_a.len()].copy_from_slice(&r.coil_current_a);
+    Ok(f)
 }
 
 /// The command a step applied: the sink's (the controller's answer, held or the safe action),
@@ -139,10 +145,12 @@ pub struct RunInfo {
     pub controller: String,
     pub mode: String,
     pub state_count: usize,
+    /// What the frames' channels are; every frame's `manifest_id` is its id.
+    pub manifest: ManifestJson,
 }
 
-/// The format tag of [`RunInfo::format`].
-pub const FORMAT: &str = "rotorhil-recording/1";
+/// The format tag of [`RunInfo::format`] (2: protocol-2 frames and the run's manifest).
+pub const FORMAT: &str = "rotorhil-recording/2";
 
 /// What a run did, written at its end (metadata `rotorhil.summary`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -164,35 +172,17 @@ fn number() -> serde_json::Value {
 
 /// JSON schemas of the three topics, for viewers.
 pub fn schemas() -> [(&'static str, &'static str, serde_json::Value); 3] {
-    let sensors: serde_json::Map<String, serde_json::Value> = [
-        "step",
-        "time_ns",
-        "amb_x_m",
-        "amb_y_m",
-        "disk_x_m",
-        "disk_y_m",
-        "amb_x_code",
-        "amb_y_code",
-        "disk_x_code",
-        "disk_y_code",
-        "coil_current_x_a",
-        "coil_current_y_a",
-        "speed_rad_per_s",
-        "rotor_angle_rad",
-    ]
-    .into_iter()
-    .map(|k| (k.to_owned(), number()))
-    .chain(
-        ["in_contact", "amb_enabled"]
-            .into_iter()
-            .map(|k| (k.to_owned(), serde_json::json!({"type": "boolean"}))),
-    )
-    .collect();
+    let numbers = serde_json::json!({"type": "array", "items": number()});
     [
         (
             "/rotorhil/sensors",
-            "rotorhil.SensorFrame",
-            serde_json::json!({"type": "object", "properties": sensors}),
+            "rotorhil.SensorFrame.v2",
+            serde_json::json!({"type": "object", "properties": {
+                "step": number(), "sim_time_ns": number(), "status": number(),
+                "manifest_id": number(), "speed_rad_per_s": number(),
+                "rotor_angle_rad": number(), "sensor_m": numbers, "sensor_code": numbers,
+                "coil_current_a": numbers
+            }}),
         ),
         (
             "/rotorhil/command",

@@ -15,7 +15,9 @@ use std::path::Path;
 use mcap::records::{op, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
-use crate::messages::{CommandMsg, RunInfo, SensorMsg, StateMsg, Summary};
+use rotorhil_protocol::v2::{Manifest, SensorFrame};
+
+use crate::messages::{read_frame, CommandMsg, RunInfo, StateMsg, Summary};
 use crate::state_read::BoundedState;
 use crate::summary_read::{read_some, RECORD_LENGTH_LIMIT};
 use crate::RecordError;
@@ -26,7 +28,9 @@ use crate::RecordError;
 pub struct Recording {
     pub info: RunInfo,
     pub summary: Summary,
-    pub sensors: Vec<SensorMsg>,
+    /// The run's manifest (checked against its id).
+    pub manifest: Manifest,
+    pub sensors: Vec<SensorFrame>,
     pub commands: Vec<CommandMsg>,
     /// Empty unless asked for.
     pub states: Vec<StateMsg>,
@@ -43,6 +47,7 @@ pub fn read(path: &Path, with_state: bool) -> Result<Recording, RecordError> {
         states.extend(step.state);
     }
     Ok(Recording {
+        manifest: reader.manifest,
         info: reader.info,
         summary: reader.summary,
         sensors,
@@ -55,7 +60,8 @@ pub fn read(path: &Path, with_state: bool) -> Result<Recording, RecordError> {
 /// state after it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Step {
-    pub sensor: SensorMsg,
+    /// The frame as the plant sensed it (`run_id` and the publish time zero).
+    pub sensor: SensorFrame,
     pub command: CommandMsg,
     pub state: Option<StateMsg>,
 }
@@ -109,9 +115,11 @@ struct Assembler {
     steps_lost: u64,
     sensors: StepOrder,
     commands: StepOrder,
-    sensor: Option<SensorMsg>,
+    sensor: Option<SensorFrame>,
     command: Option<CommandMsg>,
     state_count: usize,
+    /// The run manifest's id, which every frame must carry.
+    manifest_id: u32,
 }
 
 fn json<'a, T: serde::Deserialize<'a>>(what: &str, data: &'a [u8]) -> Result<T, String> {
@@ -141,7 +149,9 @@ impl Assembler {
                 Ok(None)
             }
             Record::Message { header, data } => match self.topics.get(&header.channel_id) {
-                Some(Topic::Sensors) => self.on_sensor(json("sensor", &data)?),
+                Some(Topic::Sensors) => self.on_sensor(
+                    read_frame(&data).map_err(|e| format!("a sensor message is not valid: {e}"))?,
+                ),
                 Some(Topic::Command) => self.on_command(json("command", &data)?),
                 Some(Topic::State) if self.with_state => {
                     let state: BoundedState = json("state", &data)?;
@@ -168,9 +178,15 @@ impl Assembler {
         })
     }
 
-    fn on_sensor(&mut self, m: SensorMsg) -> Result<Option<Step>, String> {
+    fn on_sensor(&mut self, m: SensorFrame) -> Result<Option<Step>, String> {
         if let Some(e) = self.incomplete() {
             return Err(e);
+        }
+        if m.manifest_id != self.manifest_id {
+            return Err(format!(
+                "the frame of step {} is of manifest {:#010x}, the run's is {:#010x}",
+                m.step, m.manifest_id, self.manifest_id
+            ));
         }
         self.sensors.next("sensor", m.step, self.steps_lost)?;
         self.sensor = Some(m);
@@ -258,6 +274,7 @@ pub struct RecordingReader<R: Read + Seek = BufReader<File>> {
     offset: u64,
     file_len: u64,
     info: RunInfo,
+    manifest: Manifest,
     summary: Summary,
     parts: Assembler,
     done: bool,
@@ -312,7 +329,9 @@ impl<R: Read + Seek> RecordingReader<R> {
                 sensor: None,
                 command: None,
                 state_count: opened.info.state_count,
+                manifest_id: opened.manifest.id,
             },
+            manifest: opened.manifest,
             info: opened.info,
             summary: opened.summary,
             done: false,
@@ -323,6 +342,11 @@ impl<R: Read + Seek> RecordingReader<R> {
     /// The run's metadata (`rotorhil.run`).
     pub fn info(&self) -> &RunInfo {
         &self.info
+    }
+
+    /// The run's manifest (from `rotorhil.run`, its id checked): what the frames' channels are.
+    pub fn manifest(&self) -> &Manifest {
+        &self.manifest
     }
 
     /// The run's summary (`rotorhil.summary`): steps, losses, events, digest.

@@ -30,6 +30,7 @@ const FOOTER_AND_MAGIC: u64 = 1 + 8 + 20 + 8;
 pub(crate) struct Opened {
     pub file_len: u64,
     pub info: RunInfo,
+    pub manifest: rotorhil_protocol::v2::Manifest,
     pub summary: Summary,
 }
 
@@ -139,6 +140,10 @@ pub(crate) fn open<R: Read + Seek>(src: &mut R, path: &str) -> Result<Opened, Re
             format!("format {:?}; this rotorhil reads {FORMAT:?}", info.format),
         ));
     }
+    let manifest = info
+        .manifest
+        .to_manifest()
+        .map_err(|e| content(path, format!("the run's manifest is not valid: {e}")))?;
     if info.state_count > MAX_STATE_COUNT {
         return Err(content(
             path,
@@ -156,6 +161,7 @@ pub(crate) fn open<R: Read + Seek>(src: &mut R, path: &str) -> Result<Opened, Re
     Ok(Opened {
         file_len,
         info,
+        manifest,
         summary,
     })
 }

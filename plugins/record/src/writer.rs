@@ -10,11 +10,12 @@ use std::thread::JoinHandle;
 use crossbeam_channel::{bounded, Receiver, Sender};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{WriteOptions, Writer};
-use rotorhil_plant::plant::{Command, SensorReadings};
+use rotorhil_plant::plant::Command;
+use rotorhil_protocol::v2::SensorFrame;
 use rotorhil_rt::lockstep::{CurrentAxis, ScheduledEvent, Stepper};
 use rotorhil_rt::realtime::StepObserver;
 
-use crate::messages::{schemas, CommandMsg, RunInfo, SensorMsg, Summary};
+use crate::messages::{schemas, write_frame, CommandMsg, RunInfo, Summary};
 use crate::RecordError;
 
 /// Steps per batch (0.1 s at 20 kHz) and batches in the pool (0.8 s of slack for the writer).
@@ -23,7 +24,7 @@ const POOL_BATCHES: usize = 8;
 
 #[derive(Clone, Copy)]
 struct StepRecord {
-    readings: SensorReadings,
+    frame: SensorFrame,
     command: Command,
     injection: (CurrentAxis, f64),
 }
@@ -61,7 +62,7 @@ impl RecordPort {
     /// after the step (`state.len()` must be the run's state count).
     pub fn push(
         &mut self,
-        readings: &SensorReadings,
+        frame: &SensorFrame,
         command: Command,
         injection: (CurrentAxis, f64),
         state: &[f64],
@@ -75,7 +76,7 @@ impl RecordPort {
             return;
         }
         self.current.steps.push(StepRecord {
-            readings: *readings,
+            frame: *frame,
             command,
             injection,
         });
@@ -122,12 +123,12 @@ impl RecordPort {
 impl StepObserver for RecordPort {
     fn stepped(
         &mut self,
-        readings: &SensorReadings,
+        frame: &SensorFrame,
         stepper: &Stepper<'_>,
         state: &rotorhil_plant::plant::PlantState,
     ) {
         let (command, injection) = stepper.last_command();
-        self.push(readings, command, injection, state.x.as_slice());
+        self.push(frame, command, injection, state.x.as_slice());
     }
 }
 
@@ -335,12 +336,12 @@ fn write_batch(
     };
     let mut messages = 0;
     for (i, s) in batch.steps.iter().enumerate() {
-        let step = s.readings.step;
+        let step = s.frame.step;
         let x = &batch.states[i * n..(i + 1) * n];
         for channel in [sensors, command, state] {
             buf.clear();
             let written = if channel == sensors {
-                serde_json::to_writer(&mut *buf, &SensorMsg::from(&s.readings))
+                write_frame(&mut *buf, &s.frame)
             } else if channel == command {
                 serde_json::to_writer(&mut *buf, &CommandMsg::new(step, s.command, s.injection))
             } else {
@@ -351,8 +352,8 @@ fn write_batch(
                 &MessageHeader {
                     channel_id: channel,
                     sequence: *sequence,
-                    log_time: s.readings.time_ns,
-                    publish_time: s.readings.time_ns,
+                    log_time: s.frame.sim_time_ns,
+                    publish_time: s.frame.sim_time_ns,
                 },
                 buf,
             )?;

@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, OnceLock};
 
 use proptest::prelude::*;
-use rotorhil_plant::plant::{Command, Sample, SensorReadings};
+use rotorhil_plant::plant::Command;
 use rotorhil_record::{read, start, RecordingReader, RunInfo, FORMAT};
 use rotorhil_rt::lockstep::{CurrentAxis, Event, ScheduledEvent};
 
@@ -77,7 +77,15 @@ fn info(state_count: usize) -> RunInfo {
         controller: "none".to_owned(),
         mode: "lockstep".to_owned(),
         state_count,
+        manifest: rotorhil_rt::manifest_json::ManifestJson::of(&manifest()),
     }
+}
+
+fn manifest() -> rotorhil_protocol::v2::Manifest {
+    static M: std::sync::OnceLock<rotorhil_protocol::v2::Manifest> = std::sync::OnceLock::new();
+    *M.get_or_init(|| {
+        rotorhil_plant::manifest::manifest(&rotorhil_plant::rig::Rig::builtin().expect("rig"))
+    })
 }
 
 /// A recording of `steps` steps with `states` plant states (written by the real writer).
@@ -87,16 +95,17 @@ fn recording(name: &str, steps: u64, states: usize) -> std::path::PathBuf {
     port.set_blocking(true);
     let x: Vec<f64> = (0..states).map(|i| i as f64 * 0.37).collect();
     for k in 0..steps {
-        let r = SensorReadings {
+        let mut r = rotorhil_protocol::v2::SensorFrame {
             step: k,
-            time_ns: k * 50_000,
-            amb_x: Sample {
-                code: k as i32,
-                value_m: (k as f64).sin() * 1e-5,
-            },
+            sim_time_ns: k * 50_000,
+            sensor_count: 4,
+            axis_count: 2,
+            manifest_id: manifest().id,
             speed_rad_per_s: 100.0,
-            ..SensorReadings::default()
+            ..Default::default()
         };
+        r.sensor_code[0] = k as i32;
+        r.sensor_m[0] = (k as f64).sin() * 1e-5;
         let c = Command {
             current_x_a: 1.0 / (k as f64 + 3.0),
             current_y_a: -0.1,

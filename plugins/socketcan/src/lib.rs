@@ -21,8 +21,8 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use rotorhil_plant::plant::SensorReadings;
 use rotorhil_protocol::can::{self, CanPayload, Hello, PackedSample, MAX_PACKED_SAMPLES};
+use rotorhil_protocol::v2;
 use rotorhil_protocol::{CommandFrame, SensorFrame, WaitMode, PROTOCOL_VERSION, STATUS_FINAL};
 use rotorhil_rt::command_check::{CommandSink, SLOTS};
 use rotorhil_rt::lockstep::CommandSource;
@@ -427,8 +427,9 @@ impl DaemonCan {
     }
 
     /// Sends the frame(s) of a step; `extra_status` may carry [`STATUS_FINAL`].
-    pub fn publish(&mut self, r: &SensorReadings, extra_status: u16) {
-        let f = rotorhil_rt::wire::sensor_frame(r, extra_status, 0);
+    pub fn publish(&mut self, r: &v2::SensorFrame, extra_status: u16) {
+        let mut f = rotorhil_rt::wire::sensor_frame_v1(r);
+        f.status |= extra_status;
         let mut sent = Sent {
             step: f.step,
             ..NOTHING_SENT
@@ -469,9 +470,9 @@ impl DaemonCan {
     /// Tells a controller the run is over.
     pub fn publish_final(&mut self, step: u64) {
         self.publish(
-            &SensorReadings {
+            &v2::SensorFrame {
                 step,
-                ..SensorReadings::default()
+                ..v2::SensorFrame::default()
             },
             STATUS_FINAL,
         );
@@ -528,9 +529,9 @@ impl DaemonCan {
 }
 
 impl CommandSource for DaemonCan {
-    fn on_frame(&mut self, r: &SensorReadings, sink: &mut CommandSink) {
+    fn on_frame(&mut self, r: &v2::SensorFrame, sink: &mut CommandSink) {
         if self.layout == Layout::Packed {
-            let f = rotorhil_rt::wire::sensor_frame(r, 0, 0);
+            let f = rotorhil_rt::wire::sensor_frame_v1(r);
             // Full only if a frame was skipped; then the oldest sample gives way.
             if self.pending_count == MAX_PACKED_SAMPLES {
                 self.pending.copy_within(1.., 0);

@@ -125,6 +125,7 @@ fn run_and_check(
         // The recorded coil current is the control current I_c, which the amplifier stops at
         // its coil limit minus the bias (each coil carries I_b ± I_c within [0, limit]).
         current_limit_a: rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a,
+        manifest: rotorhil_plant::manifest::manifest(&rig),
         summary,
         bless: opts.bless,
     };

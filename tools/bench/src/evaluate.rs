@@ -18,7 +18,10 @@ pub fn evaluate(
     rig: &Rig,
     recording: &Path,
 ) -> Result<Vec<CheckResult>, String> {
-    let mut evals: Vec<_> = checks.iter().map(|c| c.evaluator(ctx)).collect();
+    let mut evals = checks
+        .iter()
+        .map(|c| c.evaluator(ctx))
+        .collect::<Result<Vec<_>, String>>()?;
     let needs_state = checks.iter().any(|c| c.needs_state());
     let plant = if needs_state {
         Some(
@@ -29,6 +32,14 @@ pub fn evaluate(
         None
     };
     let mut reader = RecordingReader::open(recording, needs_state).map_err(|e| e.to_string())?;
+    if reader.manifest().id != ctx.manifest.id {
+        return Err(format!(
+            "{}: recorded with manifest {:#010x}, the case's rig has {:#010x}",
+            recording.display(),
+            reader.manifest().id,
+            ctx.manifest.id
+        ));
+    }
     let mut x = DVector::<f64>::zeros(plant.as_ref().map_or(0, |p| p.state_count()));
     while let Some(step) = reader.next_step().map_err(|e| e.to_string())? {
         let s = &step.sensor;
@@ -39,13 +50,14 @@ pub fn evaluate(
         };
         let mut frame = Frame {
             step: s.step,
-            t_s: s.time_ns as f64 * 1e-9,
-            sensed_m: [s.amb_x_m, s.amb_y_m, s.disk_x_m, s.disk_y_m],
+            t_s: s.sim_time_ns as f64 * 1e-9,
+            sensed_m: s.sensor_m,
             true_m: [f64::NAN; 6],
-            coil_a: [s.coil_current_x_a, s.coil_current_y_a],
+            // The RK-4 axes x, y (the coil checks' axes).
+            coil_a: [s.coil_current_a[0], s.coil_current_a[1]],
             command_a: [c.current_x_a, c.current_y_a],
             injected_a: injected,
-            in_contact: s.in_contact,
+            in_contact: s.status & rotorhil_protocol::STATUS_IN_CONTACT != 0,
         };
         if let (Some(p), Some(st)) = (&plant, &step.state) {
             if st.x.len() == x.len() {

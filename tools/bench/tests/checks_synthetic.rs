@@ -11,6 +11,9 @@ fn ctx(duration_s: f64) -> Context {
         step_s: STEP_S,
         touchdown_clearance_m: 200e-6,
         current_limit_a: 3.0,
+        manifest: rotorhil_plant::manifest::manifest(
+            &rotorhil_plant::rig::Rig::builtin().expect("rig"),
+        ),
         summary: serde_json::json!({
             "late_commands": 3,
             "safe_action_steps": 0,
@@ -38,7 +41,7 @@ fn eval(text: &str, duration_s: f64, f: impl Fn(f64) -> Frame) -> Result<CheckRe
     let c = ctx(duration_s);
     let s = spec(text);
     s.validate(duration_s).map_err(|e| format!("{e:?}"))?;
-    let mut e = s.evaluator(&c);
+    let mut e = s.evaluator(&c).expect("evaluator");
     let n = (duration_s / STEP_S).round() as u64;
     for k in 0..n {
         let t = k as f64 * STEP_S;
@@ -51,7 +54,11 @@ fn eval(text: &str, duration_s: f64, f: impl Fn(f64) -> Frame) -> Result<CheckRe
 
 fn amb_x(v: f64) -> Frame {
     Frame {
-        sensed_m: [v, 0.0, 0.0, 0.0],
+        sensed_m: {
+            let mut s = [0.0; 16];
+            s[0] = v;
+            s
+        },
         true_m: [v, 0.0, 0.0, 0.0, v, 0.0],
         ..Frame::default()
     }
@@ -293,7 +300,7 @@ fn stability_margin_reads_the_sensitivity_off_the_commands() {
     let run = |text: &str, sensitivity: f64| {
         let s = spec(text);
         s.validate(0.5).expect("valid");
-        let mut e = s.evaluator(&c);
+        let mut e = s.evaluator(&c).expect("evaluator");
         for k in 0..(0.5 / STEP_S) as u64 {
             let w = if k < dwell_steps {
                 0.1 * (std::f64::consts::TAU * f_hz * STEP_S * k as f64).sin()

@@ -184,8 +184,8 @@ fn the_python_pd_controller_levitates_the_rotor_in_lockstep() {
     // (the peak is the first drop under gravity, before the integral term has lifted the
     // rotor; the plain PD would sit ~128 µm low, an rms of ~129 µm).
     assert_eq!(n(&s["touchdown_contacts"]), 0, "{s}");
-    for axis in ["amb_sensor_x", "amb_sensor_y"] {
-        let c = &s["sensors"][axis];
+    for axis in ["amb_x", "amb_y"] {
+        let c = &s["sensors"]["channels"][axis];
         let (peak, rms) = (f(&c["max_abs_m"]), f(&c["rms_m"]));
         eprintln!(
             "{axis}: peak {:.1} µm, rms {:.1} µm (clearance {:.0} µm)",

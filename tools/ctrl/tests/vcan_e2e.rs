@@ -528,9 +528,13 @@ fn packed_samples_every_fourth_step_levitate_with_no_late_answer() {
     let w: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&internal_summary).expect("summary"))
             .expect("JSON");
-    for axis in ["amb_sensor_x", "amb_sensor_y"] {
-        let packed = v["sensors"][axis]["rms_m"].as_f64().expect("rms");
-        let every_step = w["sensors"][axis]["rms_m"].as_f64().expect("rms");
+    for axis in ["amb_x", "amb_y"] {
+        let packed = v["sensors"]["channels"][axis]["rms_m"]
+            .as_f64()
+            .expect("rms");
+        let every_step = w["sensors"]["channels"][axis]["rms_m"]
+            .as_f64()
+            .expect("rms");
         assert!(
             (packed / every_step - 1.0).abs() < 0.1,
             "{axis}: rms {packed} m packed, {every_step} m every step"

@@ -8,6 +8,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
+use rotorhil_protocol::v2::{name_str, Manifest};
+use rotorhil_protocol::{STATUS_AMB_ENABLED, STATUS_IN_CONTACT};
 use rotorhil_record::{RecordingReader, Step};
 
 #[derive(Debug, Clone, Args)]
@@ -39,32 +41,53 @@ fn create_private(path: &Path) -> std::io::Result<std::fs::File> {
         .open(path)
 }
 
-const HEADER: &str =
-    "step,time_s,amb_x_m,amb_y_m,disk_x_m,disk_y_m,amb_x_code,amb_y_code,disk_x_code,disk_y_code,\
-coil_current_x_a,coil_current_y_a,speed_rpm,rotor_angle_rad,in_contact,amb_enabled,\
-command_x_a,command_y_a,injected_axis,injected_a";
+/// The CSV header of a recording's manifest: every sensor channel's value and code and every
+/// axis's current, by name (`amb_x_m`, `amb_x_code`, `coil_current_amb_x_a` on the RK-4 rig).
+fn header(m: &Manifest) -> String {
+    let mut h = vec!["step".to_owned(), "time_s".to_owned()];
+    let sensors: Vec<&str> = m.sensors().iter().map(|c| name_str(&c.name)).collect();
+    h.extend(sensors.iter().map(|n| format!("{n}_m")));
+    h.extend(sensors.iter().map(|n| format!("{n}_code")));
+    h.extend(
+        m.axes()
+            .iter()
+            .map(|a| format!("coil_current_{}_a", name_str(&a.name))),
+    );
+    h.extend(
+        [
+            "speed_rpm",
+            "rotor_angle_rad",
+            "in_contact",
+            "amb_enabled",
+            "command_x_a",
+            "command_y_a",
+            "injected_axis",
+            "injected_a",
+        ]
+        .map(str::to_owned),
+    );
+    h.join(",")
+}
 
 fn row(w: &mut dyn Write, step: &Step) -> std::io::Result<()> {
     let (s, c) = (&step.sensor, &step.command);
+    write!(w, "{},{}", s.step, s.sim_time_ns as f64 * 1e-9)?;
+    for v in s.sensors_m() {
+        write!(w, ",{v}")?;
+    }
+    for v in s.codes() {
+        write!(w, ",{v}")?;
+    }
+    for v in s.currents_a() {
+        write!(w, ",{v}")?;
+    }
     write!(
         w,
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-        s.step,
-        s.time_ns as f64 * 1e-9,
-        s.amb_x_m,
-        s.amb_y_m,
-        s.disk_x_m,
-        s.disk_y_m,
-        s.amb_x_code,
-        s.amb_y_code,
-        s.disk_x_code,
-        s.disk_y_code,
-        s.coil_current_x_a,
-        s.coil_current_y_a,
+        ",{},{},{},{},{},{},{},{}",
         s.speed_rad_per_s * 60.0 / std::f64::consts::TAU,
         s.rotor_angle_rad,
-        u8::from(s.in_contact),
-        u8::from(s.amb_enabled),
+        u8::from(s.status & STATUS_IN_CONTACT != 0),
+        u8::from(s.status & STATUS_AMB_ENABLED != 0),
         c.current_x_a,
         c.current_y_a,
         match c.injected_axis {
@@ -98,7 +121,7 @@ pub fn run(_out: &mut String, args: &ExportArgs) -> anyhow::Result<()> {
     let mut w = std::io::BufWriter::with_capacity(1 << 16, sink);
     let written = (|| -> anyhow::Result<()> {
         let io = |e: std::io::Error| anyhow::Error::new(e).context(format!("writing {name}"));
-        write!(w, "{HEADER}").map_err(io)?;
+        write!(w, "{}", header(rec.manifest())).map_err(io)?;
         if args.state {
             for i in 0..rec.info().state_count {
                 write!(w, ",x{i}").map_err(io)?;

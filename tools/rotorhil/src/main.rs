@@ -4,6 +4,7 @@
 mod bode_cmd;
 mod campbell_cmd;
 mod ctl_cmd;
+mod describe_cmd;
 mod export_cmd;
 mod heatmap;
 mod latency_cmd;
@@ -39,6 +40,8 @@ enum Command {
     Campbell(campbell_cmd::CampbellArgs),
     /// Frequency response between two signals (figs. 3.6, 3.12, 3.13 of the thesis).
     Bode(bode_cmd::BodeArgs),
+    /// The rig's protocol-2 manifest: every channel of the frames, and the manifest id.
+    Describe(describe_cmd::DescribeArgs),
     /// Talk to a running rotorhild: speed, unbalance, AMB on/off, stats.
     Ctl(ctl_cmd::CtlArgs),
     /// Cost-function PD tuning over a K_P x K_D grid (thesis chapter 4).
@@ -62,6 +65,7 @@ fn main() -> ExitCode {
         Command::Modes(args) => modes_cmd::run(&mut out, &args),
         Command::Campbell(args) => campbell_cmd::run(&mut out, &args),
         Command::Bode(args) => bode_cmd::run(&mut out, &args),
+        Command::Describe(args) => describe_cmd::run(&mut out, &args),
         Command::Ctl(args) => ctl_cmd::run(&mut out, &args),
         Command::Tune(args) => tune_cmd::run(&mut out, &args),
         Command::Simulate(args) => simulate_cmd::run(&mut out, &args),

@@ -11,6 +11,7 @@ use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
 use rotorhil_rt::controller_bridge::reference_controller;
+use rotorhil_rt::lockstep::InternalController;
 use rotorhil_rt::unbalance_run::{run_at_speed, run_up, EnvelopePoint, RunSettings, SpeedRun};
 use serde::Serialize;
 
@@ -109,8 +110,11 @@ pub fn run(out: &mut String, args: &SimulateArgs) -> anyhow::Result<()> {
     let spec = ControllerSpec::resolve(&args.controller).context("loading the controller")?;
     let plant = Plant::new(&rig, false).context("building the plant")?;
     let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
+    let manifest = rotorhil_plant::manifest::manifest(&rig);
     let controller = || {
-        reference_controller(&spec, plant.step_s, max_current)
+        let c = reference_controller(&spec, plant.step_s, max_current)
+            .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
+        InternalController::new(c, &manifest)
             .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))
     };
     let settings = RunSettings {

@@ -15,7 +15,7 @@ use rotorhil_plant::mechanical::{Axis as PlaneAxis, MechanicalModel, Supports};
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
 use rotorhil_rt::controller_bridge::reference_controller;
-use rotorhil_rt::lockstep::CurrentAxis;
+use rotorhil_rt::lockstep::{CurrentAxis, InternalController};
 use rotorhil_rt::sensitivity::{peak, SensitivityPeak, SensitivityPoint};
 use rotorhil_rt::sine_sweep::{run_sweep, DiscreteLoopModel, SweepPoint, SweepSettings};
 use serde::Serialize;
@@ -160,7 +160,8 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
         None => (
             run_sweep(
                 &plant,
-                controller,
+                InternalController::new(controller, &rotorhil_plant::manifest::manifest(&rig))
+                    .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?,
                 &SweepSettings {
                     axis,
                     amplitude_a: args.amplitude_a,
@@ -406,7 +407,7 @@ pub(crate) fn from_recording(
     let sensor: Vec<f64> = rec
         .sensors
         .iter()
-        .map(|s| on_axis(s.amb_x_m, s.amb_y_m))
+        .map(|s| on_axis(s.sensor_m[0], s.sensor_m[1]))
         .collect();
     let injected: Vec<f64> = rec
         .commands

@@ -231,8 +231,10 @@ fn sweep_json_follows_the_model_and_bad_ranges_are_refused() {
 
 #[test]
 fn export_writes_a_csv_row_per_recorded_step_with_exact_values() {
-    use rotorhil_plant::plant::{Command, Sample, SensorReadings};
+    use rotorhil_plant::plant::Command;
     use rotorhil_rt::lockstep::CurrentAxis;
+    let manifest =
+        rotorhil_plant::manifest::manifest(&rotorhil_plant::rig::Rig::builtin().expect("rig"));
     let dir = scratch("export");
     let file = dir.join("r.mcap");
     let info = rotorhil_record::RunInfo {
@@ -246,18 +248,20 @@ fn export_writes_a_csv_row_per_recorded_step_with_exact_values() {
         controller: "none".to_owned(),
         mode: "lockstep".to_owned(),
         state_count: 2,
+        manifest: rotorhil_rt::manifest_json::ManifestJson::of(&manifest),
     };
     let (mut port, recorder) = rotorhil_record::start(&file, &info).expect("starts");
     for k in 0..5u64 {
-        let r = SensorReadings {
+        let mut r = rotorhil_protocol::v2::SensorFrame {
             step: k,
-            time_ns: k * 50_000,
-            amb_x: Sample {
-                code: k as i32,
-                value_m: 0.1 + k as f64 * 1e-7,
-            },
-            ..SensorReadings::default()
+            sim_time_ns: k * 50_000,
+            sensor_count: 4,
+            axis_count: 2,
+            manifest_id: manifest.id,
+            ..Default::default()
         };
+        r.sensor_code[0] = k as i32;
+        r.sensor_m[0] = 0.1 + k as f64 * 1e-7;
         let c = Command {
             current_x_a: 1.0 / 3.0,
             current_y_a: -0.0,

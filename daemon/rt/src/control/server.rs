@@ -25,6 +25,7 @@ use super::request::{parse_request, EventLimits};
 use super::socket_path::{bind_socket, current_uid, peer_uid, BoundSocket};
 use super::{ControlPort, Snapshot};
 use crate::lockstep::Event;
+use rotorhil_protocol::v2::Manifest;
 
 /// Clients served at once; each costs a thread with a [`CLIENT_STACK_BYTES`] stack (locked
 /// memory under `mlockall`) and at most one line buffer.
@@ -68,6 +69,8 @@ struct Shared {
     rejected: Arc<AtomicU64>,
     refused_faults: Arc<AtomicU64>,
     limits: EventLimits,
+    /// Names the snapshot's channels in `stats`.
+    manifest: Manifest,
     uid: u32,
     /// One change at a time goes to the loop and waits for its acknowledgement.
     submit: Mutex<Submitter>,
@@ -101,10 +104,12 @@ fn error(message: &str) -> String {
 
 impl ControlServer {
     /// Claims `path` (see [`bind_socket`]: only a dead socket of ours is ever replaced), mode
-    /// 0600, and starts serving. Returns the server and the loop's port.
+    /// 0600, and starts serving; `stats` names the channels by `manifest`. Returns the server
+    /// and the loop's port.
     pub fn start(
         path: &Path,
         limits: impl Into<EventLimits>,
+        manifest: &Manifest,
     ) -> std::io::Result<(ControlServer, ControlPort)> {
         let limits = limits.into();
         let socket = bind_socket(path)?;
@@ -119,6 +124,7 @@ impl ControlServer {
             rejected: Arc::clone(&rejected),
             refused_faults: Arc::clone(&refused_faults),
             limits,
+            manifest: *manifest,
             uid: current_uid(),
             submit: Mutex::new(Submitter {
                 events: event_tx,
@@ -318,7 +324,8 @@ impl Shared {
             while let Ok(s) = newest.offers.try_recv() {
                 newest.latest = s;
             }
-            return serde_json::json!({"ok": true, "stats": newest.latest}).to_string();
+            let stats = newest.latest.to_json(&self.manifest);
+            return serde_json::json!({"ok": true, "stats": stats}).to_string();
         };
         match self.submit(event) {
             Ok(step) => serde_json::json!({"ok": true, "applied_at_step": step}).to_string(),

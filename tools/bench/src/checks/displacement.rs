@@ -2,7 +2,7 @@
 
 use serde::Deserialize;
 
-use super::{in_window, show, Context, Envelope, Evaluator, Frame, Signal};
+use super::{in_window, show, Context, Envelope, Evaluator, Frame, Resolved};
 use crate::result::CheckResult;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -17,7 +17,7 @@ pub enum Stat {
 }
 
 pub struct Eval {
-    signal: Signal,
+    signal: Resolved,
     stat: Stat,
     window: (f64, f64),
     limit: f64,
@@ -33,7 +33,13 @@ pub struct Eval {
 }
 
 impl Eval {
-    pub fn new(signal: Signal, stat: Stat, window: (f64, f64), limit: f64, ctx: &Context) -> Self {
+    pub fn new(
+        signal: Resolved,
+        stat: Stat,
+        window: (f64, f64),
+        limit: f64,
+        ctx: &Context,
+    ) -> Self {
         Eval {
             signal,
             stat,
@@ -118,7 +124,7 @@ impl Evaluator for Eval {
             unit: "m".into(),
             passed,
             detail,
-            trace: Some(self.env.trace(name, "m", lines, self.window, failing)),
+            trace: Some(self.env.trace(&name, "m", lines, self.window, failing)),
         })
     }
 }

@@ -1,11 +1,11 @@
 //! The ISO 14839-2 vibration zone of the largest radial displacement over a window.
 
-use super::{in_window, show, Context, Envelope, Evaluator, Frame, Signal};
+use super::{in_window, show, Context, Envelope, Evaluator, Frame, Resolved};
 use crate::iso::{zone, zone_upper};
 use crate::result::CheckResult;
 
 pub struct Eval {
-    signal: Signal,
+    signal: Resolved,
     zone: char,
     window: (f64, f64),
     c_min_m: f64,
@@ -18,7 +18,7 @@ pub struct Eval {
 
 impl Eval {
     pub fn new(
-        signal: Signal,
+        signal: Resolved,
         zone: char,
         window: (f64, f64),
         c_min_m: f64,
@@ -88,7 +88,7 @@ impl Evaluator for Eval {
             passed,
             detail,
             trace: Some(self.env.trace(
-                name,
+                &name,
                 "m",
                 lines,
                 self.window,

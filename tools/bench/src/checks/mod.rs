@@ -17,7 +17,7 @@ use serde::Deserialize;
 
 pub use counters::{Counter, LatencyMetric, Percentile};
 pub use envelope::{Envelope, MAX_TRACE_POINTS};
-pub use signal::Signal;
+pub use signal::{Resolved, Signal};
 
 use crate::result::CheckResult;
 
@@ -290,10 +290,12 @@ impl CheckSpec {
         }
     }
 
-    /// An evaluator for one case.
-    pub fn evaluator(&self, ctx: &Context) -> Box<dyn Evaluator> {
+    /// The check's evaluator for a run of `ctx` (an error when a signal is not a channel of
+    /// the run's manifest).
+    pub fn evaluator(&self, ctx: &Context) -> Result<Box<dyn Evaluator>, String> {
+        let resolve = |s: &Signal| s.resolve(&ctx.manifest);
         let end = |to: &Option<f64>| to.unwrap_or(ctx.duration_s);
-        match self {
+        Ok(match self {
             CheckSpec::Displacement {
                 signal,
                 stat,
@@ -301,7 +303,7 @@ impl CheckSpec {
                 to_s,
                 limit_m,
             } => Box::new(displacement::Eval::new(
-                *signal,
+                resolve(signal)?,
                 *stat,
                 (*from_s, end(to_s)),
                 *limit_m,
@@ -315,7 +317,7 @@ impl CheckSpec {
                 c_min_m,
                 boundaries_c_min,
             } => Box::new(iso_zone::Eval::new(
-                *signal,
+                resolve(signal)?,
                 *zone,
                 (*from_s, end(to_s)),
                 c_min_m.unwrap_or(ctx.touchdown_clearance_m),
@@ -334,7 +336,7 @@ impl CheckSpec {
                 band_m,
                 to_s,
             } => Box::new(settle::Eval::new(
-                *signal,
+                resolve(signal)?,
                 (*after_s, end(to_s)),
                 *within_s,
                 *band_m,
@@ -384,7 +386,7 @@ impl CheckSpec {
             CheckSpec::SensorDigest { expected } => Box::new(digest::Eval {
                 expected: expected.clone(),
             }),
-        }
+        })
     }
 }
 
@@ -395,6 +397,8 @@ pub struct Context {
     pub step_s: f64,
     pub touchdown_clearance_m: f64,
     pub current_limit_a: f64,
+    /// The run's manifest: what the recorded frames' channels are (signals are named by it).
+    pub manifest: rotorhil_protocol::v2::Manifest,
     /// The daemon's summary JSON (`serde_json::Value::Null` when none was written).
     pub summary: serde_json::Value,
     /// `rotorhil test --bless`: a digest check records the run's digest instead of failing.
@@ -407,8 +411,8 @@ pub struct Frame {
     pub step: u64,
     /// The sensor frame's time (s).
     pub t_s: f64,
-    /// `amb_x`, `amb_y`, `disk_x`, `disk_y` as the controller saw them (m).
-    pub sensed_m: [f64; 4],
+    /// Every sensor channel as the controller saw it, in manifest order (m).
+    pub sensed_m: [f64; rotorhil_protocol::v2::MAX_SENSORS],
     /// True displacements `[amb_x, amb_y, disk_x, disk_y, td_x, td_y]` from the plant state
     /// (m); NaN when the state was not read.
     pub true_m: [f64; 6],

@@ -2,11 +2,11 @@
 //! there until the window's end. Measured: the settling time, from `after_s` to the end of
 //! the last excursion outside the band.
 
-use super::{in_window, show, Context, Envelope, Evaluator, Frame, Signal};
+use super::{in_window, show, Context, Envelope, Evaluator, Frame, Resolved};
 use crate::result::CheckResult;
 
 pub struct Eval {
-    signal: Signal,
+    signal: Resolved,
     window: (f64, f64),
     within_s: f64,
     band_m: f64,
@@ -18,7 +18,7 @@ pub struct Eval {
 
 impl Eval {
     pub fn new(
-        signal: Signal,
+        signal: Resolved,
         window: (f64, f64),
         within_s: f64,
         band_m: f64,
@@ -92,7 +92,7 @@ impl Evaluator for Eval {
             passed,
             detail,
             trace: Some(self.env.trace(
-                name,
+                &name,
                 "m",
                 vec![self.band_m, -self.band_m],
                 self.window,

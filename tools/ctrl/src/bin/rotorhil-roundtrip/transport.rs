@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context};
 use hdrhistogram::Histogram;
 use rotorhil_iceoryx2::{DaemonTransport, Endpoint, WaitMode};
-use rotorhil_plant::plant::SensorReadings;
+use rotorhil_protocol::{v2, STATUS_AMB_ENABLED};
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::CommandSource;
 use rotorhil_rt::realtime::now_ns;
@@ -30,11 +30,11 @@ pub fn measure(
         if k == warmup {
             (t_start, own_start) = (Instant::now(), cpu::own());
         }
-        let r = SensorReadings {
+        let r = v2::SensorFrame {
             step: k,
-            time_ns: k * 50_000,
-            amb_enabled: true,
-            ..SensorReadings::default()
+            sim_time_ns: k * 50_000,
+            status: STATUS_AMB_ENABLED,
+            ..v2::SensorFrame::default()
         };
         let t0 = now_ns();
         sink.published(k);
@@ -94,7 +94,7 @@ pub fn round_trip(iterations: u64, wait: WaitMode, pin: Option<Pin>) -> anyhow::
         cpu: cpu::own().saturating_sub(own_start),
         wall: t_start.elapsed(),
     };
-    transport.publish_final(&SensorReadings::default());
+    transport.publish_final(&v2::SensorFrame::default());
     let controller = child.reap(Instant::now() + Duration::from_secs(5));
     Ok(Measured {
         latency,
