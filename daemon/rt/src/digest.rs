@@ -1,21 +1,26 @@
-//! `sensor_digest`: a BLAKE3 hash over the deterministic content of every sensor frame (step,
-//! converter codes and values, coil currents, speed, angle, status), never a wall-clock time,
+//! `sensor_digest`: a BLAKE3 hash over the deterministic content of every protocol-2 sensor
+//! frame — step, time, status, the counts in use, the manifest id, speed, angle, and the sensor
+//! values, converter codes and coil currents in use — never the run id or the publish time,
 //! so two runs with the same inputs can be compared by one string.
+//!
+//! Only the array entries in use are hashed (the counts are hashed first, so frames with
+//! different counts cannot hash the same bytes): the RK-4 frame hashes 104 bytes, not the
+//! frame's 312. Each field keeps its own bytes (no two folded together).
 //!
 //! The frames' bytes are gathered in a buffer and hashed [`BUFFER_BYTES`] at a time: BLAKE3's
 //! output depends only on the byte stream, not on how it is split into updates, so the digest
 //! is the one of hashing each frame on its own, and large updates let BLAKE3 hash several
-//! 1 KiB chunks at once with SIMD (a 114-byte update per step costs several times more).
+//! 1 KiB chunks at once with SIMD (a ~100-byte update per step costs several times more).
 
-use rotorhil_protocol::v2::SensorFrame;
-use rotorhil_protocol::{STATUS_AMB_ENABLED, STATUS_IN_CONTACT};
+use rotorhil_protocol::v2::{SensorFrame, MAX_AXES, MAX_SENSORS};
 
-/// 64-bit words hashed per frame (each field on its own: no two fields folded into one word,
-/// so no two different frames can hash the same words).
-const WORDS: usize = 14;
+/// Bytes of a frame's fixed part: step, time (8 each), status (2), the two counts (1 each),
+/// the manifest id (4), speed and angle (8 each).
+const HEADER_BYTES: usize = 8 + 8 + 2 + 1 + 1 + 4 + 8 + 8;
 
-/// Bytes per frame: the words and the two flags.
-const FRAME_BYTES: usize = 8 * WORDS + 2;
+/// The most bytes one frame adds: the header, every sensor's value (8) and code (4), and every
+/// axis's current (8).
+const MAX_FRAME_BYTES: usize = HEADER_BYTES + 12 * MAX_SENSORS + 8 * MAX_AXES;
 
 /// Bytes handed to BLAKE3 per update: 16 chunks of 1 KiB, a whole number of chunks so every
 /// update after the first starts on a chunk boundary (the SIMD path). Frames straddle updates.
@@ -48,32 +53,33 @@ impl SensorDigest {
         }
     }
 
-    /// Adds one frame: every field's exact bits, little-endian, in a fixed order.
+    /// Adds one frame: every deterministic field's exact bits, little-endian, in a fixed
+    /// order; of the arrays, the entries in use.
+    #[inline]
     pub fn update(&mut self, f: &SensorFrame) {
-        let mut buf = [0u8; FRAME_BYTES];
-        let (m, c, i) = (&f.sensor_m, &f.sensor_code, &f.coil_current_a);
-        let words: [u64; WORDS] = [
-            f.step,
-            f.sim_time_ns,
-            u64::from(c[0] as u32),
-            u64::from(c[1] as u32),
-            u64::from(c[2] as u32),
-            u64::from(c[3] as u32),
-            m[0].to_bits(),
-            m[1].to_bits(),
-            m[2].to_bits(),
-            m[3].to_bits(),
-            i[0].to_bits(),
-            i[1].to_bits(),
-            f.speed_rad_per_s.to_bits(),
-            f.rotor_angle_rad.to_bits(),
-        ];
-        for (i, w) in words.iter().enumerate() {
-            buf[8 * i..8 * i + 8].copy_from_slice(&w.to_le_bytes());
+        let mut buf = [0u8; MAX_FRAME_BYTES];
+        let mut n = 0;
+        let mut put = |bytes: &[u8]| {
+            buf[n..n + bytes.len()].copy_from_slice(bytes);
+            n += bytes.len();
+        };
+        put(&f.step.to_le_bytes());
+        put(&f.sim_time_ns.to_le_bytes());
+        put(&f.status.to_le_bytes());
+        put(&[f.sensor_count, f.axis_count]);
+        put(&f.manifest_id.to_le_bytes());
+        put(&f.speed_rad_per_s.to_bits().to_le_bytes());
+        put(&f.rotor_angle_rad.to_bits().to_le_bytes());
+        for v in f.sensors_m() {
+            put(&v.to_bits().to_le_bytes());
         }
-        buf[8 * WORDS] = u8::from(f.status & STATUS_IN_CONTACT != 0);
-        buf[8 * WORDS + 1] = u8::from(f.status & STATUS_AMB_ENABLED != 0);
-        self.push(&buf);
+        for c in f.codes() {
+            put(&c.to_le_bytes());
+        }
+        for i in f.currents_a() {
+            put(&i.to_bits().to_le_bytes());
+        }
+        self.push(&buf[..n]);
         self.frames += 1;
     }
 
@@ -108,6 +114,7 @@ impl SensorDigest {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rotorhil_protocol::{STATUS_AMB_ENABLED, STATUS_IN_CONTACT};
 
     fn digest(f: &SensorFrame) -> String {
         let mut d = SensorDigest::new();
@@ -145,7 +152,7 @@ mod tests {
     #[test]
     fn the_buffered_digest_is_the_hash_of_each_frame_fed_on_its_own() {
         // Frame counts around the buffer's size (frames straddle it), and a read in between.
-        for frames in [0, 1, 143, 144, 145, 1000, 3 * 144 + 7] {
+        for frames in [0, 1, 156, 157, 158, 1000, 3 * 157 + 7] {
             let mut one_by_one = blake3::Hasher::new();
             let mut d = SensorDigest::new();
             for k in 0..frames {
@@ -165,6 +172,31 @@ mod tests {
             );
             assert_eq!(d.frames(), frames);
         }
+    }
+
+    #[test]
+    fn the_run_id_publish_time_and_unused_entries_are_not_hashed_but_the_counts_are() {
+        let base = frame(7);
+        let mut other = base;
+        other.run_id = 0xdead_beef;
+        other.publish_monotonic_ns = 123_456;
+        other.sensor_m[9] = 1.0;
+        other.sensor_code[15] = -3;
+        other.coil_current_a[7] = 2.0;
+        assert_eq!(digest(&base), digest(&other));
+        let mut fewer = base;
+        fewer.sensor_count = 3;
+        assert_ne!(digest(&base), digest(&fewer));
+        let mut manifest = base;
+        manifest.manifest_id = 1;
+        assert_ne!(digest(&base), digest(&manifest));
+        let mut status = base;
+        status.status ^= STATUS_AMB_ENABLED;
+        assert_ne!(digest(&base), digest(&status));
+        // The RK-4 frame: 40 header bytes, 4 × 12 sensor bytes and 2 × 8 current bytes.
+        let mut d = SensorDigest::new();
+        d.update(&base);
+        assert_eq!(d.pending, 104);
     }
 
     #[test]
