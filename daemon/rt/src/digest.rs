@@ -58,27 +58,28 @@ impl SensorDigest {
     #[inline]
     pub fn update(&mut self, f: &SensorFrame) {
         let mut buf = [0u8; MAX_FRAME_BYTES];
-        let mut n = 0;
-        let mut put = |bytes: &[u8]| {
-            buf[n..n + bytes.len()].copy_from_slice(bytes);
-            n += bytes.len();
-        };
-        put(&f.step.to_le_bytes());
-        put(&f.sim_time_ns.to_le_bytes());
-        put(&f.status.to_le_bytes());
-        put(&[f.sensor_count, f.axis_count]);
-        put(&f.manifest_id.to_le_bytes());
-        put(&f.speed_rad_per_s.to_bits().to_le_bytes());
-        put(&f.rotor_angle_rad.to_bits().to_le_bytes());
-        for v in f.sensors_m() {
-            put(&v.to_bits().to_le_bytes());
+        buf[0..8].copy_from_slice(&f.step.to_le_bytes());
+        buf[8..16].copy_from_slice(&f.sim_time_ns.to_le_bytes());
+        buf[16..18].copy_from_slice(&f.status.to_le_bytes());
+        buf[18] = f.sensor_count;
+        buf[19] = f.axis_count;
+        buf[20..24].copy_from_slice(&f.manifest_id.to_le_bytes());
+        buf[24..32].copy_from_slice(&f.speed_rad_per_s.to_bits().to_le_bytes());
+        buf[32..40].copy_from_slice(&f.rotor_angle_rad.to_bits().to_le_bytes());
+        let (values, codes, currents) = (f.sensors_m(), f.codes(), f.currents_a());
+        let mut n = HEADER_BYTES;
+        for (dst, v) in buf[n..].chunks_exact_mut(8).zip(values) {
+            dst.copy_from_slice(&v.to_bits().to_le_bytes());
         }
-        for c in f.codes() {
-            put(&c.to_le_bytes());
+        n += 8 * values.len();
+        for (dst, c) in buf[n..].chunks_exact_mut(4).zip(codes) {
+            dst.copy_from_slice(&c.to_le_bytes());
         }
-        for i in f.currents_a() {
-            put(&i.to_bits().to_le_bytes());
+        n += 4 * codes.len();
+        for (dst, i) in buf[n..].chunks_exact_mut(8).zip(currents) {
+            dst.copy_from_slice(&i.to_bits().to_le_bytes());
         }
+        n += 8 * currents.len();
         self.push(&buf[..n]);
         self.frames += 1;
     }

@@ -162,6 +162,13 @@ impl LinkFaults {
         u < fraction
     }
 
+    /// Whether a `freeze_input` fault is active (only then does [`LinkFaults::frame_for`]
+    /// differ from the frame: the loop skips the 312-byte copy otherwise).
+    #[inline]
+    pub fn freezes(&self) -> bool {
+        self.freeze != Freeze::Off
+    }
+
     /// The frame the controller gets for `readings` (frozen, or the frame itself).
     pub fn frame_for(&mut self, readings: &SensorFrame) -> SensorFrame {
         match self.freeze {

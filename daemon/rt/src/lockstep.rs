@@ -508,13 +508,19 @@ impl<'p> Stepper<'p> {
         self.sink.published(k);
         // What the link makes of the frame (only the controller sees it: digest, statistics
         // and recording have the plant's own frame).
-        let delivered = self.sink.link.frame_for(&frame);
+        let frozen;
+        let delivered = if self.sink.link.freezes() {
+            frozen = self.sink.link.frame_for(&frame);
+            &frozen
+        } else {
+            &frame
+        };
         match self.sink.link.frame_fate() {
-            FrameFate::Deliver => source.on_frame(&delivered, &mut self.sink),
+            FrameFate::Deliver => source.on_frame(delivered, &mut self.sink),
             FrameFate::Drop => self.sink.frame_dropped(k),
             FrameFate::Duplicate => {
-                source.on_frame(&delivered, &mut self.sink);
-                source.on_frame(&delivered, &mut self.sink);
+                source.on_frame(delivered, &mut self.sink);
+                source.on_frame(delivered, &mut self.sink);
             }
         }
         // The frame is out: the digest, the statistics and the observer run while an external
