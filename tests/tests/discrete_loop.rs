@@ -146,7 +146,7 @@ fn tap(rpm: f64, name: &str, axis: CurrentAxis, steps: usize) -> (Vec<f64>, Vec<
         }
         let r = stepper.tick(&mut state, &mut source, &mut |_, _| {});
         assert!(
-            !(r.status & rotorhil_protocol::STATUS_IN_CONTACT != 0),
+            r.status & rotorhil_protocol::STATUS_IN_CONTACT == 0,
             "the tap must not touch down"
         );
         w.push(stepper.last_command().1 .1);

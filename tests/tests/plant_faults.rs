@@ -36,7 +36,7 @@ fn run(plant: &Plant, rig: &Rig, rpm: f64, steps: u64, acts: &[(u64, Act)]) -> R
         max_current_a: 2.5,
         safe_action: None,
         answer_stride_steps: 1,
-        manifest: rotorhil_plant::manifest::manifest(&rig),
+        manifest: rotorhil_plant::manifest::manifest(rig),
     };
     let mut stepper = Stepper::new(plant, &opts);
     let (mut frames, mut truth) = (Vec::new(), Vec::new());

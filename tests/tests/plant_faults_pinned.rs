@@ -73,7 +73,7 @@ fn digest(plant: &Plant, rig: &Rig, rpm: f64) -> (String, String, u64) {
         max_current_a: 2.5,
         safe_action: None,
         answer_stride_steps: 1,
-        manifest: rotorhil_plant::manifest::manifest(&rig),
+        manifest: rotorhil_plant::manifest::manifest(rig),
     };
     let mut legacy = LegacyDigest::default();
     let out = run_lockstep(plant, &mut state, &mut ctl, &options, &mut |f, _| {

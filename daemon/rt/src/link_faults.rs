@@ -60,6 +60,9 @@ pub enum FrameFate {
     Duplicate,
 }
 
+// Boxing the frozen frame would allocate on the loop's thread when a freeze starts; the
+// 320 bytes live in the one `LinkFaults` of the run.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Freeze {
     Off,

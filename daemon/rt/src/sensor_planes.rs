@@ -46,10 +46,14 @@ impl Planes {
             members[plane] += 1;
             p.of_channel[i] = plane as u8;
         }
-        for j in 0..p.count {
-            let name = name_str(&p.labels[j]);
-            p.label_lens[j] = match name.rfind('_') {
-                Some(cut) if members[j] > 1 && cut > 0 => cut,
+        for ((label, len), &n) in p.labels[..p.count]
+            .iter()
+            .zip(&mut p.label_lens)
+            .zip(&members)
+        {
+            let name = name_str(label);
+            *len = match name.rfind('_') {
+                Some(cut) if n > 1 && cut > 0 => cut,
                 _ => name.len(),
             };
         }
