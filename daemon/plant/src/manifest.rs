@@ -48,7 +48,8 @@ pub fn manifest(rig: &Rig) -> Manifest {
             bearing: 0,
             sensor: i as u8,
             angle_rad,
-            current_limit_a: spec.amplifier.current_limit_a,
+            // What the daemon's command check accepts: the amplifier's range less the bias.
+            current_limit_a: spec.amplifier.current_limit_a - spec.amb.bias_current_a,
             ..AxisChannel::default()
         };
     }
@@ -90,6 +91,8 @@ mod tests {
         // 16 bits over ±1 mm.
         assert_eq!(m.sensors()[0].metres_per_code, 2e-3 / 65536.0);
         assert_eq!(m.rig_name(), "rk4");
+        // The control current the daemon accepts: 3 A amplifier range less the 0.5 A bias.
+        assert_eq!(m.axes()[0].current_limit_a, 2.5);
         assert_eq!(m.id, m.compute_id());
     }
 

@@ -77,6 +77,13 @@ pub fn write_summary(out: &mut impl Write, s: &Summary) -> std::io::Result<()> {
             t.error_frames,
             t.bad_frames
         )?;
+        if t.v1_refusals + t.v1_commands > 0 {
+            writeln!(
+                out,
+                "  protocol version 1 clients refused: {} refusal frames sent, {} version-1 commands",
+                t.v1_refusals, t.v1_commands
+            )?;
+        }
     }
     writeln!(
         out,
@@ -125,14 +132,15 @@ pub fn write_summary(out: &mut impl Write, s: &Summary) -> std::io::Result<()> {
     let r = &s.rejected_commands;
     writeln!(
         out,
-        "  rejected commands {} (not finite {}, out of range {}, future step {}, stale step {}, duplicate step {}, wrong version {}); sensor_digest {}",
+        "  rejected commands {} (not finite {}, out of range {}, future step {}, stale step {}, duplicate step {}, protocol version {}, axis count {}); sensor_digest {}",
         r.total,
         r.checks.not_finite,
         r.checks.out_of_range,
         r.checks.future_step,
         r.checks.stale_step,
         r.checks.duplicate_step,
-        r.wrong_version,
+        r.protocol_version,
+        r.axis_count,
         s.sensor_digest
     )?;
     for w in &s.warnings {

@@ -140,9 +140,14 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
                 rig: rig.spec.rig.name.clone(),
                 prefix: args.iceoryx2_prefix.clone(),
             };
-            let mut t =
-                DaemonTransport::open(&endpoint, args.wait_mode(), duration_s(args.wait_timeout_s))
-                    .context("opening the iceoryx2 transport")?;
+            let manifest = rotorhil_plant::manifest::manifest(&rig);
+            let mut t = DaemonTransport::open(
+                &endpoint,
+                &manifest,
+                args.wait_mode(),
+                duration_s(args.wait_timeout_s),
+            )
+            .context("opening the iceoryx2 transport")?;
             t.set_lockstep(args.mode == Mode::Lockstep);
             t.set_reconnect_timeout(duration_s(args.connect_timeout_s));
             (

@@ -25,7 +25,16 @@ pub struct TransportSummary {
     pub frames_published: u64,
     pub publish_failures: u64,
     pub commands_received: u64,
+    /// Commands of the transport's own frame type whose `version` is not 2.
     pub wrong_version: u64,
+    /// Commands whose `axis_count` is not the manifest's.
+    pub wrong_axis_count: u64,
+    /// iceoryx2 only: commands of version-1 clients on the version-1 service, each answered
+    /// by a refusal frame.
+    pub v1_commands: u64,
+    /// iceoryx2 only: refusal frames sent to version-1 clients (to their commands, and to each
+    /// new version-1 subscriber).
+    pub v1_refusals: u64,
     pub wait_timeouts: u64,
     /// iceoryx2 only: failed `sensors-ready` notifications.
     pub notify_failures: u64,
@@ -54,6 +63,9 @@ impl From<rotorhil_iceoryx2::TransportCounters> for TransportSummary {
             publish_failures: c.publish_failures,
             commands_received: c.commands_received,
             wrong_version: c.wrong_version,
+            wrong_axis_count: c.wrong_axis_count,
+            v1_commands: c.v1_commands,
+            v1_refusals: c.v1_refusals,
             wait_timeouts: c.wait_timeouts,
             notify_failures: c.notify_failures,
             peer_returns: c.peer_returns,
@@ -75,6 +87,9 @@ impl From<rotorhil_socketcan::CanCounters> for TransportSummary {
             publish_failures: c.send_failures,
             commands_received: c.commands_received,
             wrong_version: c.wrong_version,
+            wrong_axis_count: 0,
+            v1_commands: 0,
+            v1_refusals: 0,
             wait_timeouts: c.wait_timeouts,
             notify_failures: 0,
             peer_returns: c.taken_back,
@@ -89,25 +104,31 @@ impl From<rotorhil_socketcan::CanCounters> for TransportSummary {
     }
 }
 
-/// Commands the loop refused: the command checks' counts, and frames of another protocol
-/// version (counted by the transport, refused all the same).
+/// Commands the loop refused: the command checks' counts, and what the transport refused
+/// before the checks (counted there, refused all the same).
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct RejectedCommands {
     #[serde(flatten)]
     pub checks: Rejections,
-    pub wrong_version: u64,
+    /// Commands of another protocol version: a wrong `version` field, or a version-1 client's
+    /// command on the version-1 service (answered by a refusal, see docs/protocol.md).
+    pub protocol_version: u64,
+    /// Commands whose `axis_count` is not the manifest's.
+    pub axis_count: u64,
     pub total: u64,
 }
 
 impl RejectedCommands {
     pub fn new(mut checks: Rejections, transport: Option<&TransportSummary>) -> Self {
-        let wrong_version = transport.map_or(0, |t| t.wrong_version);
+        let protocol_version = transport.map_or(0, |t| t.wrong_version + t.v1_commands);
+        let axis_count = transport.map_or(0, |t| t.wrong_axis_count);
         // CAN drops duplicate answers before the command checks see them.
         checks.duplicate_step += transport.map_or(0, |t| t.duplicate_answers);
         RejectedCommands {
             checks,
-            wrong_version,
-            total: checks.total() + wrong_version,
+            protocol_version,
+            axis_count,
+            total: checks.total() + protocol_version + axis_count,
         }
     }
 }
@@ -274,7 +295,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn wrong_version_frames_count_as_rejected_commands() {
+    fn wrong_versions_and_axis_counts_count_as_rejected_commands() {
         let checks = Rejections {
             not_finite: 1,
             out_of_range: 1,
@@ -287,6 +308,9 @@ mod tests {
             publish_failures: 0,
             commands_received: 10,
             wrong_version: 2,
+            wrong_axis_count: 5,
+            v1_commands: 7,
+            v1_refusals: 8,
             wait_timeouts: 0,
             error_frames: 0,
             bad_frames: 0,
@@ -299,12 +323,14 @@ mod tests {
             hellos_sent: 0,
         };
         let r = RejectedCommands::new(checks, Some(&t));
-        // 4 checks + 2 wrong versions + 3 duplicates CAN dropped before the checks.
-        assert_eq!((r.wrong_version, r.total), (2, 9));
+        // 4 checks + 2 wrong versions + 7 version-1 commands + 5 wrong axis counts + 3
+        // duplicates CAN dropped before the checks.
+        assert_eq!((r.protocol_version, r.axis_count, r.total), (9, 5, 21));
         assert_eq!(RejectedCommands::new(checks, None).total, 4);
         let json = serde_json::to_value(r).expect("json");
         assert_eq!(json["stale_step"], 1);
         assert_eq!(json["duplicate_step"], 3);
-        assert_eq!(json["wrong_version"], 2);
+        assert_eq!(json["protocol_version"], 9);
+        assert_eq!(json["axis_count"], 5);
     }
 }

@@ -1,6 +1,6 @@
 //! A sensor frame of the wire protocol from the loop's readings, for every transport.
 
-use rotorhil_plant::plant::SensorReadings;
+use rotorhil_plant::plant::{Command, SensorReadings};
 use rotorhil_protocol::{v2, SensorFrame, PROTOCOL_VERSION, STATUS_AMB_ENABLED, STATUS_IN_CONTACT};
 
 /// The frame of `r`, with `extra_status` bits (e.g. `STATUS_FINAL`) and the publish time.
@@ -74,6 +74,16 @@ pub fn frame_v2(
     f.coil_current_a[0] = r.coil_current_x_a;
     f.coil_current_a[1] = r.coil_current_y_a;
     f
+}
+
+/// The plant's command of a protocol-2 command frame: its first two axes (`amb_x`, `amb_y` of
+/// the manifest), the axes the plant models today. The transports check `axis_count` against
+/// the manifest before they call this.
+pub fn command_v2(c: &v2::CommandFrame) -> Command {
+    Command {
+        current_x_a: c.current_a[0],
+        current_y_a: c.current_a[1],
+    }
 }
 
 #[cfg(test)]

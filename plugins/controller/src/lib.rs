@@ -122,6 +122,7 @@
 #[cfg(test)]
 extern crate std;
 
+mod axes;
 mod complex;
 mod controller;
 mod design;
@@ -130,6 +131,7 @@ mod sections;
 #[cfg(test)]
 mod tests;
 
+pub use axes::{AxesController, AxesError};
 pub use complex::Complex;
 pub use controller::{AxisController, Controller};
 pub use design::{

@@ -1,5 +1,10 @@
-//! The controller's end: waits for sensor frames and sends commands, and [`AnswerTracker`],
-//! which tells a controller which frames to answer (once per step, per run).
+//! The controller's end: reads the manifest, waits for sensor frames and sends commands, and
+//! [`AnswerTracker`], which tells a controller which frames to answer (once per step, per run).
+//!
+//! The manifest comes first: [`ControllerClient::manifest`] waits for it, and every frame is
+//! checked against it (`manifest_id`). A frame of another protocol version stops the client
+//! with [`ClientError::ProtocolVersion`] ("protocol version N, this client speaks 2"): it could
+//! not be read, and waiting on would only end in a timeout that names no reason.
 
 use std::time::{Duration, Instant};
 
@@ -8,11 +13,13 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use rotorhil_protocol::{
-    CommandFrame, SensorFrame, WaitMode, WaitPhase, PROTOCOL_VERSION, STATUS_FINAL, STATUS_LOCKSTEP,
-};
+use rotorhil_protocol::v2::{CommandFrame, Manifest, SensorFrame, PROTOCOL_VERSION};
+use rotorhil_protocol::{WaitMode, WaitPhase, STATUS_FINAL, STATUS_LOCKSTEP};
 
 use crate::{iox, node, Endpoint, OpenError, Services};
+
+// The one monotonic clock of the daemon (a thin client crate will carry its own copy).
+use rotorhil_rt::realtime::now_ns;
 
 /// Errors of a controller client.
 #[derive(Debug, thiserror::Error)]
@@ -23,11 +30,34 @@ pub enum ClientError {
     Receive(String),
     #[error("iceoryx2 send failed: {0}")]
     Send(String),
+    /// A frame or manifest of another protocol version.
+    #[error("protocol version {theirs}, this client speaks {PROTOCOL_VERSION}")]
+    ProtocolVersion { theirs: u16 },
+    #[error("no manifest from rotorhild within {timeout:?} (the daemon publishes it on rotorhil/<rig>/v2/manifest when it starts)")]
+    NoManifest { timeout: Duration },
+    /// A frame of a manifest this client has not read, and none came with it.
+    #[error("a sensor frame of manifest {frame:08x}, but the manifest read is {read:08x} (and no other came)")]
+    ManifestMismatch { frame: u32, read: u32 },
+    /// A command before the manifest was read: its axes are not known yet.
+    #[error("no manifest read yet: a command needs the manifest's axes (read the manifest, or a frame, first)")]
+    NoManifestRead,
+    /// A command with another number of currents than the manifest's axes.
+    #[error("a command of {sent} currents, but the manifest has {axes} axes")]
+    AxisCount { sent: usize, axes: u8 },
 }
+
+/// How long a frame of an unknown manifest waits for that manifest to arrive (a restarted
+/// daemon publishes it before its first frame, but on another service).
+const MANIFEST_FOLLOW: Duration = Duration::from_millis(200);
 
 /// A controller's connection to a daemon over iceoryx2.
 pub struct ControllerClient {
     _node: Node<ipc::Service>,
+    manifest_port: Subscriber<ipc::Service, Manifest, ()>,
+    /// The manifest read (None before the first).
+    manifest: Option<Manifest>,
+    /// The manifest changed since [`Self::take_manifest_changed`] was last called.
+    manifest_changed: bool,
     sensor_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
         ipc::Service,
         SensorFrame,
@@ -43,7 +73,7 @@ pub struct ControllerClient {
     sensors_ready: Listener<ipc::Service>,
     commands_ready: Notifier<ipc::Service>,
     wait_mode: WaitMode,
-    /// Frames of another protocol version, dropped.
+    /// Frames of another protocol version (0: the first one is an error).
     pub wrong_version: u64,
     /// Real-time frames passed over because a newer one was already queued.
     pub skipped: u64,
@@ -61,6 +91,11 @@ impl ControllerClient {
     pub fn open(endpoint: &Endpoint, name: &str, wait_mode: WaitMode) -> Result<Self, ClientError> {
         let node = node(endpoint, name)?;
         let services = Services::open(&node, endpoint)?;
+        let manifest_port = services
+            .manifest
+            .subscriber_builder()
+            .create()
+            .map_err(iox("manifest subscriber"))?;
         let sensors = services
             .sensors
             .subscriber_builder()
@@ -91,6 +126,9 @@ impl ControllerClient {
             .map_err(iox("commands-ready notifier"))?;
         Ok(ControllerClient {
             _node: node,
+            manifest_port,
+            manifest: None,
+            manifest_changed: false,
             sensor_service: services.sensors,
             command_service: services.commands,
             sensors,
@@ -105,6 +143,75 @@ impl ControllerClient {
         })
     }
 
+    /// The run's manifest, waiting up to `timeout` for the daemon to publish it (at once when
+    /// it was read already).
+    pub fn manifest(&mut self, timeout: Duration) -> Result<&Manifest, ClientError> {
+        if self.manifest.is_none() {
+            let start = Instant::now();
+            while !self.poll_manifest()? {
+                if start.elapsed() >= timeout {
+                    return Err(ClientError::NoManifest { timeout });
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        Ok(self.manifest.as_ref().expect("read above"))
+    }
+
+    /// The manifest read so far.
+    pub fn manifest_read(&self) -> Option<&Manifest> {
+        self.manifest.as_ref()
+    }
+
+    /// True once after a new manifest replaced the one read (a daemon restarted with another
+    /// rig): a controller then rebuilds itself for the new channels.
+    pub fn take_manifest_changed(&mut self) -> bool {
+        std::mem::take(&mut self.manifest_changed)
+    }
+
+    /// Takes the newest published manifest, if one came; whether one did.
+    fn poll_manifest(&mut self) -> Result<bool, ClientError> {
+        let mut got = false;
+        while let Some(sample) = self
+            .manifest_port
+            .receive()
+            .map_err(|e| ClientError::Receive(format!("{e:?}")))?
+        {
+            let m = *sample;
+            if m.version != PROTOCOL_VERSION {
+                return Err(ClientError::ProtocolVersion { theirs: m.version });
+            }
+            if self.manifest.is_some_and(|old| old.id != m.id) {
+                self.manifest_changed = true;
+            }
+            self.manifest = Some(m);
+            got = true;
+        }
+        Ok(got)
+    }
+
+    /// Checks `f` against the manifest read, following a new manifest for up to
+    /// [`MANIFEST_FOLLOW`].
+    fn check_manifest(&mut self, f: &SensorFrame) -> Result<(), ClientError> {
+        let start = Instant::now();
+        loop {
+            match self.manifest {
+                Some(m) if m.id == f.manifest_id => return Ok(()),
+                _ if start.elapsed() >= MANIFEST_FOLLOW => {
+                    return Err(ClientError::ManifestMismatch {
+                        frame: f.manifest_id,
+                        read: self.manifest.map_or(0, |m| m.id),
+                    })
+                }
+                _ => {
+                    if !self.poll_manifest()? {
+                        std::thread::sleep(Duration::from_millis(1));
+                    }
+                }
+            }
+        }
+    }
+
     /// Whether a daemon is on the services: its sensor publisher and command subscriber.
     pub fn daemon_connected(&self) -> bool {
         self.sensor_service.dynamic_config().number_of_publishers() >= 1
@@ -117,7 +224,8 @@ impl ControllerClient {
 
     /// The next sensor frame, waiting up to `timeout` by the client's [`WaitMode`] (polling the
     /// subscriber for the spin budget, blocking on the `sensors-ready` event after it); `None`
-    /// when none came. Lockstep frames ([`STATUS_LOCKSTEP`]) come in order,
+    /// when none came (nor a manifest: no daemon). Reads the manifest first (within the same
+    /// `timeout`), and checks every frame's version and `manifest_id`. Lockstep frames ([`STATUS_LOCKSTEP`]) come in order,
     /// every one; of real-time frames only the newest queued one (the others are counted in
     /// `skipped`): a controller behind real time answers the frame its answer can still serve.
     pub fn next_frame(&mut self, timeout: Duration) -> Result<Option<SensorFrame>, ClientError> {
@@ -126,6 +234,15 @@ impl ControllerClient {
             return Ok(Some(f));
         }
         let start = Instant::now();
+        if self.manifest.is_none() {
+            match self.manifest(timeout) {
+                // No daemon yet: no frame either.
+                Err(ClientError::NoManifest { .. }) => return Ok(None),
+                r => {
+                    r?;
+                }
+            }
+        }
         let mode = self.wait_mode.between(self.in_lockstep);
         loop {
             let mut newest: Option<SensorFrame> = None;
@@ -137,8 +254,9 @@ impl ControllerClient {
                 let f = *sample;
                 if f.version != PROTOCOL_VERSION {
                     self.wrong_version += 1;
-                    continue;
+                    return Err(ClientError::ProtocolVersion { theirs: f.version });
                 }
+                self.check_manifest(&f)?;
                 let in_order = f.status & (STATUS_LOCKSTEP | STATUS_FINAL) != 0;
                 match newest {
                     None if in_order => {
@@ -195,19 +313,17 @@ impl ControllerClient {
         Ok(())
     }
 
-    /// Sends the command answering `answers_step`.
-    pub fn send(
-        &mut self,
-        answers_step: u64,
-        current_x_a: f64,
-        current_y_a: f64,
-    ) -> Result<(), ClientError> {
-        self.send_frame(CommandFrame::new(
-            answers_step,
-            current_x_a,
-            current_y_a,
-            rotorhil_rt::realtime::now_ns(),
-        ))
+    /// Sends the command answering `answers_step`: one current per axis of the manifest, in
+    /// its order (refused before it is sent when the count differs).
+    pub fn send(&mut self, answers_step: u64, currents_a: &[f64]) -> Result<(), ClientError> {
+        let axes = self.manifest.ok_or(ClientError::NoManifestRead)?.axis_count;
+        if currents_a.len() != usize::from(axes) {
+            return Err(ClientError::AxisCount {
+                sent: currents_a.len(),
+                axes,
+            });
+        }
+        self.send_frame(CommandFrame::new(answers_step, currents_a, now_ns()))
     }
 }
 
@@ -282,7 +398,6 @@ mod tests {
 
     fn frame(run_id: u32, step: u64, status: u16) -> SensorFrame {
         SensorFrame {
-            version: PROTOCOL_VERSION,
             run_id,
             step,
             status,

@@ -9,16 +9,17 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
-use rotorhil_plant::plant::{Command, SensorReadings};
-use rotorhil_protocol::{
-    CommandFrame, SensorFrame, WaitMode, WaitPhase, PROTOCOL_VERSION, STATUS_FINAL, STATUS_LOCKSTEP,
-};
+use rotorhil_plant::plant::SensorReadings;
+use rotorhil_protocol::v2::{CommandFrame, Manifest, SensorFrame, PROTOCOL_VERSION};
+use rotorhil_protocol::{WaitMode, WaitPhase, STATUS_FINAL, STATUS_LOCKSTEP};
 use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::CommandSource;
 use rotorhil_rt::peer_wait::{Peer, PeerWait, StopWait};
 use rotorhil_rt::realtime::now_ns;
 
+use crate::v1::Refuser;
 use crate::{iox, node, Endpoint, OpenError, Services, BUFFER};
 
 /// What the transport saw, beyond what the command sink counts.
@@ -30,7 +31,17 @@ pub struct TransportCounters {
     /// only by its own timeout).
     pub notify_failures: u64,
     pub commands_received: u64,
+    /// Commands on the version-2 service whose `version` is not 2.
     pub wrong_version: u64,
+    /// Commands whose `axis_count` is not the manifest's (rejected).
+    pub wrong_axis_count: u64,
+    /// Commands of version-1 clients, on the version-1 service (each answered by a refusal,
+    /// see [`crate::v1`]).
+    pub v1_commands: u64,
+    /// Refusal frames sent to version-1 clients.
+    pub v1_refusals: u64,
+    /// Times the manifest was published (once per run; more would be a bug).
+    pub manifests_published: u64,
     /// Lockstep waits that gave up because no answer came within `--wait-timeout-s` (see
     /// [`rotorhil_rt::peer_wait`]).
     pub wait_timeouts: u64,
@@ -62,6 +73,10 @@ const PUBLISHER_CHECK_EVERY_STEPS: u64 = 1024;
 /// Frames kept for re-offering (and their publish times, to time each answer).
 const RECENT: usize = 64;
 
+/// Steps between two looks at the side services outside a wait: version-1 clients to refuse,
+/// and late manifest subscribers to hand the manifest's history to (3.2 ms at 50 µs).
+const SIDE_CHECK_EVERY_STEPS: u64 = 64;
+
 /// The daemon side of the iceoryx2 transport.
 pub struct DaemonTransport {
     sensor_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
@@ -75,6 +90,11 @@ pub struct DaemonTransport {
         (),
     >,
     _node: Node<ipc::Service>,
+    /// The run's manifest, published once on `v2/manifest` (history 1).
+    manifest: Manifest,
+    manifest_port: Publisher<ipc::Service, Manifest, ()>,
+    /// Refuses version-1 clients (None when the version-1 services could not be opened).
+    v1: Option<Refuser>,
     sensors: Publisher<ipc::Service, SensorFrame, ()>,
     commands: Subscriber<ipc::Service, CommandFrame, ()>,
     sensors_ready: Notifier<ipc::Service>,
@@ -104,13 +124,15 @@ pub struct DaemonTransport {
 }
 
 impl DaemonTransport {
-    /// Creates (or opens) the services of `endpoint`. `wait_timeout` bounds one lockstep wait
+    /// Creates (or opens) the services of `endpoint` and publishes `manifest` (the rig's, from
+    /// `rotorhil_plant::manifest`; every frame carries its id). `wait_timeout` bounds one lockstep wait
     /// (and is the reconnect budget until [`Self::set_reconnect_timeout`]); `wait_mode` says how
     /// a wait for a live controller waits (a lost or gone one is never spun for: see
     /// [`rotorhil_rt::peer_wait`]). Refuses to start when another daemon publishes on the same
     /// prefix and rig.
     pub fn open(
         endpoint: &Endpoint,
+        manifest: &Manifest,
         wait_mode: WaitMode,
         wait_timeout: Duration,
     ) -> Result<Self, OpenError> {
@@ -149,11 +171,31 @@ impl DaemonTransport {
             .listener_builder()
             .create()
             .map_err(iox("commands-ready listener"))?;
+        let manifest_port =
+            services
+                .manifest
+                .publisher_builder()
+                .create()
+                .map_err(|e| {
+                    match e {
+                iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                    running()
+                }
+                e => iox("manifest publisher")(e),
+            }
+                })?;
+        manifest_port
+            .send_copy(*manifest)
+            .map_err(iox("manifest publish"))?;
+        let run_id = new_run_id();
+        let v1 = Refuser::open(&node, endpoint, run_id).ok();
         let (sensor_service, command_service) = (services.sensors, services.commands);
         Ok(DaemonTransport {
             sensor_service,
             command_service,
-            _node: node,
+            manifest: *manifest,
+            manifest_port,
+            v1,
             sensors,
             commands,
             sensors_ready,
@@ -161,9 +203,13 @@ impl DaemonTransport {
             wait_mode,
             wait: PeerWait::new(wait_timeout, wait_timeout),
             stop: StopWait::default(),
+            _node: node,
             lockstep: false,
-            run_id: new_run_id(),
-            counters: TransportCounters::default(),
+            run_id,
+            counters: TransportCounters {
+                manifests_published: 1,
+                ..TransportCounters::default()
+            },
             last_command_latency_ns: None,
             last_controller_response_ns: None,
             last_send_ns: 0,
@@ -208,9 +254,10 @@ impl DaemonTransport {
     /// Waits until a controller is connected both ways (a sensor subscriber and a command
     /// publisher besides our own ports), so a lockstep run does not start before anyone listens.
     /// False after `timeout`, or at once on a stop signal.
-    pub fn wait_for_controller(&self, timeout: Duration) -> bool {
+    pub fn wait_for_controller(&mut self, timeout: Duration) -> bool {
         let start = Instant::now();
         while start.elapsed() < timeout && !self.stop.is_set() {
+            self.check_side_services();
             let subscribers = self.sensor_service.dynamic_config().number_of_subscribers();
             let publishers = self.command_service.dynamic_config().number_of_publishers();
             if subscribers >= 1 && publishers >= 1 {
@@ -221,20 +268,47 @@ impl DaemonTransport {
         false
     }
 
-    /// Publishes a frame (the status may carry [`STATUS_FINAL`]) and notifies.
+    /// The manifest this transport published.
+    pub fn manifest(&self) -> &Manifest {
+        &self.manifest
+    }
+
+    /// Publishes the frame of `r` (the status may carry [`STATUS_FINAL`]) and notifies.
     pub fn publish(&mut self, r: &SensorReadings, extra_status: u16) {
+        let frame = rotorhil_rt::wire::frame_v2(r, &self.manifest, extra_status, 0);
+        self.publish_frame(&frame);
+    }
+
+    /// Publishes `frame` with this run's id, the lockstep bit and the publish time, and
+    /// notifies.
+    pub fn publish_frame(&mut self, frame: &SensorFrame) {
         let t0 = now_ns();
-        let lockstep = if self.lockstep { STATUS_LOCKSTEP } else { 0 };
-        let mut frame = rotorhil_rt::wire::sensor_frame(r, extra_status | lockstep, t0);
+        let mut frame = *frame;
+        if self.lockstep {
+            frame.status |= STATUS_LOCKSTEP;
+        }
         frame.run_id = self.run_id;
-        if extra_status & STATUS_FINAL == 0 {
-            self.recent[(r.step % RECENT as u64) as usize] = frame;
-            self.newest_step = Some(r.step);
+        frame.publish_monotonic_ns = t0;
+        if frame.status & STATUS_FINAL == 0 {
+            self.recent[(frame.step % RECENT as u64) as usize] = frame;
+            self.newest_step = Some(frame.step);
         }
         if self.send(frame) {
             self.counters.frames_published += 1;
         }
         self.last_send_ns = now_ns().saturating_sub(t0);
+    }
+
+    /// Refuses version-1 clients that came or spoke, and hands the manifest to subscribers that
+    /// came after it was published (iceoryx2 delivers a history when the publisher updates its
+    /// connections).
+    fn check_side_services(&mut self) {
+        let _ = self.manifest_port.update_connections();
+        if let Some(v1) = &mut self.v1 {
+            v1.check();
+            self.counters.v1_commands = v1.counters.commands;
+            self.counters.v1_refusals = v1.counters.refusals;
+        }
     }
 
     /// Sends and notifies, counting failures; whether the frame went out.
@@ -265,6 +339,7 @@ impl DaemonTransport {
     /// extra command publishers.
     pub fn publish_final(&mut self, r: &SensorReadings) {
         self.publish(r, STATUS_FINAL);
+        self.check_side_services();
         if self.counters.max_command_publishers > 1 {
             eprintln!(
                 "rotorhild: warning: {} controllers sent commands at once; the first valid answer of each step was applied, the others counted as duplicate_step",
@@ -290,6 +365,10 @@ impl DaemonTransport {
                 self.counters.wrong_version += 1;
                 continue;
             }
+            if c.axis_count != self.manifest.axis_count {
+                self.counters.wrong_axis_count += 1;
+                continue;
+            }
             let frame = &self.recent[(c.answers_step % RECENT as u64) as usize];
             if frame.step == c.answers_step {
                 let published = frame.publish_monotonic_ns;
@@ -299,13 +378,7 @@ impl DaemonTransport {
                     self.last_controller_response_ns = Some(c.send_monotonic_ns - published);
                 }
             }
-            sink.submit(
-                c.answers_step,
-                Command {
-                    current_x_a: c.current_x_a,
-                    current_y_a: c.current_y_a,
-                },
-            );
+            sink.submit(c.answers_step, rotorhil_rt::wire::command_v2(&c));
         }
         let heard = self.counters.commands_received > before;
         if heard {
@@ -328,13 +401,25 @@ fn new_run_id() -> u32 {
     id.max(1)
 }
 
-impl CommandSource for DaemonTransport {
-    fn on_frame(&mut self, readings: &SensorReadings, sink: &mut CommandSink) {
-        self.publish(readings, 0);
+impl DaemonTransport {
+    /// [`CommandSource::on_frame`] on the frame of the step: publishes it, takes the commands
+    /// that came, and looks at the side services now and then.
+    fn on_frame_v2(&mut self, frame: &SensorFrame, sink: &mut CommandSink) {
+        self.publish_frame(frame);
         self.drain(sink);
-        if readings.step.is_multiple_of(PUBLISHER_CHECK_EVERY_STEPS) {
+        if frame.step.is_multiple_of(PUBLISHER_CHECK_EVERY_STEPS) {
             self.count_command_publishers();
         }
+        if frame.step.is_multiple_of(SIDE_CHECK_EVERY_STEPS) {
+            self.check_side_services();
+        }
+    }
+}
+
+impl CommandSource for DaemonTransport {
+    fn on_frame(&mut self, readings: &SensorReadings, sink: &mut CommandSink) {
+        let frame = rotorhil_rt::wire::frame_v2(readings, &self.manifest, 0, 0);
+        self.on_frame_v2(&frame, sink);
     }
 
     /// Waits for the answer to `step` by [`rotorhil_rt::peer_wait`]'s rule (the same as CAN's),
@@ -375,6 +460,7 @@ impl CommandSource for DaemonTransport {
             if now.duration_since(reoffered) >= REOFFER_EVERY {
                 reoffered = now;
                 self.count_command_publishers();
+                self.check_side_services();
                 if let Some(newest) = self.newest_step {
                     self.reoffer(step, newest);
                 }

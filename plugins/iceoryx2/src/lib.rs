@@ -1,21 +1,30 @@
 //! rotorhil over iceoryx2 (pinned to 0.10.0, like the Python wheel a Python controller must
 //! use: versions do not interoperate).
 //!
-//! Services, for a rig named `<rig>`:
-//! - `rotorhil/<rig>/sensors`: publish-subscribe of [`SensorFrame`]. Latest-value semantics:
-//!   safe overflow, a small subscriber buffer, no history, so the daemon never blocks. One
-//!   publisher: a second daemon on the same prefix and rig is refused.
-//! - `rotorhil/<rig>/commands`: publish-subscribe of [`CommandFrame`], the same way back. One
-//!   publisher: a second controller is refused when it opens (and, should a service created by
-//!   another client allow more, the daemon counts the extra publishers and takes the first
-//!   valid answer of each step).
-//! - `rotorhil/<rig>/sensors-ready` and `rotorhil/<rig>/commands-ready`: events. Each side
-//!   notifies after publishing, so the other can block on a listener (or a WaitSet it attaches
-//!   the listener to) instead of spinning. Each end waits by a [`WaitMode`]: `block`, `spin`,
-//!   or `hybrid` (spin for a budget, then block; the lockstep default). A notification costs a
-//!   system call only when the listener has consumed the previous one (iceoryx2 keeps a
-//!   notified state in shared memory), so while both ends spin, notifying is an atomic
-//!   operation, and a hybrid end that blocks is still woken.
+//! Services of protocol version 2, for a rig named `<rig>` (`rotorhil/<rig>/v2/…`):
+//! - `v2/manifest`: publish-subscribe of [`Manifest`], history 1. The daemon publishes its
+//!   rig's manifest once, when it opens the transport; a controller that subscribes later
+//!   still gets it (the history), and reads it before the first frame. (A service attribute
+//!   would not do: iceoryx2 allows 8 attributes of 256 bytes, the manifest has 1 448.)
+//! - `v2/sensors`: publish-subscribe of [`SensorFrame`] (`rotorhil::SensorFrame::v2`).
+//!   Latest-value semantics: safe overflow, a small subscriber buffer, no history, so the
+//!   daemon never blocks. One publisher: a second daemon on the same prefix and rig is refused.
+//!   Every frame carries the manifest's id in `manifest_id`.
+//! - `v2/commands`: publish-subscribe of [`CommandFrame`], the same way back. One publisher:
+//!   a second controller is refused when it opens (and, should a service created by another
+//!   client allow more, the daemon counts the extra publishers and takes the first valid
+//!   answer of each step). A command whose `axis_count` is not the manifest's is rejected and
+//!   counted.
+//! - `v2/sensors-ready` and `v2/commands-ready`: events. Each side notifies after publishing,
+//!   so the other can block on a listener (or a WaitSet it attaches the listener to) instead
+//!   of spinning. Each end waits by a [`WaitMode`]: `block`, `spin`, or `hybrid` (spin for a
+//!   budget, then block; the lockstep default). A notification costs a system call only when
+//!   the listener has consumed the previous one (iceoryx2 keeps a notified state in shared
+//!   memory), so while both ends spin, notifying is an atomic operation, and a hybrid end that
+//!   blocks is still woken.
+//!
+//! The version-1 services (`rotorhil/<rig>/sensors`, `commands`, `sensors-ready`) stay open
+//! on the daemon with the version-1 types, only to refuse version-1 clients (see [`v1`]).
 //!
 //! Every process uses the configuration built by [`config`] (a per-run prefix isolates
 //! parallel runs and tests) and cleans up the resources of crashed nodes when it starts.
@@ -23,12 +32,14 @@
 mod client;
 mod daemon;
 mod foreign_files;
+pub mod v1;
 
 pub use client::{AnswerTracker, ClientError, ControllerClient, FrameKind};
 pub use daemon::{DaemonTransport, TransportCounters};
+pub use rotorhil_protocol::v2::{CommandFrame, Manifest, SensorFrame, PROTOCOL_VERSION};
 pub use rotorhil_protocol::{
-    CommandFrame, SensorFrame, WaitMode, WaitPhase, WaitSpecError, PROTOCOL_VERSION,
-    STATUS_AMB_ENABLED, STATUS_FINAL, STATUS_IN_CONTACT, STATUS_LOCKSTEP,
+    WaitMode, WaitPhase, WaitSpecError, STATUS_AMB_ENABLED, STATUS_FINAL, STATUS_IN_CONTACT,
+    STATUS_LOCKSTEP,
 };
 
 use iceoryx2::prelude::*;
@@ -39,10 +50,10 @@ pub enum OpenError {
     #[error("iceoryx2: {what}: {detail}")]
     Iceoryx2 { what: &'static str, detail: String },
     /// Another daemon publishes the sensor frames of this prefix and rig already.
-    #[error("another rotorhild already runs with --iceoryx2-prefix {prefix} and rig {rig} (the service rotorhil/{rig}/sensors has a publisher): stop it, or give this run another --iceoryx2-prefix")]
+    #[error("another rotorhild already runs with --iceoryx2-prefix {prefix} and rig {rig} (the service rotorhil/{rig}/v2/sensors has a publisher): stop it, or give this run another --iceoryx2-prefix")]
     DaemonRunning { prefix: String, rig: String },
     /// Another controller sends the commands of this prefix and rig already.
-    #[error("another controller already sends commands to the daemon of --iceoryx2-prefix {prefix} and rig {rig} (the service rotorhil/{rig}/commands allows one publisher): stop it first; one daemon takes one controller")]
+    #[error("another controller already sends commands to the daemon of --iceoryx2-prefix {prefix} and rig {rig} (the service rotorhil/{rig}/v2/commands allows one publisher): stop it first; one daemon takes one controller")]
     ControllerRunning { prefix: String, rig: String },
     /// The node could not be created, and files of the prefix that another user owns are the
     /// likely reason (iceoryx2 shares its management files between all users).
@@ -71,7 +82,13 @@ pub struct Endpoint {
 }
 
 impl Endpoint {
+    /// The name of a protocol-2 service (`leaf`: `sensors`, `manifest`, …).
     pub fn service(&self, leaf: &str) -> String {
+        format!("rotorhil/{}/v2/{leaf}", self.rig)
+    }
+
+    /// The name of a protocol-1 service, as version-1 clients open it.
+    pub fn service_v1(&self, leaf: &str) -> String {
         format!("rotorhil/{}/{leaf}", self.rig)
     }
 }
@@ -110,9 +127,11 @@ pub(crate) fn node(endpoint: &Endpoint, name: &str) -> Result<Node<ipc::Service>
     Ok(node)
 }
 
-/// The four services of an endpoint, opened (or created) with the one set of settings both
+/// The five services of an endpoint, opened (or created) with the one set of settings both
 /// ends must agree on.
 pub(crate) struct Services {
+    pub manifest:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, Manifest, ()>,
     pub sensors: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
         ipc::Service,
         SensorFrame,
@@ -132,6 +151,15 @@ impl Services {
         let name =
             |leaf: &str| ServiceName::new(&endpoint.service(leaf)).map_err(iox("service name"));
         Ok(Services {
+            manifest: node
+                .service_builder(&name("manifest")?)
+                .publish_subscribe::<Manifest>()
+                .enable_safe_overflow(true)
+                .subscriber_max_buffer_size(1)
+                .history_size(1)
+                .max_publishers(1)
+                .open_or_create()
+                .map_err(iox("manifest service"))?,
             sensors: node
                 .service_builder(&name("sensors")?)
                 .publish_subscribe::<SensorFrame>()

@@ -1,7 +1,12 @@
 //! The rotorhil wire protocol: what the plant daemon publishes every step and what a controller
 //! sends back. `no_std`, plain `#[repr(C)]` frames with fixed-width fields, so a controller in
-//! C (see `include/rotorhil_protocol.h`, checked against these layouts by a test) or Python
-//! (ctypes) reads the same bytes.
+//! C (see `include/rotorhil_protocol.h`, generated from [`v2`] by `c_header.rs`, a test failing
+//! while it is stale) or Python (ctypes) reads the same bytes.
+//!
+//! The current protocol is version 2 ([`v2`]). The version-1 frames at this crate's root
+//! ([`SensorFrame`], [`CommandFrame`], [`PROTOCOL_VERSION`] = 1) stay only so the daemon can
+//! refuse version-1 clients in their own terms (`rotorhil-iceoryx2`'s `v1` module) and the CAN
+//! codec, until it speaks version 2, keeps its frames.
 //!
 //! # Timing
 //! The daemon publishes [`SensorFrame`] `step = k`, sampled at `sim_time_ns = k · step_ns`. A
@@ -28,6 +33,8 @@ use iceoryx2_bb_derive_macros::ZeroCopySend;
 #[cfg(feature = "iceoryx2")]
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
+#[cfg(test)]
+mod c_header;
 pub mod can;
 pub mod v2;
 pub mod wait;
@@ -132,96 +139,5 @@ impl CommandFrame {
             current_x_a,
             current_y_a,
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    extern crate std;
-    use super::*;
-    use core::mem::{offset_of, size_of};
-
-    /// Reads `#define NAME value` lines of the C header.
-    fn header_defines() -> std::collections::BTreeMap<std::string::String, u64> {
-        let text = include_str!("../include/rotorhil_protocol.h");
-        text.lines()
-            .filter_map(|l| {
-                let mut it = l.split_whitespace();
-                (it.next() == Some("#define")).then_some(())?;
-                let name = it.next()?;
-                let value = it.next()?.trim_end_matches('u').parse().ok()?;
-                Some((name.into(), value))
-            })
-            .collect()
-    }
-
-    #[test]
-    fn the_c_header_describes_the_same_layout() {
-        let d = header_defines();
-        let get = |k: &str| *d.get(k).unwrap_or_else(|| panic!("header lacks {k}"));
-        assert_eq!(
-            get("ROTORHIL_PROTOCOL_VERSION"),
-            u64::from(PROTOCOL_VERSION)
-        );
-        assert_eq!(
-            get("ROTORHIL_SENSOR_FRAME_SIZE"),
-            size_of::<SensorFrame>() as u64
-        );
-        assert_eq!(
-            get("ROTORHIL_COMMAND_FRAME_SIZE"),
-            size_of::<CommandFrame>() as u64
-        );
-        assert_eq!(
-            get("ROTORHIL_STATUS_AMB_ENABLED"),
-            u64::from(STATUS_AMB_ENABLED)
-        );
-        assert_eq!(
-            get("ROTORHIL_STATUS_IN_CONTACT"),
-            u64::from(STATUS_IN_CONTACT)
-        );
-        assert_eq!(get("ROTORHIL_STATUS_FINAL"), u64::from(STATUS_FINAL));
-        assert_eq!(get("ROTORHIL_STATUS_LOCKSTEP"), u64::from(STATUS_LOCKSTEP));
-        let sensor = [
-            (
-                "ROTORHIL_SENSOR_OFFSET_RUN_ID",
-                offset_of!(SensorFrame, run_id),
-            ),
-            ("ROTORHIL_SENSOR_OFFSET_STEP", offset_of!(SensorFrame, step)),
-            (
-                "ROTORHIL_SENSOR_OFFSET_AMB_X_M",
-                offset_of!(SensorFrame, amb_x_m),
-            ),
-            (
-                "ROTORHIL_SENSOR_OFFSET_AMB_X_CODE",
-                offset_of!(SensorFrame, amb_x_code),
-            ),
-            (
-                "ROTORHIL_SENSOR_OFFSET_COIL_CURRENT_X_A",
-                offset_of!(SensorFrame, coil_current_x_a),
-            ),
-            (
-                "ROTORHIL_SENSOR_OFFSET_ROTOR_ANGLE_RAD",
-                offset_of!(SensorFrame, rotor_angle_rad),
-            ),
-        ];
-        let command = [
-            (
-                "ROTORHIL_COMMAND_OFFSET_ANSWERS_STEP",
-                offset_of!(CommandFrame, answers_step),
-            ),
-            (
-                "ROTORHIL_COMMAND_OFFSET_CURRENT_X_A",
-                offset_of!(CommandFrame, current_x_a),
-            ),
-            (
-                "ROTORHIL_COMMAND_OFFSET_CURRENT_Y_A",
-                offset_of!(CommandFrame, current_y_a),
-            ),
-        ];
-        for (k, v) in sensor.into_iter().chain(command) {
-            assert_eq!(get(k), v as u64, "{k}");
-        }
-        assert_eq!(size_of::<SensorFrame>(), 112);
-        assert_eq!(size_of::<CommandFrame>(), 40);
     }
 }

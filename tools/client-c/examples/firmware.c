@@ -1,8 +1,9 @@
 /* A controller firmware in C: reference controller B against a running rotorhild over
- * iceoryx2, the same loop as rotorhil-ctrl. Every sensor frame in, one command out, tagged
- * with the step it answers.
+ * iceoryx2, the same loop as rotorhil-ctrl. The manifest first, then every sensor frame in, one
+ * command out, tagged with the step it answers. Every axis the manifest lists is driven from its
+ * own position sensor: no channel layout is assumed, so the same firmware runs any rig.
  *
- *   firmware [ICEORYX2_PREFIX [WAIT]]
+ *   firmware [ICEORYX2_PREFIX [WAIT [RIG]]]
  *
  * ICEORYX2_PREFIX defaults to "rotorhil" (the daemon's default); WAIT is how to wait for a
  * frame, block, spin, hybrid or hybrid:<N>us (default hybrid: spin 200 us, then block on the
@@ -25,19 +26,41 @@
 int main(int argc, char** argv) {
     const char* prefix = argc > 1 ? argv[1] : "rotorhil";
     const char* wait = argc > 2 ? argv[2] : "hybrid";
+    const char* rig = argc > 3 ? argv[3] : "rk4";
     int wait_mode = 0;
     uint64_t spin_ns = 0;
     if (rotorhil_wait_parse(wait, &wait_mode, &spin_ns) != 0) {
         fprintf(stderr, "firmware.c: error: %s\n", rotorhil_last_error());
         return 1;
     }
-    rotorhil_client* client = rotorhil_client_open_wait("rk4", prefix, wait_mode, spin_ns);
+    rotorhil_client* client = rotorhil_client_open_wait(rig, prefix, wait_mode, spin_ns);
     if (client == NULL) {
         fprintf(stderr, "firmware.c: error: %s\n", rotorhil_last_error());
         return 1;
     }
-    /* The built-in rig: 50 us steps, 3 A amplifier limit minus 0.5 A bias. */
-    rotorhil_controller* controller = rotorhil_controller_builtin("B", 50e-6, 2.5);
+    rotorhil_manifest manifest;
+    int got_manifest = rotorhil_client_manifest(client, TIMEOUT_NS, &manifest);
+    if (got_manifest != 1) {
+        fprintf(stderr, "firmware.c: error: %s\n",
+                got_manifest == 0 ? "no manifest for 10 s" : rotorhil_last_error());
+        rotorhil_client_close(client);
+        return 1;
+    }
+    fprintf(stderr, "firmware.c: rig %.*s, %u sensors, %u axes:", ROTORHIL_NAME_LEN,
+            manifest.rig_name, manifest.sensor_count, manifest.axis_count);
+    for (unsigned i = 0; i < manifest.axis_count; i++) {
+        const rotorhil_axis_channel* a = &manifest.axes[i];
+        if (a->sensor == ROTORHIL_NO_INDEX) {
+            fprintf(stderr, "\nfirmware.c: error: axis %u has no position sensor\n", i);
+            rotorhil_client_close(client);
+            return 1;
+        }
+        fprintf(stderr, " %.*s (station %u, sensor %.*s)", ROTORHIL_NAME_LEN, a->name,
+                a->station, ROTORHIL_NAME_LEN, manifest.sensors[a->sensor].name);
+    }
+    fprintf(stderr, "\n");
+    /* One axis controller per manifest axis, at the manifest's step and current limits. */
+    rotorhil_controller* controller = rotorhil_controller_builtin("B", &manifest);
     if (controller == NULL) {
         fprintf(stderr, "firmware.c: error: %s\n", rotorhil_last_error());
         rotorhil_client_close(client);
@@ -70,7 +93,7 @@ int main(int argc, char** argv) {
                         ": the controller's state is reset\n",
                         frame.run_id, run_id, frame.step);
                 rotorhil_controller_free(controller);
-                controller = rotorhil_controller_builtin("B", 50e-6, 2.5);
+                controller = rotorhil_controller_builtin("B", &manifest);
                 if (controller == NULL) {
                     fprintf(stderr, "firmware.c: error: %s\n", rotorhil_last_error());
                     status = 1;
@@ -90,10 +113,10 @@ int main(int argc, char** argv) {
         seen_any = 1;
         last_step = frame.step;
 
-        double current_x_a, current_y_a;
-        rotorhil_controller_step(controller, frame.amb_x_m, frame.amb_y_m, &current_x_a,
-                                 &current_y_a);
-        if (rotorhil_client_send(client, frame.step, current_x_a, current_y_a) != 0) {
+        double currents_a[ROTORHIL_MAX_AXES];
+        int axes = rotorhil_controller_step(controller, frame.sensor_m, frame.sensor_count,
+                                            currents_a, ROTORHIL_MAX_AXES);
+        if (axes < 0 || rotorhil_client_send(client, frame.step, currents_a, (size_t)axes) != 0) {
             fprintf(stderr, "firmware.c: error: %s\n", rotorhil_last_error());
             status = 1;
             break;

@@ -13,6 +13,7 @@
 #ifndef ROTORHIL_CLIENT_H
 #define ROTORHIL_CLIENT_H
 
+#include <stddef.h>
 #include <stdint.h>
 
 #include "rotorhil_protocol.h"
@@ -24,7 +25,7 @@ extern "C" {
 /* A connection to a daemon over iceoryx2 (opaque). */
 typedef struct rotorhil_client rotorhil_client;
 
-/* The reference controller, both axes (opaque). */
+/* The reference controller, one axis controller per axis of a manifest (opaque). */
 typedef struct rotorhil_controller rotorhil_controller;
 
 /* The message of this thread's last failure, "" if nothing has failed yet. Owned by the
@@ -58,9 +59,20 @@ rotorhil_client* rotorhil_client_open_wait(const char* rig_name, const char* ice
  * message of rotorhil_last_error() names the spec; the outputs are untouched). */
 int rotorhil_wait_parse(const char* spec, int* wait_mode, uint64_t* spin_ns);
 
-/* Waits up to timeout_ns for the next sensor frame and writes it to *out. Frames of another
- * protocol version are dropped. Returns 1 when a frame was written, 0 on timeout (*out is
- * untouched), -1 on error. A frame with ROTORHIL_STATUS_FINAL in status is the daemon's last.
+/* Waits up to timeout_ns for the run's manifest (the daemon publishes it when it starts; a
+ * client that comes later still gets it) and writes it to *out. It says what every channel
+ * of the frames is: sensor_count and axis_count, each channel's name (NUL-padded, print with
+ * "%.*s", ROTORHIL_NAME_LEN), station, direction, converter scaling, and the links: an axis's
+ * position sensor (axes[i].sensor) and a sensor's axis (sensors[j].axis, ROTORHIL_NO_INDEX for
+ * none). Read it before the first frame and index the frames' arrays by it; assume no layout.
+ * Returns 1 when written, 0 on timeout (*out untouched), -1 on error. */
+int rotorhil_client_manifest(rotorhil_client* client, uint64_t timeout_ns,
+                             rotorhil_manifest* out);
+
+/* Waits up to timeout_ns for the next sensor frame and writes it to *out. The manifest is read
+ * first (within the same timeout) and every frame's manifest_id is checked against it; a frame
+ * of another protocol version is an error ("protocol version N, this client speaks 2"). Returns
+ * 1 when a frame was written, 0 on timeout (*out is untouched), -1 on error. A frame with ROTORHIL_STATUS_FINAL in status is the daemon's last.
  * Frames with ROTORHIL_STATUS_LOCKSTEP come in order; without it (real time) only the newest
  * queued frame is returned (older ones would be answered too late). A frame whose run_id
  * differs from the previous one starts a new run (the daemon restarted, steps begin at 0):
@@ -68,31 +80,34 @@ int rotorhil_wait_parse(const char* spec, int* wait_mode, uint64_t* spin_ns);
 int rotorhil_client_next_frame(rotorhil_client* client, uint64_t timeout_ns,
                                rotorhil_sensor_frame* out);
 
-/* Sends the command answering sensor step answers_step (the frame's step): control currents
- * for x and y (A), stamped with CLOCK_MONOTONIC. Returns 0 on success, -1 on error. The daemon
- * checks the values: non-finite or out-of-range currents, or a future or stale step, are
- * rejected there and counted, and it holds the last good command. */
-int rotorhil_client_send(rotorhil_client* client, uint64_t answers_step, double current_x_a,
-                         double current_y_a);
+/* Sends the command answering sensor step answers_step (the frame's step): count control
+ * currents (A), one per axis of the manifest in its order, stamped with CLOCK_MONOTONIC.
+ * Returns 0 on success, -1 on error (count other than the manifest's axis_count included). The
+ * daemon checks the values: non-finite or out-of-range currents, or a future or stale step,
+ * are rejected there and counted, and it holds the last good command. */
+int rotorhil_client_send(rotorhil_client* client, uint64_t answers_step, const double* currents_a,
+                         size_t count);
 
 /* Closes a client and frees it. NULL is a no-op. */
 void rotorhil_client_close(rotorhil_client* client);
 
-/* The built-in reference controller `name`, "A" or "B" (Table VII), discretised at
- * sample_period_s (the rig's step: 50e-6 for the built-in rig) with its commands clamped to
- * +-max_current_a (current limit minus bias: 2.5 for the built-in rig). Returns NULL on
- * failure: an unknown name, or a period or limit the design refuses. */
-rotorhil_controller* rotorhil_controller_builtin(const char* name, double sample_period_s,
-                                                 double max_current_a);
+/* The built-in reference controller `name`, "A" or "B" (Table VII), on every axis of
+ * *manifest: one axis controller per axis, fed by that axis's position sensor, its x or y
+ * section by the axis's direction, discretised at the manifest's step_ns and clamped to each
+ * axis's current_limit_a. Returns NULL on failure: an unknown name, an axis without a sensor,
+ * or a step or limit the design refuses. */
+rotorhil_controller* rotorhil_controller_builtin(const char* name,
+                                                 const rotorhil_manifest* manifest);
 
-/* One sample of both axes: AMB sensor displacements (m, the frame's amb_x_m and amb_y_m) in,
- * control-current commands (A) out, in *out_x_a and *out_y_a. Deterministic: the same inputs
- * give the same bits as rotorhil-ctrl and rotorhild's internal controller. A non-finite input
- * is rejected by the controller (it returns its last command, its state untouched). With a
- * NULL argument nothing steps: NaN is written to the outputs that are not NULL and
- * rotorhil_last_error() names the NULL argument. */
-void rotorhil_controller_step(rotorhil_controller* controller, double x_m, double y_m,
-                              double* out_x_a, double* out_y_a);
+/* One sample of every axis: the sensor channels' displacements (m, manifest order: the frame's
+ * sensor_m and sensor_count) in, one control-current command (A) per axis out, in
+ * out_currents_a (room for capacity, at least the manifest's axis_count). Deterministic: the
+ * same inputs give the same bits as rotorhil-ctrl and rotorhild's internal controller. A
+ * non-finite input is rejected by the controller (it returns its last command, its state
+ * untouched). Returns the number of currents written, or -1 on a NULL argument or too small a
+ * capacity (nothing steps; rotorhil_last_error() says why). */
+int rotorhil_controller_step(rotorhil_controller* controller, const double* sensors_m,
+                             size_t sensor_count, double* out_currents_a, size_t capacity);
 
 /* Frees a controller. NULL is a no-op. */
 void rotorhil_controller_free(rotorhil_controller* controller);

@@ -21,10 +21,10 @@ use std::ffi::{c_char, c_int, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Duration;
 
-use rotorhil_controller::Controller;
-use rotorhil_iceoryx2::{ControllerClient, Endpoint, WaitMode};
+use rotorhil_controller::AxesController;
+use rotorhil_iceoryx2::{ClientError, ControllerClient, Endpoint, WaitMode};
 use rotorhil_plant::controller_spec::ControllerSpec;
-use rotorhil_protocol::SensorFrame;
+use rotorhil_protocol::v2::{Manifest, SensorFrame};
 
 /// The iceoryx2 node name of every client opened through this API.
 pub const NODE_NAME: &str = "rotorhil-client-c";
@@ -34,9 +34,10 @@ pub struct RotorhilClient {
     inner: ControllerClient,
 }
 
-/// `rotorhil_controller` of the C header: the reference controller, both axes (opaque to C).
+/// `rotorhil_controller` of the C header: the reference controller, one axis controller per
+/// axis of a manifest (opaque to C).
 pub struct RotorhilController {
-    inner: Controller,
+    inner: AxesController,
 }
 
 thread_local! {
@@ -246,9 +247,42 @@ unsafe fn open_client(
     })
 }
 
-/// Waits up to `timeout_ns` for the next sensor frame (frames of another protocol version are
-/// dropped) and writes it to `*out`: 1 when a frame was written, 0 on timeout (`*out`
-/// untouched), −1 on error.
+/// Waits up to `timeout_ns` for the run's manifest (the daemon publishes it when it starts;
+/// at once once read) and writes it to `*out`: 1 when written, 0 on timeout (`*out`
+/// untouched), −1 on error (a manifest of another protocol version included).
+///
+/// # Safety
+/// `client` is null or a live pointer from [`rotorhil_client_open`], used by one thread at a
+/// time; `out` is null or valid for writing a `rotorhil_manifest`.
+#[no_mangle]
+pub unsafe extern "C" fn rotorhil_client_manifest(
+    client: *mut RotorhilClient,
+    timeout_ns: u64,
+    out: *mut Manifest,
+) -> c_int {
+    guard("rotorhil_client_manifest", -1, || {
+        if out.is_null() {
+            return Err("out is NULL".into());
+        }
+        // SAFETY: the caller's contract; null is checked by as_mut.
+        let client = unsafe { client.as_mut() }.ok_or("client is NULL")?;
+        match client.inner.manifest(Duration::from_nanos(timeout_ns)) {
+            Ok(m) => {
+                // SAFETY: not null, valid for writes by the caller's contract; the C struct
+                // is generated from Manifest's layout (rotorhil-protocol's c_header).
+                unsafe { out.write(*m) };
+                Ok(1)
+            }
+            Err(ClientError::NoManifest { .. }) => Ok(0),
+            Err(e) => Err(e.to_string()),
+        }
+    })
+}
+
+/// Waits up to `timeout_ns` for the next sensor frame and writes it to `*out`: 1 when a frame
+/// was written, 0 on timeout (`*out` untouched), −1 on error. Reads the manifest first (within
+/// the same timeout) and checks each frame against it; a frame of another protocol version is
+/// an error ("protocol version N, this client speaks 2").
 ///
 /// # Safety
 /// `client` is null or a live pointer from [`rotorhil_client_open`], used by one thread at a
@@ -281,26 +315,32 @@ pub unsafe extern "C" fn rotorhil_client_next_frame(
     })
 }
 
-/// Sends the command answering sensor step `answers_step`: control currents (A) for x and y.
-/// 0 on success, −1 on error. The daemon checks the values (non-finite or out-of-range
-/// currents are rejected there and counted, not here).
+/// Sends the command answering sensor step `answers_step`: `count` control currents (A), one
+/// per axis of the manifest, in its order. 0 on success, −1 on error (a count other than the
+/// manifest's `axis_count` included, or no manifest read yet). The daemon checks the values
+/// (non-finite or out-of-range currents are rejected there and counted, not here).
 ///
 /// # Safety
 /// `client` is null or a live pointer from [`rotorhil_client_open`], used by one thread at a
-/// time.
+/// time; `currents_a` is null or valid for reading `count` doubles.
 #[no_mangle]
 pub unsafe extern "C" fn rotorhil_client_send(
     client: *mut RotorhilClient,
     answers_step: u64,
-    current_x_a: f64,
-    current_y_a: f64,
+    currents_a: *const f64,
+    count: usize,
 ) -> c_int {
     guard("rotorhil_client_send", -1, || {
         // SAFETY: the caller's contract; null is checked by as_mut.
         let client = unsafe { client.as_mut() }.ok_or("client is NULL")?;
+        if currents_a.is_null() {
+            return Err("currents_a is NULL".into());
+        }
+        // SAFETY: not null, valid for `count` reads by the caller's contract.
+        let currents = unsafe { std::slice::from_raw_parts(currents_a, count) };
         client
             .inner
-            .send(answers_step, current_x_a, current_y_a)
+            .send(answers_step, currents)
             .map_err(|e| e.to_string())?;
         Ok(0)
     })
@@ -321,21 +361,24 @@ pub unsafe extern "C" fn rotorhil_client_close(client: *mut RotorhilClient) {
     });
 }
 
-/// The built-in reference controller `name` (`"A"` or `"B"`, Table VII), discretised at
-/// `sample_period_s` with its commands clamped to `±max_current_a`. NULL on failure (an
-/// unknown name, or a period or limit the design refuses).
+/// The built-in reference controller `name` (`"A"` or `"B"`, Table VII) on every axis of
+/// `manifest`: one axis controller per axis, fed by the axis's position sensor, its `x` or
+/// `y` section by the axis's direction, discretised at the manifest's step and clamped to each
+/// axis's current limit (`rotorhil_controller::AxesController`). NULL on failure (an unknown
+/// name, an axis without a sensor, or a design the step or limit refuses).
 ///
 /// # Safety
-/// `name` is null or a NUL-terminated string.
+/// `name` is null or a NUL-terminated string; `manifest` is null or points to a manifest.
 #[no_mangle]
 pub unsafe extern "C" fn rotorhil_controller_builtin(
     name: *const c_char,
-    sample_period_s: f64,
-    max_current_a: f64,
+    manifest: *const Manifest,
 ) -> *mut RotorhilController {
     guard("rotorhil_controller_builtin", std::ptr::null_mut(), || {
         // SAFETY: the caller's contract.
         let name = unsafe { utf8_arg(name, "name") }?;
+        // SAFETY: the caller's contract; null is checked by as_ref.
+        let manifest = unsafe { manifest.as_ref() }.ok_or("manifest is NULL")?;
         // Only the built-in ones: ControllerSpec::resolve would read any other name as a file.
         if !matches!(name, "A" | "a" | "B" | "b") {
             return Err(format!(
@@ -343,53 +386,60 @@ pub unsafe extern "C" fn rotorhil_controller_builtin(
             ));
         }
         let spec = ControllerSpec::resolve(name).map_err(|e| e.to_string())?;
-        let inner = rotorhil_rt::controller_bridge::reference_controller(
-            &spec,
-            sample_period_s,
-            max_current_a,
-        )
-        .map_err(|e| format!("controller {}: {e}", spec.name))?;
+        let design = |a| rotorhil_rt::controller_bridge::axis_design(a, spec.total_gain);
+        let inner =
+            AxesController::new(&design(&spec.x), &design(&spec.y), manifest).map_err(|e| {
+                format!(
+                    "controller {} on rig {}: {e}",
+                    spec.name,
+                    manifest.rig_name()
+                )
+            })?;
         Ok(Box::into_raw(Box::new(RotorhilController { inner })))
     })
 }
 
-/// One sample of both axes: AMB sensor displacements (m) in, control-current commands (A) out.
-/// A non-finite input is rejected by the controller itself (its last command is held).
-/// With a NULL argument nothing steps: NaN goes to whichever outputs are not NULL and
-/// [`rotorhil_last_error`] says which argument was NULL.
+/// One sample of every axis: the sensor channels' displacements (m, manifest order, e.g. the
+/// frame's `sensor_m` and `sensor_count`) in, one control-current command (A) per axis out, in
+/// `out_currents_a` (room for `capacity`). Returns the number of currents written (the
+/// manifest's `axis_count`), or −1 on a NULL argument or too small a `capacity` (nothing steps
+/// then). A non-finite input is rejected by the controller itself (its last command is held).
 ///
 /// # Safety
 /// `controller` is null or a live pointer from [`rotorhil_controller_builtin`], used by one
-/// thread at a time; `out_x_a` and `out_y_a` are null or valid for writing a `double`.
+/// thread at a time; `sensors_m` is null or valid for reading `sensor_count` doubles;
+/// `out_currents_a` is null or valid for writing `capacity` doubles.
 #[no_mangle]
 pub unsafe extern "C" fn rotorhil_controller_step(
     controller: *mut RotorhilController,
-    x_m: f64,
-    y_m: f64,
-    out_x_a: *mut f64,
-    out_y_a: *mut f64,
-) {
-    let (x, y) = guard("rotorhil_controller_step", (f64::NAN, f64::NAN), || {
+    sensors_m: *const f64,
+    sensor_count: usize,
+    out_currents_a: *mut f64,
+    capacity: usize,
+) -> c_int {
+    guard("rotorhil_controller_step", -1, || {
         // SAFETY: the caller's contract; null is checked by as_mut.
         let controller = unsafe { controller.as_mut() }.ok_or("controller is NULL")?;
-        if out_x_a.is_null() || out_y_a.is_null() {
+        if sensors_m.is_null() {
+            return Err("sensors_m is NULL".into());
+        }
+        if out_currents_a.is_null() {
+            return Err("out_currents_a is NULL".into());
+        }
+        let axes = controller.inner.len();
+        if capacity < axes {
             return Err(format!(
-                "{} is NULL",
-                if out_x_a.is_null() {
-                    "out_x_a"
-                } else {
-                    "out_y_a"
-                }
+                "capacity {capacity}: the controller has {axes} axes"
             ));
         }
-        Ok(controller.inner.step(x_m, y_m))
-    });
-    for (out, value) in [(out_x_a, x), (out_y_a, y)] {
-        if !out.is_null() {
-            // SAFETY: not null, valid for writes by the caller's contract.
-            unsafe { out.write(value) };
-        }
-    }
+        // SAFETY: not null, valid for `sensor_count` reads by the caller's contract.
+        let sensors = unsafe { std::slice::from_raw_parts(sensors_m, sensor_count) };
+        let currents = controller.inner.step(sensors);
+        // SAFETY: not null, valid for `capacity` ≥ `axes` writes by the caller's contract.
+        let out = unsafe { std::slice::from_raw_parts_mut(out_currents_a, axes) };
+        out.copy_from_slice(currents);
+        Ok(axes as c_int)
+    })
 }
 
 /// Frees a controller. NULL is a no-op.

@@ -14,9 +14,51 @@ fn prefix(name: &str) -> CString {
     CString::new(format!("rhcapi{}{name}", std::process::id())).expect("no NUL")
 }
 
+/// A manifest of one radial AMB like the built-in rig's: sensors x, y linked to axes x, y.
+fn manifest(period_s: f64, max_a: f64) -> Manifest {
+    use rotorhil_protocol::v2::{name_field, AxisChannel, SensorChannel};
+    let mut m = Manifest {
+        sensor_count: 2,
+        axis_count: 2,
+        step_ns: (period_s * 1e9).round() as u64,
+        ..Manifest::default()
+    };
+    for (i, (name, angle_rad)) in [("amb_x", 0.0), ("amb_y", std::f64::consts::FRAC_PI_2)]
+        .into_iter()
+        .enumerate()
+    {
+        m.sensors[i] = SensorChannel {
+            name: name_field(name).expect("name"),
+            axis: i as u8,
+            angle_rad,
+            ..SensorChannel::default()
+        };
+        m.axes[i] = AxisChannel {
+            name: name_field(name).expect("name"),
+            sensor: i as u8,
+            angle_rad,
+            current_limit_a: max_a,
+            ..AxisChannel::default()
+        };
+    }
+    m.with_id()
+}
+
 fn builtin(name: &CStr, period_s: f64, max_a: f64) -> *mut RotorhilController {
-    // SAFETY: a valid C string.
-    unsafe { rotorhil_controller_builtin(name.as_ptr(), period_s, max_a) }
+    let m = manifest(period_s, max_a);
+    // SAFETY: a valid C string and manifest.
+    unsafe { rotorhil_controller_builtin(name.as_ptr(), &m) }
+}
+
+/// One step of a C controller on (x, y); the currents, or None on -1.
+///
+/// # Safety
+/// `c` is null or a live controller.
+unsafe fn step(c: *mut RotorhilController, x: f64, y: f64) -> Option<(f64, f64)> {
+    let mut out = [0.0; 8];
+    // SAFETY: the caller's contract; valid buffers.
+    let n = unsafe { rotorhil_controller_step(c, [x, y].as_ptr(), 2, out.as_mut_ptr(), 8) };
+    (n == 2).then_some((out[0], out[1]))
 }
 
 #[test]
@@ -24,7 +66,8 @@ fn the_last_error_is_empty_at_first_and_kept_per_thread() {
     std::thread::spawn(|| {
         assert_eq!(last_error(), "");
         // SAFETY: a null argument is allowed.
-        assert!(unsafe { rotorhil_controller_builtin(std::ptr::null(), 50e-6, 2.5) }.is_null());
+        let m = manifest(50e-6, 2.5);
+        assert!(unsafe { rotorhil_controller_builtin(std::ptr::null(), &m) }.is_null());
         let here = last_error();
         assert_eq!(here, "rotorhil_controller_builtin: name is NULL");
         std::thread::spawn(|| {
@@ -65,7 +108,10 @@ fn null_pointers_are_errors_not_crashes() {
             -1
         );
         assert_eq!(last_error(), "rotorhil_client_next_frame: client is NULL");
-        assert_eq!(rotorhil_client_send(std::ptr::null_mut(), 0, 0.0, 0.0), -1);
+        assert_eq!(
+            rotorhil_client_send(std::ptr::null_mut(), 0, [0.0, 0.0].as_ptr(), 2),
+            -1
+        );
         assert_eq!(last_error(), "rotorhil_client_send: client is NULL");
         rotorhil_client_close(std::ptr::null_mut());
 
@@ -78,23 +124,43 @@ fn null_pointers_are_errors_not_crashes() {
         assert_eq!(last_error(), "rotorhil_client_next_frame: out is NULL");
         rotorhil_client_close(client);
 
-        let (mut x, mut y) = (1.0, 1.0);
-        rotorhil_controller_step(std::ptr::null_mut(), 1e-6, 1e-6, &mut x, &mut y);
-        assert!(x.is_nan() && y.is_nan());
+        assert_eq!(step(std::ptr::null_mut(), 1e-6, 1e-6), None);
         assert_eq!(last_error(), "rotorhil_controller_step: controller is NULL");
+        assert!(rotorhil_controller_builtin(c"B".as_ptr(), std::ptr::null()).is_null());
+        assert_eq!(
+            last_error(),
+            "rotorhil_controller_builtin: manifest is NULL"
+        );
         let c = builtin(c"B", 50e-6, 2.5);
         assert!(!c.is_null());
-        let mut y = 1.0;
-        rotorhil_controller_step(c, 1e-6, 1e-6, std::ptr::null_mut(), &mut y);
-        assert!(y.is_nan());
-        assert_eq!(last_error(), "rotorhil_controller_step: out_x_a is NULL");
-        let mut x = 1.0;
-        rotorhil_controller_step(c, 1e-6, 1e-6, &mut x, std::ptr::null_mut());
-        assert!(x.is_nan());
-        assert_eq!(last_error(), "rotorhil_controller_step: out_y_a is NULL");
-        // Nothing stepped: the controller is still the as-new one.
-        assert_eq!((*c).inner.x.output_a(), 0.0);
-        assert_eq!((*c).inner.x.integral_a(), 0.0);
+        let mut out = [1.0; 2];
+        let sensors = [1e-6, 1e-6];
+        assert_eq!(
+            rotorhil_controller_step(c, std::ptr::null(), 2, out.as_mut_ptr(), 2),
+            -1
+        );
+        assert_eq!(last_error(), "rotorhil_controller_step: sensors_m is NULL");
+        assert_eq!(
+            rotorhil_controller_step(c, sensors.as_ptr(), 2, std::ptr::null_mut(), 2),
+            -1
+        );
+        assert_eq!(
+            last_error(),
+            "rotorhil_controller_step: out_currents_a is NULL"
+        );
+        assert_eq!(
+            rotorhil_controller_step(c, sensors.as_ptr(), 2, out.as_mut_ptr(), 1),
+            -1
+        );
+        assert_eq!(
+            last_error(),
+            "rotorhil_controller_step: capacity 1: the controller has 2 axes"
+        );
+        assert_eq!(out, [1.0; 2], "nothing written");
+        // Nothing stepped: the first real step equals a fresh controller's.
+        let fresh = builtin(c"B", 50e-6, 2.5);
+        assert_eq!(step(c, 1e-6, 1e-6), step(fresh, 1e-6, 1e-6));
+        rotorhil_controller_free(fresh);
         rotorhil_controller_free(c);
         rotorhil_controller_free(std::ptr::null_mut());
     }
@@ -135,7 +201,11 @@ fn bad_strings_and_names_give_null_and_a_message() {
         last_error()
     );
     assert!(builtin(c"A", 50e-6, f64::NAN).is_null());
-    assert!(last_error().contains("controller A: "), "{}", last_error());
+    assert!(
+        last_error().contains("controller A on rig "),
+        "{}",
+        last_error()
+    );
     assert!(builtin(c"B", 50e-6, 0.0).is_null());
     assert!(last_error().contains("min_a"), "{}", last_error());
 }
@@ -164,9 +234,8 @@ fn the_builtin_controllers_step_like_the_rust_controller_bit_for_bit() {
         assert!(!c.is_null(), "{}", last_error());
         let mut saturated = false;
         for (x, y) in inputs(20_000) {
-            let (mut ix, mut iy) = (0.0, 0.0);
-            // SAFETY: a live controller and valid outputs.
-            unsafe { rotorhil_controller_step(c, x, y, &mut ix, &mut iy) };
+            // SAFETY: a live controller.
+            let (ix, iy) = unsafe { step(c, x, y) }.expect("steps");
             let (rx, ry) = reference.step(x, y);
             assert_eq!((ix.to_bits(), iy.to_bits()), (rx.to_bits(), ry.to_bits()));
             saturated |= rx.abs() == 2.5 || ry.abs() == 2.5;
@@ -199,7 +268,16 @@ fn a_client_without_a_daemon_times_out_and_can_send() {
         );
         assert!(start.elapsed() >= Duration::from_millis(20));
         assert_eq!(frame.step, 77, "untouched on timeout");
-        assert_eq!(rotorhil_client_send(client, 0, 0.1, -0.1), 0);
+        // No manifest (no daemon): the axes are not known, a command is refused.
+        assert_eq!(rotorhil_client_send(client, 0, [0.1, -0.1].as_ptr(), 2), -1);
+        assert!(
+            last_error().contains("no manifest read yet"),
+            "{}",
+            last_error()
+        );
+        let mut m = Manifest::default();
+        assert_eq!(rotorhil_client_manifest(client, 1_000_000, &mut m), 0);
+        assert_eq!(m.id, 0, "untouched on timeout");
         rotorhil_client_close(client);
         let busy = rotorhil_client_open(c"rk4".as_ptr(), p.as_ptr(), 1);
         assert!(!busy.is_null(), "{}", last_error());
@@ -217,7 +295,7 @@ fn the_header_declares_every_exported_function() {
         .skip(1)
         .filter_map(|rest| rest.split('(').next())
         .collect();
-    assert_eq!(exported.len(), 10, "{exported:?}");
+    assert_eq!(exported.len(), 11, "{exported:?}");
     for name in exported {
         assert!(
             header.contains(&format!(" {name}(")) || header.contains(&format!("*{name}(")),

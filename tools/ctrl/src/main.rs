@@ -1,16 +1,23 @@
 //! `rotorhil-ctrl`: a controller process. Runs the reference AMB controller (the `no_std`
 //! firmware core of `plugins/controller`, built for the host) against a running `rotorhild`:
-//! every sensor frame in, one command out, tagged with the step it answers.
+//! the manifest first, then every sensor frame in, one command out, tagged with the step it
+//! answers. One axis controller per axis of the manifest (`rotorhil_controller::AxesController`):
+//! no rig layout is assumed.
 
 use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::{bail, Context};
 use clap::Parser;
-use rotorhil_iceoryx2::PROTOCOL_VERSION;
-use rotorhil_iceoryx2::{AnswerTracker, ControllerClient, Endpoint, FrameKind, WaitMode};
+use rotorhil_iceoryx2::{
+    AnswerTracker, ControllerClient, Endpoint, FrameKind, Manifest, SensorFrame, WaitMode,
+    PROTOCOL_VERSION,
+};
 use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_plant::rig::Rig;
+
+use rotorhil_controller::AxesController;
+use rotorhil_rt::controller_bridge::axis_design;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -28,7 +35,9 @@ struct Args {
     /// Controller: A, B (Table VII, built in) or a controller file.
     #[arg(long, default_value = "B")]
     controller: String,
-    /// Rig file (for its name, step and current limit; default: the built-in rig).
+    /// Rig file: its name names the iceoryx2 services; over CAN, which has no manifest
+    /// service, its manifest is the one the daemon's HELLO must announce (default: the
+    /// built-in rig). Everything else comes from the daemon's manifest.
     #[arg(long, value_name = "FILE")]
     config: Option<std::path::PathBuf>,
     /// iceoryx2 prefix; must match the daemon's.
@@ -78,7 +87,8 @@ fn main() -> ExitCode {
 #[allow(clippy::large_enum_variant)]
 enum Client {
     Iceoryx2(ControllerClient),
-    Can(rotorhil_socketcan::ControllerCan, f64),
+    /// CAN, with the rig's manifest (CAN has no manifest service).
+    Can(rotorhil_socketcan::ControllerCan, Manifest),
 }
 
 impl Client {
@@ -103,22 +113,34 @@ impl Client {
         let spec = rotorhil_socketcan::CanSpec::parse(spec)
             .with_context(|| format!("--transport {transport}"))?;
         let (iface, layout) = (spec.iface.as_str(), spec.layout);
-        let s = &rig.spec.sensors.amb;
-        let lsb_m = 2.0 * s.adc_range_m / 2f64.powi(s.adc_bits as i32);
         let mut can = rotorhil_socketcan::ControllerCan::open(iface, layout)
             .context("opening the CAN interface")?;
         can.set_wait_mode(wait);
-        Ok(Client::Can(can, lsb_m))
+        Ok(Client::Can(can, rotorhil_plant::manifest::manifest(rig)))
     }
 
-    fn next_frame(
-        &mut self,
-        timeout: Duration,
-    ) -> anyhow::Result<Option<rotorhil_iceoryx2::SensorFrame>> {
+    /// The run's manifest (over iceoryx2 the daemon's, waited for up to `timeout`).
+    fn manifest(&mut self, timeout: Duration) -> anyhow::Result<Manifest> {
+        match self {
+            Client::Iceoryx2(c) => Ok(*c.manifest(timeout)?),
+            Client::Can(_, m) => Ok(*m),
+        }
+    }
+
+    /// The manifest changed (a daemon restarted with another rig), once.
+    fn take_manifest_changed(&mut self) -> bool {
+        match self {
+            Client::Iceoryx2(c) => c.take_manifest_changed(),
+            Client::Can(..) => false,
+        }
+    }
+
+    fn next_frame(&mut self, timeout: Duration) -> anyhow::Result<Option<SensorFrame>> {
         match self {
             Client::Iceoryx2(c) => Ok(c.next_frame(timeout)?),
-            Client::Can(c, lsb) => {
-                let f = c.next_frame(timeout, *lsb);
+            Client::Can(c, m) => {
+                let lsb = m.sensors().first().map_or(0.0, |s| s.metres_per_code);
+                let f = c.next_frame(timeout, lsb);
                 if f.is_none() {
                     if let Some(h) = c.layout_mismatch {
                         bail!(
@@ -128,15 +150,16 @@ impl Client {
                         );
                     }
                 }
-                Ok(f)
+                Ok(f.map(|f| rotorhil_socketcan::frame_v2_of_v1(&f, m)))
             }
         }
     }
 
-    fn send(&mut self, step: u64, x: f64, y: f64) -> anyhow::Result<()> {
+    fn send(&mut self, step: u64, currents_a: &[f64]) -> anyhow::Result<()> {
         match self {
-            Client::Iceoryx2(c) => Ok(c.send(step, x, y)?),
+            Client::Iceoryx2(c) => Ok(c.send(step, currents_a)?),
             Client::Can(c, _) => {
+                let (x, y) = (currents_a[0], currents_a.get(1).copied().unwrap_or(0.0));
                 if !c.send(step, x, y) {
                     bail!("the CAN write of the answer to step {step} failed");
                 }
@@ -146,17 +169,19 @@ impl Client {
     }
 
     /// The samples a packed CAN frame carried before its newest one (the frame holds the
-    /// newest), as displacements; empty on other layouts.
-    fn earlier_samples(&self, out: &mut Vec<(f64, f64)>) {
+    /// newest), as displacements of every sensor channel; empty on other layouts.
+    fn earlier_samples(&self, out: &mut Vec<Vec<f64>>) {
         out.clear();
-        if let Client::Can(c, lsb) = self {
+        if let Client::Can(c, m) = self {
             let s = c.packed_samples();
             if let Some((_, earlier)) = s.split_last() {
                 out.extend(earlier.iter().map(|p| {
-                    (
-                        f64::from(p.amb_x_code) * *lsb,
-                        f64::from(p.amb_y_code) * *lsb,
-                    )
+                    let codes = [p.amb_x_code, p.amb_y_code, p.disk_x_code, p.disk_y_code];
+                    m.sensors()
+                        .iter()
+                        .zip(codes)
+                        .map(|(ch, code)| f64::from(code) * ch.metres_per_code)
+                        .collect()
                 }));
             }
         }
@@ -203,14 +228,7 @@ fn frame_timeout(timeout_s: f64) -> anyhow::Result<Duration> {
 fn run(args: &Args) -> anyhow::Result<()> {
     let rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
     let spec = ControllerSpec::resolve(&args.controller).context("loading the controller")?;
-    let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
-    let max_current = rig.spec.amplifier.current_limit_a - rig.spec.amb.bias_current_a;
     let timeout = frame_timeout(args.timeout_s)?;
-    let new_controller = || {
-        rotorhil_rt::controller_bridge::reference_controller(&spec, step_s, max_current)
-            .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))
-    };
-    let mut controller = new_controller()?;
     let endpoint = Endpoint {
         rig: rig.spec.rig.name.clone(),
         prefix: args.iceoryx2_prefix.clone(),
@@ -223,6 +241,16 @@ fn run(args: &Args) -> anyhow::Result<()> {
         args.transport,
         args.wait_mode()
     );
+    let mut manifest = client.manifest(timeout)?;
+    let (x, y) = (
+        axis_design(&spec.x, spec.total_gain),
+        axis_design(&spec.y, spec.total_gain),
+    );
+    let new_controller = |m: &Manifest| {
+        AxesController::new(&x, &y, m)
+            .map_err(|e| anyhow::anyhow!("controller {} on rig {}: {e}", spec.name, m.rig_name()))
+    };
+    let mut controller = new_controller(&manifest)?;
     let (mut frames, mut gaps): (u64, u64) = (0, 0);
     let mut earlier = Vec::with_capacity(8);
     let mut order = AnswerTracker::new();
@@ -239,7 +267,17 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 "rotorhil-ctrl: a new run started (CAN HELLO); the controller's state is reset"
             );
             order = AnswerTracker::new();
-            controller = new_controller()?;
+            controller = new_controller(&manifest)?;
+        }
+        if client.take_manifest_changed() {
+            manifest = client.manifest(timeout)?;
+            eprintln!(
+                "rotorhil-ctrl: a new manifest ({:08x}, rig {}, {} axes): the controller is rebuilt",
+                manifest.id,
+                manifest.rig_name(),
+                manifest.axis_count
+            );
+            controller = new_controller(&manifest)?;
         }
         let last = order.last_answered();
         match order.classify(&frame) {
@@ -251,7 +289,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                     "rotorhil-ctrl: a new run (id {:08x}, was {previous_run_id:08x}) starts at step {}: the controller's state is reset",
                     frame.run_id, frame.step
                 );
-                controller = new_controller()?;
+                controller = new_controller(&manifest)?;
             }
             FrameKind::Answer => {
                 if let Some(l) = last {
@@ -265,15 +303,17 @@ fn run(args: &Args) -> anyhow::Result<()> {
         frames += 1;
         // A packed frame: the controller filters every sample, and answers the newest.
         client.earlier_samples(&mut earlier);
-        for &(x, y) in &earlier {
-            controller.step(x, y);
+        for sample in &earlier {
+            controller.step(sample);
         }
-        let (ix, iy) = controller.step(frame.amb_x_m, frame.amb_y_m);
-        client.send(frame.step, ix, iy)?;
+        let currents = controller.step(frame.sensors_m());
+        client.send(frame.step, currents)?;
     }
     eprintln!(
-        "rotorhil-ctrl: controller {} answered {frames} frames ({gaps} gaps, {} skipped behind real time, {} of a wrong version, {} rejected inputs); protocol v{}",
+        "rotorhil-ctrl: controller {} on {} axes of rig {} answered {frames} frames ({gaps} gaps, {} skipped behind real time, {} of a wrong version, {} rejected inputs); protocol v{}",
         spec.name,
+        manifest.axis_count,
+        manifest.rig_name(),
         client.skipped(),
         client.wrong_version(),
         controller.rejected_inputs(),

@@ -249,20 +249,24 @@ fn garbage_on_the_wire_is_rejected_and_counted() {
             _ => {}
         }
         // Per frame: one of each kind of garbage, then the answer.
-        let mut wrong = CommandFrame::new(f.step, 0.0, 0.0, 0);
+        let mut wrong = CommandFrame::new(f.step, &[0.0, 0.0], 0);
         wrong.version = 99;
         client.send_frame(wrong).expect("send");
-        client.send(f.step + 3, 0.0, 0.0).expect("send"); // future
+        // One current for a rig of two axes.
+        client
+            .send_frame(CommandFrame::new(f.step, &[0.0], 0))
+            .expect("send");
+        client.send(f.step + 3, &[0.0, 0.0]).expect("send"); // future
         if f.step >= 5 {
-            client.send(f.step - 5, 0.0, 0.0).expect("send"); // stale
+            client.send(f.step - 5, &[0.0, 0.0]).expect("send"); // stale
         }
         // NaN first on odd steps: rejected, and it does not answer the step, so the valid
         // answer after it is taken (not stale); then a second valid answer, a duplicate.
         if f.step % 2 == 1 {
-            client.send(f.step, f64::NAN, 0.0).expect("send");
+            client.send(f.step, &[f64::NAN, 0.0]).expect("send");
         }
-        client.send(f.step, 0.0, 0.0).expect("send");
-        client.send(f.step, 0.1, 0.0).expect("send");
+        client.send(f.step, &[0.0, 0.0]).expect("send");
+        client.send(f.step, &[0.1, 0.0]).expect("send");
         answered += 1;
         // Do not overrun the daemon's small command buffer.
         std::thread::sleep(Duration::from_micros(200));
@@ -279,6 +283,21 @@ fn garbage_on_the_wire_is_rejected_and_counted() {
         near(n(&s["transport"]["wrong_version"]), 600),
         "{}",
         s["transport"]
+    );
+    assert!(
+        near(n(&s["transport"]["wrong_axis_count"]), 600),
+        "{}",
+        s["transport"]
+    );
+    assert_eq!(
+        s["rejected_commands"]["axis_count"], s["transport"]["wrong_axis_count"],
+        "{}",
+        s["rejected_commands"]
+    );
+    assert_eq!(
+        s["rejected_commands"]["protocol_version"], s["transport"]["wrong_version"],
+        "{}",
+        s["rejected_commands"]
     );
     assert!(
         near(n(&s["rejected_commands"]["future_step"]), 600),
@@ -402,5 +421,65 @@ fn a_daemon_killed_with_sigkill_leaves_nothing_in_the_way_of_the_next() {
     );
     assert!(c2.wait_with_output().expect("ctrl").status.success());
     assert_eq!(summary(&dir)["steps"], 2000);
+    std::fs::remove_dir_all(dir).ok();
+}
+
+/// `rotorhil-v1-probe`: a client of protocol version 1.
+fn v1_probe(prefix: &str, send: bool) -> std::process::Output {
+    let mut c = Command::new(ctrl_bin().with_file_name("rotorhil-v1-probe"));
+    c.args(["--iceoryx2-prefix", prefix]);
+    if send {
+        c.arg("--send");
+    }
+    c.output().expect("rotorhil-v1-probe runs")
+}
+
+#[test]
+fn a_version_1_client_is_refused_clearly_and_counted_and_the_run_is_untouched() {
+    let _serial = serial();
+    let internal = internal_digest("2000");
+    let dir = scratch("v1");
+    let p = prefix("v1");
+    let mut d = daemon(
+        &[
+            "--mode",
+            "lockstep",
+            "--controller",
+            "external",
+            "--steps",
+            "2000",
+        ],
+        &p,
+        &dir,
+    );
+    // While the daemon waits for its (version-2) controller: one version-1 client that answers
+    // the first frame it gets, one that only listens. Both get the refusal (the first twice: to
+    // its arrival and to its command).
+    for send in [true, false] {
+        let out = v1_probe(&p, send);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "send {send}: {err}");
+        assert!(
+            err.contains("protocol version 2, this client speaks 1"),
+            "send {send}: {err}"
+        );
+    }
+    let c = ctrl(&p);
+    assert!(d.wait().expect("daemon exits").success());
+    let out = c.wait_with_output().expect("ctrl exits");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&dir);
+    assert_eq!(s["sensor_digest"].as_str(), Some(internal.as_str()));
+    assert_eq!(s["transport"]["v1_commands"], 1, "{}", s["transport"]);
+    assert!(
+        s["transport"]["v1_refusals"].as_u64().expect("count") >= 3,
+        "{}",
+        s["transport"]
+    );
+    assert_eq!(s["rejected_commands"]["protocol_version"], 1);
     std::fs::remove_dir_all(dir).ok();
 }

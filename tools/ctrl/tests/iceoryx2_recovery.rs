@@ -65,10 +65,12 @@ fn client(prefix: &str) -> ControllerClient {
     .expect("client")
 }
 
-/// Controller B of the built-in rig, as `rotorhil-ctrl` runs it.
-fn controller_b() -> rotorhil_controller::Controller {
+/// Controller B on the axes of the daemon's manifest, as `rotorhil-ctrl` runs it.
+fn controller_b(c: &mut ControllerClient) -> rotorhil_controller::AxesController {
     let spec = ControllerSpec::resolve("B").expect("B");
-    rotorhil_rt::controller_bridge::reference_controller(&spec, 50e-6, 2.5).expect("B")
+    let design = |a| rotorhil_rt::controller_bridge::axis_design(a, spec.total_gain);
+    let m = *c.manifest(Duration::from_secs(30)).expect("the manifest");
+    rotorhil_controller::AxesController::new(&design(&spec.x), &design(&spec.y), &m).expect("B")
 }
 
 /// Answers frames with controller B until the final frame; `quirk` sees each fresh step first
@@ -77,7 +79,7 @@ fn answer_all(
     c: &mut ControllerClient,
     mut quirk: impl FnMut(&mut ControllerClient, u64) -> bool,
 ) -> Vec<u64> {
-    let mut controller = controller_b();
+    let mut controller = controller_b(c);
     let mut order = AnswerTracker::new();
     let mut answered = Vec::new();
     loop {
@@ -90,9 +92,9 @@ fn answer_all(
             FrameKind::Repeat => continue,
             FrameKind::NewRun { .. } | FrameKind::Answer => {}
         }
-        let (x, y) = controller.step(f.amb_x_m, f.amb_y_m);
+        let currents = controller.step(f.sensors_m()).to_vec();
         if !quirk(c, f.step) {
-            c.send(f.step, x, y).expect("send");
+            c.send(f.step, &currents).expect("send");
         }
         answered.push(f.step);
     }
@@ -112,7 +114,7 @@ fn wait_for_step(prefix: &str, step: u64) {
         .create::<ipc::Service>()
         .expect("node");
     let service = node
-        .service_builder(&ServiceName::new("rotorhil/rk4/sensors").expect("name"))
+        .service_builder(&ServiceName::new("rotorhil/rk4/v2/sensors").expect("name"))
         .publish_subscribe::<rotorhil_iceoryx2::SensorFrame>()
         .enable_safe_overflow(true)
         .subscriber_max_buffer_size(16)
@@ -146,7 +148,7 @@ fn one_future_step_answer_does_not_cause_a_run_of_late_steps() {
     // At step 5000 the controller answers the next step instead (a bug, once).
     answer_all(&mut c, |c, step| {
         if step == 5000 {
-            c.send(step + 1, 0.0, 0.0).expect("send");
+            c.send(step + 1, &[0.0, 0.0]).expect("send");
             return true;
         }
         false

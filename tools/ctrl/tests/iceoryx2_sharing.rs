@@ -136,7 +136,7 @@ fn extra_command_publishers_on_a_service_that_allows_them_are_counted() {
         .create::<ipc::Service>()
         .expect("node");
     let _service = node
-        .service_builder(&ServiceName::new("rotorhil/rk4/commands").expect("name"))
+        .service_builder(&ServiceName::new("rotorhil/rk4/v2/commands").expect("name"))
         .publish_subscribe::<CommandFrame>()
         .enable_safe_overflow(true)
         .subscriber_max_buffer_size(16)
@@ -167,7 +167,7 @@ fn extra_command_publishers_on_a_service_that_allows_them_are_counted() {
                     FrameKind::Repeat => continue,
                     _ => {}
                 }
-                c.send(f.step, x, 0.0).expect("send");
+                c.send(f.step, &[x, 0.0]).expect("send");
                 answered += 1;
             }
         })

@@ -111,7 +111,7 @@ pub fn pong(prefix: &str, wait: WaitMode) -> anyhow::Result<()> {
         while let Some(s) = iox!(ping.receive()) {
             got = true;
             let f = *s;
-            iox!(pong.send_copy(CommandFrame::new(f.step, 0.0, 0.0, 0)));
+            iox!(pong.send_copy(CommandFrame::new(f.step, &[0.0, 0.0], 0)));
             let _ = pong_ready.notify();
         }
         if got {

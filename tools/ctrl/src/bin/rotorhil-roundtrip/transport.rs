@@ -68,7 +68,8 @@ pub fn round_trip(iterations: u64, wait: WaitMode, pin: Option<Pin>) -> anyhow::
         rig: "rk4".into(),
         prefix: p.clone(),
     };
-    let mut transport = DaemonTransport::open(&endpoint, wait, Duration::from_secs(1))?;
+    let manifest = rotorhil_plant::manifest::manifest(&rotorhil_plant::rig::Rig::builtin()?);
+    let mut transport = DaemonTransport::open(&endpoint, &manifest, wait, Duration::from_secs(1))?;
     let ctrl = std::env::current_exe()?.with_file_name("rotorhil-ctrl");
     let mut cmd = Command::new(&ctrl);
     cmd.args([
