@@ -1,12 +1,15 @@
 #!/usr/bin/env python3
-"""An example controller for ``rotorhild``: a discrete PD on the AMB sensor, in Python.
+"""An example controller for ``rotorhild``: a discrete PD per AMB axis, in Python.
 
-Per axis, at every sensor frame k with the AMB displacement x_k (m):
+It reads the daemon's manifest and drives every current axis it lists from that axis's own
+position sensor (decentralised): no channel layout is assumed, so it runs any rig. The step and
+each axis's current limit come from the manifest too. Per axis, at every sensor frame k with the
+axis sensor's displacement x_k (m):
 
     v_k = (x_k - x_{k-1}) / T                  backward difference, T = the rig's step
     d_k = d_{k-1} + a (v_k - d_{k-1})          first-order low-pass, a = T / (T + 1/(2π f_d))
     I_k = clip(-(K_P x_k + K_D d_k + S_k), ±I_max)   the control current answering frame k
-    S_{k+1} = S_k + K_I x_k T                  y only, and only while I_k is not clipped
+    S_{k+1} = S_k + K_I x_k T                  vertical (y-like) axes only, while I_k is not clipped
 
 with the sign convention of the daemon's own controllers (``config/controller-b.toml``: the
 current command is −G times the displacement, negative feedback). The default gains are the
@@ -175,16 +178,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="corner of the low-pass on the derivative (Hz; 0: none; default %(default)s)",
     )
     p.add_argument(
-        "--step-ns",
-        type=int,
-        default=50_000,
-        help="the rig's step, rig.time_step_ns (ns; default %(default)s)",
-    )
-    p.add_argument(
-        "--max-current-a",
+        "--manifest-timeout",
         type=float,
-        default=2.5,
-        help="control-current limit, amplifier limit - bias (A; default %(default)s)",
+        default=10.0,
+        help="how long to wait for the daemon's manifest (s; default %(default)s)",
     )
     p.add_argument(
         "--steps",
@@ -210,41 +207,20 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+def axes_of(manifest: rh.Manifest) -> list[tuple[int, float, float]]:
+    """(position sensor, integral gain factor, current limit) of every manifest axis: the
+    weight acts along y, so an axis nearer y (|sin| > |cos| of its angle) gets the integral."""
+    out = []
+    for i, a in enumerate(manifest.axes()):
+        if a.sensor == rh.NO_INDEX or a.sensor >= manifest.sensor_count:
+            raise ValueError(f"the manifest's axis {i} ({a.name}) has no position sensor")
+        vertical = abs(math.sin(a.angle_rad)) > abs(math.cos(a.angle_rad))
+        out.append((a.sensor, 1.0 if vertical else 0.0, a.current_limit_a))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    step_s = args.step_ns * 1e-9
-
-    def new_pd():
-        return pd_pair(
-            args.kp_a_per_m,
-            args.kd_a_s_per_m,
-            step_s,
-            args.rate_lowpass_hz,
-            args.max_current_a,
-            0.0,
-            args.ki_y_a_per_m_s,
-        )
-
-    pd = new_pd()
-    peak = 0.0
-
-    def reset() -> None:
-        # A new run (the daemon restarted): the filter and the integral start over.
-        nonlocal pd
-        pd = new_pd()
-
-    def control(frame: rh.SensorFrame) -> tuple[float, float]:
-        nonlocal peak
-        x = frame.amb_x_m
-        y = frame.amb_y_m
-        # peak = max(peak, |x|, |y|), without the call.
-        a = abs(x)
-        if a > peak:
-            peak = a
-        a = abs(y)
-        if a > peak:
-            peak = a
-        return pd(x, y)
 
     try:
         client = rh.ControllerClient(
@@ -262,18 +238,75 @@ def main(argv: list[str] | None = None) -> int:
             f"pd_controller: ready on rotorhil/{args.rig} (prefix {args.prefix}, wait {client.wait})",
             file=sys.stderr,
         )
+        try:
+            manifest = client.manifest(args.manifest_timeout)
+        except rh.ClientError as e:
+            print(f"pd_controller: error: {e}", file=sys.stderr)
+            return 1
+        if manifest is None:
+            print(f"pd_controller: error: no manifest for {args.manifest_timeout} s", file=sys.stderr)
+            return 1
+        try:
+            axes = axes_of(manifest)
+        except ValueError as e:
+            print(f"pd_controller: error: {e}", file=sys.stderr)
+            return 1
+        step_s = manifest.step_ns * 1e-9
+        print(
+            f"pd_controller: rig {manifest.rig_name}: "
+            + ", ".join(f"{a.name} from {manifest.sensor_table[a.sensor].name}" for a in manifest.axes()),
+            file=sys.stderr,
+        )
+
+        def new_pds():
+            return [
+                PdAxis(
+                    args.kp_a_per_m,
+                    args.kd_a_s_per_m,
+                    step_s,
+                    args.rate_lowpass_hz,
+                    limit,
+                    ki_factor * args.ki_y_a_per_m_s,
+                )
+                for _, ki_factor, limit in axes
+            ]
+
+        pds = new_pds()
+        sensors = [s for s, _, _ in axes]
+        peak = 0.0
+
+        def reset() -> None:
+            # A new run (the daemon restarted): the filters and the integrals start over.
+            nonlocal pds
+            pds = new_pds()
+
+        def control(frame: rh.SensorFrame) -> list[float]:
+            nonlocal peak
+            m = frame.sensor_m
+            out = []
+            for s, pd in zip(sensors, pds):
+                x = m[s]
+                a = abs(x)
+                if a > peak:
+                    peak = a
+                out.append(pd.step(x))
+            return out
+
         start = time.monotonic()
         try:
             stats = rh.run_controller(client, control, args.timeout, args.steps, reset)
         except KeyboardInterrupt:
             print("pd_controller: interrupted", file=sys.stderr)
             return 130
+        except rh.ClientError as e:
+            print(f"pd_controller: error: {e}", file=sys.stderr)
+            return 1
         wall = time.monotonic() - start
     print(
         f"pd_controller: answered {stats.frames} frames ({stats.gaps} gaps, "
         f"{client.wrong_version} of a wrong version, {client.skipped} skipped behind real time, "
         f"{stats.new_runs} new runs, {stats.in_contact} in touchdown contact) "
-        f"in {wall:.2f} s; peak AMB displacement {peak * 1e6:.1f} um; "
+        f"in {wall:.2f} s; peak axis-sensor displacement {peak * 1e6:.1f} um; "
         f"final frame {'seen' if stats.final else 'not seen'}; protocol v{rh.PROTOCOL_VERSION}",
         file=sys.stderr,
     )

@@ -1,17 +1,21 @@
-"""A Python controller client for ``rotorhild`` over iceoryx2 (see ``docs/protocol.md``).
+"""A Python controller client for ``rotorhild`` over iceoryx2, protocol version 2 (see
+``docs/protocol.md``).
 
-The daemon publishes one :class:`SensorFrame` per plant step on ``rotorhil/<rig>/sensors`` and
-notifies ``rotorhil/<rig>/sensors-ready``; a controller answers every frame with one
-:class:`CommandFrame` on ``rotorhil/<rig>/commands`` (``answers_step`` = the frame's ``step``)
-and notifies ``rotorhil/<rig>/commands-ready``. This module is the Python counterpart of the
-Rust ``rotorhil_iceoryx2::ControllerClient``:
+The daemon publishes its rig's :class:`Manifest` once on ``rotorhil/<rig>/v2/manifest``
+(history 1), then one :class:`SensorFrame` per plant step on ``rotorhil/<rig>/v2/sensors`` and
+notifies ``rotorhil/<rig>/v2/sensors-ready``; a controller answers every frame with one
+:class:`CommandFrame` on ``rotorhil/<rig>/v2/commands`` (``answers_step`` = the frame's
+``step``, one current per manifest axis) and notifies ``rotorhil/<rig>/v2/commands-ready``. This
+module is the Python counterpart of the Rust ``rotorhil_iceoryx2::ControllerClient``:
 
-- the two frames as ``ctypes.Structure`` types whose layout is the Rust ``#[repr(C)]`` layout
-  of ``plugins/protocol/src/lib.rs`` and whose ``type_name()`` is the Rust ``#[type_name]``
-  (iceoryx2 refuses to connect ports whose payload type names, sizes or alignments differ);
-- :class:`ControllerClient`, which opens the four services with the daemon's settings, waits
-  for the next frame by a wait mode (:func:`parse_wait`: ``block`` on the event listener,
-  ``spin`` polling, or ``hybrid``, spin then block, the default), and sends commands;
+- the frames and the manifest as ``ctypes.Structure`` types whose layout is the Rust
+  ``#[repr(C)]`` layout of ``plugins/protocol/src/v2.rs`` and whose ``type_name()`` is the
+  Rust ``#[type_name]`` (iceoryx2 refuses to connect ports whose payload type names, sizes or
+  alignments differ);
+- :class:`ControllerClient`, which opens the services with the daemon's settings, reads the
+  manifest (:meth:`ControllerClient.manifest`), waits for the next frame by a wait mode
+  (:func:`parse_wait`: ``block`` on the event listener, ``spin`` polling, or ``hybrid``, spin
+  then block, the default), checks each frame's version and manifest id, and sends commands;
 - :func:`run_controller`, the loop every controller needs: answer each frame once, in step
   order, and stop on the daemon's ``STATUS_FINAL`` frame.
 
@@ -21,10 +25,14 @@ It needs the iceoryx2 wheel of exactly the daemon's version, ``pip install iceor
     import rotorhil_client as rh
 
     with rh.ControllerClient(rig="rk4", prefix="rotorhil") as client:
-        stats = rh.run_controller(client, lambda f: (-7000.0 * f.amb_x_m, -7000.0 * f.amb_y_m))
+        m = client.manifest()
+        sensor_of = [a.sensor for a in m.axes()]  # each axis's position sensor
+        stats = rh.run_controller(
+            client, lambda f: [-7000.0 * f.sensor_m[s] for s in sensor_of]
+        )
 
 Units are SI (m, A, rad/s, ns); the currents are the AMB's *control* currents I_c (the coils
-carry I_b ± I_c), limited to ±(amplifier limit − bias) = ±2.5 A on the built-in rig.
+carry I_b ± I_c), limited to ±``AxisChannel.current_limit_a`` (the manifest's).
 """
 
 from __future__ import annotations
@@ -35,15 +43,22 @@ import os
 import struct
 import sys
 import time
-from typing import Callable, Optional, Tuple
+from typing import Sequence, Callable, Optional, Tuple
 
 import iceoryx2 as iox2
 
 #: The iceoryx2 version the daemon is built with (``iceoryx2 = "=0.10.0"``).
 ICEORYX2_VERSION = "0.10.0"
 
-#: Version of both frames; frames of another version are dropped (and counted).
-PROTOCOL_VERSION = 1
+#: Version of the frames and the manifest; a frame of another version raises
+#: :class:`ProtocolVersionError` ("protocol version N, this client speaks 2").
+PROTOCOL_VERSION = 2
+#: Sensor channels and current axes a frame can carry; bytes of a name.
+MAX_SENSORS = 16
+MAX_AXES = 8
+NAME_LEN = 24
+#: ``SensorChannel.axis`` / ``AxisChannel.sensor``: no link.
+NO_INDEX = 0xFF
 
 #: ``SensorFrame.status`` bit: the AMB is powered (bias and control current).
 STATUS_AMB_ENABLED = 1 << 0
@@ -68,7 +83,10 @@ DEFAULT_RIG = "rk4"
 
 
 class SensorFrame(ctypes.Structure):
-    """What the daemon publishes at every step (112 bytes, ``rotorhil::SensorFrame::v1``)."""
+    """What the daemon publishes at every step (312 bytes, ``rotorhil::SensorFrame::v2``):
+    ``sensor_count`` entries of ``sensor_m``/``sensor_code`` and ``axis_count`` of
+    ``coil_current_a`` are in use, in the order of the :class:`Manifest` whose id is
+    ``manifest_id``."""
 
     _fields_ = [
         ("version", ctypes.c_uint16),
@@ -77,24 +95,25 @@ class SensorFrame(ctypes.Structure):
         ("step", ctypes.c_uint64),
         ("sim_time_ns", ctypes.c_uint64),
         ("publish_monotonic_ns", ctypes.c_uint64),
-        ("amb_x_m", ctypes.c_double),
-        ("amb_y_m", ctypes.c_double),
-        ("disk_x_m", ctypes.c_double),
-        ("disk_y_m", ctypes.c_double),
-        ("amb_x_code", ctypes.c_int32),
-        ("amb_y_code", ctypes.c_int32),
-        ("disk_x_code", ctypes.c_int32),
-        ("disk_y_code", ctypes.c_int32),
-        ("coil_current_x_a", ctypes.c_double),
-        ("coil_current_y_a", ctypes.c_double),
+        ("sensor_count", ctypes.c_uint8),
+        ("axis_count", ctypes.c_uint8),
+        ("reserved", ctypes.c_uint16),
+        ("manifest_id", ctypes.c_uint32),
         ("speed_rad_per_s", ctypes.c_double),
         ("rotor_angle_rad", ctypes.c_double),
+        ("sensor_m", ctypes.c_double * MAX_SENSORS),
+        ("sensor_code", ctypes.c_int32 * MAX_SENSORS),
+        ("coil_current_a", ctypes.c_double * MAX_AXES),
     ]
 
     @staticmethod
     def type_name() -> str:
         """The iceoryx2 payload type name; must equal the Rust ``#[type_name]``."""
-        return "rotorhil::SensorFrame::v1"
+        return "rotorhil::SensorFrame::v2"
+
+    def sensors_m(self) -> list:
+        """The displacements in use (m), manifest order."""
+        return list(self.sensor_m[: min(self.sensor_count, MAX_SENSORS)])
 
     def __repr__(self) -> str:
         fields = ", ".join(f"{name}={getattr(self, name)!r}" for name, _ in self._fields_)
@@ -102,59 +121,144 @@ class SensorFrame(ctypes.Structure):
 
 
 class CommandFrame(ctypes.Structure):
-    """What a controller sends back (40 bytes, ``rotorhil::CommandFrame::v1``)."""
+    """What a controller sends back (88 bytes, ``rotorhil::CommandFrame::v2``)."""
 
     _fields_ = [
         ("version", ctypes.c_uint16),
-        ("reserved", ctypes.c_uint16 * 3),
+        ("axis_count", ctypes.c_uint8),  # must equal the manifest's
+        ("reserved", ctypes.c_uint8 * 5),
         ("answers_step", ctypes.c_uint64),
         ("send_monotonic_ns", ctypes.c_uint64),
-        ("current_x_a", ctypes.c_double),
-        ("current_y_a", ctypes.c_double),
+        ("current_a", ctypes.c_double * MAX_AXES),
     ]
 
     @staticmethod
     def type_name() -> str:
         """The iceoryx2 payload type name; must equal the Rust ``#[type_name]``."""
-        return "rotorhil::CommandFrame::v1"
+        return "rotorhil::CommandFrame::v2"
 
     @classmethod
     def new(
         cls,
         answers_step: int,
-        current_x_a: float,
-        current_y_a: float,
+        currents_a: Sequence[float],
         send_monotonic_ns: Optional[int] = None,
     ) -> "CommandFrame":
-        """A command of this protocol version, stamped with ``CLOCK_MONOTONIC`` by default."""
+        """A command of this protocol version for the axes in ``currents_a`` (at most
+        ``MAX_AXES``), stamped with ``CLOCK_MONOTONIC`` by default."""
         if send_monotonic_ns is None:
             send_monotonic_ns = time.monotonic_ns()
+        if len(currents_a) > MAX_AXES:
+            raise ValueError(f"{len(currents_a)} currents: a frame carries at most {MAX_AXES}")
+        padded = list(currents_a) + [0.0] * (MAX_AXES - len(currents_a))
         return cls(
             version=PROTOCOL_VERSION,
+            axis_count=len(currents_a),
             answers_step=answers_step,
             send_monotonic_ns=send_monotonic_ns,
-            current_x_a=current_x_a,
-            current_y_a=current_y_a,
+            current_a=(ctypes.c_double * MAX_AXES)(*padded),
         )
 
 
+class SensorChannel(ctypes.Structure):
+    """One sensor channel of the manifest (64 bytes)."""
+
+    _fields_ = [
+        ("name_bytes", ctypes.c_char * NAME_LEN),
+        ("station", ctypes.c_uint16),
+        ("kind", ctypes.c_uint8),
+        ("adc_bits", ctypes.c_uint8),
+        ("axis", ctypes.c_uint8),  # the axis it is the position sensor of, or NO_INDEX
+        ("reserved", ctypes.c_uint8 * 11),
+        ("angle_rad", ctypes.c_double),
+        ("metres_per_code", ctypes.c_double),
+        ("range_m", ctypes.c_double),
+    ]
+
+    @property
+    def name(self) -> str:
+        return self.name_bytes.decode("utf-8", "replace")
+
+
+class AxisChannel(ctypes.Structure):
+    """One current axis of the manifest (48 bytes)."""
+
+    _fields_ = [
+        ("name_bytes", ctypes.c_char * NAME_LEN),
+        ("station", ctypes.c_uint16),
+        ("kind", ctypes.c_uint8),
+        ("bearing", ctypes.c_uint8),
+        ("sensor", ctypes.c_uint8),  # its position sensor, or NO_INDEX
+        ("reserved", ctypes.c_uint8 * 3),
+        ("angle_rad", ctypes.c_double),
+        ("current_limit_a", ctypes.c_double),  # the largest |current| the daemon accepts
+    ]
+
+    @property
+    def name(self) -> str:
+        return self.name_bytes.decode("utf-8", "replace")
+
+
+class Manifest(ctypes.Structure):
+    """What the channels of a run's frames are (1 448 bytes, ``rotorhil::Manifest::v2``),
+    published by the daemon once per run on ``rotorhil/<rig>/v2/manifest``."""
+
+    _fields_ = [
+        ("version", ctypes.c_uint16),
+        ("sensor_count", ctypes.c_uint8),
+        ("axis_count", ctypes.c_uint8),
+        ("id", ctypes.c_uint32),
+        ("step_ns", ctypes.c_uint64),
+        ("rig_name_bytes", ctypes.c_char * NAME_LEN),
+        ("sensor_table", SensorChannel * MAX_SENSORS),
+        ("axis_table", AxisChannel * MAX_AXES),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 payload type name; must equal the Rust ``#[type_name]``."""
+        return "rotorhil::Manifest::v2"
+
+    @property
+    def rig_name(self) -> str:
+        return self.rig_name_bytes.decode("utf-8", "replace")
+
+    def sensors(self) -> list:
+        """The sensor channels in use."""
+        return list(self.sensor_table[: min(self.sensor_count, MAX_SENSORS)])
+
+    def axes(self) -> list:
+        """The current axes in use."""
+        return list(self.axis_table[: min(self.axis_count, MAX_AXES)])
+
+
 def _check_layout() -> None:
-    """The sizes and offsets of the protocol tables (and of the Rust and C types)."""
-    assert ctypes.sizeof(SensorFrame) == 112 and ctypes.alignment(SensorFrame) == 8
-    assert ctypes.sizeof(CommandFrame) == 40 and ctypes.alignment(CommandFrame) == 8
+    """The sizes and offsets of the protocol tables (those of the Rust types and the generated C
+    header, plugins/protocol/include/rotorhil_protocol.h)."""
+    sizes = {SensorFrame: 312, CommandFrame: 88, SensorChannel: 64, AxisChannel: 48, Manifest: 1448}
+    for ty, size in sizes.items():
+        assert ctypes.sizeof(ty) == size and ctypes.alignment(ty) == 8, ty.__name__
     offsets = {
         (SensorFrame, "run_id"): 4,
         (SensorFrame, "step"): 8,
-        (SensorFrame, "amb_x_m"): 32,
-        (SensorFrame, "disk_x_m"): 48,
-        (SensorFrame, "amb_x_code"): 64,
-        (SensorFrame, "coil_current_x_a"): 80,
-        (SensorFrame, "speed_rad_per_s"): 96,
-        (SensorFrame, "rotor_angle_rad"): 104,
+        (SensorFrame, "sensor_count"): 32,
+        (SensorFrame, "manifest_id"): 36,
+        (SensorFrame, "speed_rad_per_s"): 40,
+        (SensorFrame, "sensor_m"): 56,
+        (SensorFrame, "sensor_code"): 184,
+        (SensorFrame, "coil_current_a"): 248,
+        (CommandFrame, "axis_count"): 2,
         (CommandFrame, "answers_step"): 8,
         (CommandFrame, "send_monotonic_ns"): 16,
-        (CommandFrame, "current_x_a"): 24,
-        (CommandFrame, "current_y_a"): 32,
+        (CommandFrame, "current_a"): 24,
+        (SensorChannel, "station"): 24,
+        (SensorChannel, "axis"): 28,
+        (SensorChannel, "angle_rad"): 40,
+        (AxisChannel, "sensor"): 28,
+        (AxisChannel, "angle_rad"): 32,
+        (Manifest, "step_ns"): 8,
+        (Manifest, "sensor_table"): 40,
+        (Manifest, "axis_table"): 40 + 64 * MAX_SENSORS,
     }
     for (ty, field), offset in offsets.items():
         assert getattr(ty, field).offset == offset, (ty.__name__, field)
@@ -163,9 +267,9 @@ def _check_layout() -> None:
 _check_layout()
 
 #: ``CommandFrame`` as ``struct`` packs it (native byte order, no padding: the ``#[repr(C)]``
-#: layout above; the 6 pad bytes are the zeroed ``reserved``): what :meth:`ControllerClient.send`
+#: layout above; the 5 pad bytes are the zeroed ``reserved``): what :meth:`ControllerClient.send`
 #: writes straight into the loaned shared-memory sample, without a ``ctypes`` object per frame.
-_COMMAND_STRUCT = struct.Struct("=H6xQQdd")
+_COMMAND_STRUCT = struct.Struct("=HB5xQQ8d")
 assert _COMMAND_STRUCT.size == ctypes.sizeof(CommandFrame)
 
 #: The ``iceoryx2`` calls of the per-frame path, unbound (the wheel's Python wrappers
@@ -179,6 +283,14 @@ _sample_mut_send = iox2.SampleMut.send
 
 class ClientError(RuntimeError):
     """Opening the services, receiving or sending failed."""
+
+
+class ProtocolVersionError(ClientError):
+    """A frame or manifest of another protocol version: this client cannot read it."""
+
+    def __init__(self, theirs: int) -> None:
+        super().__init__(f"protocol version {theirs}, this client speaks {PROTOCOL_VERSION}")
+        self.theirs = theirs
 
 
 #: The spin budget of ``hybrid`` without a number (ns): ``WaitMode::DEFAULT_SPIN_NS`` of
@@ -292,8 +404,8 @@ def _rust_debug(spec: str) -> str:
 
 
 def service_name(rig: str, leaf: str) -> str:
-    """The service ``rotorhil/<rig>/<leaf>``."""
-    return f"rotorhil/{rig}/{leaf}"
+    """The protocol-2 service ``rotorhil/<rig>/v2/<leaf>``."""
+    return f"rotorhil/{rig}/v2/{leaf}"
 
 
 def make_config(prefix: str) -> "iox2.config.Config":
@@ -337,8 +449,10 @@ class ControllerClient:
         self.prefix = prefix
         #: How :meth:`next_frame` waits (``busy_poll=True``, deprecated, is ``wait="spin"``).
         self.wait = parse_wait("spin" if busy_poll else wait)
-        #: Frames of another protocol version, dropped.
+        #: Frames of another protocol version (the first raises ProtocolVersionError).
         self.wrong_version = 0
+        #: The run's manifest, once read (:meth:`manifest`).
+        self.manifest_read: Optional[Manifest] = None
         #: Real-time frames passed over because a newer one was queued.
         self.skipped = 0
         self._held: Optional[SensorFrame] = None
@@ -359,7 +473,7 @@ class ControllerClient:
         except Exception:  # stale resources of others are best effort, as in Rust
             pass
 
-        def pubsub(leaf: str, payload: type) -> object:
+        def pubsub(leaf: str, payload: type, buffer: int = SUBSCRIBER_BUFFER, history: int = HISTORY) -> object:
             return _open(
                 f"{leaf} service",
                 lambda: self._node.service_builder(
@@ -367,8 +481,8 @@ class ControllerClient:
                 )
                 .publish_subscribe(payload)
                 .enable_safe_overflow(True)
-                .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
-                .history_size(HISTORY)
+                .subscriber_max_buffer_size(buffer)
+                .history_size(history)
                 .max_publishers(1)  # one daemon, one controller (the daemon's setting)
                 .open_or_create(),
             )
@@ -383,6 +497,12 @@ class ControllerClient:
                 .open_or_create(),
             )
 
+        # The manifest: history 1, so a controller that comes later still gets it.
+        self._manifest_service = pubsub("manifest", Manifest, 1, 1)
+        self._manifest_port = _open(
+            "manifest subscriber",
+            lambda: self._manifest_service.subscriber_builder().create(),
+        )
         self._sensor_service = pubsub("sensors", SensorFrame)
         self._command_service = pubsub("commands", CommandFrame)
         self._sensors_ready_service = event("sensors-ready")
@@ -429,7 +549,13 @@ class ControllerClient:
         loan, self._loan, self._loan_buf = self._loan, None, None
         if loan is not None:
             loan.delete()  # the sample loaned for the next command, before its publisher
-        for port in (self._commands_ready, self._sensors_ready, self._commands, self._sensors):
+        for port in (
+            self._commands_ready,
+            self._sensors_ready,
+            self._commands,
+            self._sensors,
+            self._manifest_port,
+        ):
             port.delete()
         self._node = None
 
@@ -439,13 +565,56 @@ class ControllerClient:
         commands = self._command_service.dynamic_config
         return sensors.number_of_publishers >= 1 and commands.number_of_subscribers >= 1
 
-    @staticmethod
-    def _frame_of(sample: object) -> Optional[SensorFrame]:
-        """A copy of a received sample's frame (the sample released at once), ``None`` when it
-        is of another protocol version."""
+    def manifest(self, timeout_s: float = 10.0) -> Optional[Manifest]:
+        """The run's manifest, waiting up to ``timeout_s`` for the daemon to publish it (at
+        once once read); ``None`` when none came. It says what every channel of the frames is:
+        index the frames by it, assume no layout."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self._poll_manifest()
+            if self.manifest_read is not None or time.monotonic() >= deadline:
+                return self.manifest_read
+            time.sleep(0.001)
+
+    def _poll_manifest(self) -> None:
+        """Takes the newest published manifest, if one came."""
+        while True:
+            try:
+                sample = self._manifest_port.receive()
+            except Exception as e:
+                raise ClientError(f"iceoryx2 receive failed: {type(e).__name__}: {e}") from e
+            if sample is None:
+                return
+            m = Manifest.from_buffer_copy(Manifest.from_address(sample.payload_ptr))
+            sample.delete()
+            if m.version != PROTOCOL_VERSION:
+                raise ProtocolVersionError(m.version)
+            self.manifest_read = m
+
+    def _frame_of(self, sample: object) -> Optional[SensorFrame]:
+        """A copy of a received sample's frame (the sample released at once), checked against
+        the protocol version (:class:`ProtocolVersionError`) and the manifest read (a frame of
+        another manifest waits up to 0.2 s for it, else :class:`ClientError`)."""
         frame = _sensor_frame_copy(_sensor_frame_at(sample.payload_ptr))
         sample.delete()
-        return frame if frame.version == PROTOCOL_VERSION else None
+        if frame.version != PROTOCOL_VERSION:
+            self.wrong_version += 1
+            raise ProtocolVersionError(frame.version)
+        m = self.manifest_read
+        if m is None or m.id != frame.manifest_id:
+            deadline = time.monotonic() + 0.2
+            while True:
+                self._poll_manifest()
+                m = self.manifest_read
+                if m is not None and m.id == frame.manifest_id:
+                    break
+                if time.monotonic() >= deadline:
+                    raise ClientError(
+                        f"a sensor frame of manifest {frame.manifest_id:08x}, but the manifest "
+                        f"read is {0 if m is None else m.id:08x} (and no other came)"
+                    )
+                time.sleep(0.001)
+        return frame
 
     def try_frame(self) -> Optional[SensorFrame]:
         """The next received frame of this protocol version, without waiting (a copy, so the
@@ -458,10 +627,7 @@ class ControllerClient:
                 raise ClientError(f"iceoryx2 receive failed: {type(e).__name__}: {e}") from e
             if sample is None:
                 return None
-            frame = self._frame_of(sample)
-            if frame is not None:
-                return frame
-            self.wrong_version += 1
+            return self._frame_of(sample)
 
     def _newest_frame(self, sample: Optional[object] = None) -> Optional[SensorFrame]:
         """The next frame to answer without waiting: lockstep (and final) frames in order, of
@@ -478,9 +644,6 @@ class ControllerClient:
                     return newest
             else:
                 frame, sample = self._frame_of(sample), None
-                if frame is None:
-                    self.wrong_version += 1
-                    continue
             in_order = frame.status & (STATUS_LOCKSTEP | STATUS_FINAL)
             if newest is None:
                 if in_order:
@@ -598,11 +761,19 @@ class ControllerClient:
         ctypes.memmove(buf, ctypes.byref(frame), ctypes.sizeof(CommandFrame))
         self._send_loan(loan)
 
-    def send(self, answers_step: int, current_x_a: float, current_y_a: float) -> None:
-        """Sends the command answering the sensor frame ``answers_step``: the frame of
-        :meth:`CommandFrame.new`, packed straight into the loaned sample (no ``CommandFrame``
-        object). Raises :class:`TypeError` for a step that is no ``u64`` or currents that are
-        no floats."""
+    def send(self, answers_step: int, currents_a: Sequence[float]) -> None:
+        """Sends the command answering the sensor frame ``answers_step``: one current per axis
+        of the manifest, in its order; the frame of :meth:`CommandFrame.new`, packed straight
+        into the loaned sample (no ``CommandFrame`` object). Raises :class:`ValueError` for
+        another number of currents than the manifest's axes (or no manifest read yet), and
+        :class:`TypeError` for a step that is no ``u64`` or currents that are no floats."""
+        m = self.manifest_read
+        n = len(currents_a)
+        if m is None or n != m.axis_count:
+            raise ValueError(
+                f"send: {n} currents, but "
+                + ("no manifest was read yet" if m is None else f"the manifest has {m.axis_count} axes")
+            )
         loan = self._loan
         if loan is None:
             loan, buf = self._take_loan()
@@ -611,7 +782,7 @@ class ControllerClient:
             self._loan = self._loan_buf = None
         try:
             _pack_command(
-                buf, 0, PROTOCOL_VERSION, answers_step, _monotonic_ns(), current_x_a, current_y_a
+                buf, 0, PROTOCOL_VERSION, n, answers_step, _monotonic_ns(), *currents_a, *_ZEROS[n:]
             )
         except struct.error as e:
             self._loan, self._loan_buf = loan, buf  # unsent: kept for the next command
@@ -626,6 +797,8 @@ _sensor_frame_copy = SensorFrame.from_buffer_copy
 _CommandBytes = ctypes.c_char * ctypes.sizeof(CommandFrame)
 _pack_command = _COMMAND_STRUCT.pack_into
 _monotonic_ns = time.monotonic_ns
+#: The unused current entries of a command.
+_ZEROS = (0.0,) * MAX_AXES
 
 
 @dataclasses.dataclass
@@ -652,12 +825,12 @@ class RunStats:
 
 def run_controller(
     client: ControllerClient,
-    step: Callable[[SensorFrame], Tuple[float, float]],
+    step: Callable[[SensorFrame], Sequence[float]],
     timeout_s: float = 10.0,
     max_frames: Optional[int] = None,
     on_new_run: Optional[Callable[[], None]] = None,
 ) -> RunStats:
-    """Answers every sensor frame with ``step(frame) -> (current_x_a, current_y_a)``, once per
+    """Answers every sensor frame with ``step(frame) -> currents_a`` (one per manifest axis), once per
     step in order (a frame whose step was answered already is skipped), until the daemon's
     ``STATUS_FINAL`` frame, ``max_frames`` answers, or no frame for ``timeout_s`` seconds
     (``RunStats.final`` is then ``False``). A frame with another ``run_id`` than before starts
@@ -705,8 +878,7 @@ def run_controller(
             last_step = frame_step
             if status & STATUS_IN_CONTACT:
                 in_contact += 1
-            current_x_a, current_y_a = step(frame)
-            send(frame_step, current_x_a, current_y_a)
+            send(frame_step, step(frame))
             frames += 1
     finally:
         stats.frames, stats.gaps, stats.repeated, stats.final = frames, gaps, repeated, final

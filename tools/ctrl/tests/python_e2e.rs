@@ -109,8 +109,7 @@ fn the_python_pd_controller_levitates_the_rotor_in_lockstep() {
     let controller = Command::new(python())
         .arg(repo_root().join("tools/python-client/pd_controller.py"))
         .args(["--rig", &rig.spec.rig.name, "--prefix", &prefix])
-        .args(["--step-ns", &rig.spec.rig.time_step_ns.to_string()])
-        .args(["--max-current-a", &max_current_a.to_string()])
+        // The step and the current limits come from the daemon's manifest.
         .args(["--timeout", "20"])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -176,7 +175,14 @@ fn the_python_pd_controller_levitates_the_rotor_in_lockstep() {
     let received = n(&t["commands_received"]);
     assert!((STEPS - 1..=STEPS).contains(&received), "{t}");
     let r = &s["rejected_commands"];
-    for kind in ["not_finite", "out_of_range", "future_step", "stale_step"] {
+    for kind in [
+        "not_finite",
+        "out_of_range",
+        "future_step",
+        "stale_step",
+        "axis_count",
+        "protocol_version",
+    ] {
         assert_eq!(n(&r[kind]), 0, "{kind}: {r}");
     }
 
