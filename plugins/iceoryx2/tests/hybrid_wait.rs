@@ -46,6 +46,7 @@ fn a_controller_stalling_past_the_spin_budget_is_waited_for_blocking_and_answers
     };
     let mut daemon = DaemonTransport::open(
         &endpoint,
+        &manifest(),
         WaitMode::Hybrid { spin_ns: 50_000 },
         Duration::from_secs(30),
     )
@@ -68,7 +69,7 @@ fn a_controller_stalling_past_the_spin_budget_is_waited_for_blocking_and_answers
             if k == 1 {
                 std::thread::sleep(STALL);
             }
-            c.send(f.step, 0.1, -0.1).expect("send");
+            c.send(f.step, &[0.1, -0.1]).expect("send");
         }
     });
     assert!(daemon.wait_for_controller(Duration::from_secs(20)));
@@ -109,7 +110,8 @@ fn a_spinning_wait_never_blocks_and_a_blocking_one_always_does() {
             prefix: format!("rhwait{}{tag}", std::process::id()),
         };
         let mut daemon =
-            DaemonTransport::open(&endpoint, mode, Duration::from_secs(30)).expect("daemon end");
+            DaemonTransport::open(&endpoint, &manifest(), mode, Duration::from_secs(30))
+                .expect("daemon end");
         daemon.set_lockstep(true);
         let ep = endpoint.clone();
         let controller = std::thread::spawn(move || {
@@ -126,7 +128,7 @@ fn a_spinning_wait_never_blocks_and_a_blocking_one_always_does() {
                 };
                 // Late enough that every wait outlasts any spin budget it could have had.
                 std::thread::sleep(Duration::from_millis(2));
-                c.send(f.step, 0.0, 0.0).expect("send");
+                c.send(f.step, &[0.0, 0.0]).expect("send");
             }
         });
         assert!(daemon.wait_for_controller(Duration::from_secs(20)));
@@ -139,4 +141,9 @@ fn a_spinning_wait_never_blocks_and_a_blocking_one_always_does() {
         assert_eq!(daemon.counters.waits_blocked, want, "{mode}");
         controller.join().expect("controller thread");
     }
+}
+
+/// The built-in rig's manifest, as the daemon publishes it.
+fn manifest() -> rotorhil_iceoryx2::Manifest {
+    rotorhil_plant::manifest::manifest(&rotorhil_plant::rig::Rig::builtin().expect("rig"))
 }

@@ -855,6 +855,33 @@ fn decode_sensor(
     })
 }
 
+/// A decoded CAN frame (the four channels and two currents CAN carries) as the protocol-2
+/// frame of `manifest`, in its channel order.
+pub fn frame_v2_of_v1(
+    f: &SensorFrame,
+    manifest: &rotorhil_protocol::v2::Manifest,
+) -> rotorhil_protocol::v2::SensorFrame {
+    let mut out = rotorhil_protocol::v2::SensorFrame {
+        status: f.status,
+        run_id: f.run_id,
+        step: f.step,
+        sim_time_ns: f.sim_time_ns,
+        publish_monotonic_ns: f.publish_monotonic_ns,
+        sensor_count: manifest.sensor_count.min(4),
+        axis_count: manifest.axis_count.min(2),
+        manifest_id: manifest.id,
+        speed_rad_per_s: f.speed_rad_per_s,
+        rotor_angle_rad: f.rotor_angle_rad,
+        ..Default::default()
+    };
+    let m = [f.amb_x_m, f.amb_y_m, f.disk_x_m, f.disk_y_m];
+    let c = [f.amb_x_code, f.amb_y_code, f.disk_x_code, f.disk_y_code];
+    out.sensor_m[..4].copy_from_slice(&m);
+    out.sensor_code[..4].copy_from_slice(&c);
+    out.coil_current_a[..2].copy_from_slice(&[f.coil_current_x_a, f.coil_current_y_a]);
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -907,31 +934,4 @@ mod tests {
             "FD at 20 kHz still overloads a 1/5 Mbit/s bus"
         );
     }
-}
-
-/// A decoded CAN frame (the four channels and two currents CAN carries) as the protocol-2
-/// frame of `manifest`, in its channel order.
-pub fn frame_v2_of_v1(
-    f: &SensorFrame,
-    manifest: &rotorhil_protocol::v2::Manifest,
-) -> rotorhil_protocol::v2::SensorFrame {
-    let mut out = rotorhil_protocol::v2::SensorFrame {
-        status: f.status,
-        run_id: f.run_id,
-        step: f.step,
-        sim_time_ns: f.sim_time_ns,
-        publish_monotonic_ns: f.publish_monotonic_ns,
-        sensor_count: manifest.sensor_count.min(4),
-        axis_count: manifest.axis_count.min(2),
-        manifest_id: manifest.id,
-        speed_rad_per_s: f.speed_rad_per_s,
-        rotor_angle_rad: f.rotor_angle_rad,
-        ..Default::default()
-    };
-    let m = [f.amb_x_m, f.amb_y_m, f.disk_x_m, f.disk_y_m];
-    let c = [f.amb_x_code, f.amb_y_code, f.disk_x_code, f.disk_y_code];
-    out.sensor_m[..4].copy_from_slice(&m);
-    out.sensor_code[..4].copy_from_slice(&c);
-    out.coil_current_a[..2].copy_from_slice(&[f.coil_current_x_a, f.coil_current_y_a]);
-    out
 }
