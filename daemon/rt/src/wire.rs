@@ -100,6 +100,12 @@ fn f64_bits_eq(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
+/// The plant's command of a protocol-2 command frame ([`plant_command`] of its currents). The
+/// transports check `axis_count` against the manifest before they call this.
+pub fn command_v2(c: &v2::CommandFrame) -> Command {
+    plant_command(&c.current_a)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
