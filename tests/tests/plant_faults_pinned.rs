@@ -119,9 +119,9 @@ fn no_fault_runs_keep_the_bits_of_before_fault_injection() {
     assert_eq!(legacy, want_legacy);
     // The same runs' digests of the protocol-2 frame.
     let want = [
-        "79651ffdfac847c6fd79fceaaed3f8e6cf71e7d13c6bde6f15f63f078474b92d",
-        "59ee75bbd91c6a1f7bf63e06db7ed1a1f77e62f300ed0be649cb0018589c4261",
-        "49ca5915e1fcb20f7a37399dc631222a440aa93ee94f20b7c6bdb05ec95abf75",
+        "d64917ee2c23f57ba98eb03e4cd30fe83441ac94ee0bb37e4eff4756be3b7901",
+        "f6711062a5bf74be84601a5e69e4fec7cbf7b49aeffce1ec9b4ce675ed54189d",
+        "ecd21753cde09601623b8c1c07b098d2a237d7d04aece88ee530d94d26cad759",
     ];
     let digests: Vec<&str> = got.iter().map(|(d, _, _)| d.as_str()).collect();
     assert_eq!(digests, want);

@@ -25,10 +25,7 @@ impl Source {
     pub fn finish(&mut self, step: u64) {
         match self {
             Source::Internal(_) => {}
-            Source::Iceoryx2(t) => t.publish_final(&SensorFrame {
-                step,
-                ..SensorFrame::default()
-            }),
+            Source::Iceoryx2(t) => t.publish_final(step),
             Source::Can(t) => t.publish_final(step),
         }
     }

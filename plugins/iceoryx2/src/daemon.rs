@@ -329,10 +329,18 @@ impl DaemonTransport {
         }
     }
 
-    /// Tells controllers the run is over (a frame with [`STATUS_FINAL`]), and warns about
-    /// extra command publishers.
-    pub fn publish_final(&mut self, r: &SensorFrame) {
-        self.publish(r, STATUS_FINAL);
+    /// Tells controllers the run is over (a frame with [`STATUS_FINAL`] carrying the run's
+    /// last step count and the manifest's id and counts, every measurement zero), and warns
+    /// about extra command publishers.
+    pub fn publish_final(&mut self, step: u64) {
+        let last = SensorFrame {
+            step,
+            sensor_count: self.manifest.sensor_count,
+            axis_count: self.manifest.axis_count,
+            manifest_id: self.manifest.id,
+            ..SensorFrame::default()
+        };
+        self.publish(&last, STATUS_FINAL);
         self.check_side_services();
         if self.counters.max_command_publishers > 1 {
             eprintln!(

@@ -19,11 +19,16 @@ fn thread_cpu_ns() -> u64 {
         .expect("sum_exec_runtime")
 }
 
+/// A frame of the built-in rig's manifest (a client checks its id and counts).
 fn readings(step: u64) -> v2::SensorFrame {
+    let m = manifest();
     v2::SensorFrame {
         step,
         sim_time_ns: step * 50_000,
         status: STATUS_AMB_ENABLED,
+        sensor_count: m.sensor_count,
+        axis_count: m.axis_count,
+        manifest_id: m.id,
         ..v2::SensorFrame::default()
     }
 }

@@ -102,6 +102,11 @@ fn run_and_check(
     let rig_path = rig_path.or_else(|| s.rig.clone());
     let rig = Rig::builtin_or_load(rig_path.as_deref())
         .map_err(|e| anyhow::anyhow!("{}: rig: {e}", s.file.display()))?;
+    let manifest = rotorhil_plant::manifest::manifest(&rig);
+    for (i, c) in s.checks.iter().enumerate() {
+        c.check_signal(&manifest)
+            .map_err(|e| anyhow::anyhow!("{}: [[check]] {}: {e}", s.file.display(), i + 1))?;
+    }
     let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
     let steps = ((s.duration_s / step_s).round() as u64).max(1);
     // Short (iceoryx2 names are limited) and unique per process and case.
@@ -125,7 +130,7 @@ fn run_and_check(
         // The recorded coil current is the control current I_c, which the amplifier stops at
         // its coil limit minus the bias (each coil carries I_b ± I_c within [0, limit]).
         current_limit_a: rig.max_control_current_a(),
-        manifest: rotorhil_plant::manifest::manifest(&rig),
+        manifest,
         summary,
         bless: opts.bless,
     };

@@ -62,7 +62,7 @@ fn the_reference_mcap_reader_reads_a_daemon_recording() {
         assert_eq!(v["first"][topic]["step"], 0, "{v}");
     }
     for schema in [
-        "rotorhil.SensorFrame",
+        "rotorhil.SensorFrame.v2",
         "rotorhil.Command",
         "rotorhil.PlantState",
     ] {

@@ -290,6 +290,17 @@ impl CheckSpec {
         }
     }
 
+    /// Whether the check's signal (if it has one) is a channel of `m`: a scenario naming a
+    /// channel the rig does not have is refused before its case runs.
+    pub fn check_signal(&self, m: &rotorhil_protocol::v2::Manifest) -> Result<(), String> {
+        match self {
+            CheckSpec::Displacement { signal, .. }
+            | CheckSpec::Iso14839_2Zone { signal, .. }
+            | CheckSpec::Settles { signal, .. } => signal.resolve(m).map(|_| ()),
+            _ => Ok(()),
+        }
+    }
+
     /// The check's evaluator for a run of `ctx` (an error when a signal is not a channel of
     /// the run's manifest).
     pub fn evaluator(&self, ctx: &Context) -> Result<Box<dyn Evaluator>, String> {

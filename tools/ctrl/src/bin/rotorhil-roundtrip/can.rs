@@ -127,7 +127,8 @@ pub fn round_trip(iface: &str, iterations: u64, wait: WaitMode) -> anyhow::Resul
         }
     }
     let _child = KillOnDrop(child);
-    let (h, _, _) = crate::transport::measure(&mut transport, iterations, 100)?;
+    let manifest = rotorhil_plant::manifest::manifest(&rotorhil_plant::rig::Rig::builtin()?);
+    let (h, _, _) = crate::transport::measure(&mut transport, &manifest, iterations, 100)?;
     transport.publish_final(iterations + 100);
     Ok(h)
 }

@@ -20,6 +20,7 @@ use crate::support::{histogram, prefix, Pin};
 /// (with this process's CPU time then).
 pub fn measure(
     transport: &mut dyn CommandSource,
+    manifest: &v2::Manifest,
     iterations: u64,
     warmup: u64,
 ) -> anyhow::Result<(Histogram<u64>, Instant, std::time::Duration)> {
@@ -34,6 +35,10 @@ pub fn measure(
             step: k,
             sim_time_ns: k * 50_000,
             status: STATUS_AMB_ENABLED,
+            // A frame of the run's manifest: a client checks its id and counts.
+            sensor_count: manifest.sensor_count,
+            axis_count: manifest.axis_count,
+            manifest_id: manifest.id,
             ..v2::SensorFrame::default()
         };
         let t0 = now_ns();
@@ -89,13 +94,13 @@ pub fn round_trip(iterations: u64, wait: WaitMode, pin: Option<Pin>) -> anyhow::
     if !transport.wait_for_controller(Duration::from_secs(10)) {
         bail!("rotorhil-ctrl did not connect");
     }
-    let (latency, t_start, own_start) = measure(&mut transport, iterations, 1000)?;
+    let (latency, t_start, own_start) = measure(&mut transport, &manifest, iterations, 1000)?;
     let own = cpu::Used {
         status: None,
         cpu: cpu::own().saturating_sub(own_start),
         wall: t_start.elapsed(),
     };
-    transport.publish_final(&v2::SensorFrame::default());
+    transport.publish_final(0);
     let controller = child.reap(Instant::now() + Duration::from_secs(5));
     Ok(Measured {
         latency,
