@@ -160,36 +160,44 @@ impl Services {
                 .max_publishers(1)
                 .open_or_create()
                 .map_err(iox("manifest service"))?,
-            sensors: node
-                .service_builder(&name("sensors")?)
-                .publish_subscribe::<SensorFrame>()
-                .enable_safe_overflow(true)
-                .subscriber_max_buffer_size(BUFFER)
-                .history_size(0)
-                .max_publishers(1)
-                .open_or_create()
-                .map_err(iox("sensor service"))?,
-            commands: node
-                .service_builder(&name("commands")?)
-                .publish_subscribe::<CommandFrame>()
-                .enable_safe_overflow(true)
-                .subscriber_max_buffer_size(BUFFER)
-                .history_size(0)
-                .max_publishers(1)
-                .open_or_create()
-                .map_err(iox("command service"))?,
-            sensors_ready: node
-                .service_builder(&name("sensors-ready")?)
-                .event()
-                .open_or_create()
-                .map_err(iox("sensors-ready event"))?,
-            commands_ready: node
-                .service_builder(&name("commands-ready")?)
-                .event()
-                .open_or_create()
-                .map_err(iox("commands-ready event"))?,
+            sensors: stream_service(node, &name("sensors")?, "sensor service")?,
+            commands: stream_service(node, &name("commands")?, "command service")?,
+            sensors_ready: event_service(node, &name("sensors-ready")?, "sensors-ready event")?,
+            commands_ready: event_service(node, &name("commands-ready")?, "commands-ready event")?,
         })
     }
+}
+
+/// A frame stream (sensors or commands, of either protocol version) with the settings every
+/// end uses: safe overflow, [`BUFFER`] samples per subscriber, no history, one publisher.
+pub(crate) fn stream_service<T: core::fmt::Debug + ZeroCopySend>(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+    what: &'static str,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    OpenError,
+> {
+    node.service_builder(name)
+        .publish_subscribe::<T>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(BUFFER)
+        .history_size(0)
+        .max_publishers(1)
+        .open_or_create()
+        .map_err(iox(what))
+}
+
+/// An event service (`sensors-ready`, `commands-ready`).
+pub(crate) fn event_service(
+    node: &Node<ipc::Service>,
+    name: &ServiceName,
+    what: &'static str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, OpenError> {
+    node.service_builder(name)
+        .event()
+        .open_or_create()
+        .map_err(iox(what))
 }
 
 /// Subscriber buffer of both streams: a controller a few steps behind still gets every frame,

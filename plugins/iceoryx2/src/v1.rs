@@ -23,7 +23,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use rotorhil_protocol::{CommandFrame, SensorFrame, STATUS_FINAL};
 
-use crate::{iox, Endpoint, OpenError, BUFFER};
+use crate::{event_service, iox, stream_service, Endpoint, OpenError};
 
 /// The version-1 services of an endpoint, opened (or created) with version 1's settings.
 pub struct Services {
@@ -46,34 +46,18 @@ impl Services {
         let name =
             |leaf: &str| ServiceName::new(&endpoint.service_v1(leaf)).map_err(iox("service name"));
         Ok(Services {
-            sensors: node
-                .service_builder(&name("sensors")?)
-                .publish_subscribe::<SensorFrame>()
-                .enable_safe_overflow(true)
-                .subscriber_max_buffer_size(BUFFER)
-                .history_size(0)
-                .max_publishers(1)
-                .open_or_create()
-                .map_err(iox("version-1 sensor service"))?,
-            commands: node
-                .service_builder(&name("commands")?)
-                .publish_subscribe::<CommandFrame>()
-                .enable_safe_overflow(true)
-                .subscriber_max_buffer_size(BUFFER)
-                .history_size(0)
-                .max_publishers(1)
-                .open_or_create()
-                .map_err(iox("version-1 command service"))?,
-            sensors_ready: node
-                .service_builder(&name("sensors-ready")?)
-                .event()
-                .open_or_create()
-                .map_err(iox("version-1 sensors-ready event"))?,
-            commands_ready: node
-                .service_builder(&name("commands-ready")?)
-                .event()
-                .open_or_create()
-                .map_err(iox("version-1 commands-ready event"))?,
+            sensors: stream_service(node, &name("sensors")?, "version-1 sensor service")?,
+            commands: stream_service(node, &name("commands")?, "version-1 command service")?,
+            sensors_ready: event_service(
+                node,
+                &name("sensors-ready")?,
+                "version-1 sensors-ready event",
+            )?,
+            commands_ready: event_service(
+                node,
+                &name("commands-ready")?,
+                "version-1 commands-ready event",
+            )?,
         })
     }
 }
