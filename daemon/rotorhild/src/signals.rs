@@ -3,7 +3,8 @@
 //! and the summary printed and written, and the exit code is 0. systemd stops a service with
 //! SIGTERM, a closed terminal sends SIGHUP, Ctrl-C sends SIGINT: none of them may cost the run.
 //!
-//! The handlers only set flags (async-signal-safe, via `signal-hook`). A second signal while
+//! The handlers only record the signal (async-signal-safe, via `signal-hook`'s iterator); one
+//! thread of ours reads them in order and sets the stop flag. A second signal while
 //! the first is being handled (finishing a large recording can take a while) exits at once
 //! with the shell's code for that signal, 128 + number (130 for SIGINT, 143 for SIGTERM, 129
 //! for SIGHUP), for an operator who really wants it gone; the outputs are then incomplete.
@@ -13,6 +14,7 @@ use std::sync::Arc;
 
 use anyhow::Context;
 use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+use signal_hook::iterator::Signals;
 
 /// The stop flag the loop polls, and which signal set it.
 pub struct StopSignals {
@@ -25,16 +27,28 @@ impl StopSignals {
     pub fn install() -> anyhow::Result<Self> {
         let stop = Arc::new(AtomicBool::new(false));
         let signal = Arc::new(AtomicUsize::new(0));
-        for sig in [SIGTERM, SIGHUP, SIGINT] {
-            // Registered first, so it sees the flag as the previous signal left it: only a
-            // second signal finds it set and exits.
-            signal_hook::flag::register_conditional_shutdown(sig, 128 + sig, Arc::clone(&stop))
-                .context("installing the signal handlers")?;
-            signal_hook::flag::register_usize(sig, Arc::clone(&signal), sig as usize)
-                .context("installing the signal handlers")?;
-            signal_hook::flag::register(sig, Arc::clone(&stop))
-                .context("installing the signal handlers")?;
-        }
+        let mut incoming =
+            Signals::new([SIGTERM, SIGHUP, SIGINT]).context("installing the signal handlers")?;
+        let (stop_w, signal_w) = (Arc::clone(&stop), Arc::clone(&signal));
+        std::thread::Builder::new()
+            .name("rotorhil-signals".into())
+            .spawn(move || {
+                // One thread takes the signals one after another, so "the second" is well
+                // defined. The handlers signal-hook installs have an empty sa_mask: a SIGINT
+                // sent right after a SIGTERM could run nested inside the SIGTERM handler (or on
+                // another thread) before that one stored the stop flag, so a flag-checking
+                // handler let both pass as the first and the run ended with 0 (seen in CI).
+                let mut first = true;
+                for sig in incoming.forever() {
+                    if !first {
+                        signal_hook::low_level::exit(128 + sig);
+                    }
+                    first = false;
+                    signal_w.store(sig as usize, Ordering::SeqCst);
+                    stop_w.store(true, Ordering::SeqCst);
+                }
+            })
+            .context("starting the signal thread")?;
         Ok(StopSignals { stop, signal })
     }
 

@@ -95,19 +95,23 @@ fn sigterm_and_sigint_end_a_lockstep_run_with_every_output_complete() {
 
 #[test]
 fn a_second_signal_while_finishing_exits_at_once_with_128_plus_its_number() {
-    let dir = scratch("signal-twice");
-    let sock = dir.join("control.sock");
-    let mut child = spawn_in(&dir, &["--mode", "lockstep"]);
-    wait_for_file(&sock, Duration::from_secs(60), &mut child);
-    let pid = Pid::from_raw(child.id() as i32);
-    // Two different signals (two of the same may merge while pending): the first stops the
-    // run, the second, whichever is delivered second, exits at once.
-    kill(pid, Signal::SIGTERM).expect("first signal");
-    kill(pid, Signal::SIGINT).expect("second signal");
-    let status = wait_bounded(&mut child, Duration::from_secs(60), "after two signals");
-    assert!(
-        matches!(status.code(), Some(130) | Some(143)),
-        "expected 130 or 143, got {status}"
-    );
-    std::fs::remove_dir_all(dir).ok();
+    // Three runs: the defect this guards against (both signals handled at once on two threads,
+    // both taken as the first, exit 0) showed in about one CI run in ten.
+    for run in 0..3 {
+        let dir = scratch(&format!("signal-twice-{run}"));
+        let sock = dir.join("control.sock");
+        let mut child = spawn_in(&dir, &["--mode", "lockstep"]);
+        wait_for_file(&sock, Duration::from_secs(60), &mut child);
+        let pid = Pid::from_raw(child.id() as i32);
+        // Two different signals (two of the same may merge while pending): the first stops
+        // the run, the second, whichever is delivered second, exits at once.
+        kill(pid, Signal::SIGTERM).expect("first signal");
+        kill(pid, Signal::SIGINT).expect("second signal");
+        let status = wait_bounded(&mut child, Duration::from_secs(60), "after two signals");
+        assert!(
+            matches!(status.code(), Some(130) | Some(143)),
+            "run {run}: expected 130 or 143, got {status}"
+        );
+        std::fs::remove_dir_all(dir).ok();
+    }
 }
