@@ -14,7 +14,11 @@ use rotorhil_rt::lockstep::InternalController;
 /// The built-in rig with ideal sensors (no noise, a 32-bit converter) so a test sees the model,
 /// not the converter; `gravity` off when false.
 pub fn ideal_sensor_rig(gravity: bool) -> Rig {
-    let mut rig = Rig::builtin().expect("built-in rig");
+    with_ideal_sensors(Rig::builtin().expect("built-in rig"), gravity)
+}
+
+/// `rig` with ideal sensors (see [`ideal_sensor_rig`]); `gravity` off when false.
+pub fn with_ideal_sensors(mut rig: Rig, gravity: bool) -> Rig {
     for s in rig.spec.sensor.iter_mut() {
         s.noise_rms_m = 0.0;
         s.adc_bits = 32;
@@ -25,16 +29,15 @@ pub fn ideal_sensor_rig(gravity: bool) -> Rig {
     rig
 }
 
-/// Controller `name` (`A`/`B`) discretised for `plant`, limited to the amplifier's range.
+/// Controller `name` (`A`/`B` on RK-4, `B2` on the two-AMB rig) discretised for `plant`,
+/// limited to the amplifier's range.
 pub fn internal_controller(rig: &Rig, plant: &Plant, name: &str) -> InternalController {
     let spec = ControllerSpec::resolve(name).expect("built-in controller");
     let max = rig.max_control_current_a();
-    InternalController::new(
-        rotorhil_rt::controller_bridge::reference_controller(&spec, plant.step_s, max)
-            .expect("valid design"),
-        &rotorhil_plant::manifest::manifest(rig),
-    )
-    .expect("the RK-4 manifest has the controller's two axes")
+    let manifest = rotorhil_plant::manifest::manifest(rig);
+    let axes = rotorhil_rt::controller_bridge::reference_axes(&spec, &manifest, plant.step_s, max)
+        .expect("valid design");
+    InternalController::per_axis(axes, &manifest).expect("the manifest has the controller's axes")
 }
 
 /// Least-squares fit of `a + b cos(ωt) + c sin(ωt)`; returns the amplitude `√(b² + c²)`.
@@ -60,13 +63,14 @@ fn c(v: f64) -> Complex<f64> {
 }
 
 /// Steady-state unbalance response of the discrete closed loop (plant ZOH at the speed, the
-/// controller's own discrete G(z), one step of input delay), at the AMB sensor and the disk.
+/// controller's own discrete G(z) per axis from the axis's own sensor, one step of input
+/// delay): the amplitude at every sensor, rig order.
 pub fn discrete_unbalance_response(
     rig: &rotorhil_plant::rig::Rig,
     plant: &Plant,
     controller: &InternalController,
     rpm: f64,
-) -> [f64; 4] {
+) -> Vec<f64> {
     let mech = MechanicalModel::finite_element(rig, Supports::Supported, false).expect("fe");
     let lti = Lti::for_step(&mech, rig, true).expect("step lti");
     let omega = rpm * RAD_PER_S_PER_RPM;
@@ -74,45 +78,53 @@ pub fn discrete_unbalance_response(
     let f_hz = omega / std::f64::consts::TAU;
     let n = d.phi.nrows();
     let z = Complex::from_polar(1.0, omega * plant.step_s);
-    let kx = controller.axis(0).frequency_response(f_hz);
-    let ky = controller.axis(1).frequency_response(f_hz);
-    // u = −G(z) z⁻¹ y_sensor per axis.
-    let g = [
-        Complex::new(-kx.re, -kx.im) / z,
-        Complex::new(-ky.re, -ky.im) / z,
-    ];
     let idx = |s| d.input_index(s).expect("input");
     let out = |s| d.output_index(s).expect("output");
     let mut m = DMatrix::<Complex<f64>>::identity(n, n) * z - d.phi.map(c);
-    for (k, axis) in [Axis::X, Axis::Y].into_iter().enumerate() {
-        let gamma_u = d.gamma.column(idx(Signal::Current(axis as u8))).map(c);
-        let c_s = d.c.row(out(Signal::Sensor(axis as u8))).map(c);
-        m -= gamma_u * c_s * g[k];
+    for (k, axis) in rig.spec.amb_axes().iter().enumerate() {
+        // u = −G(z) z⁻¹ y_sensor per axis.
+        let kk = controller.axis(k).frequency_response(f_hz);
+        let g = Complex::new(-kk.re, -kk.im) / z;
+        let gamma_u = d.gamma.column(idx(Signal::Current(k as u8))).map(c);
+        let c_s = d.c.row(out(Signal::Sensor(axis.sensor as u8))).map(c);
+        m -= gamma_u * c_s * g;
     }
     let me = rig.spec.unbalance[0].magnitude_kg_m * omega * omega;
     let f = d.gamma.column(idx(Signal::DiskForce(Axis::X))).map(c) * c(me)
         + d.gamma.column(idx(Signal::DiskForce(Axis::Y))).map(c) * Complex::new(0.0, -me);
     let x: DVector<Complex<f64>> = m.lu().solve(&f).expect("regular");
     let amp = |s| (d.c.row(out(s)).map(c) * &x)[0].norm();
-    [
-        amp(Signal::Sensor(0)),
-        amp(Signal::Sensor(1)),
-        amp(Signal::Sensor(2)),
-        amp(Signal::Sensor(3)),
-    ]
+    (0..rig.spec.sensor_channels().len())
+        .map(|k| amp(Signal::Sensor(k as u8)))
+        .collect()
 }
 
-/// The RK-4 readings a frame carries (`amb_x, amb_y, disk_x, disk_y`; axes x, y): the inverse
-/// of `rotorhil_rt::wire::frame_v2`, for tests written against the plant's named channels.
-pub fn readings_of(
-    f: &rotorhil_protocol::v2::SensorFrame,
-) -> rotorhil_plant::plant::SensorReadings {
+/// The RK-4 rig's channels of a frame by name, for tests written against them (the frame
+/// itself is the plant's only output type).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Rk4Readings {
+    pub step: u64,
+    pub time_ns: u64,
+    pub amb_x: rotorhil_plant::plant::Sample,
+    pub amb_y: rotorhil_plant::plant::Sample,
+    pub disk_x: rotorhil_plant::plant::Sample,
+    pub disk_y: rotorhil_plant::plant::Sample,
+    pub coil_current_x_a: f64,
+    pub coil_current_y_a: f64,
+    pub speed_rad_per_s: f64,
+    pub rotor_angle_rad: f64,
+    pub in_contact: bool,
+    pub amb_enabled: bool,
+}
+
+/// The RK-4 readings a frame carries (`amb_x, amb_y, disk_x, disk_y`; axes x, y).
+pub fn readings_of(f: &rotorhil_protocol::v2::SensorFrame) -> Rk4Readings {
     use rotorhil_plant::plant::Sample;
     let s = |i: usize| Sample {
         code: f.sensor_code[i],
         value_m: f.sensor_m[i],
     };
-    rotorhil_plant::plant::SensorReadings {
+    Rk4Readings {
         step: f.step,
         time_ns: f.sim_time_ns,
         amb_x: s(0),

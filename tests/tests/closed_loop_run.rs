@@ -256,9 +256,9 @@ fn bad_commands_are_rejected_counted_and_the_loop_keeps_stepping() {
             let mut c = self.0.command(r);
             self.1 += 1;
             match self.1 % 10 {
-                0 => c.current_x_a = f64::NAN,
-                3 => c.current_y_a = f64::INFINITY,
-                6 => c.current_x_a = 10.0,
+                0 => c.current_a[0] = f64::NAN,
+                3 => c.current_a[1] = f64::INFINITY,
+                6 => c.current_a[0] = 10.0,
                 _ => {}
             }
             if self.1.is_multiple_of(7) {

@@ -7,9 +7,10 @@ use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::fault::{
     Coil, CurrentAxis, DropoutReads, Fault, FaultKind, FaultTarget, SensorChannel,
 };
-use rotorhil_plant::plant::{Command, Plant, SensorReadings};
+use rotorhil_plant::plant::{Command, Plant};
 use rotorhil_plant::rig::{AmbForceModel, Rig};
 use rotorhil_rt::lockstep::{LockstepOptions, Stepper};
+use rotorhil_tests::Rk4Readings as SensorReadings;
 use rotorhil_tests::{ideal_sensor_rig, internal_controller};
 
 #[derive(Clone, Copy)]
@@ -21,7 +22,7 @@ enum Act {
 struct Run {
     frames: Vec<SensorReadings>,
     /// True displacements at each frame (`Plant::displacements`).
-    truth: Vec<[f64; 6]>,
+    truth: Vec<Vec<f64>>,
     digest: String,
     contacts: u64,
 }
@@ -493,10 +494,7 @@ fn a_lowered_bandwidth_makes_the_coil_current_lag_at_the_new_time_constant() {
     let rig = ideal_sensor_rig(false);
     let plant = Plant::new(&rig, false).expect("plant");
     let n = plant.state_count();
-    let command = Command {
-        current_x_a: 0.1,
-        current_y_a: 0.0,
-    };
+    let command = Command::xy(0.1, 0.0);
     let tau = |bandwidth_hz: Option<f64>| {
         let mut state = plant.initial_state(0.0);
         if let Some(b) = bandwidth_hz {

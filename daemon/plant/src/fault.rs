@@ -23,6 +23,13 @@ pub enum CurrentAxis {
     Y,
 }
 
+impl CurrentAxis {
+    /// The AMB axis it names: 0 for x, 1 for y (the RK-4 rig's axis order).
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
 /// A sensor channel, in frame order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -249,6 +256,10 @@ pub struct FaultLimits {
     /// The largest extra unbalance (kg·m).
     pub max_unbalance_kg_m: f64,
     pub step_s: f64,
+    /// Whether the rig has the thesis's channels (`amb_x`, `amb_y`, `disk_x`, `disk_y`; axes
+    /// x and y), the ones sensor and coil faults name: on another rig they are refused rather
+    /// than applied to whatever channel has that index.
+    pub thesis_channels: bool,
 }
 
 /// Forces may be up to this many times the AMB's rated force (a shock the bearing cannot
@@ -273,6 +284,7 @@ impl FaultLimits {
             max_force_n: FORCE_MULTIPLE_OF_RATED * rated_n.max(1.0),
             max_unbalance_kg_m,
             step_s,
+            thesis_channels: s.has_thesis_layout().is_ok(),
         }
     }
 }
@@ -355,6 +367,15 @@ impl Fault {
     pub fn validate(&self, limits: &FaultLimits) -> Result<(), String> {
         let a = limits.adc_range_m;
         use Fault::*;
+        if !limits.thesis_channels && (self.channel().is_some() || matches!(self, CoilOpen { .. }))
+        {
+            return Err(format!(
+                "{}: sensor and coil faults name the thesis rig's channels (amb_x, amb_y, \
+                 disk_x, disk_y; axes x and y), and this rig has other channels: not supported \
+                 on it yet",
+                kind_name(self.kind())
+            ));
+        }
         match *self {
             SensorStuck { .. } | SensorSignFlip { .. } | SensorDropout { .. } => Ok(()),
             BiasLoss {} | PowerLoss {} | FreezeInput {} | CoilOpen { .. } => Ok(()),
@@ -574,7 +595,34 @@ mod tests {
             max_force_n: 3000.0,
             max_unbalance_kg_m: 1.18e-4,
             step_s: 50e-6,
+            thesis_channels: true,
         }
+    }
+
+    #[test]
+    fn sensor_and_coil_faults_are_refused_on_a_rig_without_the_thesis_channels() {
+        let other = FaultLimits {
+            thesis_channels: false,
+            ..limits()
+        };
+        for f in [
+            Fault::SensorStuck {
+                channel: SensorChannel::AmbX,
+            },
+            Fault::CoilOpen {
+                axis: CurrentAxis::Y,
+                coil: Coil::Positive,
+            },
+        ] {
+            assert!(f.validate(&limits()).is_ok());
+            let e = f.validate(&other).expect_err("refused");
+            assert!(e.contains("thesis rig's channels"), "{e}");
+        }
+        assert!(Fault::PowerLoss {}.validate(&other).is_ok());
+        let r = crate::rig::Rig::builtin_two_amb().expect("rig");
+        assert!(!FaultLimits::from_rig(&r, 1e-4).thesis_channels);
+        let r = crate::rig::Rig::builtin().expect("rig");
+        assert!(FaultLimits::from_rig(&r, 1e-4).thesis_channels);
     }
 
     #[test]

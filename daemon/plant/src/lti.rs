@@ -29,16 +29,17 @@ pub enum Signal {
     Sensor(u8),
     /// Output: the coil control current of AMB axis `k` delivered by its amplifier, A.
     CoilCurrent(u8),
-    /// Input: a force at the touchdown bearing's station, N.
-    TouchdownForce(Axis),
+    /// Input: a force at touchdown bearing `t`'s station (rig order), N.
+    TouchdownForce(u8, Axis),
     /// Input: gravity along −y, m/s² (the rig's `gravity_m_per_s2`).
     Gravity,
-    /// Output: displacement at the touchdown bearing's station, m.
-    TouchdownPosition(Axis),
-    /// Output: velocity at the touchdown bearing's station, m/s.
-    TouchdownVelocity(Axis),
-    /// Output: displacement at the AMB force centre (the gap the force law sees), m.
-    AmbForcePosition(Axis),
+    /// Output: displacement at touchdown bearing `t`'s station, m.
+    TouchdownPosition(u8, Axis),
+    /// Output: velocity at touchdown bearing `t`'s station, m/s.
+    TouchdownVelocity(u8, Axis),
+    /// Output: displacement of AMB axis `k`'s force centre along its direction (the gap the
+    /// force law sees), m.
+    AmbForcePosition(u8),
 }
 
 impl Signal {
@@ -46,9 +47,9 @@ impl Signal {
     pub fn unit(self) -> &'static str {
         match self {
             Signal::Current(_) | Signal::CoilCurrent(_) => "A",
-            Signal::DiskForce(_) | Signal::AxisForce(_) | Signal::TouchdownForce(_) => "N",
-            Signal::Sensor(_) | Signal::TouchdownPosition(_) | Signal::AmbForcePosition(_) => "m",
-            Signal::TouchdownVelocity(_) => "m/s",
+            Signal::DiskForce(_) | Signal::AxisForce(_) | Signal::TouchdownForce(..) => "N",
+            Signal::Sensor(_) | Signal::TouchdownPosition(..) | Signal::AmbForcePosition(_) => "m",
+            Signal::TouchdownVelocity(..) => "m/s",
             Signal::Gravity => "m/s^2",
         }
     }
@@ -58,23 +59,29 @@ impl Signal {
 /// the rig's names.
 impl fmt::Display for Signal {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let (name, axis) = match self {
-            Signal::Gravity => return write!(f, "gravity"),
-            Signal::Current(k) => return write!(f, "current-{k}"),
-            Signal::AxisForce(k) => return write!(f, "force-{k}"),
-            Signal::Sensor(k) => return write!(f, "sensor-{k}"),
-            Signal::CoilCurrent(k) => return write!(f, "coil-current-{k}"),
-            Signal::DiskForce(a) => ("disk-force", a),
-            Signal::TouchdownForce(a) => ("touchdown-force", a),
-            Signal::TouchdownPosition(a) => ("touchdown-position", a),
-            Signal::TouchdownVelocity(a) => ("touchdown-velocity", a),
-            Signal::AmbForcePosition(a) => ("amb-force-position", a),
-        };
-        let axis = match axis {
-            Axis::X => "x",
-            Axis::Y => "y",
-        };
-        write!(f, "{name}-{axis}")
+        match self {
+            Signal::Gravity => write!(f, "gravity"),
+            Signal::Current(k) => write!(f, "current-{k}"),
+            Signal::AxisForce(k) => write!(f, "force-{k}"),
+            Signal::Sensor(k) => write!(f, "sensor-{k}"),
+            Signal::CoilCurrent(k) => write!(f, "coil-current-{k}"),
+            Signal::AmbForcePosition(k) => write!(f, "amb-force-position-{k}"),
+            Signal::DiskForce(a) => write!(f, "disk-force-{}", axis_name(*a)),
+            Signal::TouchdownForce(t, a) => write!(f, "touchdown-{t}-force-{}", axis_name(*a)),
+            Signal::TouchdownPosition(t, a) => {
+                write!(f, "touchdown-{t}-position-{}", axis_name(*a))
+            }
+            Signal::TouchdownVelocity(t, a) => {
+                write!(f, "touchdown-{t}-velocity-{}", axis_name(*a))
+            }
+        }
+    }
+}
+
+fn axis_name(a: Axis) -> &'static str {
+    match a {
+        Axis::X => "x",
+        Axis::Y => "y",
     }
 }
 

@@ -90,6 +90,8 @@ pub struct MechanicalModel {
     pub sensors: Vec<Channel>,
     /// The rig's AMB current axes, in rig order: input `Current(k)` / `AxisForce(k)`.
     pub axes: Vec<Channel>,
+    /// Point index of each touchdown bearing, in rig order (`TouchdownForce(t, _)` …).
+    pub touchdowns: Vec<usize>,
     /// M-orthonormal basis of the free-free rigid-body motions, in generalised coordinates
     /// (`m × r`, possibly `r = 0`).
     pub rigid_modes: DMatrix<f64>,
@@ -236,6 +238,20 @@ impl MechanicalModel {
                     })
             })
             .collect();
+        self.touchdowns = spec
+            .touchdown
+            .iter()
+            .map(|t| point_of_station(t.station))
+            .collect();
+    }
+
+    /// The row of `T` giving the translation at point `point` along `axis`.
+    pub fn point_row(&self, point: usize, axis: Axis) -> RowDVector<f64> {
+        let row = match axis {
+            Axis::X => point,
+            Axis::Y => self.points.len() + point,
+        };
+        self.translation.row(row).into_owned()
     }
 
     /// Adds a spring and damper to ground at `location` along `axis`.
@@ -295,6 +311,7 @@ impl MechanicalModel {
                 location_points: Vec::new(),
                 sensors: Vec::new(),
                 axes: Vec::new(),
+                touchdowns: Vec::new(),
                 rigid_modes: block_diagonal_rect(&rigid_plane),
                 gravity_load_per_m_per_s2: {
                     let mut g = DVector::zeros(2 * plane_dofs);
@@ -335,6 +352,7 @@ impl MechanicalModel {
                 location_points: Vec::new(),
                 sensors: Vec::new(),
                 axes: Vec::new(),
+                touchdowns: Vec::new(),
                 rigid_modes: rigid,
                 description: if correction {
                     format!(
@@ -427,6 +445,7 @@ impl MechanicalModel {
             ],
             sensors: Vec::new(),
             axes: Vec::new(),
+            touchdowns: Vec::new(),
             rigid_modes: block_diagonal_rect(&rigid_plane),
             gravity_load_per_m_per_s2: DVector::from_vec(vec![
                 0.0,

@@ -16,42 +16,17 @@ use rand_core::SeedableRng;
 
 use crate::campbell::RAD_PER_S_PER_RPM;
 use crate::discrete::mat_vec;
-use crate::fault::{Fault, FaultTarget, SensorChannel};
+use crate::fault::{Fault, FaultTarget};
 use crate::lti::{Lti, LtiError};
+use crate::mechanical::Axis;
 use crate::mechanical::{MechanicalModel, ModelError, Supports};
 use crate::plant_faults::{ActiveFault, MagnetFaults, PlantFaults};
 use crate::rig::{AmbForceModel, Rig, Sensor};
 use crate::station_force::StationKicks;
+use crate::step_lti::StepLayout;
 use crate::unbalance::{RotorAngle, Unbalance};
-
-/// Column of each held input in the step model (see [`crate::step_lti::STEP_INPUTS`]).
-mod input {
-    pub const CURRENT_X: usize = 0;
-    pub const CURRENT_Y: usize = 1;
-    pub const AMB_FORCE_X: usize = 2;
-    pub const AMB_FORCE_Y: usize = 3;
-    pub const DISK_FORCE_X: usize = 4;
-    pub const DISK_FORCE_Y: usize = 5;
-    pub const TOUCHDOWN_X: usize = 6;
-    pub const TOUCHDOWN_Y: usize = 7;
-    pub const GRAVITY: usize = 8;
-}
-
-/// Row of each output in the step model (see [`crate::step_lti::STEP_OUTPUTS`]).
-mod output {
-    pub const AMB_X: usize = 0;
-    pub const AMB_Y: usize = 1;
-    pub const DISK_X: usize = 2;
-    pub const DISK_Y: usize = 3;
-    pub const COIL_X: usize = 4;
-    pub const COIL_Y: usize = 5;
-    pub const TD_X: usize = 6;
-    pub const TD_Y: usize = 7;
-    pub const TD_VX: usize = 8;
-    pub const TD_VY: usize = 9;
-    pub const AMB_POS_X: usize = 10;
-    pub const AMB_POS_Y: usize = 11;
-}
+use rotorhil_protocol::v2;
+use rotorhil_protocol::{STATUS_AMB_ENABLED, STATUS_IN_CONTACT};
 
 /// Why a plant could not be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -136,11 +111,30 @@ impl SpeedGrid {
     }
 }
 
-/// The coil-current command of both axes (A), applied over one step.
+/// Most AMB current axes a plant steps: the protocol frame's [`v2::MAX_AXES`].
+pub const MAX_AXES: usize = v2::MAX_AXES;
+
+/// The coil-current command of every AMB axis (A, axis order of the rig and its manifest),
+/// applied over one step; axes the rig does not have are ignored.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Command {
-    pub current_x_a: f64,
-    pub current_y_a: f64,
+    pub current_a: [f64; MAX_AXES],
+}
+
+impl Command {
+    /// The command of the first two axes (the RK-4 rig's x and y), the others 0.
+    pub fn xy(current_x_a: f64, current_y_a: f64) -> Self {
+        Command::from_currents(&[current_x_a, current_y_a])
+    }
+
+    /// The command of per-axis currents in axis order; missing axes are 0, extra ones dropped.
+    pub fn from_currents(currents_a: &[f64]) -> Self {
+        let mut c = Command::default();
+        for (o, &i) in c.current_a.iter_mut().zip(currents_a) {
+            *o = i;
+        }
+        c
+    }
 }
 
 /// A sampled sensor value: the converter's code and the displacement it stands for.
@@ -148,23 +142,6 @@ pub struct Command {
 pub struct Sample {
     pub code: i32,
     pub value_m: f64,
-}
-
-/// What the sensors read at the start of a step (the deterministic content of a frame).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct SensorReadings {
-    pub step: u64,
-    pub time_ns: u64,
-    pub amb_x: Sample,
-    pub amb_y: Sample,
-    pub disk_x: Sample,
-    pub disk_y: Sample,
-    pub coil_current_x_a: f64,
-    pub coil_current_y_a: f64,
-    pub speed_rad_per_s: f64,
-    pub rotor_angle_rad: f64,
-    pub in_contact: bool,
-    pub amb_enabled: bool,
 }
 
 /// A speed ramp toward a set-point at a constant acceleration.
@@ -179,7 +156,7 @@ pub struct SpeedRamp {
 pub struct PlantState {
     /// Step counter `k`; the state is at `t_k = k · step_ns`.
     pub step: u64,
-    /// Linear state `[q, q̇, i_x, i_y]`.
+    /// Linear state `[q, q̇, i_0 … i_{A−1}]` (one amplifier current per AMB axis).
     pub x: DVector<f64>,
     pub rotor: RotorAngle,
     pub ramp: Option<SpeedRamp>,
@@ -251,6 +228,64 @@ impl ForceLaw {
     }
 }
 
+/// One AMB axis as the step sees it: its magnet's force law and linear constants, and the
+/// amplifier that drives it (every axis of an AMB has its AMB's values).
+#[derive(Debug, Clone, PartialEq)]
+struct AxisModel {
+    force_law: ForceLaw,
+    position_stiffness_n_per_m: f64,
+    /// The linear model's `K_i` (the rig's stated value, not eq. 2.5's).
+    current_stiffness_n_per_a: f64,
+    /// The amplifier's own ZOH factor `a₀ = e^{−ω₀T}` (for the bandwidth fault).
+    amplifier_pole_factor: f64,
+    /// Largest control current: each coil stays within `[0, limit]`, so `|i_c| ≤ limit − I_b`.
+    max_control_current_a: f64,
+    bias_a: f64,
+    supply_v: f64,
+    resistance_ohm: f64,
+    inductance_h: f64,
+}
+
+impl AxisModel {
+    fn of(amb: &crate::rig::Amb, step_s: f64) -> Self {
+        let amplifier = &amb.amplifier;
+        let mu0 = 4.0e-7 * std::f64::consts::PI;
+        AxisModel {
+            force_law: ForceLaw {
+                factor: mu0
+                    * f64::from(amb.coil_turns).powi(2)
+                    * amb.pole_area_m2
+                    * amb.pole_angle_deg.to_radians().cos()
+                    / 4.0,
+                gap_m: amb.nominal_gap_m,
+                bias_a: amb.bias_current_a,
+            },
+            position_stiffness_n_per_m: amb.position_stiffness_n_per_m,
+            current_stiffness_n_per_a: amb.current_stiffness_n_per_a,
+            amplifier_pole_factor: (-std::f64::consts::TAU * amplifier.bandwidth_hz * step_s).exp(),
+            max_control_current_a: amplifier.current_limit_a - amb.bias_current_a,
+            bias_a: amb.bias_current_a,
+            supply_v: amplifier.supply_voltage_v,
+            resistance_ohm: amplifier.coil_resistance_ohm,
+            inductance_h: amplifier.coil_inductance_h,
+        }
+    }
+
+    /// The AMB force input of a linear-mode axis with a faulted magnet: the eq. 2.1 force of
+    /// the faulted magnet minus the linear force `K_i i − K_x x` the LTI applies itself.
+    fn faulted_minus_linear_n(&self, p: f64, i: f64, m: MagnetFaults) -> f64 {
+        self.force_law.faulted_force_n(p, i, m)
+            - (self.current_stiffness_n_per_a * i - self.position_stiffness_n_per_m * p)
+    }
+}
+
+/// One touchdown bearing as the contact model sees it.
+#[derive(Debug, Clone, PartialEq)]
+struct TouchdownModel {
+    bearing: crate::rig::Touchdown,
+    shaft_radius_m: f64,
+}
+
 /// The plant of one rig (see the module docs).
 #[derive(Debug, Clone)]
 pub struct Plant {
@@ -260,26 +295,20 @@ pub struct Plant {
     sub_grid: SpeedGrid,
     substeps: u32,
     c: DMatrix<f64>,
+    /// Where each input and output sits in the step model.
+    layout: StepLayout,
     linear_amb: bool,
-    force_law: ForceLaw,
-    position_stiffness_n_per_m: f64,
-    /// The linear model's `K_i` (the rig's stated value, not eq. 2.5's).
-    current_stiffness_n_per_a: f64,
-    /// The amplifier's own ZOH factor `a₀ = e^{−ω₀T}` (for the bandwidth fault).
-    amplifier_pole_factor: f64,
+    /// Every AMB axis, in axis order.
+    axes: Vec<AxisModel>,
     /// Kick vectors of every station (for the force faults).
     kicks: StationKicks,
-    /// Largest control current: each coil stays within `[0, limit]`, so `|i_c| ≤ limit − I_b`.
-    max_control_current_a: f64,
-    bias_a: f64,
-    supply_v: f64,
-    resistance_ohm: f64,
-    inductance_h: f64,
     gravity_m_per_s2: f64,
-    touchdown: crate::rig::Touchdown,
-    shaft_radius_at_touchdown_m: f64,
-    /// The four channels' sensors: AMB x, AMB y, disk x, disk y (rig sensors 1 to 4).
-    sensors: [Sensor; 4],
+    /// Every touchdown bearing, in rig order.
+    touchdowns: Vec<TouchdownModel>,
+    /// The sensors, in rig (and frame) order.
+    sensors: Vec<Sensor>,
+    /// The id of the rig's manifest, carried in every frame.
+    manifest_id: u32,
     noise_seed: u64,
     max_speed_rad_per_s: f64,
     initial_unbalance: Unbalance,
@@ -289,16 +318,31 @@ pub struct Plant {
     id: u64,
 }
 
-/// The AMB of a rig with the thesis layout, or the layout error.
-fn thesis_amb(rig: &Rig) -> Result<&crate::rig::Amb, PlantError> {
+/// The force model every AMB of the rig has (one plant steps one model), or the error.
+fn force_model(rig: &Rig) -> Result<AmbForceModel, PlantError> {
     let layout = |message| PlantError::Layout {
         source_name: rig.source.clone(),
         message,
     };
-    rig.spec.has_thesis_layout().map_err(layout)?;
-    rig.spec
-        .amb(0)
-        .ok_or_else(|| layout("the rig has no AMB".to_owned()))
+    let mut models = rig.spec.ambs().map(|a| (a.name.as_str(), a.force_model));
+    let (first_name, first) = models
+        .next()
+        .ok_or_else(|| layout("the rig has no AMB".to_owned()))?;
+    if let Some((name, _)) = models.find(|(_, m)| *m != first) {
+        return Err(layout(format!(
+            "bearing {name:?} has another force_model than {first_name:?}: the time-domain \
+             plant steps one AMB force model for all AMBs"
+        )));
+    }
+    let (axes, sensors) = (rig.spec.amb_axes().len(), rig.spec.sensor_channels().len());
+    if axes > MAX_AXES || sensors > v2::MAX_SENSORS {
+        return Err(layout(format!(
+            "{axes} AMB axes and {sensors} sensors: a frame carries at most {MAX_AXES} axes \
+             and {} sensors",
+            v2::MAX_SENSORS
+        )));
+    }
+    Ok(first)
 }
 
 /// Source of [`Plant`] ids.
@@ -314,8 +358,7 @@ impl Plant {
     /// another layout is refused with a message saying what this version steps.
     pub fn new(rig: &Rig, full_order: bool) -> Result<Self, PlantError> {
         let spec = &rig.spec;
-        let amb = thesis_amb(rig)?;
-        let linear_amb = amb.force_model == AmbForceModel::Linear;
+        let linear_amb = force_model(rig)? == AmbForceModel::Linear;
         let supports = if linear_amb {
             Supports::Supported
         } else {
@@ -332,8 +375,7 @@ impl Plant {
     /// Builds the plant around a given mechanical model (FE or three-mass).
     pub fn from_mechanical(rig: &Rig, mech: &MechanicalModel) -> Result<Self, PlantError> {
         let spec = &rig.spec;
-        let amb = thesis_amb(rig)?;
-        let linear_amb = amb.force_model == AmbForceModel::Linear;
+        let linear_amb = force_model(rig)? == AmbForceModel::Linear;
         let lti = Lti::for_step(mech, rig, linear_amb)?;
         let step_ns = spec.rig.time_step_ns;
         let step_s = step_ns as f64 * 1e-9;
@@ -342,19 +384,36 @@ impl Plant {
         let substeps = spec.plant.touchdown_substeps;
         let grid = SpeedGrid::new(&lti, step_s, max_speed, grid_step);
         let sub_grid = SpeedGrid::new(&lti, step_s / substeps as f64, max_speed, grid_step);
-        let amplifier = &amb.amplifier;
-        let touchdown = &spec.touchdown[0];
-        let unbalance = &spec.unbalance[0];
-        let mu0 = 4.0e-7 * std::f64::consts::PI;
-        let td_station = &rig.rotor.stations[touchdown.station - 1];
         let m_inv = mech
             .mass
             .clone()
             .try_inverse()
             .ok_or(LtiError::SingularMass)?;
+        let ambs: Vec<&crate::rig::Amb> = spec.ambs().collect();
+        let axes = spec
+            .amb_axes()
+            .iter()
+            .map(|a| AxisModel::of(ambs[a.amb], step_s))
+            .collect();
+        let touchdowns = spec
+            .touchdown
+            .iter()
+            .map(|t| TouchdownModel {
+                bearing: t.clone(),
+                shaft_radius_m: rig.rotor.stations[t.station - 1].outer_diameter_m / 2.0,
+            })
+            .collect();
+        let initial_unbalance = spec.unbalance.first().map_or(
+            Unbalance {
+                magnitude_kg_m: 0.0,
+                phase_rad: 0.0,
+            },
+            |u| Unbalance {
+                magnitude_kg_m: u.magnitude_kg_m,
+                phase_rad: u.phase_deg.to_radians(),
+            },
+        );
         Ok(Plant {
-            current_stiffness_n_per_a: amb.current_stiffness_n_per_a,
-            amplifier_pole_factor: (-std::f64::consts::TAU * amplifier.bandwidth_hz * step_s).exp(),
             kicks: StationKicks::new(rig, mech, &m_inv),
             step_ns,
             step_s,
@@ -362,32 +421,16 @@ impl Plant {
             sub_grid,
             substeps,
             c: lti.c.clone(),
+            layout: StepLayout::of(mech),
             linear_amb,
-            force_law: ForceLaw {
-                factor: mu0
-                    * f64::from(amb.coil_turns).powi(2)
-                    * amb.pole_area_m2
-                    * amb.pole_angle_deg.to_radians().cos()
-                    / 4.0,
-                gap_m: amb.nominal_gap_m,
-                bias_a: amb.bias_current_a,
-            },
-            position_stiffness_n_per_m: amb.position_stiffness_n_per_m,
-            max_control_current_a: amplifier.current_limit_a - amb.bias_current_a,
-            bias_a: amb.bias_current_a,
-            supply_v: amplifier.supply_voltage_v,
-            resistance_ohm: amplifier.coil_resistance_ohm,
-            inductance_h: amplifier.coil_inductance_h,
+            axes,
             gravity_m_per_s2: spec.rig.gravity_m_per_s2,
-            touchdown: touchdown.clone(),
-            shaft_radius_at_touchdown_m: td_station.outer_diameter_m / 2.0,
-            sensors: [0, 1, 2, 3].map(|k| spec.sensor[k].clone()),
+            touchdowns,
+            sensors: spec.sensor.clone(),
+            manifest_id: crate::manifest::manifest(rig).id,
             noise_seed: spec.plant.noise_seed,
             max_speed_rad_per_s: max_speed,
-            initial_unbalance: Unbalance {
-                magnitude_kg_m: unbalance.magnitude_kg_m,
-                phase_rad: unbalance.phase_deg.to_radians(),
-            },
+            initial_unbalance,
             id: NEXT_PLANT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             description: format!(
                 "{}; {} states; {} AMB",
@@ -421,7 +464,7 @@ impl Plant {
             in_contact: false,
             rng: ChaCha8Rng::seed_from_u64(self.noise_seed),
             faults: PlantFaults::new(self.noise_seed),
-            u: DVector::zeros(crate::step_lti::STEP_INPUTS.len()),
+            u: DVector::zeros(self.layout.input_count()),
             y: DVector::zeros(self.c.nrows()),
             y_of: None,
             y_of_x: DVector::zeros(n),
@@ -453,82 +496,105 @@ impl Plant {
         state.y_of = Some(self.id);
     }
 
-    /// Samples the sensors at `t_k` (draws the noise of this step: call once per step).
-    /// Sensor faults act here, so the frame, the digest and the recording show them (see
-    /// [`crate::plant_faults`] for the pipeline); a channel without a fault reads exactly as
-    /// before faults existed. `amb_enabled` in the frame is [`PlantState::amb_effective`].
-    pub fn sense(&self, state: &mut PlantState) -> SensorReadings {
+    /// Samples the sensors at `t_k` (draws the noise of this step: call once per step) into
+    /// `frame`, the protocol-2 frame in the rig's manifest order: step, time, counts, the
+    /// manifest id, every sensor channel, every axis's coil current, speed, angle and the
+    /// status bits of the plant (`STATUS_AMB_ENABLED` is [`PlantState::amb_effective`],
+    /// `STATUS_IN_CONTACT`). `run_id`, the publish time and a transport's own status bits are
+    /// the caller's and are left as they were. Sensor faults act here, so the frame, the
+    /// digest and the recording show them (see [`crate::plant_faults`] for the pipeline); a
+    /// channel without a fault reads exactly as before faults existed.
+    pub fn sense_into(&self, state: &mut PlantState, frame: &mut v2::SensorFrame) {
         self.output(state);
-        let y = &state.y;
-        let [ax, ay, dx, dy] = &self.sensors;
-        let rng = &mut state.rng;
-        let f = &mut state.faults;
+        let l = &self.layout;
         let (k, t) = (state.step, self.step_s);
-        let amb_x = f.sample(SensorChannel::AmbX, ax, y[output::AMB_X], k, t, rng);
-        let amb_y = f.sample(SensorChannel::AmbY, ay, y[output::AMB_Y], k, t, rng);
-        let disk_x = f.sample(SensorChannel::DiskX, dx, y[output::DISK_X], k, t, rng);
-        let disk_y = f.sample(SensorChannel::DiskY, dy, y[output::DISK_Y], k, t, rng);
-        f.end_sense();
-        SensorReadings {
-            step: state.step,
-            time_ns: state.step.wrapping_mul(self.step_ns),
-            amb_x,
-            amb_y,
-            disk_x,
-            disk_y,
-            coil_current_x_a: y[output::COIL_X],
-            coil_current_y_a: y[output::COIL_Y],
-            speed_rad_per_s: state.rotor.speed_rad_per_s,
-            rotor_angle_rad: state.rotor.angle_rad,
-            in_contact: state.in_contact,
-            amb_enabled: state.amb_effective(),
+        for (ch, sensor) in self.sensors.iter().enumerate() {
+            let d = state.y[l.sensor(ch)];
+            let s = state.faults.sample(ch, sensor, d, k, t, &mut state.rng);
+            frame.sensor_m[ch] = s.value_m;
+            frame.sensor_code[ch] = s.code;
         }
+        state.faults.end_sense();
+        for (a, i) in frame.coil_current_a[..l.axes].iter_mut().enumerate() {
+            *i = state.y[l.coil_current(a)];
+        }
+        let mut status = frame.status & !(STATUS_AMB_ENABLED | STATUS_IN_CONTACT);
+        if state.amb_effective() {
+            status |= STATUS_AMB_ENABLED;
+        }
+        if state.in_contact {
+            status |= STATUS_IN_CONTACT;
+        }
+        frame.version = v2::PROTOCOL_VERSION;
+        frame.status = status;
+        frame.step = state.step;
+        frame.sim_time_ns = state.step.wrapping_mul(self.step_ns);
+        frame.sensor_count = l.sensors as u8;
+        frame.axis_count = l.axes as u8;
+        frame.manifest_id = self.manifest_id;
+        frame.speed_rad_per_s = state.rotor.speed_rad_per_s;
+        frame.rotor_angle_rad = state.rotor.angle_rad;
     }
 
-    /// The force the AMB exerts on the rotor per axis (N), as the next step will hold it: the
-    /// linear model's `K_i i − K_x x` or the eq. 2.1 law, with the magnet faults; 0 while the
-    /// AMB is off. For reports and tests (allocates).
-    pub fn amb_force_n(&self, state: &PlantState) -> [f64; 2] {
+    /// [`Plant::sense_into`] a fresh frame (`run_id` and the publish time 0).
+    pub fn sense(&self, state: &mut PlantState) -> v2::SensorFrame {
+        let mut frame = v2::SensorFrame::default();
+        self.sense_into(state, &mut frame);
+        frame
+    }
+
+    /// The number of sensor channels, AMB axes and touchdown bearings.
+    pub fn layout(&self) -> StepLayout {
+        self.layout
+    }
+
+    /// The force each AMB axis exerts on the rotor along its direction (N, axis order), as the
+    /// next step will hold it: the linear model's `K_i i − K_x x` or the eq. 2.1 law, with the
+    /// magnet faults; 0 while the AMB is off. For reports and tests (allocates).
+    pub fn amb_force_n(&self, state: &PlantState) -> Vec<f64> {
+        let l = &self.layout;
         if !state.amb_effective() {
-            return [0.0; 2];
+            return vec![0.0; l.axes];
         }
         let row = |r: usize| self.c.row(r).dot(&state.x.transpose());
-        let mut out = [0.0; 2];
-        for (k, o) in out.iter_mut().enumerate() {
-            let (p, i) = (row(output::AMB_POS_X + k), row(output::COIL_X + k));
-            let m = state.faults.magnet(k);
-            *o = if m.any() {
-                self.force_law.faulted_force_n(p, i, m)
-            } else if self.linear_amb {
-                self.current_stiffness_n_per_a * i - self.position_stiffness_n_per_m * p
-            } else {
-                self.force_law.force_n(p, i)
-            };
-        }
-        out
+        self.axes
+            .iter()
+            .enumerate()
+            .map(|(k, ax)| {
+                let (p, i) = (row(l.amb_force_position(k)), row(l.coil_current(k)));
+                let m = state.faults.magnet(k);
+                if m.any() {
+                    ax.force_law.faulted_force_n(p, i, m)
+                } else if self.linear_amb {
+                    ax.current_stiffness_n_per_a * i - ax.position_stiffness_n_per_m * p
+                } else {
+                    ax.force_law.force_n(p, i)
+                }
+            })
+            .collect()
     }
 
-    /// True displacements (m) at the AMB sensor, the disk and the touchdown station, x then y,
-    /// without sensor effects: for reports and tests.
-    pub fn displacements(&self, state: &PlantState) -> [f64; 6] {
+    /// True displacements (m) without sensor effects: every sensor channel along its direction
+    /// (rig order), then every touchdown bearing's x and y. On the RK-4 rig: AMB sensor x, y,
+    /// disk x, y, touchdown x, y. For reports and tests (allocates).
+    pub fn displacements(&self, state: &PlantState) -> Vec<f64> {
         self.displacements_of(&state.x)
     }
 
     /// [`Plant::displacements`] of a linear state `x` (e.g. one read back from a recording).
     /// A state of the wrong length gives NaNs.
-    pub fn displacements_of(&self, x: &DVector<f64>) -> [f64; 6] {
+    pub fn displacements_of(&self, x: &DVector<f64>) -> Vec<f64> {
+        let l = &self.layout;
+        let count = l.sensors + 2 * l.touchdowns;
         if x.len() != self.state_count() {
-            return [f64::NAN; 6];
+            return vec![f64::NAN; count];
         }
         let row = |r: usize| self.c.row(r).dot(&x.transpose());
-        [
-            row(output::AMB_X),
-            row(output::AMB_Y),
-            row(output::DISK_X),
-            row(output::DISK_Y),
-            row(output::TD_X),
-            row(output::TD_Y),
-        ]
+        let mut v: Vec<f64> = (0..l.sensors).map(|k| row(l.sensor(k))).collect();
+        for t in 0..l.touchdowns {
+            v.extend([Axis::X, Axis::Y].map(|a| row(l.touchdown_position(t, a))));
+        }
+        v
     }
 
     /// Integrates one step `[t_k, t_k+1)` with `command` held. Non-finite commands must be
@@ -552,39 +618,41 @@ impl Plant {
         }
         let finite_or_zero = |v: f64| if v.is_finite() { v } else { 0.0 };
         let amb_on = state.amb_effective();
+        let l = self.layout;
         let u = &mut state.u;
         u.fill(0.0);
         if amb_on {
-            u[input::CURRENT_X] = finite_or_zero(command.current_x_a);
-            u[input::CURRENT_Y] = finite_or_zero(command.current_y_a);
-        }
-        u[input::DISK_FORCE_X] = fx;
-        u[input::DISK_FORCE_Y] = fy;
-        u[input::GRAVITY] = self.gravity_m_per_s2;
-        let (px, py) = (state.y[output::AMB_POS_X], state.y[output::AMB_POS_Y]);
-        let (ix, iy) = (state.y[output::COIL_X], state.y[output::COIL_Y]);
-        if let Some(bw) = state.faults.bandwidth_hz() {
-            self.lowered_bandwidth(u, &mut state.faults, [ix, iy], bw, amb_on);
-        }
-        let magnets = [state.faults.magnet(0), state.faults.magnet(1)];
-        if self.linear_amb {
-            if !amb_on {
-                // The model's K_x spring exists only while the bias flows: cancel it.
-                u[input::AMB_FORCE_X] = self.position_stiffness_n_per_m * px;
-                u[input::AMB_FORCE_Y] = self.position_stiffness_n_per_m * py;
-            } else {
-                for (k, (p, i)) in [(px, ix), (py, iy)].into_iter().enumerate() {
-                    if magnets[k].any() {
-                        u[input::AMB_FORCE_X + k] = self.faulted_minus_linear_n(p, i, magnets[k]);
-                    }
-                }
+            for k in 0..l.axes {
+                u[l.current(k)] = finite_or_zero(command.current_a[k]);
             }
-        } else if amb_on {
-            for (k, (p, i)) in [(px, ix), (py, iy)].into_iter().enumerate() {
-                u[input::AMB_FORCE_X + k] = if magnets[k].any() {
-                    self.force_law.faulted_force_n(p, i, magnets[k])
+        }
+        u[l.disk_force(Axis::X)] = fx;
+        u[l.disk_force(Axis::Y)] = fy;
+        u[l.gravity()] = self.gravity_m_per_s2;
+        let mut coil_a = [0.0; MAX_AXES];
+        for (k, i) in coil_a[..l.axes].iter_mut().enumerate() {
+            *i = state.y[l.coil_current(k)];
+        }
+        let coil_a = &coil_a[..l.axes];
+        if let Some(bw) = state.faults.bandwidth_hz() {
+            self.lowered_bandwidth(u, &mut state.faults, coil_a, bw, amb_on);
+        }
+        for (k, (ax, &i)) in self.axes.iter().zip(coil_a).enumerate() {
+            let p = state.y[l.amb_force_position(k)];
+            let magnet = state.faults.magnet(k);
+            let col = l.amb_force(k);
+            if self.linear_amb {
+                if !amb_on {
+                    // The model's K_x spring exists only while the bias flows: cancel it.
+                    u[col] = ax.position_stiffness_n_per_m * p;
+                } else if magnet.any() {
+                    u[col] = ax.faulted_minus_linear_n(p, i, magnet);
+                }
+            } else if amb_on {
+                u[col] = if magnet.any() {
+                    ax.force_law.faulted_force_n(p, i, magnet)
                 } else {
-                    self.force_law.force_n(p, i)
+                    ax.force_law.force_n(p, i)
                 };
             }
         }
@@ -594,10 +662,14 @@ impl Plant {
         if self.near_contact(state) {
             for _ in 0..self.substeps {
                 self.output(state);
-                let (tx, ty, touching) = self.contact_force(&state.y, speed);
+                let mut touching = false;
+                for t in 0..l.touchdowns {
+                    let (tx, ty, touches) = self.contact_force(t, &state.y, speed);
+                    touching |= touches;
+                    state.u[l.touchdown_force(t, Axis::X)] = tx;
+                    state.u[l.touchdown_force(t, Axis::Y)] = ty;
+                }
                 state.in_contact = touching;
-                state.u[input::TOUCHDOWN_X] = tx;
-                state.u[input::TOUCHDOWN_Y] = ty;
                 self.sub_grid
                     .advance(speed, &state.x, &state.u, &mut state.next, &mut state.tmp);
                 std::mem::swap(&mut state.x, &mut state.next);
@@ -611,7 +683,7 @@ impl Plant {
         if state.in_contact && !was_in_contact {
             state.touchdown_contacts += 1;
         }
-        self.limit_amplifier(state, ix, iy, amb_on);
+        self.limit_amplifier(state, coil_a, amb_on);
         state.rotor.advance(self.step_s, accel);
         if let Some(r) = state.ramp {
             let reached = (accel >= 0.0 && state.rotor.speed_rad_per_s >= r.target_rad_per_s)
@@ -668,8 +740,11 @@ impl Plant {
         if let Fault::AmplifierBandwidth { .. } = fault {
             if state.faults.bandwidth_hz().is_none() {
                 // The lag starts from the current that flows now: no jump.
-                let n = self.state_count();
-                state.faults.desired_current_a = [state.x[n - 2], state.x[n - 1]];
+                let first = self.state_count() - self.layout.axes;
+                let currents = &state.x.as_slice()[first..];
+                for (d, &i) in state.faults.desired_current_a.iter_mut().zip(currents) {
+                    *d = i;
+                }
             }
         }
         if let Some(old) = state.faults.insert(*fault, state.step) {
@@ -719,29 +794,22 @@ impl Plant {
         &self,
         u: &mut DVector<f64>,
         faults: &mut PlantFaults,
-        coil_a: [f64; 2],
+        coil_a: &[f64],
         bandwidth_hz: f64,
         amb_on: bool,
     ) {
         if !amb_on {
-            faults.desired_current_a = [0.0; 2];
+            faults.desired_current_a = [0.0; MAX_AXES];
             return;
         }
         let a1 = (-std::f64::consts::TAU * bandwidth_hz * self.step_s).exp();
-        let a0 = self.amplifier_pole_factor;
         for (k, &i) in coil_a.iter().enumerate() {
-            let col = input::CURRENT_X + k;
+            let a0 = self.axes[k].amplifier_pole_factor;
+            let col = self.layout.current(k);
             let d = a1 * faults.desired_current_a[k] + (1.0 - a1) * u[col];
             faults.desired_current_a[k] = d;
             u[col] = (d - a0 * i) / (1.0 - a0);
         }
-    }
-
-    /// The AMB force input of a linear-mode axis with a faulted magnet: the eq. 2.1 force of
-    /// the faulted magnet minus the linear force `K_i i − K_x x` the LTI applies itself.
-    fn faulted_minus_linear_n(&self, p: f64, i: f64, m: MagnetFaults) -> f64 {
-        self.force_law.faulted_force_n(p, i, m)
-            - (self.current_stiffness_n_per_a * i - self.position_stiffness_n_per_m * p)
     }
 
     /// Starts a ramp to `target_rad_per_s` (clamped to `[0, max]`) at `|accel|`; an
@@ -781,42 +849,64 @@ impl Plant {
         }
     }
 
-    /// Whether this step may touch: in contact now, or within one step's travel of it.
+    /// Whether this step may touch: in contact now, or any touchdown bearing within one
+    /// step's travel of it.
     fn near_contact(&self, state: &PlantState) -> bool {
-        let y = &state.y;
+        state.in_contact || (0..self.layout.touchdowns).any(|t| self.near_touchdown(t, &state.y))
+    }
+
+    /// Whether touchdown bearing `t` is within one step's travel of contact.
+    fn near_touchdown(&self, t: usize, y: &DVector<f64>) -> bool {
+        let l = &self.layout;
+        let (x, yy) = (
+            y[l.touchdown_position(t, Axis::X)],
+            y[l.touchdown_position(t, Axis::Y)],
+        );
+        let (vx, vy) = (
+            y[l.touchdown_velocity(t, Axis::X)],
+            y[l.touchdown_velocity(t, Axis::Y)],
+        );
+        let clearance = self.touchdowns[t].bearing.radial_clearance_m;
         // `hypot(a, b) ≤ |a| + |b|`: with the sums below half the clearance (far more than
         // any rounding) the exact test below is false, and the two `hypot`s are skipped. A
         // NaN fails this comparison and takes the exact test, as before.
-        let bound = (y[output::TD_X].abs() + y[output::TD_Y].abs())
-            + 2.0 * (y[output::TD_VX].abs() + y[output::TD_VY].abs()) * self.step_s;
-        if !state.in_contact && bound < 0.5 * self.touchdown.radial_clearance_m {
+        let bound = (x.abs() + yy.abs()) + 2.0 * (vx.abs() + vy.abs()) * self.step_s;
+        if bound < 0.5 * clearance {
             return false;
         }
-        let r = y[output::TD_X].hypot(y[output::TD_Y]);
-        let v = y[output::TD_VX].hypot(y[output::TD_VY]);
-        state.in_contact || r + 2.0 * v * self.step_s >= self.touchdown.radial_clearance_m
+        x.hypot(yy) + 2.0 * vx.hypot(vy) * self.step_s >= clearance
     }
 
-    /// Contact force of the touchdown bearing on the rotor: a spring-damper normal force
+    /// Contact force of touchdown bearing `t` on the rotor: a spring-damper normal force
     /// (never pulling) and Coulomb friction against the surface's slip, regularised below
     /// [`FRICTION_SLIP_SCALE_M_PER_S`].
-    fn contact_force(&self, y: &DVector<f64>, speed: f64) -> (f64, f64, bool) {
-        let (x, yy) = (y[output::TD_X], y[output::TD_Y]);
+    fn contact_force(&self, t: usize, y: &DVector<f64>, speed: f64) -> (f64, f64, bool) {
+        let l = &self.layout;
+        let (x, yy) = (
+            y[l.touchdown_position(t, Axis::X)],
+            y[l.touchdown_position(t, Axis::Y)],
+        );
         let r = x.hypot(yy);
-        let td = &self.touchdown;
+        let TouchdownModel {
+            bearing: td,
+            shaft_radius_m,
+        } = &self.touchdowns[t];
         let penetration = r - td.radial_clearance_m;
         if penetration <= 0.0 || r == 0.0 {
             return (0.0, 0.0, false);
         }
         let (nx, ny) = (x / r, yy / r);
-        let (vx, vy) = (y[output::TD_VX], y[output::TD_VY]);
+        let (vx, vy) = (
+            y[l.touchdown_velocity(t, Axis::X)],
+            y[l.touchdown_velocity(t, Axis::Y)],
+        );
         let normal_speed = vx * nx + vy * ny;
         let normal = (td.contact_stiffness_n_per_m * penetration
             + td.contact_damping_n_s_per_m * normal_speed)
             .max(0.0);
         // Tangent in the direction of spin (x → y); the surface slips at whirl + spin speed.
         let (tx, ty) = (-ny, nx);
-        let slip = vx * tx + vy * ty + speed * self.shaft_radius_at_touchdown_m;
+        let slip = vx * tx + vy * ty + speed * shaft_radius_m;
         let friction =
             -td.friction_coefficient * normal * (slip / FRICTION_SLIP_SCALE_M_PER_S).tanh();
         (
@@ -826,33 +916,28 @@ impl Plant {
         )
     }
 
-    /// Clamps the coil currents to the amplifier: each coil within `[0, limit]`, and the
+    /// Clamps the coil currents to the amplifiers: each coil within `[0, limit]`, and the
     /// change over the step within what the supply can drive through `R` and `L`.
-    /// A lowered limit ([`Fault::CurrentLimit`]) replaces the amplifier's own.
-    fn limit_amplifier(
-        &self,
-        state: &mut PlantState,
-        ix_before: f64,
-        iy_before: f64,
-        amb_on: bool,
-    ) {
-        let n = self.state_count();
-        let max_control = match state.faults.current_limit_a() {
-            Some(limit) => (limit - self.bias_a).max(0.0),
-            None => self.max_control_current_a,
-        };
-        for (k, before) in [(n - 2, ix_before), (n - 1, iy_before)] {
+    /// A lowered limit ([`Fault::CurrentLimit`]) replaces every amplifier's own.
+    fn limit_amplifier(&self, state: &mut PlantState, coil_before_a: &[f64], amb_on: bool) {
+        let first = self.state_count() - self.layout.axes;
+        let limit = state.faults.current_limit_a();
+        for (k, (ax, &before)) in self.axes.iter().zip(coil_before_a).enumerate() {
+            let s = first + k;
             if !amb_on {
-                state.x[k] = 0.0;
+                state.x[s] = 0.0;
                 continue;
             }
+            let max_control = match limit {
+                Some(limit) => (limit - ax.bias_a).max(0.0),
+                None => ax.max_control_current_a,
+            };
             let headroom_v =
-                (self.supply_v - self.resistance_ohm * (self.bias_a + before.abs())).max(0.0);
-            let max_delta = headroom_v / self.inductance_h * self.step_s;
+                (ax.supply_v - ax.resistance_ohm * (ax.bias_a + before.abs())).max(0.0);
+            let max_delta = headroom_v / ax.inductance_h * self.step_s;
             // `f64::clamp` panics on NaN bounds (a NaN current, or `inf − inf`): never here.
-            let slewed = clamp_no_panic(state.x[k], before - max_delta, before + max_delta);
-            let i = clamp_no_panic(slewed, -max_control, max_control);
-            state.x[k] = i;
+            let slewed = clamp_no_panic(state.x[s], before - max_delta, before + max_delta);
+            state.x[s] = clamp_no_panic(slewed, -max_control, max_control);
         }
     }
 }
@@ -948,10 +1033,7 @@ mod tests {
             for k in [0, n / 2, n - 2, n - 1] {
                 let mut state = plant.initial_state(1000.0);
                 state.x[k] = bad;
-                let command = Command {
-                    current_x_a: bad,
-                    current_y_a: -bad,
-                };
+                let command = Command::xy(bad, -bad);
                 for _ in 0..3 {
                     let _ = plant.sense(&mut state);
                     plant.step(&mut state, &command);

@@ -103,7 +103,7 @@ pub struct PlantFaults {
     filled: usize,
     noise_rng: ChaCha8Rng,
     /// The bandwidth fault's desired current per axis (A), see `Plant::step`.
-    pub(crate) desired_current_a: [f64; 2],
+    pub(crate) desired_current_a: [f64; crate::plant::MAX_AXES],
 }
 
 /// The per-axis state of the magnet that the step's force computation needs.
@@ -133,7 +133,7 @@ impl PlantFaults {
             head: 0,
             filled: 0,
             noise_rng: ChaCha8Rng::seed_from_u64(noise_seed ^ FAULT_NOISE_SALT),
-            desired_current_a: [0.0; 2],
+            desired_current_a: [0.0; crate::plant::MAX_AXES],
         }
     }
 
@@ -238,9 +238,15 @@ impl PlantFaults {
         }
     }
 
-    /// The magnet faults of axis `k` (0 x, 1 y).
+    /// The magnet faults of axis `k` (0 x, 1 y on the RK-4 rig). A coil fault names axis x or
+    /// y (axes 0 and 1); the bias loss acts on every axis.
     pub fn magnet(&self, k: usize) -> MagnetFaults {
-        let open = match self.slots[slot::COIL_OPEN_X + k] {
+        let coil_slot = match k {
+            0 => Some(slot::COIL_OPEN_X),
+            1 => Some(slot::COIL_OPEN_Y),
+            _ => None,
+        };
+        let open = match coil_slot.and_then(|s| self.slots[s]) {
             Some(ActiveFault {
                 fault: Fault::CoilOpen { coil, .. },
                 ..
@@ -294,19 +300,23 @@ impl PlantFaults {
 
     /// One channel's sample at step `step` of true displacement `d` (draws the sensor's own
     /// noise from `rng` exactly as a healthy channel does), through the pipeline of the module
-    /// docs; records it for the delay ring and the stuck value. Call for the four channels in
+    /// docs; records it for the delay ring and the stuck value. Call for every channel in
     /// frame order, then [`PlantFaults::end_sense`].
+    /// Channels beyond the four a [`SensorChannel`] names (other rigs' extra sensors) read
+    /// as healthy channels do and keep no history.
     pub fn sample(
         &mut self,
-        channel: SensorChannel,
+        ch: usize,
         sensor: &Sensor,
         d: f64,
         step: u64,
         step_s: f64,
         rng: &mut ChaCha8Rng,
     ) -> Sample {
-        let ch = channel.index();
         let own = own_noise(sensor, rng);
+        if ch >= SensorChannel::ALL.len() {
+            return convert(sensor, sensor.gain * d + sensor.offset_m + own);
+        }
         let pre = if !self.channel_faulted[ch] {
             convert(sensor, sensor.gain * d + sensor.offset_m + own)
         } else {

@@ -56,14 +56,10 @@ fn the_rig_has_two_ambs_four_axes_and_six_sensors() {
     assert_eq!(stations, [2, 2, 28, 28]);
     assert_eq!(rig.spec.sensor_channels().len(), 6);
     assert_eq!(rig.spec.linear_bearings().count(), 0);
-    // The time-domain plant of this version steps the thesis layout only: a clear refusal.
-    let e = Plant::new(&rig, false)
-        .expect_err("not the thesis layout")
-        .to_string();
-    assert!(
-        e.contains("protocol 2") && e.contains("4 current axes"),
-        "{e}"
-    );
+    // The time-domain plant steps it (checked in tests/tests/two_amb_time_domain.rs).
+    let plant = Plant::new(&rig, false).expect("the time-domain plant");
+    let l = plant.layout();
+    assert_eq!((l.sensors, l.axes, l.touchdowns), (6, 4, 2));
 }
 
 #[test]

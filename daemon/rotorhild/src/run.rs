@@ -13,7 +13,7 @@ use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
 use rotorhil_rt::control::{ControlServer, EventLimits};
-use rotorhil_rt::controller_bridge::reference_controller;
+use rotorhil_rt::controller_bridge::reference_axes;
 use rotorhil_rt::histogram_log;
 use rotorhil_rt::histograms::{Histograms, Metric};
 use rotorhil_rt::link_faults::FaultCounters;
@@ -120,9 +120,8 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     let (mut source, controller_name) = match &args.controller {
         ControllerChoice::Internal(name) => {
             let spec = ControllerSpec::resolve(name).context("loading the controller")?;
-            let c = reference_controller(&spec, plant.step_s, max_current)
-                .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
-            let c = InternalController::new(c, &manifest)
+            let c = reference_axes(&spec, &manifest, plant.step_s, max_current)
+                .and_then(|axes| InternalController::per_axis(axes, &manifest))
                 .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
             (Source::Internal(c), format!("internal:{}", spec.name))
         }

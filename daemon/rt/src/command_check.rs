@@ -227,7 +227,7 @@ impl CommandSink {
             self.rejections.stale_step += 1;
             return;
         }
-        let values = [candidate.current_x_a, candidate.current_y_a];
+        let values = &candidate.current_a;
         if values.iter().any(|v| !v.is_finite()) {
             self.rejections.not_finite += 1;
         } else if values.iter().any(|v| v.abs() > self.max_abs_current_a) {
@@ -359,7 +359,7 @@ mod tests {
             if k.is_multiple_of(4) && k < 8 {
                 s.submit(k, cmd(0.1 * (k / 4 + 1) as f64));
             }
-            applied.push(s.command_for(k).current_x_a);
+            applied.push(s.command_for(k).current_a[0]);
         }
         // Step 1 applies the answer to 0 and holds it to step 4; step 5 the answer to 4; the
         // answer to 8 never comes: late once, held 6 steps (9–14), then the safe action.
@@ -368,7 +368,7 @@ mod tests {
         assert_eq!(s.late, 1);
         for k in 12..17 {
             s.published(k);
-            applied.push(s.command_for(k).current_x_a);
+            applied.push(s.command_for(k).current_a[0]);
         }
         assert_eq!(
             &applied[12..],
@@ -381,10 +381,7 @@ mod tests {
     }
 
     fn cmd(x: f64) -> Command {
-        Command {
-            current_x_a: x,
-            current_y_a: 0.0,
-        }
+        Command::xy(x, 0.0)
     }
 
     #[test]
@@ -455,7 +452,7 @@ mod tests {
             .map(|k| {
                 s.submit(k, cmd(f64::NAN));
                 s.published(k + 1);
-                s.command_for(k + 1).current_x_a
+                s.command_for(k + 1).current_a[0]
             })
             .collect();
         assert_eq!(

@@ -3,6 +3,7 @@
 
 use rotorhil_controller::{AxisDesign, Controller, DesignError, OutputLimits};
 use rotorhil_plant::controller_spec::{AxisController, ControllerSpec};
+use rotorhil_protocol::v2::{self, Manifest};
 
 /// The SI design of one axis of a controller file.
 pub fn axis_design(axis: &AxisController, total_gain: f64) -> AxisDesign {
@@ -31,4 +32,30 @@ pub fn reference_controller(
         step_s,
         OutputLimits::symmetric(max_current_a),
     )
+}
+
+/// The reference controller of `spec` for every current axis of `manifest`, in its axis order
+/// (decentralised: one controller per axis): each axis's own `[axis.<name>]` section if the
+/// file has one, else `[x]` or `[y]` by the axis's direction ([`ControllerSpec::for_axis`]),
+/// sampled at `step_s` and clamped to `±max_current_a`.
+pub fn reference_axes(
+    spec: &ControllerSpec,
+    manifest: &Manifest,
+    step_s: f64,
+    max_current_a: f64,
+) -> Result<Vec<rotorhil_controller::AxisController>, String> {
+    manifest
+        .axes()
+        .iter()
+        .map(|a| {
+            let name = v2::name_str(&a.name);
+            let design = axis_design(spec.for_axis(name, a.angle_rad), spec.total_gain);
+            rotorhil_controller::AxisController::new(
+                &design,
+                step_s,
+                OutputLimits::symmetric(max_current_a),
+            )
+            .map_err(|e| format!("axis {name}: {e}"))
+        })
+        .collect()
 }

@@ -504,7 +504,7 @@ impl<'p> Stepper<'p> {
         }
         let k = state.step;
         // The one conversion of the plant's readings per step: everything below sees this frame.
-        let frame = wire::frame_v2(&self.plant.sense(state), &self.manifest, 0, 0);
+        let frame = self.plant.sense(state);
         self.sink.published(k);
         // What the link makes of the frame (only the controller sees it: digest, statistics
         // and recording have the plant's own frame).
@@ -660,10 +660,7 @@ pub fn run_lockstep(
 
 /// The command a step applies: `command` with the injected current added on its axis.
 pub fn with_injection(mut command: Command, (axis, w): (CurrentAxis, f64)) -> Command {
-    match axis {
-        CurrentAxis::X => command.current_x_a += w,
-        CurrentAxis::Y => command.current_y_a += w,
-    }
+    command.current_a[axis.index()] += w;
     command
 }
 

@@ -19,7 +19,7 @@ use serde::Serialize;
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::plant::Plant;
 
-use crate::lockstep::{CurrentAxis, Event, InternalController, LockstepOptions, Stepper};
+use crate::lockstep::{Event, InternalController, LockstepOptions, Stepper};
 use crate::sine_sweep::SinePlan;
 
 /// `S` at one frequency.
@@ -215,10 +215,7 @@ pub fn run_plan(
     for k in 0..end {
         stepper.tick(&mut state, &mut source, &mut |_, _| {});
         let (command, (axis, w)) = stepper.last_command();
-        let c = match run.plan.axis {
-            CurrentAxis::X => command.current_x_a,
-            CurrentAxis::Y => command.current_y_a,
-        };
+        let c = command.current_a[run.plan.axis.index()];
         out.push(AxisStep {
             step: k,
             command_a: c,
@@ -243,6 +240,7 @@ pub fn measure_in_process(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lockstep::CurrentAxis;
 
     fn plan(frequencies_hz: Vec<f64>, dwell_steps: u64, settle_steps: u64) -> SinePlan {
         SinePlan {

@@ -130,10 +130,10 @@ pub fn run_sweep(
             let applied = with_injection(command, injection);
             let injected = injection.1;
             // Axis x is the AMB sensor channel 0 (`amb_x`), y channel 1 (`amb_y`).
-            let (sensor, command) = match s.axis {
-                CurrentAxis::X => (r.sensor_m[0], applied.current_x_a),
-                CurrentAxis::Y => (r.sensor_m[1], applied.current_y_a),
-            };
+            let (sensor, command) = (
+                r.sensor_m[s.axis.index()],
+                applied.current_a[s.axis.index()],
+            );
             let e = Complex::from_polar(1.0, -step_angle * j as f64);
             y += e * sensor;
             u += e * command;

@@ -17,10 +17,7 @@ struct Echo {
 }
 
 fn answer(k: u64) -> Command {
-    Command {
-        current_x_a: (k + 1) as f64 * 1e-6,
-        current_y_a: 0.0,
-    }
+    Command::xy((k + 1) as f64 * 1e-6, 0.0)
 }
 
 impl CommandSource for Echo {
@@ -66,7 +63,7 @@ fn run(steps: u64, delay: usize, events: Vec<ScheduledEvent>, seed: u64) -> Run 
     let mut answered = Vec::new();
     for _ in 0..steps {
         stepper.tick(&mut state, &mut echo, &mut |_, _| {});
-        let x = stepper.last_command().0.current_x_a;
+        let x = stepper.last_command().0.current_a[0];
         answered.push((x != 0.0).then(|| (x * 1e6).round() as u64 - 1));
     }
     Run {

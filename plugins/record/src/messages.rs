@@ -84,23 +84,24 @@ pub(crate) fn read_frame(data: &[u8]) -> Result<SensorFrame, String> {
     Ok(f)
 }
 
-/// The command a step applied: the sink's (the controller's answer, held or the safe action),
-/// and the current injected on top of it.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// The command a step applied: the sink's (the controller's answer, held or the safe action)
+/// per AMB axis in manifest order, and the current injected on top of it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CommandMsg {
     pub step: u64,
-    pub current_x_a: f64,
-    pub current_y_a: f64,
+    /// One current per axis of the rig (A), manifest axis order.
+    pub current_a: Vec<f64>,
     pub injected_axis: CurrentAxis,
     pub injected_a: f64,
 }
 
 impl CommandMsg {
-    pub fn new(step: u64, c: Command, (axis, w): (CurrentAxis, f64)) -> Self {
+    /// The message of `c`'s first `axis_count` axes (the writer serialises the same fields
+    /// without the copy, `writer::CommandRef`).
+    pub fn new(step: u64, c: Command, (axis, w): (CurrentAxis, f64), axis_count: usize) -> Self {
         CommandMsg {
             step,
-            current_x_a: c.current_x_a,
-            current_y_a: c.current_y_a,
+            current_a: c.current_a[..axis_count.min(c.current_a.len())].to_vec(),
             injected_axis: axis,
             injected_a: w,
         }
@@ -108,10 +109,7 @@ impl CommandMsg {
 
     /// The sink's command (without the injection).
     pub fn command(&self) -> Command {
-        Command {
-            current_x_a: self.current_x_a,
-            current_y_a: self.current_y_a,
-        }
+        Command::from_currents(&self.current_a)
     }
 }
 
@@ -188,7 +186,7 @@ pub fn schemas() -> [(&'static str, &'static str, serde_json::Value); 3] {
             "/rotorhil/command",
             "rotorhil.Command",
             serde_json::json!({"type": "object", "properties": {
-                "step": number(), "current_x_a": number(), "current_y_a": number(),
+                "step": number(), "current_a": {"type": "array", "items": number()},
                 "injected_axis": {"type": "string", "enum": ["x", "y"]}, "injected_a": number()
             }}),
         ),

@@ -218,7 +218,7 @@ impl Assembler {
     }
 
     fn on_state(&mut self, m: StateMsg) -> Result<Option<Step>, String> {
-        let (Some(sensor), Some(command)) = (self.sensor, self.command) else {
+        let (Some(sensor), Some(command)) = (self.sensor, self.command.take()) else {
             return Err(format!(
                 "a state message of step {} without the sensor and command messages of its step",
                 m.step

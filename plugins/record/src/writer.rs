@@ -15,7 +15,7 @@ use rotorhil_protocol::v2::SensorFrame;
 use rotorhil_rt::lockstep::{CurrentAxis, ScheduledEvent, Stepper};
 use rotorhil_rt::realtime::StepObserver;
 
-use crate::messages::{schemas, write_frame, CommandMsg, RunInfo, Summary};
+use crate::messages::{schemas, write_frame, RunInfo, Summary};
 use crate::RecordError;
 
 /// Steps per batch (0.1 s at 20 kHz) and batches in the pool (0.8 s of slack for the writer).
@@ -130,6 +130,15 @@ impl StepObserver for RecordPort {
         let (command, injection) = stepper.last_command();
         self.push(frame, command, injection, state.x.as_slice());
     }
+}
+
+/// [`CommandMsg`] without copying the currents out of the batch.
+#[derive(serde::Serialize)]
+struct CommandRef<'a> {
+    step: u64,
+    current_a: &'a [f64],
+    injected_axis: CurrentAxis,
+    injected_a: f64,
 }
 
 /// [`crate::StateMsg`] without copying the state out of the batch.
@@ -343,7 +352,14 @@ fn write_batch(
             let written = if channel == sensors {
                 write_frame(&mut *buf, &s.frame)
             } else if channel == command {
-                serde_json::to_writer(&mut *buf, &CommandMsg::new(step, s.command, s.injection))
+                let axes = usize::from(s.frame.axis_count).min(s.command.current_a.len());
+                let command = CommandRef {
+                    step,
+                    current_a: &s.command.current_a[..axes],
+                    injected_axis: s.injection.0,
+                    injected_a: s.injection.1,
+                };
+                serde_json::to_writer(&mut *buf, &command)
             } else {
                 serde_json::to_writer(&mut *buf, &StateRef { step, x })
             };

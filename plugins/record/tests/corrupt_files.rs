@@ -106,10 +106,7 @@ fn recording(name: &str, steps: u64, states: usize) -> std::path::PathBuf {
         };
         r.sensor_code[0] = k as i32;
         r.sensor_m[0] = (k as f64).sin() * 1e-5;
-        let c = Command {
-            current_x_a: 1.0 / (k as f64 + 3.0),
-            current_y_a: -0.1,
-        };
+        let c = Command::xy(1.0 / (k as f64 + 3.0), -0.1);
         port.push(&r, c, (CurrentAxis::X, 0.0), &x);
     }
     let events = [ScheduledEvent {

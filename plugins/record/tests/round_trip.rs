@@ -51,10 +51,7 @@ fn write(name: &str, steps: impl Iterator<Item = u64>, counted_lost: u64) -> std
     let file = std::env::temp_dir().join(format!("rotorhil-rt-{}-{name}.mcap", std::process::id()));
     let (mut port, recorder) = start(&file, &info()).expect("starts");
     for k in steps {
-        let c = Command {
-            current_x_a: 1.0 / (k as f64 + 3.0),
-            current_y_a: 0.1,
-        };
+        let c = Command::xy(1.0 / (k as f64 + 3.0), 0.1);
         port.push(
             &readings(k),
             c,
@@ -82,7 +79,7 @@ fn values_come_back_bit_for_bit() {
             "step {k}"
         );
         assert_eq!(
-            rec.commands[k].current_x_a.to_bits(),
+            rec.commands[k].current_a[0].to_bits(),
             (1.0 / (k as f64 + 3.0)).to_bits()
         );
         assert_eq!(rec.states[k].x[0].to_bits(), (k as f64 * 0.1).to_bits());

@@ -42,13 +42,7 @@ impl AnswerLog {
             return Answer::Duplicate;
         }
         let rejected = sink.rejections.total();
-        sink.submit(
-            c.answers_step,
-            Command {
-                current_x_a: c.current_x_a,
-                current_y_a: c.current_y_a,
-            },
-        );
+        sink.submit(c.answers_step, Command::xy(c.current_x_a, c.current_y_a));
         if sink.rejections.total() != rejected {
             return Answer::Rejected;
         }
@@ -73,7 +67,7 @@ mod tests {
         // Another node's (or a repeated) answer to the same step is dropped.
         assert_eq!(log.submit(&mut sink, &answer(-1.0)), Answer::Duplicate);
         sink.published(1);
-        assert_eq!(sink.command_for(1).current_x_a, 0.25);
+        assert_eq!(sink.command_for(1).current_a[0], 0.25);
         assert_eq!(
             (sink.rejections.not_finite, sink.rejections.out_of_range),
             (1, 1)

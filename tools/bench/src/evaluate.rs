@@ -55,14 +55,16 @@ pub fn evaluate(
             true_m: [f64::NAN; 6],
             // The RK-4 axes x, y (the coil checks' axes).
             coil_a: [s.coil_current_a[0], s.coil_current_a[1]],
-            command_a: [c.current_x_a, c.current_y_a],
+            command_a: [0, 1].map(|k| c.current_a.get(k).copied().unwrap_or(0.0)),
             injected_a: injected,
             in_contact: s.status & rotorhil_protocol::STATUS_IN_CONTACT != 0,
         };
         if let (Some(p), Some(st)) = (&plant, &step.state) {
             if st.x.len() == x.len() {
                 x.as_mut_slice().copy_from_slice(&st.x);
-                frame.true_m = p.displacements_of(&x);
+                for (t, d) in frame.true_m.iter_mut().zip(p.displacements_of(&x)) {
+                    *t = d;
+                }
             }
         }
         for e in evals.iter_mut() {

@@ -369,10 +369,7 @@ pub(crate) fn recorded_sensitivity(
         .iter()
         .map(|c| AxisStep {
             step: c.step,
-            command_a: match axis {
-                CurrentAxis::X => c.current_x_a,
-                CurrentAxis::Y => c.current_y_a,
-            },
+            command_a: c.current_a.get(axis.index()).copied().unwrap_or(0.0),
             injected_a: if c.injected_axis == axis {
                 c.injected_a
             } else {

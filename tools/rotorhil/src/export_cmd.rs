@@ -53,19 +53,13 @@ fn header(m: &Manifest) -> String {
             .iter()
             .map(|a| format!("coil_current_{}_a", name_str(&a.name))),
     );
+    h.extend(["speed_rpm", "rotor_angle_rad", "in_contact", "amb_enabled"].map(str::to_owned));
     h.extend(
-        [
-            "speed_rpm",
-            "rotor_angle_rad",
-            "in_contact",
-            "amb_enabled",
-            "command_x_a",
-            "command_y_a",
-            "injected_axis",
-            "injected_a",
-        ]
-        .map(str::to_owned),
+        m.axes()
+            .iter()
+            .map(|a| format!("command_{}_a", name_str(&a.name))),
     );
+    h.extend(["injected_axis", "injected_a"].map(str::to_owned));
     h.join(",")
 }
 
@@ -83,13 +77,18 @@ fn row(w: &mut dyn Write, step: &Step) -> std::io::Result<()> {
     }
     write!(
         w,
-        ",{},{},{},{},{},{},{},{}",
+        ",{},{},{},{}",
         s.speed_rad_per_s * 60.0 / std::f64::consts::TAU,
         s.rotor_angle_rad,
         u8::from(s.status & STATUS_IN_CONTACT != 0),
         u8::from(s.status & STATUS_AMB_ENABLED != 0),
-        c.current_x_a,
-        c.current_y_a,
+    )?;
+    for v in &c.current_a {
+        write!(w, ",{v}")?;
+    }
+    write!(
+        w,
+        ",{},{}",
         match c.injected_axis {
             rotorhil_rt::lockstep::CurrentAxis::X => "x",
             rotorhil_rt::lockstep::CurrentAxis::Y => "y",

@@ -424,7 +424,7 @@ pub(crate) fn from_recording(
         .commands
         .iter()
         .zip(&injected)
-        .map(|(c, w)| on_axis(c.current_x_a, c.current_y_a) + w)
+        .map(|(c, w)| c.current_a.get(axis.index()).copied().unwrap_or(0.0) + w)
         .collect();
     Ok(rotorhil_rt::sine_sweep::analyse(
         &sensor,

@@ -262,10 +262,7 @@ fn export_writes_a_csv_row_per_recorded_step_with_exact_values() {
         };
         r.sensor_code[0] = k as i32;
         r.sensor_m[0] = 0.1 + k as f64 * 1e-7;
-        let c = Command {
-            current_x_a: 1.0 / 3.0,
-            current_y_a: -0.0,
-        };
+        let c = Command::xy(1.0 / 3.0, -0.0);
         port.push(&r, c, (CurrentAxis::Y, 0.25), &[k as f64, -1.5]);
     }
     let outcome = recorder.finish(port, &[], 0, "digest").expect("finishes");

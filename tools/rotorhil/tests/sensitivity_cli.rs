@@ -114,7 +114,7 @@ fn a_recorded_daemon_sweep_gives_the_model_sensitivity() {
         .iter()
         .map(|c| AxisStep {
             step: c.step,
-            command_a: c.current_x_a,
+            command_a: c.current_a[0],
             injected_a: if c.injected_axis == CurrentAxis::X {
                 c.injected_a
             } else {
