@@ -336,6 +336,72 @@ mod tests {
         assert!((a.y.si_gains(a.total_gain).ki_a_per_m_s - 1000.0).abs() < 1e-9);
     }
 
+    /// FNV-1a over the bits of every built-in's sections as the reference controller gets
+    /// them: the SI design of each section (x, y, then the named axes in name order) and the
+    /// impulse response of its discretisation at 50 µs, ±2.5 A, for 64 samples. Pinned on main
+    /// (5e5f0e4, the built-ins parsed from `config/controller-*.toml`) before the built-in
+    /// numbers moved to `rotorhil-controller`, so the move cannot change a bit of any
+    /// coefficient.
+    fn coefficient_fingerprint(spec: &ControllerSpec) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |v: f64| {
+            for b in v.to_bits().to_le_bytes() {
+                h = (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        };
+        let sections = [&spec.x, &spec.y].into_iter().chain(spec.axis.values());
+        for c in sections {
+            let g = c.si_gains(spec.total_gain);
+            let design = rotorhil_controller::AxisDesign {
+                kp_a_per_m: g.kp_a_per_m,
+                kd_a_s_per_m: g.kd_a_s_per_m,
+                ki_a_per_m_s: g.ki_a_per_m_s,
+                lowpass_hz: c.lowpass_hz,
+                lowpass_damping_ratio: c.lowpass_damping_ratio,
+                notch_hz: c.notch_hz,
+                notch_damping_ratio: c.notch_damping_ratio,
+            };
+            for v in [
+                design.kp_a_per_m,
+                design.kd_a_s_per_m,
+                design.ki_a_per_m_s,
+                design.lowpass_hz,
+                design.lowpass_damping_ratio,
+                design.notch_hz,
+                design.notch_damping_ratio,
+            ] {
+                eat(v);
+            }
+            let mut d = rotorhil_controller::AxisController::new(
+                &design,
+                50e-6,
+                rotorhil_controller::OutputLimits::symmetric(2.5),
+            )
+            .expect("a built-in discretises");
+            for k in 0..64 {
+                eat(d.step(if k == 0 { 1e-6 } else { 0.0 }));
+            }
+        }
+        h
+    }
+
+    #[test]
+    fn the_built_in_controllers_keep_their_coefficients_bit_for_bit() {
+        let pinned = [
+            ("A", 0xc8df_12e0_b9bc_278e_u64),
+            ("B", 0x4ec3_2f4d_2412_08a2),
+            ("B2", 0x4281_db0f_31bd_2762),
+        ];
+        let got: Vec<(&str, u64)> = pinned
+            .iter()
+            .map(|&(name, _)| {
+                let spec = ControllerSpec::resolve(name).expect("built-in");
+                (name, coefficient_fingerprint(&spec))
+            })
+            .collect();
+        assert_eq!(got, pinned, "fingerprints {got:x?}");
+    }
+
     #[test]
     fn bad_controller_files_name_the_key() {
         let text = BUILTIN_CONTROLLER_A.replace("notch_hz = 514.0", "notch_hz = -514.0");
