@@ -10,12 +10,20 @@ use std::path::{Path, PathBuf};
 use nalgebra::{DMatrix, DVector, RowDVector};
 use serde::Deserialize;
 
-/// The built-in controller A (designed on the three-mass model).
+use rotorhil_controller::builtin::{TableController, TableSection};
+
+/// The built-in controller A (designed on the three-mass model) in the file form,
+/// `config/controller-a.toml`. The built-in itself is the data
+/// [`rotorhil_controller::builtin::A`] (the one copy of its numbers, which a client builds
+/// without this crate); the file parses to exactly it (test
+/// `the_config_files_are_the_built_ins`).
 pub const BUILTIN_CONTROLLER_A: &str = include_str!("../../../config/controller-a.toml");
-/// The built-in controller B (designed on the FE model).
+/// The built-in controller B (designed on the FE model) in the file form,
+/// `config/controller-b.toml` (the data: [`rotorhil_controller::builtin::B`]).
 pub const BUILTIN_CONTROLLER_B: &str = include_str!("../../../config/controller-b.toml");
-/// The built-in controller B2: B per axis with its own sections for the two-AMB rig's
-/// motor-end AMB (`config/controller-b2.toml`).
+/// The built-in controller B2 in the file form: B per axis with its own sections for the
+/// two-AMB rig's motor-end AMB, `config/controller-b2.toml` (the data:
+/// [`rotorhil_controller::builtin::B2`]).
 pub const BUILTIN_CONTROLLER_B2: &str = include_str!("../../../config/controller-b2.toml");
 
 /// Errors of loading a controller file.
@@ -67,6 +75,37 @@ pub struct ControllerSpec {
     /// Sections of single axes by name, overriding `[x]` / `[y]` for them.
     #[serde(default)]
     pub axis: std::collections::BTreeMap<String, AxisController>,
+}
+
+impl From<&TableSection> for AxisController {
+    fn from(s: &TableSection) -> Self {
+        AxisController {
+            kp_a_per_um: s.kp_a_per_um,
+            kd_a_s_per_um: s.kd_a_s_per_um,
+            ki_a_per_um_s: s.ki_a_per_um_s,
+            lowpass_hz: s.lowpass_hz,
+            lowpass_damping_ratio: s.lowpass_damping_ratio,
+            notch_hz: s.notch_hz,
+            notch_damping_ratio: s.notch_damping_ratio,
+        }
+    }
+}
+
+/// A built-in controller as the spec a file of the same numbers parses to.
+impl From<&TableController> for ControllerSpec {
+    fn from(c: &TableController) -> Self {
+        ControllerSpec {
+            name: c.name.to_owned(),
+            total_gain: c.total_gain,
+            x: (&c.x).into(),
+            y: (&c.y).into(),
+            axis: c
+                .axes
+                .iter()
+                .map(|(name, s)| ((*name).to_owned(), s.into()))
+                .collect(),
+        }
+    }
 }
 
 /// Effective SI gains of one axis (after the total gain).
@@ -161,17 +200,12 @@ impl ControllerSpec {
         Self::parse(&text, &path.display().to_string())
     }
 
-    /// `A` or `B` name the built-in controllers of Table VII, `B2` the two-AMB rig's;
-    /// anything else is a path.
+    /// `A` or `B` name the built-in controllers of Table VII, `B2` the two-AMB rig's (either
+    /// case; the data of [`rotorhil_controller::builtin`]); anything else is a path.
     pub fn resolve(name_or_path: &str) -> Result<Self, ControllerError> {
-        match name_or_path {
-            "A" | "a" => Self::parse(BUILTIN_CONTROLLER_A, "<built-in config/controller-a.toml>"),
-            "B" | "b" => Self::parse(BUILTIN_CONTROLLER_B, "<built-in config/controller-b.toml>"),
-            "B2" | "b2" => Self::parse(
-                BUILTIN_CONTROLLER_B2,
-                "<built-in config/controller-b2.toml>",
-            ),
-            path => Self::load(Path::new(path)),
+        match rotorhil_controller::builtin::builtin(name_or_path) {
+            Some(builtin) => Ok(builtin.into()),
+            None => Self::load(Path::new(name_or_path)),
         }
     }
 
@@ -343,16 +377,10 @@ mod tests {
     /// numbers moved to `rotorhil-controller`, so the move cannot change a bit of any
     /// coefficient.
     fn coefficient_fingerprint(spec: &ControllerSpec) -> u64 {
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        let mut eat = |v: f64| {
-            for b in v.to_bits().to_le_bytes() {
-                h = (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
-            }
-        };
         let sections = [&spec.x, &spec.y].into_iter().chain(spec.axis.values());
-        for c in sections {
+        fingerprint(sections.map(|c| {
             let g = c.si_gains(spec.total_gain);
-            let design = rotorhil_controller::AxisDesign {
+            rotorhil_controller::AxisDesign {
                 kp_a_per_m: g.kp_a_per_m,
                 kd_a_s_per_m: g.kd_a_s_per_m,
                 ki_a_per_m_s: g.ki_a_per_m_s,
@@ -360,7 +388,27 @@ mod tests {
                 lowpass_damping_ratio: c.lowpass_damping_ratio,
                 notch_hz: c.notch_hz,
                 notch_damping_ratio: c.notch_damping_ratio,
-            };
+            }
+        }))
+    }
+
+    /// The same over the designs a client builds from the data without this crate (the C
+    /// library's path: [`TableSection::design`]).
+    fn table_fingerprint(c: &TableController) -> u64 {
+        let sections = [&c.x, &c.y]
+            .into_iter()
+            .chain(c.axes.iter().map(|(_, s)| s));
+        fingerprint(sections.map(|s| s.design(c.total_gain)))
+    }
+
+    fn fingerprint(designs: impl Iterator<Item = rotorhil_controller::AxisDesign>) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |v: f64| {
+            for b in v.to_bits().to_le_bytes() {
+                h = (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        };
+        for design in designs {
             for v in [
                 design.kp_a_per_m,
                 design.kd_a_s_per_m,
@@ -400,6 +448,33 @@ mod tests {
             })
             .collect();
         assert_eq!(got, pinned, "fingerprints {got:x?}");
+        // The client's path over the same data (no plant): the same bits.
+        let table: Vec<(&str, u64)> = rotorhil_controller::builtin::BUILTIN
+            .iter()
+            .map(|c| (c.name, table_fingerprint(c)))
+            .collect();
+        assert_eq!(table, pinned, "fingerprints of the data {table:x?}");
+    }
+
+    #[test]
+    fn the_config_files_are_the_built_ins() {
+        for (text, builtin) in [
+            (BUILTIN_CONTROLLER_A, &rotorhil_controller::builtin::A),
+            (BUILTIN_CONTROLLER_B, &rotorhil_controller::builtin::B),
+            (BUILTIN_CONTROLLER_B2, &rotorhil_controller::builtin::B2),
+        ] {
+            let file = ControllerSpec::parse(text, builtin.name).expect("the file parses");
+            let data = ControllerSpec::resolve(builtin.name).expect("built-in");
+            assert_eq!(
+                file, data,
+                "config/controller-{}.toml and rotorhil_controller::builtin::{} differ: change both",
+                builtin.name.to_lowercase(),
+                builtin.name
+            );
+            assert_eq!(coefficient_fingerprint(&file), table_fingerprint(builtin));
+            // And the data passes the file's checks.
+            data.validate("<built-in>").expect("a valid built-in");
+        }
     }
 
     #[test]

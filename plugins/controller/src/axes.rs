@@ -3,8 +3,9 @@
 //! usual industrial structure). A controller process built on it drives any rig, one AMB or
 //! several, without knowing its layout. Fixed arrays of [`MAX_AXES`]: no heap, `Copy`.
 
-use rotorhil_protocol::v2::{Manifest, MAX_AXES, NO_INDEX};
+use rotorhil_protocol::v2::{AxisChannel, Manifest, MAX_AXES, NO_INDEX};
 
+use crate::builtin::{nearer_y, TableController};
 use crate::controller::AxisController;
 use crate::design::{AxisDesign, DesignError, OutputLimits};
 
@@ -44,9 +45,24 @@ pub struct AxesController {
 
 impl AxesController {
     /// A controller for every axis of `manifest`, sampled at its step: `x` for an axis nearer
-    /// the x direction (|cos| ≥ |sin| of its angle), `y` for one nearer y, each clamped to
-    /// the axis's `current_limit_a`.
+    /// the x direction ([`nearer_y`] false), `y` for one nearer y, each clamped to the axis's
+    /// `current_limit_a`.
     pub fn new(x: &AxisDesign, y: &AxisDesign, manifest: &Manifest) -> Result<Self, AxesError> {
+        Self::with_designs(manifest, |a| if nearer_y(a.angle_rad) { *y } else { *x })
+    }
+
+    /// The controller `table` (a built-in, [`crate::builtin`]) on every axis of `manifest`:
+    /// each axis its own named section if the table has one, else `x` or `y`.
+    pub fn from_table(table: &TableController, manifest: &Manifest) -> Result<Self, AxesError> {
+        Self::with_designs(manifest, |a| table.design_for(a))
+    }
+
+    /// A controller for every axis of `manifest`, sampled at its step, with the design
+    /// `design_of` gives for the axis, clamped to the axis's `current_limit_a`.
+    pub fn with_designs(
+        manifest: &Manifest,
+        mut design_of: impl FnMut(&AxisChannel) -> AxisDesign,
+    ) -> Result<Self, AxesError> {
         let step_s = manifest.step_ns as f64 * 1e-9;
         let mut c = AxesController {
             sensors: [0; MAX_AXES],
@@ -61,12 +77,14 @@ impl AxesController {
             if a.sensor == NO_INDEX || usize::from(a.sensor) >= manifest.sensors().len() {
                 return Err(AxesError::NoSensor { axis: i });
             }
-            let (sin, cos) = (libm::sin(a.angle_rad), libm::cos(a.angle_rad));
-            let design = if sin.abs() > cos.abs() { y } else { x };
             c.sensors[i] = usize::from(a.sensor);
             c.axes[i] = Some(
-                AxisController::new(design, step_s, OutputLimits::symmetric(a.current_limit_a))
-                    .map_err(|error| AxesError::Design { axis: i, error })?,
+                AxisController::new(
+                    &design_of(a),
+                    step_s,
+                    OutputLimits::symmetric(a.current_limit_a),
+                )
+                .map_err(|error| AxesError::Design { axis: i, error })?,
             );
         }
         Ok(c)
@@ -207,6 +225,28 @@ mod tests {
             let (ix, iy) = both.step(s[0], s[1]);
             assert_eq!(axes.step(&s), &[ix, iy], "step {k}");
         }
+    }
+
+    #[test]
+    fn a_table_gives_each_named_axis_its_own_section() {
+        // Two AMBs named like the two-AMB rig's axes: amb1 gets B2's own sections.
+        let mut m = manifest(2);
+        for (i, name) in ["amb1_x", "amb1_y", "amb2_x", "amb2_y"].iter().enumerate() {
+            m.axes[i].name = name_field(name).expect("name");
+        }
+        let m = m.with_id();
+        let table = crate::builtin::B2;
+        let c = AxesController::from_table(&table, &m).expect("B2");
+        let designs: Vec<AxisDesign> = c.axes[..4]
+            .iter()
+            .map(|a| *a.as_ref().expect("axis").design())
+            .collect();
+        let t = table.total_gain;
+        assert_eq!(designs[0], table.axes[0].1.design(t));
+        assert_eq!(designs[1], table.axes[1].1.design(t));
+        assert_eq!(designs[2], crate::builtin::B.x.design(t));
+        assert_eq!(designs[3], crate::builtin::B.y.design(t));
+        assert_ne!(designs[0], designs[2]);
     }
 
     #[test]

@@ -123,6 +123,7 @@
 extern crate std;
 
 mod axes;
+pub mod builtin;
 mod complex;
 mod controller;
 mod design;
@@ -132,6 +133,7 @@ mod sections;
 mod tests;
 
 pub use axes::{AxesController, AxesError};
+pub use builtin::{TableController, TableSection};
 pub use complex::Complex;
 pub use controller::{AxisController, Controller};
 pub use design::{
