@@ -6,7 +6,7 @@ The daemon publishes its rig's :class:`Manifest` once on ``rotorhil/<rig>/v2/man
 notifies ``rotorhil/<rig>/v2/sensors-ready``; a controller answers every frame with one
 :class:`CommandFrame` on ``rotorhil/<rig>/v2/commands`` (``answers_step`` = the frame's
 ``step``, one current per manifest axis) and notifies ``rotorhil/<rig>/v2/commands-ready``. This
-module is the Python counterpart of the Rust ``rotorhil_iceoryx2::ControllerClient``:
+module is the Python counterpart of the Rust ``rotorhil_client::ControllerClient``:
 
 - the frames and the manifest as ``ctypes.Structure`` types whose layout is the Rust
   ``#[repr(C)]`` layout of ``plugins/protocol/src/v2.rs`` and whose ``type_name()`` is the

@@ -16,10 +16,8 @@ use iceoryx2::prelude::*;
 use rotorhil_protocol::v2::{CommandFrame, Manifest, SensorFrame, PROTOCOL_VERSION};
 use rotorhil_protocol::{WaitMode, WaitPhase, STATUS_FINAL, STATUS_LOCKSTEP};
 
-use crate::{iox, node, Endpoint, OpenError, Services};
-
-// The one monotonic clock of the daemon (a thin client crate will carry its own copy).
-use rotorhil_rt::realtime::now_ns;
+use crate::clock::now_ns;
+use crate::services::{iox, node, Endpoint, OpenError, Services};
 
 /// Errors of a controller client.
 #[derive(Debug, thiserror::Error)]

@@ -19,7 +19,7 @@ use rotorhil_rt::peer_wait::{Peer, PeerWait, StopWait};
 use rotorhil_rt::realtime::now_ns;
 
 use crate::v1::Refuser;
-use crate::{iox, node, Endpoint, OpenError, Services, BUFFER};
+use rotorhil_client::services::{iox, node, Endpoint, OpenError, Services, BUFFER};
 
 /// What the transport saw, beyond what the command sink counts.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

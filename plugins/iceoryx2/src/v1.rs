@@ -23,7 +23,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use rotorhil_protocol::{CommandFrame, SensorFrame, STATUS_FINAL};
 
-use crate::{event_service, iox, stream_service, Endpoint, OpenError};
+use rotorhil_client::services::{event_service, iox, stream_service, Endpoint, OpenError};
 
 /// The version-1 services of an endpoint, opened (or created) with version 1's settings.
 pub struct Services {

@@ -91,10 +91,11 @@ int rotorhil_client_send(rotorhil_client* client, uint64_t answers_step, const d
 /* Closes a client and frees it. NULL is a no-op. */
 void rotorhil_client_close(rotorhil_client* client);
 
-/* The built-in reference controller `name`, "A" or "B" (Table VII), on every axis of
- * *manifest: one axis controller per axis, fed by that axis's position sensor, its x or y
- * section by the axis's direction, discretised at the manifest's step_ns and clamped to each
- * axis's current_limit_a. Returns NULL on failure: an unknown name, an axis without a sensor,
+/* The built-in reference controller `name`, "A" or "B" (Table VII) or "B2" (the two-AMB
+ * rig's), on every axis of *manifest: one axis controller per axis, fed by that axis's
+ * position sensor, the controller's own section for the axis's name if it has one (B2's
+ * amb1_x, amb1_y), else its x or y section by the axis's direction, discretised at the
+ * manifest's step_ns and clamped to each axis's current_limit_a. Returns NULL on failure: an unknown name, an axis without a sensor,
  * or a step or limit the design refuses. */
 rotorhil_controller* rotorhil_controller_builtin(const char* name,
                                                  const rotorhil_manifest* manifest);

@@ -1,6 +1,6 @@
 //! The C API of rotorhil's controller side (`include/rotorhil_client.h`): the iceoryx2 client
-//! of `rotorhil-iceoryx2` and the reference controller of `rotorhil-controller` (the firmware
-//! core), so a controller written in C talks to `rotorhild` and, if it wants, runs exactly the
+//! and the reference controller of the thin client crate `rotorhil-client` (the firmware core,
+//! and nothing of the plant or the real-time loop), so a controller written in C talks to `rotorhild` and, if it wants, runs exactly the
 //! controller `rotorhil-ctrl` runs, bit for bit.
 //!
 //! Every function is `extern "C"` and never unwinds into C: each body runs under
@@ -21,10 +21,10 @@ use std::ffi::{c_char, c_int, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Duration;
 
-use rotorhil_controller::AxesController;
-use rotorhil_iceoryx2::{ClientError, ControllerClient, Endpoint, WaitMode};
-use rotorhil_plant::controller_spec::ControllerSpec;
-use rotorhil_protocol::v2::{Manifest, SensorFrame};
+use rotorhil_client::{
+    builtin, AxesController, ClientError, ControllerClient, Endpoint, Manifest, SensorFrame,
+    WaitMode,
+};
 
 /// The iceoryx2 node name of every client opened through this API.
 pub const NODE_NAME: &str = "rotorhil-client-c";
@@ -361,11 +361,13 @@ pub unsafe extern "C" fn rotorhil_client_close(client: *mut RotorhilClient) {
     });
 }
 
-/// The built-in reference controller `name` (`"A"` or `"B"`, Table VII) on every axis of
-/// `manifest`: one axis controller per axis, fed by the axis's position sensor, its `x` or
-/// `y` section by the axis's direction, discretised at the manifest's step and clamped to each
-/// axis's current limit (`rotorhil_controller::AxesController`). NULL on failure (an unknown
-/// name, an axis without a sensor, or a design the step or limit refuses).
+/// The built-in reference controller `name` (`"A"` or `"B"`, Table VII; `"B2"`, the two-AMB
+/// rig's; either case) on every axis of `manifest`: one axis controller per axis, fed by the
+/// axis's position sensor, the controller's own section for the axis's name if it has one
+/// (B2's `amb1_x`, `amb1_y`), else its `x` or `y` section by the axis's direction, discretised
+/// at the manifest's step and clamped to each axis's current limit
+/// (`rotorhil_controller::AxesController::from_table`). NULL on failure (an unknown name, an
+/// axis without a sensor, or a design the step or limit refuses).
 ///
 /// # Safety
 /// `name` is null or a NUL-terminated string; `manifest` is null or points to a manifest.
@@ -379,22 +381,16 @@ pub unsafe extern "C" fn rotorhil_controller_builtin(
         let name = unsafe { utf8_arg(name, "name") }?;
         // SAFETY: the caller's contract; null is checked by as_ref.
         let manifest = unsafe { manifest.as_ref() }.ok_or("manifest is NULL")?;
-        // Only the built-in ones: ControllerSpec::resolve would read any other name as a file.
-        if !matches!(name, "A" | "a" | "B" | "b") {
-            return Err(format!(
-                "unknown built-in controller {name:?}: expected \"A\" or \"B\""
-            ));
-        }
-        let spec = ControllerSpec::resolve(name).map_err(|e| e.to_string())?;
-        let design = |a| rotorhil_rt::controller_bridge::axis_design(a, spec.total_gain);
-        let inner =
-            AxesController::new(&design(&spec.x), &design(&spec.y), manifest).map_err(|e| {
-                format!(
-                    "controller {} on rig {}: {e}",
-                    spec.name,
-                    manifest.rig_name()
-                )
-            })?;
+        let table = builtin::builtin(name).ok_or_else(|| {
+            format!("unknown built-in controller {name:?}: expected \"A\", \"B\" or \"B2\"")
+        })?;
+        let inner = AxesController::from_table(table, manifest).map_err(|e| {
+            format!(
+                "controller {} on rig {}: {e}",
+                table.name,
+                manifest.rig_name()
+            )
+        })?;
         Ok(Box::into_raw(Box::new(RotorhilController { inner })))
     })
 }

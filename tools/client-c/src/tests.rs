@@ -1,6 +1,7 @@
 //! The C API called from Rust, as C would call it.
 
 use super::*;
+use rotorhil_plant::controller_spec::ControllerSpec;
 
 fn last_error() -> String {
     // SAFETY: rotorhil_last_error always returns a valid NUL-terminated string.
@@ -16,7 +17,7 @@ fn prefix(name: &str) -> CString {
 
 /// A manifest of one radial AMB like the built-in rig's: sensors x, y linked to axes x, y.
 fn manifest(period_s: f64, max_a: f64) -> Manifest {
-    use rotorhil_protocol::v2::{name_field, AxisChannel, SensorChannel};
+    use rotorhil_client::v2::{name_field, AxisChannel, SensorChannel};
     let mut m = Manifest {
         sensor_count: 2,
         axis_count: 2,
@@ -190,7 +191,7 @@ fn bad_strings_and_names_give_null_and_a_message() {
         let text = last_error();
         assert!(
             text.starts_with("rotorhil_controller_builtin: unknown built-in controller")
-                && text.ends_with("expected \"A\" or \"B\""),
+                && text.ends_with("expected \"A\", \"B\" or \"B2\""),
             "{text}"
         );
     }
@@ -401,4 +402,48 @@ fn open_wait_takes_each_mode_and_refuses_a_bad_one() {
             last_error()
         );
     }
+}
+
+#[test]
+fn b2_on_the_two_amb_rig_steps_like_the_plants_spec_axis_by_axis_bit_for_bit() {
+    // The C library builds B2 from the data (no plant); rotorhil-ctrl and the daemon from the
+    // plant's spec, each axis its own section (`for_axis`): the same bits on every axis.
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/rk4-two-amb.toml");
+    let rig = rotorhil_plant::rig::Rig::load(std::path::Path::new(path)).expect("two-AMB rig");
+    let m = rotorhil_plant::manifest::manifest(&rig);
+    assert_eq!(m.axis_count, 4);
+    let spec = ControllerSpec::resolve("B2").expect("built in");
+    let mut reference = AxesController::with_designs(&m, |a| {
+        rotorhil_rt::controller_bridge::axis_design(
+            spec.for_axis(rotorhil_client::v2::name_str(&a.name), a.angle_rad),
+            spec.total_gain,
+        )
+    })
+    .expect("reference");
+    // SAFETY: a valid C string and manifest.
+    let c = unsafe { rotorhil_controller_builtin(c"B2".as_ptr(), &m) };
+    assert!(!c.is_null(), "{}", last_error());
+    let sensors = usize::from(m.sensor_count);
+    let mut out = [0.0; 8];
+    for (k, (x, y)) in inputs(4_000).into_iter().enumerate() {
+        let s: Vec<f64> = (0..sensors)
+            .map(|i| if i % 2 == 0 { x } else { y } * (1.0 + 0.1 * i as f64))
+            .map(|v| if k % 7 == 3 { -v } else { v })
+            .collect();
+        // SAFETY: a live controller, valid buffers.
+        let n = unsafe { rotorhil_controller_step(c, s.as_ptr(), s.len(), out.as_mut_ptr(), 8) };
+        assert_eq!(n, 4);
+        let want: Vec<u64> = reference.step(&s).iter().map(|v| v.to_bits()).collect();
+        let got: Vec<u64> = out[..4].iter().map(|v| v.to_bits()).collect();
+        assert_eq!(got, want, "step {k}");
+    }
+    // And amb1 really has its own sections (not B's): B on all four axes differs.
+    let mut b = AxesController::from_table(&builtin::B, &m).expect("B");
+    let mut b2 = AxesController::from_table(&builtin::B2, &m).expect("B2");
+    let s = [1e-5; 16];
+    let (ib, ib2) = (b.step(&s[..sensors]).to_vec(), b2.step(&s[..sensors]).to_vec());
+    assert_ne!(ib[..2], ib2[..2], "amb1: B2's own sections");
+    assert_eq!(ib[2..], ib2[2..], "amb2: B's");
+    // SAFETY: from rotorhil_controller_builtin.
+    unsafe { rotorhil_controller_free(c) };
 }

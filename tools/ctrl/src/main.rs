@@ -9,14 +9,14 @@ use std::time::Duration;
 
 use anyhow::{bail, Context};
 use clap::Parser;
-use rotorhil_iceoryx2::{
-    AnswerTracker, ControllerClient, Endpoint, FrameKind, Manifest, SensorFrame, WaitMode,
-    PROTOCOL_VERSION,
+use rotorhil_client::v2::name_str;
+use rotorhil_client::{
+    AnswerTracker, AxesController, ControllerClient, Endpoint, FrameKind, Manifest, SensorFrame,
+    WaitMode, PROTOCOL_VERSION,
 };
 use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_plant::rig::Rig;
 
-use rotorhil_controller::AxesController;
 use rotorhil_rt::controller_bridge::axis_design;
 
 #[derive(Debug, Parser)]
@@ -32,7 +32,8 @@ struct Args {
     /// start first.
     #[arg(long, default_value = "iceoryx2")]
     transport: String,
-    /// Controller: A, B (Table VII, built in) or a controller file.
+    /// Controller: A, B (Table VII, built in), B2 (the two-AMB rig's, built in) or a controller
+    /// file.
     #[arg(long, default_value = "B")]
     controller: String,
     /// Rig file: its name names the iceoryx2 services; over CAN, which has no manifest
@@ -242,13 +243,16 @@ fn run(args: &Args) -> anyhow::Result<()> {
         args.wait_mode()
     );
     let mut manifest = client.manifest(timeout)?;
-    let (x, y) = (
-        axis_design(&spec.x, spec.total_gain),
-        axis_design(&spec.y, spec.total_gain),
-    );
+    // Each axis its own section of the controller (a named `[axis.<name>]` one, else `[x]` or
+    // `[y]` by its direction), as the daemon's internal controller and the analyses use.
     let new_controller = |m: &Manifest| {
-        AxesController::new(&x, &y, m)
-            .map_err(|e| anyhow::anyhow!("controller {} on rig {}: {e}", spec.name, m.rig_name()))
+        AxesController::with_designs(m, |a| {
+            axis_design(
+                spec.for_axis(name_str(&a.name), a.angle_rad),
+                spec.total_gain,
+            )
+        })
+        .map_err(|e| anyhow::anyhow!("controller {} on rig {}: {e}", spec.name, m.rig_name()))
     };
     let mut controller = new_controller(&manifest)?;
     let (mut frames, mut gaps): (u64, u64) = (0, 0);
