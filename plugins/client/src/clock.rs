@@ -27,6 +27,10 @@ mod tests {
         std::thread::sleep(std::time::Duration::from_millis(5));
         let b = super::now_ns();
         assert!(a > 0, "CLOCK_MONOTONIC read as 0");
-        assert!(b - a >= 5_000_000, "{a} then {b}: a 5 ms sleep took {} ns", b - a);
+        assert!(
+            b - a >= 5_000_000,
+            "{a} then {b}: a 5 ms sleep took {} ns",
+            b - a
+        );
     }
 }

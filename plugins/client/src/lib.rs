@@ -7,7 +7,7 @@
 //!   [`WaitMode`], sends commands) and [`AnswerTracker`];
 //! - the reference controller over a manifest, [`AxesController`], and the built-in
 //!   controllers as data ([`builtin`], from `rotorhil-controller`);
-//! - with the `can` feature (off by default), the SocketCAN client end ([`can`],
+//! - with the `can` feature (off by default), the SocketCAN client end (`can`,
 //!   `rotorhil-socketcan` without its daemon end).
 //!
 //! The daemon's end (`rotorhil-iceoryx2`) builds on this crate's [`services`]: one copy of the
@@ -45,7 +45,6 @@
 //! Every process uses the configuration built by [`config`] (a per-run prefix isolates
 //! parallel runs and tests) and cleans up the resources of crashed nodes when it starts.
 
-
 mod client;
 pub mod clock;
 mod foreign_files;
@@ -53,12 +52,12 @@ pub mod services;
 
 pub use client::{AnswerTracker, ClientError, ControllerClient, FrameKind};
 pub use rotorhil_controller::{builtin, AxesController, AxesError, TableController};
+pub use rotorhil_protocol::v2;
 pub use rotorhil_protocol::v2::{CommandFrame, Manifest, SensorFrame, PROTOCOL_VERSION};
 pub use rotorhil_protocol::{
     WaitMode, WaitPhase, WaitSpecError, STATUS_AMB_ENABLED, STATUS_FINAL, STATUS_IN_CONTACT,
     STATUS_LOCKSTEP,
 };
-pub use rotorhil_protocol::v2;
 pub use services::{config, Endpoint, OpenError};
 
 /// The SocketCAN client end (`rotorhil-socketcan` without its daemon end).

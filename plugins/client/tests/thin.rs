@@ -150,8 +150,16 @@ fn the_client_depends_on_nothing_of_the_simulator() {
     check(&ours, &ours_via, "toml");
     let names: BTreeSet<String> = seen.iter().map(|id| name_of(packages, id)).collect();
     // The walk itself works: the crates the client does need are in it.
-    for needed in ["iceoryx2", "rotorhil-protocol", "rotorhil-controller", "libc"] {
+    for needed in [
+        "iceoryx2",
+        "rotorhil-protocol",
+        "rotorhil-controller",
+        "libc",
+    ] {
         assert!(names.contains(needed), "{needed} not found: {names:?}");
     }
-    eprintln!("rotorhil-client: {} crates in its normal dependencies", names.len());
+    eprintln!(
+        "rotorhil-client: {} crates in its normal dependencies",
+        names.len()
+    );
 }

@@ -19,4 +19,3 @@ pub use rotorhil_client::{
     WaitMode, WaitPhase, WaitSpecError, PROTOCOL_VERSION, STATUS_AMB_ENABLED, STATUS_FINAL,
     STATUS_IN_CONTACT, STATUS_LOCKSTEP,
 };
-

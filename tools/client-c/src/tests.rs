@@ -441,7 +441,10 @@ fn b2_on_the_two_amb_rig_steps_like_the_plants_spec_axis_by_axis_bit_for_bit() {
     let mut b = AxesController::from_table(&builtin::B, &m).expect("B");
     let mut b2 = AxesController::from_table(&builtin::B2, &m).expect("B2");
     let s = [1e-5; 16];
-    let (ib, ib2) = (b.step(&s[..sensors]).to_vec(), b2.step(&s[..sensors]).to_vec());
+    let (ib, ib2) = (
+        b.step(&s[..sensors]).to_vec(),
+        b2.step(&s[..sensors]).to_vec(),
+    );
     assert_ne!(ib[..2], ib2[..2], "amb1: B2's own sections");
     assert_eq!(ib[2..], ib2[2..], "amb2: B's");
     // SAFETY: from rotorhil_controller_builtin.

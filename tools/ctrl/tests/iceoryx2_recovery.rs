@@ -66,11 +66,11 @@ fn client(prefix: &str) -> ControllerClient {
 }
 
 /// Controller B on the axes of the daemon's manifest, as `rotorhil-ctrl` runs it.
-fn controller_b(c: &mut ControllerClient) -> rotorhil_controller::AxesController {
+fn controller_b(c: &mut ControllerClient) -> rotorhil_client::AxesController {
     let spec = ControllerSpec::resolve("B").expect("B");
     let design = |a| rotorhil_rt::controller_bridge::axis_design(a, spec.total_gain);
     let m = *c.manifest(Duration::from_secs(30)).expect("the manifest");
-    rotorhil_controller::AxesController::new(&design(&spec.x), &design(&spec.y), &m).expect("B")
+    rotorhil_client::AxesController::new(&design(&spec.x), &design(&spec.y), &m).expect("B")
 }
 
 /// Answers frames with controller B until the final frame; `quirk` sees each fresh step first
