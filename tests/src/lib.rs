@@ -35,9 +35,8 @@ pub fn internal_controller(rig: &Rig, plant: &Plant, name: &str) -> InternalCont
     let spec = ControllerSpec::resolve(name).expect("built-in controller");
     let max = rig.max_control_current_a();
     let manifest = rotorhil_plant::manifest::manifest(rig);
-    let axes = rotorhil_rt::controller_bridge::reference_axes(&spec, &manifest, plant.step_s, max)
-        .expect("valid design");
-    InternalController::per_axis(axes, &manifest).expect("the manifest has the controller's axes")
+    rotorhil_rt::controller_bridge::internal_controller(&spec, &manifest, plant.step_s, max)
+        .expect("a valid design for every axis of the manifest")
 }
 
 /// Least-squares fit of `a + b cos(ωt) + c sin(ωt)`; returns the amplitude `√(b² + c²)`.

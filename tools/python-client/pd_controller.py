@@ -15,6 +15,9 @@ with the sign convention of the daemon's own controllers (``config/controller-b.
 current command is −G times the displacement, negative feedback). The default gains are the
 thesis' PD (controller A, Table VII) in its units times the total gain K_t = 1e-4:
 K_P = 70 A/µm · K_t = 7000 A/m and K_D = 0.2 A·s/µm · K_t = 20 A·s/m, on both axes.
+The rate low-pass corner f_d defaults to 5 kHz, so that the same defaults levitate both built-in
+rigs (the thesis rig and the two-AMB rig, whose motor-end bending mode near 417 Hz a 1.5 kHz
+corner destabilises).
 
 The PD alone leaves the rotor's weight to the proportional term: on the RK-4 rig the AMB sensor
 then sits about 128 µm low (peaks of 186 µm) against the 0.2 mm touchdown clearance. So, like
@@ -174,7 +177,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--rate-lowpass-hz",
         type=float,
-        default=1500.0,
+        # 5 kHz, not the 1.5 kHz of the thesis' B: on the two-AMB rig a 1.5 kHz corner lags
+        # the derivative enough at the ~417 Hz bending mode (motor-end AMB, its sensor not
+        # collocated with its force) to destabilise it, and the rotor lands on its touchdown
+        # bearing; at 5 kHz both built-in rigs levitate with the same defaults
+        # (tools/ctrl/tests/python_e2e.rs), as B2's motor-end section does (controller-b2.toml).
+        default=5000.0,
         help="corner of the low-pass on the derivative (Hz; 0: none; default %(default)s)",
     )
     p.add_argument(

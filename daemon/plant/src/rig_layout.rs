@@ -131,10 +131,11 @@ impl RigSpec {
         v
     }
 
-    /// Whether the rig has the thesis rig's channel layout, the one protocol 1 and the
-    /// time-domain plant of this version step: one AMB with axes at 0° and 90° read by sensors
-    /// 0 and 1, sensors 2 and 3 at 0° and 90°, four sensors, one touchdown bearing (of the
-    /// AMB) and one unbalance.
+    /// Whether the rig has the thesis rig's channel layout: one AMB with axes at 0° and 90°
+    /// read by sensors 0 and 1, sensors 2 and 3 at 0° and 90°, four sensors, one touchdown
+    /// bearing (of the AMB) and one unbalance. The plant steps any rig; the tools that still
+    /// read their channels by the thesis order (sensor and coil faults, `rotorhil simulate`
+    /// and `sweep`) ask this first and refuse other rigs with its message.
     pub fn has_thesis_layout(&self) -> Result<(), String> {
         let axes = self.amb_axes();
         let angles: Vec<f64> = self.sensor.iter().map(|s| s.angle_deg).collect();
@@ -152,12 +153,9 @@ impl RigSpec {
             Ok(())
         } else {
             Err(format!(
-                "this rig has {} AMB(s) with {} current axes, {} sensors, {} touchdown bearing(s) and {} unbalance(s); \
-                 the time-domain plant of this version steps the thesis layout only (one AMB with \
-                 axes at 0° and 90° read by sensors 1 and 2, four sensors at 0°/90°/0°/90°, one \
-                 touchdown bearing, one unbalance): time-domain runs of other layouts come with \
-                 protocol 2. The frequency-domain analyses (modes, campbell, bode, unbalance \
-                 response, closed-loop roots) work on any rig",
+                "this rig has {} AMB(s) with {} current axes, {} sensors, {} touchdown bearing(s) and {} unbalance(s), \
+                 not the thesis layout (one AMB with axes at 0° and 90° read by sensors 1 and 2, \
+                 four sensors at 0°/90°/0°/90°, one touchdown bearing, one unbalance)",
                 self.ambs().count(),
                 axes.len(),
                 self.sensor.len(),

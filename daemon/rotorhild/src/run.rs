@@ -13,11 +13,11 @@ use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
 use rotorhil_rt::control::{ControlServer, EventLimits};
-use rotorhil_rt::controller_bridge::reference_axes;
+use rotorhil_rt::controller_bridge::internal_controller;
 use rotorhil_rt::histogram_log;
 use rotorhil_rt::histograms::{Histograms, Metric};
 use rotorhil_rt::link_faults::FaultCounters;
-use rotorhil_rt::lockstep::{InternalController, LockstepOptions, Stepper, MAX_INPUT_DELAY_STEPS};
+use rotorhil_rt::lockstep::{LockstepOptions, Stepper, MAX_INPUT_DELAY_STEPS};
 use rotorhil_rt::timeline::Timeline;
 
 use crate::source::Source;
@@ -120,8 +120,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     let (mut source, controller_name) = match &args.controller {
         ControllerChoice::Internal(name) => {
             let spec = ControllerSpec::resolve(name).context("loading the controller")?;
-            let c = reference_axes(&spec, &manifest, plant.step_s, max_current)
-                .and_then(|axes| InternalController::per_axis(axes, &manifest))
+            let c = internal_controller(&spec, &manifest, plant.step_s, max_current)
                 .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
             (Source::Internal(c), format!("internal:{}", spec.name))
         }

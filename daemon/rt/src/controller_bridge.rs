@@ -5,6 +5,8 @@ use rotorhil_controller::{AxisDesign, Controller, DesignError, OutputLimits};
 use rotorhil_plant::controller_spec::{AxisController, ControllerSpec};
 use rotorhil_protocol::v2::{self, Manifest};
 
+use crate::lockstep::InternalController;
+
 /// The SI design of one axis of a controller file.
 pub fn axis_design(axis: &AxisController, total_gain: f64) -> AxisDesign {
     let g = axis.si_gains(total_gain);
@@ -58,4 +60,17 @@ pub fn reference_axes(
             .map_err(|e| format!("axis {name}: {e}"))
         })
         .collect()
+}
+
+/// The reference controller of `spec` run in-process on every current axis of `manifest`
+/// ([`reference_axes`] wired to each axis's position sensor): what `rotorhild --controller
+/// internal:NAME`, `rotorhil simulate` and `rotorhil sweep` run, on any rig.
+pub fn internal_controller(
+    spec: &ControllerSpec,
+    manifest: &Manifest,
+    step_s: f64,
+    max_current_a: f64,
+) -> Result<InternalController, String> {
+    reference_axes(spec, manifest, step_s, max_current_a)
+        .and_then(|axes| InternalController::per_axis(axes, manifest))
 }

@@ -1,13 +1,15 @@
-/* A controller firmware in C: reference controller B against a running rotorhild over
+/* A controller firmware in C: a built-in reference controller against a running rotorhild over
  * iceoryx2, the same loop as rotorhil-ctrl. The manifest first, then every sensor frame in, one
  * command out, tagged with the step it answers. Every axis the manifest lists is driven from its
  * own position sensor: no channel layout is assumed, so the same firmware runs any rig.
  *
- *   firmware [ICEORYX2_PREFIX [WAIT [RIG]]]
+ *   firmware [ICEORYX2_PREFIX [WAIT [RIG [CONTROLLER]]]]
  *
  * ICEORYX2_PREFIX defaults to "rotorhil" (the daemon's default); WAIT is how to wait for a
  * frame, block, spin, hybrid or hybrid:<N>us (default hybrid: spin 200 us, then block on the
- * sensor event; see docs/protocol.md, "Waiting").
+ * sensor event; see docs/protocol.md, "Waiting"); RIG is the rig's name (default "rk4"; the
+ * two-AMB rig is "rk4-two-amb"); CONTROLLER a built-in controller, A, B (default) or B2 (the
+ * two-AMB rig's), each axis from its own section.
  *
  * Build (from tools/client-c, after cargo build -p rotorhil-client-c):
  *   cc -O2 -I../../plugins/protocol/include -Iinclude examples/firmware.c \
@@ -27,6 +29,7 @@ int main(int argc, char** argv) {
     const char* prefix = argc > 1 ? argv[1] : "rotorhil";
     const char* wait = argc > 2 ? argv[2] : "hybrid";
     const char* rig = argc > 3 ? argv[3] : "rk4";
+    const char* controller_name = argc > 4 ? argv[4] : "B";
     int wait_mode = 0;
     uint64_t spin_ns = 0;
     if (rotorhil_wait_parse(wait, &wait_mode, &spin_ns) != 0) {
@@ -60,7 +63,7 @@ int main(int argc, char** argv) {
     }
     fprintf(stderr, "\n");
     /* One axis controller per manifest axis, at the manifest's step and current limits. */
-    rotorhil_controller* controller = rotorhil_controller_builtin("B", &manifest);
+    rotorhil_controller* controller = rotorhil_controller_builtin(controller_name, &manifest);
     if (controller == NULL) {
         fprintf(stderr, "firmware.c: error: %s\n", rotorhil_last_error());
         rotorhil_client_close(client);
@@ -93,7 +96,7 @@ int main(int argc, char** argv) {
                         ": the controller's state is reset\n",
                         frame.run_id, run_id, frame.step);
                 rotorhil_controller_free(controller);
-                controller = rotorhil_controller_builtin("B", &manifest);
+                controller = rotorhil_controller_builtin(controller_name, &manifest);
                 if (controller == NULL) {
                     fprintf(stderr, "firmware.c: error: %s\n", rotorhil_last_error());
                     status = 1;

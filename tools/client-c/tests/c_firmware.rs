@@ -196,6 +196,62 @@ fn the_c_firmware_over_shared_memory_gives_the_internal_digest() {
     std::fs::remove_dir_all(dir).ok();
 }
 
+/// The same firmware, unchanged, on the second built-in rig (two AMBs, four current axes, six
+/// sensors) with B2: one axis controller per manifest axis, each from its own section, so the
+/// run is the daemon's own `internal:B2` run bit for bit.
+#[test]
+fn the_c_firmware_runs_the_two_amb_rig_with_b2_and_gives_the_internal_digest() {
+    let _serial = serial();
+    let dir = scratch("two-amb");
+    let firmware = compile_firmware(&dir);
+    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/rk4-two-amb.toml");
+    let run = |controller: &str, prefix: &str, summary: &str| {
+        Command::new(daemon_bin())
+            .arg("--config")
+            .arg(&rig)
+            .args(["--mode", "lockstep", "--controller", controller])
+            .args(["--steps", "20000", "--quiet", "--iceoryx2-prefix", prefix])
+            .arg("--control-socket")
+            .arg(dir.join(format!("{summary}.sock")))
+            .arg("--summary-json")
+            .arg(dir.join(summary))
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("rotorhild starts")
+    };
+    let read = |summary: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join(summary)).expect("summary"))
+            .expect("JSON")
+    };
+    let internal_prefix = format!("rhctest{}2ai", std::process::id());
+    assert!(run("internal:B2", &internal_prefix, "internal.json")
+        .wait()
+        .expect("rotorhild exits")
+        .success());
+
+    let prefix = format!("rhctest{}2ae", std::process::id());
+    let mut daemon = run("external", &prefix, "external.json");
+    let fw = Command::new(&firmware)
+        .args([prefix.as_str(), "hybrid", "rk4-two-amb", "B2"])
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the firmware starts");
+    assert!(daemon.wait().expect("rotorhild exits").success());
+    let out = fw.wait_with_output().expect("the firmware exits");
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("firmware.c: answered 20000 frames"), "{err}");
+    assert!(err.contains("rig rk4-two-amb, 6 sensors, 4 axes"), "{err}");
+    let (internal, external) = (read("internal.json"), read("external.json"));
+    assert_eq!(
+        external["sensor_digest"], internal["sensor_digest"],
+        "{external}\n{internal}"
+    );
+    assert_eq!(external["late_commands"], 0, "{external}");
+    assert_eq!(external["touchdown_contacts"], 0, "{external}");
+    std::fs::remove_dir_all(dir).ok();
+}
+
 #[test]
 fn the_c_firmware_refuses_a_bad_wait_mode_naming_it() {
     let _serial = serial();

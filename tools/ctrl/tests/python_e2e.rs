@@ -87,16 +87,52 @@ fn the_python_pd_controller_levitates_the_rotor_in_lockstep() {
     if wheel_missing() {
         return;
     }
-    let rig = Rig::builtin().expect("the built-in rig");
-    let clearance_m = rig.spec.touchdown[0].radial_clearance_m;
-    let max_current_a = rig.max_control_current_a();
+    levitates(None, "rk4");
+}
 
-    let dir = std::env::temp_dir().join(format!("rotorhil-python-e2e-{}", std::process::id()));
+/// The same controller, unchanged, on the second built-in rig (two AMBs, four axes, six
+/// sensors): it reads the manifest, so nothing in it names the thesis rig's channels.
+#[test]
+fn the_python_pd_controller_levitates_the_two_amb_rig_unchanged() {
+    if wheel_missing() {
+        return;
+    }
+    let rig = repo_root().join("config/rk4-two-amb.toml");
+    levitates(Some(&rig), "2amb");
+}
+
+/// Runs `pd_controller.py` against a lockstep daemon of `rig_file` (None: the built-in rig)
+/// and checks every step was answered in time and the rotor stayed levitated at every AMB.
+fn levitates(rig_file: Option<&std::path::Path>, tag: &str) {
+    let rig = Rig::builtin_or_load(rig_file).expect("the rig");
+    let clearance_m = rig
+        .spec
+        .touchdown
+        .iter()
+        .map(|t| t.radial_clearance_m)
+        .fold(f64::INFINITY, f64::min);
+    let max_current_a = rig.max_control_current_a();
+    let manifest = rotorhil_plant::manifest::manifest(&rig);
+    let axis_sensors: Vec<String> = manifest
+        .axes()
+        .iter()
+        .map(|a| {
+            rotorhil_protocol::v2::name_str(&manifest.sensors()[usize::from(a.sensor)].name)
+                .to_owned()
+        })
+        .collect();
+
+    let dir =
+        std::env::temp_dir().join(format!("rotorhil-python-e2e-{}-{tag}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
-    let prefix = format!("rhtest{}py", std::process::id());
+    let prefix = format!("rhtest{}py{tag}", std::process::id());
     let summary_path = dir.join("summary.json");
 
-    let mut daemon = Command::new(daemon_bin())
+    let mut daemon = Command::new(daemon_bin());
+    if let Some(f) = rig_file {
+        daemon.arg("--config").arg(f);
+    }
+    let mut daemon = daemon
         .args(["--mode", "lockstep", "--controller", "external"])
         .args(["--transport", "iceoryx2", "--steps", &STEPS.to_string()])
         .args(["--quiet", "--iceoryx2-prefix", &prefix, "--control-socket"])
@@ -190,8 +226,9 @@ fn the_python_pd_controller_levitates_the_rotor_in_lockstep() {
     // (the peak is the first drop under gravity, before the integral term has lifted the
     // rotor; the plain PD would sit ~128 µm low, an rms of ~129 µm).
     assert_eq!(n(&s["touchdown_contacts"]), 0, "{s}");
-    for axis in ["amb_x", "amb_y"] {
-        let c = &s["sensors"]["channels"][axis];
+    assert!(!axis_sensors.is_empty());
+    for axis in &axis_sensors {
+        let c = &s["sensors"]["channels"][axis.as_str()];
         let (peak, rms) = (f(&c["max_abs_m"]), f(&c["rms_m"]));
         eprintln!(
             "{axis}: peak {:.1} µm, rms {:.1} µm (clearance {:.0} µm)",

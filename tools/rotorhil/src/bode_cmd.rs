@@ -26,12 +26,14 @@ pub struct BodeArgs {
     /// Input signal (amb-current-x|y: the current command, or the current injected on top of
     /// the controller in closed loop; disk-force-x|y).
     /// On any rig: current-<axis>, disk-force-x|y; the thesis rig's names are accepted.
-    #[arg(long, default_value = "amb-current-x")]
-    pub input: String,
+    /// Default: the rig's first current axis (amb-current-x on the thesis rig).
+    #[arg(long)]
+    pub input: Option<String>,
     /// Output signal (amb-sensor-x|y, disk-probe-x|y, coil-current-x|y; on any rig the
-    /// sensor's name from the rig file, coil-current-<axis>).
-    #[arg(long, default_value = "amb-sensor-x")]
-    pub output: String,
+    /// sensor's name from the rig file, coil-current-<axis>). Default: the rig's first sensor
+    /// (amb-sensor-x on the thesis rig).
+    #[arg(long)]
+    pub output: Option<String>,
     /// Rotor speed (rpm).
     #[arg(long, default_value_t = 0.0)]
     pub speed_rpm: f64,
@@ -103,6 +105,40 @@ struct ResponsePoint {
     phase_deg: f64,
 }
 
+impl BodeArgs {
+    /// These arguments with the default signals of `lti`'s rig filled in: its first current
+    /// axis and its first sensor (on the thesis rig current-amb_x and amb_x, the defaults of
+    /// the first version), so `rotorhil bode` runs on any rig without naming channels.
+    fn with_default_signals(&self, lti: &Lti) -> BodeArgs {
+        let first = |list: &[Signal], want: fn(&Signal) -> bool| {
+            list.iter()
+                .copied()
+                .find(want)
+                .map(|s| lti.signal_name(s))
+                .unwrap_or_default()
+        };
+        BodeArgs {
+            input: self
+                .input
+                .clone()
+                .or_else(|| Some(first(&lti.inputs, |s| matches!(s, Signal::Current(_))))),
+            output: self
+                .output
+                .clone()
+                .or_else(|| Some(first(&lti.outputs, |s| matches!(s, Signal::Sensor(_))))),
+            ..self.clone()
+        }
+    }
+
+    fn input(&self) -> &str {
+        self.input.as_deref().unwrap_or_default()
+    }
+
+    fn output(&self) -> &str {
+        self.output.as_deref().unwrap_or_default()
+    }
+}
+
 pub fn run(out: &mut String, args: &BodeArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
         args.min_hz.is_finite()
@@ -125,15 +161,16 @@ pub fn run(out: &mut String, args: &BodeArgs) -> anyhow::Result<()> {
     );
     let built = args.model.build()?;
     let lti = built.lti_for_response()?;
+    let args = &args.with_default_signals(&lti);
     let ratio = (args.max_hz / args.min_hz).powf(1.0 / (args.points - 1) as f64);
     let freqs: Vec<f64> = (0..args.points)
         .map(|k| args.min_hz * ratio.powi(k as i32))
         .collect();
     let input = lti
-        .signal_by_name(&args.input)
+        .signal_by_name(args.input())
         .map_err(anyhow::Error::msg)?;
     let output = lti
-        .signal_by_name(&args.output)
+        .signal_by_name(args.output())
         .map_err(anyhow::Error::msg)?;
     if args.sensitivity {
         return sensitivity(out, args, input, &built, &lti, &freqs);
@@ -181,7 +218,11 @@ pub fn run(out: &mut String, args: &BodeArgs) -> anyhow::Result<()> {
     writeln!(
         out,
         "{} -> {} at {} rpm, {} to {} Hz",
-        args.input, args.output, args.speed_rpm, args.min_hz, args.max_hz
+        args.input(),
+        args.output(),
+        args.speed_rpm,
+        args.min_hz,
+        args.max_hz
     )?;
     if above_nyquist > 0 {
         writeln!(
@@ -225,7 +266,7 @@ fn sensitivity(
         Signal::Current(1) => (PlaneAxis::Y, CurrentAxis::Y),
         _ => anyhow::bail!(
             "--sensitivity: --input {} is not amb-current-x or amb-current-y (the axis of the loop)",
-            args.input
+            args.input()
         ),
     };
     let omega = args.speed_rpm * RAD_PER_S_PER_RPM;
@@ -316,7 +357,10 @@ fn sensitivity(
     writeln!(
         out,
         "sensitivity function (c + w)/w on {} at {} rpm, {} to {} Hz",
-        args.input, args.speed_rpm, args.min_hz, args.max_hz
+        args.input(),
+        args.speed_rpm,
+        args.min_hz,
+        args.max_hz
     )?;
     writeln!(out, "ISO 14839-3 peak sensitivity:")?;
     let b = StabilityBoundaries::default();
@@ -438,9 +482,9 @@ fn figure(
         "continuous model"
     };
     let label = if args.sensitivity {
-        format!("sensitivity {}, {which}", args.input)
+        format!("sensitivity {}, {which}", args.input())
     } else {
-        format!("{} -> {}, {which}", args.input, args.output)
+        format!("{} -> {}, {which}", args.input(), args.output())
     };
     Figure {
         title: format!(

@@ -122,7 +122,17 @@ impl ModelArgs {
         };
         let loop_text = match &loop_kind {
             LoopKind::FreeFree => "free-free".to_owned(),
-            LoopKind::Supported => "supported, open loop (bushing + AMB K_x)".to_owned(),
+            // The supports by name: the linear bearings' stiffness and each AMB's negative
+            // stiffness K_x (on the thesis rig "bushing + amb K_x").
+            LoopKind::Supported => format!(
+                "supported, open loop ({})",
+                rig.spec
+                    .linear_bearings()
+                    .map(|b| b.name.clone())
+                    .chain(rig.spec.ambs().map(|a| format!("{} K_x", a.name)))
+                    .collect::<Vec<_>>()
+                    .join(" + ")
+            ),
             LoopKind::ClosedLoop(c) => format!("closed loop with controller {}", c.name),
         };
         let model_text = match self.model {

@@ -10,8 +10,7 @@ use clap::Args;
 use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
-use rotorhil_rt::controller_bridge::reference_controller;
-use rotorhil_rt::lockstep::InternalController;
+use rotorhil_rt::controller_bridge::internal_controller;
 use rotorhil_rt::unbalance_run::{run_at_speed, run_up, EnvelopePoint, RunSettings, SpeedRun};
 use serde::Serialize;
 
@@ -85,6 +84,10 @@ fn thesis_cost(controller: &str, rpm: f64) -> Option<f64> {
 
 pub fn run(out: &mut String, args: &SimulateArgs) -> anyhow::Result<()> {
     let mut rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
+    // Not yet any rig: its orbits, Table VIII cost and run-up read amb_x, amb_y, disk_x, disk_y. Refused rather than mislabelled.
+    rig.spec
+        .has_thesis_layout()
+        .map_err(|e| anyhow::anyhow!("rotorhil simulate runs rigs of the thesis layout only (its orbits, Table VIII cost and run-up read amb_x, amb_y, disk_x, disk_y): {e}"))?;
     if !args.gravity {
         rig.spec.rig.gravity_m_per_s2 = 0.0;
     }
@@ -112,9 +115,7 @@ pub fn run(out: &mut String, args: &SimulateArgs) -> anyhow::Result<()> {
     let max_current = rig.max_control_current_a();
     let manifest = rotorhil_plant::manifest::manifest(&rig);
     let controller = || {
-        let c = reference_controller(&spec, plant.step_s, max_current)
-            .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
-        InternalController::new(c, &manifest)
+        internal_controller(&spec, &manifest, plant.step_s, max_current)
             .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))
     };
     let settings = RunSettings {

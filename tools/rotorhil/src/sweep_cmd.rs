@@ -14,8 +14,8 @@ use rotorhil_plant::lti::{Lti, Signal};
 use rotorhil_plant::mechanical::{Axis as PlaneAxis, MechanicalModel, Supports};
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
-use rotorhil_rt::controller_bridge::reference_controller;
-use rotorhil_rt::lockstep::{CurrentAxis, InternalController};
+use rotorhil_rt::controller_bridge::{internal_controller, reference_controller};
+use rotorhil_rt::lockstep::CurrentAxis;
 use rotorhil_rt::sensitivity::{peak, SensitivityPeak, SensitivityPoint};
 use rotorhil_rt::sine_sweep::{run_sweep, DiscreteLoopModel, SweepPoint, SweepSettings};
 use serde::Serialize;
@@ -129,6 +129,10 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
         anyhow::ensure!(v.is_finite() && v > 0.0, "{name} {v} must be positive");
     }
     let rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
+    // Not yet any rig: its model comparison is the x/y loop of the thesis rig. Refused rather than mislabelled.
+    rig.spec
+        .has_thesis_layout()
+        .map_err(|e| anyhow::anyhow!("rotorhil sweep runs rigs of the thesis layout only (its model comparison is the x/y loop of the thesis rig): {e}"))?;
     let nyquist = 0.5e9 / rig.spec.rig.time_step_ns as f64;
     anyhow::ensure!(
         args.to_hz < nyquist,
@@ -160,8 +164,13 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
         None => (
             run_sweep(
                 &plant,
-                InternalController::new(controller, &rotorhil_plant::manifest::manifest(&rig))
-                    .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?,
+                internal_controller(
+                    &spec,
+                    &rotorhil_plant::manifest::manifest(&rig),
+                    plant.step_s,
+                    max_current,
+                )
+                .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?,
                 &SweepSettings {
                     axis,
                     amplitude_a: args.amplitude_a,

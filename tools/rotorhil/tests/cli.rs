@@ -294,3 +294,40 @@ fn export_writes_a_csv_row_per_recorded_step_with_exact_values() {
     assert_eq!(&row[18..], &["y", "0.25", "3", "-1.5"]);
     std::fs::remove_dir_all(dir).ok();
 }
+
+/// The second built-in rig (two AMBs, no bushing): the analyses run on it with its own channel
+/// names and supports; the tools that still read the thesis channel order refuse it, naming
+/// the layout, rather than mislabel its channels.
+#[test]
+fn the_two_amb_rig_is_analysed_by_its_own_names_and_thesis_only_tools_refuse_it() {
+    let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/rk4-two-amb.toml");
+    let out = rotorhil(&["modes", "--config", rig]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(
+        text.contains("supported, open loop (amb1 K_x + amb2 K_x)"),
+        "{text}"
+    );
+
+    // bode's default signals are the rig's first current axis and first sensor.
+    let out = rotorhil(&["bode", "--config", rig, "--points", "20"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("current-amb1_x -> amb1_x at 0 rpm"), "{text}");
+
+    for cmd in ["simulate", "sweep"] {
+        let out = rotorhil(&[cmd, "--config", rig, "--controller", "B2"]);
+        assert!(!out.status.success(), "{cmd}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(&format!(
+                "rotorhil {cmd} runs rigs of the thesis layout only"
+            )) && err.contains("2 AMB(s) with 4 current axes, 6 sensors"),
+            "{cmd}: {err}"
+        );
+    }
+}
