@@ -176,3 +176,85 @@ fn it_levitates_under_gravity_with_both_ambs_carrying_the_weight() {
         }
     }
 }
+
+/// The discrete loop the daemon steps on this rig (ZOH plant, B2's own recursion on every one
+/// of the four axes, one step of delay), as `rotorhil modes --discrete` analyses it: stable,
+/// with its first mode beside the continuous model's (30.0 Hz, ζ 0.0395), less damped by the
+/// sampling and the delay. Closing only the first two axes with the thesis's B (what the
+/// two-axis analysis did before it took a controller per manifest axis) leaves amb2 open and
+/// amb1 on B, which is unstable: the test tells the two apart.
+#[test]
+fn the_discrete_loop_of_all_four_axes_is_stable_and_near_the_continuous_first_mode() {
+    use rotorhil_plant::controller_spec::ControllerSpec;
+    use rotorhil_plant::discrete_loop::DiscreteLoop;
+    use rotorhil_plant::lti::Lti;
+    use rotorhil_plant::mechanical::{MechanicalModel, Supports};
+
+    let rig = two_amb();
+    let mech = MechanicalModel::finite_element(&rig, Supports::Supported, false).expect("fe");
+    let step_lti = Lti::for_step(&mech, &rig, true).expect("step model");
+    let spec = ControllerSpec::resolve("B2").expect("B2");
+    let manifest = rotorhil_plant::manifest::manifest(&rig);
+    let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
+    let max = rig.max_control_current_a();
+    let controllers =
+        rotorhil_rt::controller_bridge::reference_axes(&spec, &manifest, step_s, max).expect("B2");
+    let axes: Vec<_> = controllers
+        .iter()
+        .zip(manifest.axes())
+        .map(|(c, a)| (c, usize::from(a.sensor)))
+        .collect();
+    assert_eq!(axes.len(), 4);
+    let continuous = Lti::closed_loop(&mech, &rig, &spec).expect("closed loop");
+    for rpm in [0.0, 2000.0] {
+        let omega = rpm * RAD_PER_S_PER_RPM;
+        let dl = DiscreteLoop::per_axis(&step_lti, &axes, omega, 1).expect("loop");
+        let modes = dl.modes(1e-3).expect("modes").modes;
+        let worst = modes.iter().map(|m| m.z_magnitude).fold(0.0_f64, f64::max);
+        assert!(worst < 1.0, "{rpm} rpm: a pole at |z| = {worst}");
+        let first = modes
+            .iter()
+            .map(|m| m.mode)
+            .filter(|m| m.frequency_hz > 1.0)
+            .min_by(|a, b| a.frequency_hz.total_cmp(&b.frequency_hz))
+            .expect("an oscillating mode");
+        let cont = rotorhil_plant::modes::modes(&continuous, omega)
+            .expect("modes")
+            .into_iter()
+            .filter(|m| m.frequency_hz > 1.0)
+            .min_by(|a, b| {
+                (a.frequency_hz - first.frequency_hz)
+                    .abs()
+                    .total_cmp(&(b.frequency_hz - first.frequency_hz).abs())
+            })
+            .expect("a continuous mode");
+        eprintln!(
+            "{rpm} rpm: continuous {:.3} Hz ζ {:.4}, discrete {:.3} Hz ζ {:.4}, largest |z| {worst:.6}",
+            cont.frequency_hz, cont.damping_ratio, first.frequency_hz, first.damping_ratio
+        );
+        assert!(
+            (first.frequency_hz / cont.frequency_hz - 1.0).abs() < 0.01,
+            "{rpm} rpm: {first:?} against {cont:?}"
+        );
+        assert!(
+            first.damping_ratio > 0.0 && first.damping_ratio < cont.damping_ratio,
+            "{rpm} rpm: {first:?} against {cont:?}"
+        );
+    }
+
+    let b = rotorhil_rt::controller_bridge::reference_controller(
+        &ControllerSpec::resolve("B").expect("B"),
+        step_s,
+        max,
+    )
+    .expect("B");
+    let two_axes = DiscreteLoop::new(&step_lti, &b, 0.0, 1).expect("loop");
+    let worst = two_axes
+        .modes(1e-3)
+        .expect("modes")
+        .modes
+        .iter()
+        .map(|m| m.z_magnitude)
+        .fold(0.0_f64, f64::max);
+    assert!(worst > 1.0, "B on two axes only: largest |z| {worst}");
+}

@@ -16,7 +16,7 @@
 //! controller; the sampling, the hold and the delay cost phase, which shows as less damping.
 
 use nalgebra::{Complex, DMatrix, DVector};
-use rotorhil_controller::{Controller, LinearModel};
+use rotorhil_controller::{AxisController, Controller, LinearModel};
 use serde::Serialize;
 
 use crate::lti::{Lti, LtiError, Signal};
@@ -29,7 +29,8 @@ pub struct DiscreteLoop {
     pub step_s: f64,
     pub speed_rad_per_s: f64,
     pub input_delay_steps: usize,
-    /// `X_{k+1} = Φ X_k + Γ w_k`, states `[plant, controller x, controller y, delay x, delay y]`.
+    /// `X_{k+1} = Φ X_k + Γ w_k`, states `[plant, controller of each axis, delay line of each
+    /// axis]`.
     pub phi: DMatrix<f64>,
     /// One column per input of the step model (`AmbCurrent` is the current injected on top of
     /// the controller's command; the forces are held over the step).
@@ -40,7 +41,7 @@ pub struct DiscreteLoop {
     pub outputs: Vec<Signal>,
     /// Per axis, the row giving the applied command `u = c_{k−d}` from `X` (the injection
     /// adds to it), for the sensitivity `u/w`.
-    command_rows: [DVector<f64>; 2],
+    command_rows: Vec<DVector<f64>>,
     /// The step model, for the mechanical part of the eigenvectors.
     step_lti: Lti,
 }
@@ -56,6 +57,10 @@ pub enum DiscreteLoopError {
         "the controller samples every {controller_s:e} s but the plant steps every {plant_s:e} s; the loop needs one period"
     )]
     SamplePeriod { controller_s: f64, plant_s: f64 },
+    #[error("the loop needs at least one current axis with its controller")]
+    NoAxes,
+    #[error("sensor index {0} is outside the step model's sensors")]
+    Sensor(usize),
 }
 
 /// One pole of the discrete loop, as a mode.
@@ -84,41 +89,64 @@ pub struct DiscreteModes {
 
 impl DiscreteLoop {
     /// The loop of `step_lti` ([`Lti::for_step`] with the linear AMB) discretised by ZOH at
-    /// the controller's sample period, at `speed_rad_per_s`, closed on both axes by
-    /// `controller` with `input_delay_steps` of delay.
+    /// the controller's sample period, at `speed_rad_per_s`, closed on the thesis rig's two
+    /// axes (current 0 from sensor 0, current 1 from sensor 1) by `controller`, with
+    /// `input_delay_steps` of delay. Any rig: [`DiscreteLoop::per_axis`].
     pub fn new(
         step_lti: &Lti,
         controller: &Controller,
         speed_rad_per_s: f64,
         input_delay_steps: usize,
     ) -> Result<Self, DiscreteLoopError> {
-        let step_s = controller.x.sample_period_s();
-        if controller.y.sample_period_s() != step_s {
+        Self::per_axis(
+            step_lti,
+            &[(&controller.x, 0), (&controller.y, 1)],
+            speed_rad_per_s,
+            input_delay_steps,
+        )
+    }
+
+    /// The loop closed on every current axis of `step_lti`: `axes[k]` is the controller of
+    /// current `k` and the index of the sensor it reads (decentralised, as the daemon runs it:
+    /// `rotorhil_rt::controller_bridge::reference_axes` and the manifest's axis sensors).
+    pub fn per_axis(
+        step_lti: &Lti,
+        axes: &[(&AxisController, usize)],
+        speed_rad_per_s: f64,
+        input_delay_steps: usize,
+    ) -> Result<Self, DiscreteLoopError> {
+        let step_s = axes
+            .first()
+            .map(|(c, _)| c.sample_period_s())
+            .ok_or(DiscreteLoopError::NoAxes)?;
+        if let Some((c, _)) = axes.iter().find(|(c, _)| c.sample_period_s() != step_s) {
             return Err(DiscreteLoopError::SamplePeriod {
-                controller_s: controller.y.sample_period_s(),
+                controller_s: c.sample_period_s(),
                 plant_s: step_s,
             });
         }
         let plant = crate::discrete::DiscretePlant::zoh(step_lti, speed_rad_per_s, step_s);
         let n = plant.phi.nrows();
         let d = input_delay_steps;
-        let models = [controller.x.linear_model(), controller.y.linear_model()];
-        let orders = [models[0].order, models[1].order];
-        let total = n + orders[0] + orders[1] + 2 * d;
+        let models: Vec<LinearModel> = axes.iter().map(|(c, _)| c.linear_model()).collect();
+        let controller_states: usize = models.iter().map(|m| m.order).sum();
+        let total = n + controller_states + axes.len() * d;
         let mut phi = DMatrix::zeros(total, total);
         phi.view_mut((0, 0), (n, n)).copy_from(&plant.phi);
-        let mut command_rows = [DVector::zeros(total), DVector::zeros(total)];
-        for (a, (axis, model)) in [Axis::X, Axis::Y].into_iter().zip(models).enumerate() {
+        let mut command_rows = Vec::with_capacity(axes.len());
+        // Controller states follow the plant's, axis by axis; then the delay lines.
+        let mut xi = n;
+        for (a, (model, &(_, sensor))) in models.into_iter().zip(axes).enumerate() {
             let nc = model.order;
             let g = plant
                 .gamma
-                .column(plant.input_index(Signal::Current(axis as u8))?)
+                .column(plant.input_index(Signal::Current(a as u8))?)
                 .into_owned();
+            let sensor = u8::try_from(sensor).map_err(|_| DiscreteLoopError::Sensor(sensor))?;
             let cs = plant
                 .c
-                .row(plant.output_index(Signal::Sensor(axis as u8))?)
+                .row(plant.output_index(Signal::Sensor(sensor))?)
                 .into_owned();
-            let xi = n + if a == 0 { 0 } else { orders[0] };
             let LinearModel {
                 a: ac,
                 b: bc,
@@ -142,10 +170,11 @@ impl DiscreteLoop {
                     phi[(xi + i, j)] = bc[i] * cs[j];
                 }
             }
+            xi += nc;
             let command = if d == 0 {
                 answer
             } else {
-                let q = n + orders[0] + orders[1] + a * d;
+                let q = n + controller_states + a * d;
                 for j in 0..total {
                     phi[(q, j)] = answer[j];
                 }
@@ -162,7 +191,7 @@ impl DiscreteLoop {
                     phi[(i, j)] += g[i] * command[j];
                 }
             }
-            command_rows[a] = command;
+            command_rows.push(command);
         }
         let mut gamma = DMatrix::zeros(total, plant.gamma.ncols());
         gamma
@@ -297,6 +326,7 @@ impl DiscreteLoop {
     /// current injected on top of it, both loops closed.
     pub fn sensitivity(&self, axis: Axis, frequency_hz: f64) -> Result<Complex<f64>, LtiError> {
         let i = self.input_index(Signal::Current(axis as u8))?;
+        // The thesis rig's axes: x is current 0, y current 1.
         let row = &self.command_rows[match axis {
             Axis::X => 0,
             Axis::Y => 1,

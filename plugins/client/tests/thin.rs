@@ -21,11 +21,29 @@ const FORBIDDEN: [&str; 8] = [
     "faer",
 ];
 
+/// The host's target triple (`rustc -vV`): the graph is resolved for the platform the
+/// firmware is built on, so that `--offline` needs no other platform's crates (a clean
+/// machine's registry cache holds only the host's).
+fn host_triple() -> String {
+    let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into());
+    let out = Command::new(rustc)
+        .arg("-vV")
+        .output()
+        .expect("rustc -vV runs");
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .find_map(|l| l.strip_prefix("host: "))
+        .expect("rustc -vV names the host")
+        .trim()
+        .to_owned()
+}
+
 fn metadata() -> Value {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let manifest = concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml");
     let out = Command::new(cargo)
         .args(["metadata", "--format-version", "1", "--offline", "--locked"])
+        .args(["--filter-platform", &host_triple()])
         .args(["--manifest-path", manifest])
         .output()
         .expect("cargo metadata runs");

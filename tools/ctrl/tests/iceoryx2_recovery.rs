@@ -102,7 +102,8 @@ fn answer_all(
 
 /// Waits until the daemon of `prefix` has published `step` (watching with a bare sensor
 /// subscriber: a `ControllerClient` would take the one command-publisher slot).
-fn wait_for_step(prefix: &str, step: u64) {
+/// Waits for a published frame of step `step` or later, and returns that frame's step.
+fn wait_for_step(prefix: &str, step: u64) -> u64 {
     use iceoryx2::prelude::*;
     let config = rotorhil_iceoryx2::config(&Endpoint {
         rig: "rk4".into(),
@@ -127,7 +128,7 @@ fn wait_for_step(prefix: &str, step: u64) {
     loop {
         while let Some(sample) = subscriber.receive().expect("receive") {
             if sample.step >= step {
-                return;
+                return sample.step;
             }
         }
         assert!(
@@ -327,8 +328,12 @@ fn a_restarted_controller_is_taken_back_without_waiting_for_the_timeout() {
     let _ = first.wait();
     let killed = Instant::now();
     std::thread::sleep(Duration::from_millis(300));
+    // The step the daemon waits on (it re-offers that frame): a lockstep run moves on only
+    // with answers, so 5 000 steps past it are 5 000 answers of the second controller,
+    // however long that controller takes to start on a loaded machine.
+    let stalled_at = wait_for_step(&p, 0);
     let second = ctrl(&p);
-    std::thread::sleep(Duration::from_millis(1000));
+    wait_for_step(&p, stalled_at + 5000);
     let ok = Command::new("kill")
         .args(["-INT", &d.id().to_string()])
         .status();

@@ -234,13 +234,21 @@ impl BuiltModel {
         };
         let step_s = self.rig.spec.rig.time_step_ns as f64 * 1e-9;
         let max_current = self.rig.max_control_current_a();
-        let controller =
-            rotorhil_rt::controller_bridge::reference_controller(spec, step_s, max_current)
+        // One controller per manifest axis, each from its own section and reading its own
+        // sensor, as the daemon runs it.
+        let manifest = rotorhil_plant::manifest::manifest(&self.rig);
+        let controllers =
+            rotorhil_rt::controller_bridge::reference_axes(spec, &manifest, step_s, max_current)
                 .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
+        let axes: Vec<_> = controllers
+            .iter()
+            .zip(manifest.axes())
+            .map(|(c, a)| (c, usize::from(a.sensor)))
+            .collect();
         let step_lti = Lti::for_step(&self.mechanical, &self.rig, true)?;
-        Ok(DiscreteLoop::new(
+        Ok(DiscreteLoop::per_axis(
             &step_lti,
-            &controller,
+            &axes,
             speed_rpm * RAD_PER_S_PER_RPM,
             self.input_delay_steps,
         )?)
