@@ -158,9 +158,14 @@ fn one_future_step_answer_does_not_cause_a_run_of_late_steps() {
     let s = summary(&dir);
     assert_eq!(s["steps"], 20_000);
     // Future, or (arriving once the daemon published 5001) taken for 5001 and the real
-    // answer a duplicate.
+    // answer a duplicate, or (on a loaded machine, drained only after the daemon had stepped
+    // past 5001 on a wait timeout) stale: one rejection either way, never a run of them.
     let r = &s["rejected_commands"];
-    assert_eq!(n(&r["future_step"]) + n(&r["duplicate_step"]), 1, "{r}");
+    assert_eq!(
+        n(&r["future_step"]) + n(&r["duplicate_step"]) + n(&r["stale_step"]),
+        1,
+        "{r}"
+    );
     // The answer to 5000 never comes; the answer to 5001 shows the controller moved on, so
     // the wait ends there: one late step, no wait timeout.
     assert!(n(&s["late_commands"]) <= 2, "{}", s["late_commands"]);
