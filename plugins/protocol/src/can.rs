@@ -1,60 +1,89 @@
-//! The CAN mapping of the frames, written once here and in `config/rotorhil.dbc` (a test checks
-//! the two against each other signal by signal, so `candump` + cantools/SavvyCAN users decode
-//! the same values).
+//! The CAN mapping of protocol version 2, for any rig: the frames of a step are laid out from
+//! the manifest's counts ([`Counts`]: up to [`v2::MAX_SENSORS`] sensors and [`v2::MAX_AXES`]
+//! axes). `config/rotorhil.dbc` is generated from a rig's manifest by [`crate::dbc`]
+//! (`rotorhil dbc`), and a test decodes this codec's frames with it, signal by signal.
 //!
-//! Two layouts, 11-bit identifiers, all signals little-endian:
-//! - **CAN FD** (`0x110` sensors in 64 bytes, `0x210` command in 24 bytes): full-precision
-//!   `f64` values, so a controller over CAN FD gives the same run, bit for bit, as one over
-//!   shared memory.
-//! - **Classic CAN** (`0x100`–`0x102` sensors, `0x200` command, 8 bytes each): raw ADC codes
-//!   and scaled 16-bit integers (currents in 0.1 mA, speed in 0.25 rpm), which fit a 1 Mbit/s
-//!   bus at a divided rate; currents are quantised, so such a run differs in the last bits.
-//!
-//! - **CAN FD, packed** (`0x111`, 64 bytes): for a real bus that cannot carry a frame per
-//!   step, the raw ADC codes of the last `n ≤ 7` steps (AMB and disk, x and y) in one frame
-//!   sent every `n` steps; the controller filters all `n` samples and answers the newest.
+//! Three layouts, 11-bit identifiers, all signals little-endian:
+//! - **CAN FD** ([`ID_SENSOR_FD`]`+p`, [`ID_COMMAND_FD`]`+p`): full-precision `f64` values in
+//!   [`Counts::fd_parts`] 64-byte frames per step, each with the step in its header (so a
+//!   receiver sees a torn step), and the command in [`Counts::command_fd_parts`] frames. A
+//!   controller over CAN FD gives the same run, bit for bit, as one over shared memory.
+//! - **Classic CAN** ([`ID_SENSOR_CLASSIC`]`+g`, [`ID_CURRENT_CLASSIC`]`+g`, [`ID_COMMAND`]`+g`,
+//!   8 bytes each): raw converter codes, two channels per frame, and scaled 16-bit currents (0.1
+//!   mA) and speed (0.25 rpm), two axes per frame; currents are quantised, so such a run
+//!   differs in the last bits.
+//! - **CAN FD, packed** ([`ID_SENSOR_PACKED_FD`], 64 bytes): for a real bus that cannot carry a
+//!   frame per step, the raw codes of the last `n` steps (all channels) in one frame sent
+//!   every `n` steps ([`Counts::max_packed_samples`] of them fit); the controller filters all
+//!   `n` samples and answers the newest.
 //!
 //! Steps travel truncated (32 bits on FD, 16 on classic) and are widened again next to the
 //! receiver's own step by [`widen_step`].
 //!
-//! - **Start handshake** (`0x1FF` HELLO from the daemon, `0x2FF` HELLO_REPLY from the
-//!   controller, 8 bytes each, classic frames on every layout): CAN has no connection, so before
-//!   step 0 the daemon sends a HELLO every [`HELLO_PERIOD_MS`] ms naming the protocol version,
-//!   the layout, the steps between two sensor frames and a run id, until a controller echoes
-//!   the run id, or `--connect-timeout-s` passes. Either start order works, and a controller
-//!   that sees a new run id knows the daemon restarted (steps begin again at 0).
+//! **Start handshake** ([`ID_HELLO_MANIFEST`] then [`ID_HELLO`] from the daemon, [`ID_HELLO_REPLY`]
+//! from the controller, 8-byte classic frames on every layout): CAN has no connection, so before
+//! step 0 the daemon sends the pair every [`HELLO_PERIOD_MS`] ms: the manifest's id and counts,
+//! then the protocol version, layout, stride and run id, until a controller of that manifest
+//! echoes the run id, or `--connect-timeout-s` passes. A controller checks the manifest id
+//! against its own (it has no manifest service: it builds the manifest from the rig file) and
+//! refuses another. Every frame that has a `version` byte is refused by a receiver of another
+//! version, and counted.
 //!
 //! `docs/protocol-can.md` has the whole wire protocol from the DBC's point of view.
 
-use crate::{CommandFrame, SensorFrame, PROTOCOL_VERSION, STATUS_FINAL};
+mod commands;
+mod sensors;
 
-/// Sensor frame, CAN FD, 64 bytes.
+pub use commands::{
+    command_fd_len, decode_command_part, encode_command, CommandAssembler, CommandPart,
+    CommandPayloads, MAX_COMMAND_FRAMES,
+};
+pub use sensors::{
+    encode_sensors, PackedSample, SensorDecoder, SensorPayloads, MAX_SENSOR_FRAMES,
+};
+
+use crate::v2;
+
+/// The protocol version of every CAN frame here: [`v2::PROTOCOL_VERSION`].
+pub const PROTOCOL_VERSION: u8 = v2::PROTOCOL_VERSION as u8;
+
+/// Classic sensor codes, two channels per frame: `0x100 + g`, `g` < [`MAX_SENSOR_GROUPS`].
+pub const ID_SENSOR_CLASSIC: u16 = 0x100;
+/// Classic coil currents (two axes per frame) and speed: `0x108 + g`, `g` < [`MAX_CURRENT_GROUPS`].
+pub const ID_CURRENT_CLASSIC: u16 = 0x108;
+/// CAN FD sensor values, 64 bytes: `0x110 + p`, `p` < [`MAX_FD_PARTS`].
 pub const ID_SENSOR_FD: u16 = 0x110;
-/// Command frame, CAN FD, 24 bytes.
-pub const ID_COMMAND_FD: u16 = 0x210;
-/// The last few steps' sensor codes in one frame, CAN FD.
-pub const ID_SENSOR_PACKED_FD: u16 = 0x111;
-/// The most samples a packed frame holds: 8 header bytes plus 8 per sample in 64.
-pub const MAX_PACKED_SAMPLES: usize = 7;
-/// AMB sensor codes, classic CAN.
-pub const ID_SENSOR_AMB: u16 = 0x100;
-/// Disk probe codes, classic CAN.
-pub const ID_SENSOR_DISK: u16 = 0x101;
-/// Coil currents and speed, classic CAN.
-pub const ID_SENSOR_COIL: u16 = 0x102;
-/// Command, classic CAN.
-pub const ID_COMMAND: u16 = 0x200;
+/// The last few steps' sensor codes in one CAN FD frame.
+pub const ID_SENSOR_PACKED_FD: u16 = 0x118;
+/// The manifest the daemon runs (8 bytes, classic), sent just before every [`ID_HELLO`].
+pub const ID_HELLO_MANIFEST: u16 = 0x1FE;
 /// The daemon's start announcement (8 bytes, classic), see [`Hello`].
 pub const ID_HELLO: u16 = 0x1FF;
+/// Classic command, two axes per frame: `0x200 + g`, `g` < [`MAX_CURRENT_GROUPS`].
+pub const ID_COMMAND: u16 = 0x200;
+/// CAN FD command, up to 7 axes per frame: `0x210 + p`, `p` < [`MAX_COMMAND_FD_PARTS`].
+pub const ID_COMMAND_FD: u16 = 0x210;
 /// A controller's answer to a HELLO (8 bytes, classic), echoing its run id.
 pub const ID_HELLO_REPLY: u16 = 0x2FF;
+
+/// Classic sensor frames at most: 16 channels, two per frame.
+pub const MAX_SENSOR_GROUPS: usize = v2::MAX_SENSORS.div_ceil(2);
+/// Classic current (and command) frames at most: 8 axes, two per frame.
+pub const MAX_CURRENT_GROUPS: usize = v2::MAX_AXES.div_ceil(2);
+/// `f64` values in one CAN FD frame after its 8-byte header.
+pub const FD_VALUES_PER_FRAME: usize = 7;
+/// CAN FD sensor frames per step at most: 16 + 8 + 1 values, 7 per frame.
+pub const MAX_FD_PARTS: usize = (v2::MAX_SENSORS + v2::MAX_AXES + 1).div_ceil(FD_VALUES_PER_FRAME);
+/// CAN FD command frames at most: 8 axes, 7 per frame.
+pub const MAX_COMMAND_FD_PARTS: usize = v2::MAX_AXES.div_ceil(FD_VALUES_PER_FRAME);
+/// The most samples a packed frame holds (a bound on every rig; see [`Counts::max_packed_samples`]).
+pub const MAX_PACKED_SAMPLES: usize = 7;
+
 /// How often the daemon repeats its HELLO while it waits for a controller (ms).
 pub const HELLO_PERIOD_MS: u64 = 100;
-/// Length of a CAN FD command: longer FD frames on the command id are refused.
-pub const COMMAND_FD_LEN: usize = 24;
-/// [`Hello::layout`]: one full-precision CAN FD sensor frame per published step.
+/// [`Hello::layout`]: full-precision CAN FD sensor frames every published step.
 pub const HELLO_LAYOUT_FD: u8 = 0;
-/// [`Hello::layout`]: three classic sensor frames per published step.
+/// [`Hello::layout`]: classic sensor and current frames every published step.
 pub const HELLO_LAYOUT_CLASSIC: u8 = 1;
 /// [`Hello::layout`]: packed CAN FD sensor codes.
 pub const HELLO_LAYOUT_PACKED: u8 = 2;
@@ -63,6 +92,81 @@ pub const HELLO_LAYOUT_PACKED: u8 = 2;
 pub const CURRENT_A_PER_BIT: f64 = 1e-4;
 /// Classic-CAN speed resolution (rpm per bit): 0–16 383.75 rpm in a `u16`.
 pub const SPEED_RPM_PER_BIT: f64 = 0.25;
+
+/// Which frames go on the bus (one per run, announced in the HELLO).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layout {
+    /// CAN FD: [`Counts::fd_parts`] 64-byte sensor frames, full precision.
+    Fd,
+    /// Classic CAN: codes two channels per frame, scaled currents two axes per frame.
+    Classic,
+    /// CAN FD: the codes of the last `n` steps in one 64-byte frame every `n` steps.
+    Packed,
+}
+
+impl Layout {
+    /// The `HELLO_LAYOUT_*` byte.
+    pub fn hello_byte(self) -> u8 {
+        match self {
+            Layout::Fd => HELLO_LAYOUT_FD,
+            Layout::Classic => HELLO_LAYOUT_CLASSIC,
+            Layout::Packed => HELLO_LAYOUT_PACKED,
+        }
+    }
+
+    /// Whether its frames (and commands) are CAN FD frames.
+    pub fn is_fd(self) -> bool {
+        self != Layout::Classic
+    }
+}
+
+/// The channel counts a run's frames are laid out for: the manifest's `sensor_count` and
+/// `axis_count`, at most [`v2::MAX_SENSORS`] and [`v2::MAX_AXES`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Counts {
+    pub sensors: usize,
+    pub axes: usize,
+}
+
+impl Counts {
+    /// The counts of `m` (clamped to a frame's).
+    pub fn of(m: &v2::Manifest) -> Self {
+        Counts {
+            sensors: usize::from(m.sensor_count).min(v2::MAX_SENSORS),
+            axes: usize::from(m.axis_count).min(v2::MAX_AXES),
+        }
+    }
+
+    /// `f64` values of a CAN FD step: every sensor, every coil current, the speed.
+    pub fn fd_values(&self) -> usize {
+        self.sensors + self.axes + 1
+    }
+
+    /// CAN FD sensor frames per step (1 for 4 sensors and 2 axes, 4 for 16 and 8).
+    pub fn fd_parts(&self) -> usize {
+        self.fd_values().div_ceil(FD_VALUES_PER_FRAME)
+    }
+
+    /// Classic sensor frames per step (at least one: it carries the status and version).
+    pub fn sensor_groups(&self) -> usize {
+        self.sensors.div_ceil(2).max(1)
+    }
+
+    /// Classic current frames per step (at least one: it carries the speed).
+    pub fn current_groups(&self) -> usize {
+        self.axes.div_ceil(2).max(1)
+    }
+
+    /// CAN FD command frames per answer.
+    pub fn command_fd_parts(&self) -> usize {
+        self.axes.div_ceil(FD_VALUES_PER_FRAME).max(1)
+    }
+
+    /// Samples a packed frame holds: 2 bytes per channel in 56, at most [`MAX_PACKED_SAMPLES`].
+    pub fn max_packed_samples(&self) -> usize {
+        (56 / (2 * self.sensors.max(1))).min(MAX_PACKED_SAMPLES)
+    }
+}
 
 /// A CAN payload: identifier, length and data (the first `len` bytes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,7 +177,8 @@ pub struct CanPayload {
 }
 
 impl CanPayload {
-    fn new(id: u16, len: usize) -> Self {
+    /// An all-zero payload of `len` bytes (at most 64).
+    pub const fn new(id: u16, len: usize) -> Self {
         CanPayload {
             id,
             len,
@@ -94,7 +199,7 @@ impl CanPayload {
 /// Why a CAN payload was not a valid frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DecodeError {
-    /// Not one of the identifiers this decoder reads.
+    /// Not one of the identifiers this decoder reads (or a part beyond the run's counts).
     UnknownId(u16),
     /// The payload is shorter than the layout.
     TooShort {
@@ -104,9 +209,12 @@ pub enum DecodeError {
     },
     /// Another protocol version.
     WrongVersion { id: u16, version: u8 },
-    /// A packed frame claiming no samples (outside the FINAL frame) or more than fit.
+    /// A count field that does not fit: a packed frame of no samples (outside the FINAL
+    /// frame) or more than fit, an FD part count other than the run's.
     BadCount { id: u16, count: usize },
-    /// A command longer than its layout (an FD command of more than 24 bytes).
+    /// A command whose axis count is not the run's (the manifest's).
+    WrongAxisCount { id: u16, axis_count: u8 },
+    /// A command longer than its layout.
     TooLong {
         id: u16,
         len: usize,
@@ -114,31 +222,38 @@ pub enum DecodeError {
     },
 }
 
-fn u16_at(d: &[u8], at: usize) -> u16 {
+pub(crate) fn u16_at(d: &[u8], at: usize) -> u16 {
     u16::from_le_bytes([d[at], d[at + 1]])
 }
 
-fn i16_at(d: &[u8], at: usize) -> i16 {
+pub(crate) fn i16_at(d: &[u8], at: usize) -> i16 {
     i16::from_le_bytes([d[at], d[at + 1]])
 }
 
-fn u32_at(d: &[u8], at: usize) -> u32 {
+pub(crate) fn u32_at(d: &[u8], at: usize) -> u32 {
     u32::from_le_bytes([d[at], d[at + 1], d[at + 2], d[at + 3]])
 }
 
-fn f64_at(d: &[u8], at: usize) -> f64 {
+pub(crate) fn f64_at(d: &[u8], at: usize) -> f64 {
     let mut b = [0u8; 8];
     b.copy_from_slice(&d[at..at + 8]);
     f64::from_le_bytes(b)
 }
 
-fn need(id: u16, d: &[u8], expected: usize) -> Result<(), DecodeError> {
+pub(crate) fn need(id: u16, d: &[u8], expected: usize) -> Result<(), DecodeError> {
     if d.len() < expected {
         return Err(DecodeError::TooShort {
             id,
             len: d.len(),
             expected,
         });
+    }
+    Ok(())
+}
+
+pub(crate) fn check_version(id: u16, version: u8) -> Result<(), DecodeError> {
+    if version != PROTOCOL_VERSION {
+        return Err(DecodeError::WrongVersion { id, version });
     }
     Ok(())
 }
@@ -158,8 +273,8 @@ pub fn widen_step(truncated: u64, bits: u32, reference: u64) -> u64 {
     }
 }
 
-/// Saturating `f64 → i16` of `value / per_bit`, rounded.
-fn scaled_i16(value: f64, per_bit: f64) -> i16 {
+/// Saturating `f64 → i16` of `value / per_bit`, rounded (NaN is 0).
+pub(crate) fn scaled_i16(value: f64, per_bit: f64) -> i16 {
     let v = libm::round(value / per_bit);
     if v.is_nan() {
         0
@@ -168,267 +283,15 @@ fn scaled_i16(value: f64, per_bit: f64) -> i16 {
     }
 }
 
-/// The sensor frame as one CAN FD payload (64 bytes).
-pub fn encode_sensor_fd(f: &SensorFrame) -> CanPayload {
-    let mut p = CanPayload::new(ID_SENSOR_FD, 64);
-    p.put(0, &(f.step as u32).to_le_bytes());
-    p.put(4, &f.status.to_le_bytes());
-    p.data[6] = f.version as u8;
-    for (i, v) in [
-        f.amb_x_m,
-        f.amb_y_m,
-        f.disk_x_m,
-        f.disk_y_m,
-        f.coil_current_x_a,
-        f.coil_current_y_a,
-        f.speed_rad_per_s,
-    ]
-    .iter()
-    .enumerate()
-    {
-        p.put(8 + 8 * i, &v.to_le_bytes());
-    }
-    p
-}
-
-/// Decodes a CAN FD sensor payload; `reference_step` widens the step.
-pub fn decode_sensor_fd(d: &[u8], reference_step: u64) -> Result<SensorFrame, DecodeError> {
-    need(ID_SENSOR_FD, d, 64)?;
-    if u16::from(d[6]) != PROTOCOL_VERSION {
-        return Err(DecodeError::WrongVersion {
-            id: ID_SENSOR_FD,
-            version: d[6],
-        });
-    }
-    Ok(SensorFrame {
-        version: PROTOCOL_VERSION,
-        status: u16_at(d, 4),
-        step: widen_step(u64::from(u32_at(d, 0)), 32, reference_step),
-        amb_x_m: f64_at(d, 8),
-        amb_y_m: f64_at(d, 16),
-        disk_x_m: f64_at(d, 24),
-        disk_y_m: f64_at(d, 32),
-        coil_current_x_a: f64_at(d, 40),
-        coil_current_y_a: f64_at(d, 48),
-        speed_rad_per_s: f64_at(d, 56),
-        ..SensorFrame::default()
-    })
-}
-
-/// One step's raw converter codes in a packed frame.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct PackedSample {
-    pub amb_x_code: i16,
-    pub amb_y_code: i16,
-    pub disk_x_code: i16,
-    pub disk_y_code: i16,
-}
-
-impl PackedSample {
-    /// The codes of a sensor frame, saturated to 16 bits.
-    pub fn of(f: &SensorFrame) -> Self {
-        let c = |v: i32| v.clamp(i16::MIN.into(), i16::MAX.into()) as i16;
-        PackedSample {
-            amb_x_code: c(f.amb_x_code),
-            amb_y_code: c(f.amb_y_code),
-            disk_x_code: c(f.disk_x_code),
-            disk_y_code: c(f.disk_y_code),
-        }
-    }
-}
-
-/// A packed sensor frame: the samples of steps `step − count + 1 ..= step`, oldest first.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct PackedSensors {
-    /// The newest sample's step.
-    pub step: u64,
-    pub status: u16,
-    pub count: usize,
-    pub samples: [PackedSample; MAX_PACKED_SAMPLES],
-}
-
-impl PackedSensors {
-    /// The samples that are present, oldest first.
-    pub fn samples(&self) -> &[PackedSample] {
-        &self.samples[..self.count]
-    }
-}
-
-/// Packs `samples` (oldest first, at most [`MAX_PACKED_SAMPLES`]; extra ones are ignored) whose
-/// newest is of `step` into one CAN FD payload. Unused sample slots are zero; no samples (count
-/// 0) is for the FINAL frame only.
-pub fn encode_sensor_packed(step: u64, status: u16, samples: &[PackedSample]) -> CanPayload {
-    let n = samples.len().min(MAX_PACKED_SAMPLES);
-    let mut p = CanPayload::new(ID_SENSOR_PACKED_FD, 64);
-    p.put(0, &(step as u32).to_le_bytes());
-    p.put(4, &status.to_le_bytes());
-    p.data[6] = PROTOCOL_VERSION as u8;
-    p.data[7] = n as u8;
-    for (i, s) in samples[..n].iter().enumerate() {
-        let at = 8 + 8 * i;
-        p.put(at, &s.amb_x_code.to_le_bytes());
-        p.put(at + 2, &s.amb_y_code.to_le_bytes());
-        p.put(at + 4, &s.disk_x_code.to_le_bytes());
-        p.put(at + 6, &s.disk_y_code.to_le_bytes());
-    }
-    p
-}
-
-/// Decodes a packed payload; `reference_step` widens the step. A count above
-/// [`MAX_PACKED_SAMPLES`] is refused, and so is 0 except in the FINAL frame (which carries no
-/// samples: every sample the daemon sensed went out in an earlier frame or was never published).
-pub fn decode_sensor_packed(d: &[u8], reference_step: u64) -> Result<PackedSensors, DecodeError> {
-    need(ID_SENSOR_PACKED_FD, d, 8)?;
-    if u16::from(d[6]) != PROTOCOL_VERSION {
-        return Err(DecodeError::WrongVersion {
-            id: ID_SENSOR_PACKED_FD,
-            version: d[6],
-        });
-    }
-    let count = usize::from(d[7]);
-    let status = u16_at(d, 4);
-    if (count == 0 && status & STATUS_FINAL == 0) || count > MAX_PACKED_SAMPLES {
-        return Err(DecodeError::BadCount {
-            id: ID_SENSOR_PACKED_FD,
-            count,
-        });
-    }
-    need(ID_SENSOR_PACKED_FD, d, 8 + 8 * count)?;
-    let mut samples = [PackedSample::default(); MAX_PACKED_SAMPLES];
-    for (i, s) in samples[..count].iter_mut().enumerate() {
-        let at = 8 + 8 * i;
-        *s = PackedSample {
-            amb_x_code: i16_at(d, at),
-            amb_y_code: i16_at(d, at + 2),
-            disk_x_code: i16_at(d, at + 4),
-            disk_y_code: i16_at(d, at + 6),
-        };
-    }
-    Ok(PackedSensors {
-        step: widen_step(u64::from(u32_at(d, 0)), 32, reference_step),
-        status,
-        count,
-        samples,
-    })
-}
-
-/// The sensor frame as three classic CAN payloads (8 bytes each).
-pub fn encode_sensor_classic(f: &SensorFrame) -> [CanPayload; 3] {
-    let step = (f.step as u16).to_le_bytes();
-    let mut amb = CanPayload::new(ID_SENSOR_AMB, 8);
-    amb.put(0, &step);
-    amb.put(
-        2,
-        &(f.amb_x_code.clamp(i16::MIN.into(), i16::MAX.into()) as i16).to_le_bytes(),
-    );
-    amb.put(
-        4,
-        &(f.amb_y_code.clamp(i16::MIN.into(), i16::MAX.into()) as i16).to_le_bytes(),
-    );
-    amb.data[6] = f.status as u8;
-    amb.data[7] = f.version as u8;
-    let mut disk = CanPayload::new(ID_SENSOR_DISK, 8);
-    disk.put(0, &step);
-    disk.put(
-        2,
-        &(f.disk_x_code.clamp(i16::MIN.into(), i16::MAX.into()) as i16).to_le_bytes(),
-    );
-    disk.put(
-        4,
-        &(f.disk_y_code.clamp(i16::MIN.into(), i16::MAX.into()) as i16).to_le_bytes(),
-    );
-    let mut coil = CanPayload::new(ID_SENSOR_COIL, 8);
-    coil.put(0, &step);
-    coil.put(
-        2,
-        &scaled_i16(f.coil_current_x_a, CURRENT_A_PER_BIT).to_le_bytes(),
-    );
-    coil.put(
-        4,
-        &scaled_i16(f.coil_current_y_a, CURRENT_A_PER_BIT).to_le_bytes(),
-    );
-    let rpm = f.speed_rad_per_s * 60.0 / core::f64::consts::TAU;
-    let speed = libm::round(rpm / SPEED_RPM_PER_BIT).clamp(0.0, f64::from(u16::MAX)) as u16;
-    coil.put(6, &speed.to_le_bytes());
-    [amb, disk, coil]
-}
-
-/// The command as a CAN FD payload (24 bytes, full precision).
-pub fn encode_command_fd(c: &CommandFrame) -> CanPayload {
-    let mut p = CanPayload::new(ID_COMMAND_FD, 24);
-    p.put(0, &(c.answers_step as u32).to_le_bytes());
-    p.data[4] = c.version as u8;
-    p.put(8, &c.current_x_a.to_le_bytes());
-    p.put(16, &c.current_y_a.to_le_bytes());
-    p
-}
-
-/// The command as a classic CAN payload (8 bytes, currents in 0.1 mA).
-pub fn encode_command_classic(c: &CommandFrame) -> CanPayload {
-    let mut p = CanPayload::new(ID_COMMAND, 8);
-    p.put(0, &(c.answers_step as u16).to_le_bytes());
-    p.put(
-        2,
-        &scaled_i16(c.current_x_a, CURRENT_A_PER_BIT).to_le_bytes(),
-    );
-    p.put(
-        4,
-        &scaled_i16(c.current_y_a, CURRENT_A_PER_BIT).to_le_bytes(),
-    );
-    p.data[6] = c.version as u8;
-    p
-}
-
-/// Decodes a command payload of either layout; `reference_step` widens its step. An FD command
-/// must be exactly 24 bytes (a longer one is refused, [`DecodeError::TooLong`]): nothing is
-/// read past the layout, so a frame that does not fit it is not half-trusted.
-pub fn decode_command(id: u16, d: &[u8], reference_step: u64) -> Result<CommandFrame, DecodeError> {
-    match id {
-        ID_COMMAND_FD => {
-            need(id, d, COMMAND_FD_LEN)?;
-            if d.len() > COMMAND_FD_LEN {
-                return Err(DecodeError::TooLong {
-                    id,
-                    len: d.len(),
-                    expected: COMMAND_FD_LEN,
-                });
-            }
-            if u16::from(d[4]) != PROTOCOL_VERSION {
-                return Err(DecodeError::WrongVersion { id, version: d[4] });
-            }
-            Ok(CommandFrame::new(
-                widen_step(u64::from(u32_at(d, 0)), 32, reference_step),
-                f64_at(d, 8),
-                f64_at(d, 16),
-                0,
-            ))
-        }
-        ID_COMMAND => {
-            need(id, d, 8)?;
-            if d.len() > 8 {
-                return Err(DecodeError::TooLong {
-                    id,
-                    len: d.len(),
-                    expected: 8,
-                });
-            }
-            if u16::from(d[6]) != PROTOCOL_VERSION {
-                return Err(DecodeError::WrongVersion { id, version: d[6] });
-            }
-            Ok(CommandFrame::new(
-                widen_step(u64::from(u16_at(d, 0)), 16, reference_step),
-                f64::from(i16_at(d, 2)) * CURRENT_A_PER_BIT,
-                f64::from(i16_at(d, 4)) * CURRENT_A_PER_BIT,
-                0,
-            ))
-        }
-        other => Err(DecodeError::UnknownId(other)),
-    }
+/// A converter code saturated to 16 bits (the classic and packed frames carry 16).
+pub(crate) fn code_i16(code: i32) -> i16 {
+    code.clamp(i16::MIN.into(), i16::MAX.into()) as i16
 }
 
 /// The daemon's start announcement, `0x1FF`, 8 bytes: `version` (byte 0), `layout` (byte 1,
 /// `HELLO_LAYOUT_*`), `stride_steps` (byte 2: steps between two sensor frames, the divider or
-/// packing), byte 3 zero, `run_id` (bytes 4–7, little-endian; new for every daemon run).
+/// packing), byte 3 zero, `run_id` (bytes 4–7; new for every daemon run). The same bytes as
+/// version 1's HELLO, so a version-1 controller reads the version and refuses it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Hello {
     pub layout: u8,
@@ -436,10 +299,10 @@ pub struct Hello {
     pub run_id: u32,
 }
 
-/// The HELLO payload (protocol version [`PROTOCOL_VERSION`]).
+/// The HELLO payload.
 pub fn encode_hello(h: &Hello) -> CanPayload {
     let mut p = CanPayload::new(ID_HELLO, 8);
-    p.data[0] = PROTOCOL_VERSION as u8;
+    p.data[0] = PROTOCOL_VERSION;
     p.data[1] = h.layout;
     p.data[2] = h.stride_steps;
     p.put(4, &h.run_id.to_le_bytes());
@@ -449,12 +312,7 @@ pub fn encode_hello(h: &Hello) -> CanPayload {
 /// Decodes a HELLO; another protocol version is refused.
 pub fn decode_hello(d: &[u8]) -> Result<Hello, DecodeError> {
     need(ID_HELLO, d, 8)?;
-    if u16::from(d[0]) != PROTOCOL_VERSION {
-        return Err(DecodeError::WrongVersion {
-            id: ID_HELLO,
-            version: d[0],
-        });
-    }
+    check_version(ID_HELLO, d[0])?;
     Ok(Hello {
         layout: d[1],
         stride_steps: d[2],
@@ -462,11 +320,53 @@ pub fn decode_hello(d: &[u8]) -> Result<Hello, DecodeError> {
     })
 }
 
+/// The manifest a daemon runs, as its `0x1FE` frame announces it just before each HELLO:
+/// `version` (byte 0), `sensor_count` (1), `axis_count` (2), byte 3 zero, `manifest_id` (4–7,
+/// [`v2::Manifest::id`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HelloManifest {
+    pub sensor_count: u8,
+    pub axis_count: u8,
+    pub manifest_id: u32,
+}
+
+impl HelloManifest {
+    /// What a daemon running `m` announces.
+    pub fn of(m: &v2::Manifest) -> Self {
+        HelloManifest {
+            sensor_count: m.sensor_count,
+            axis_count: m.axis_count,
+            manifest_id: m.id,
+        }
+    }
+}
+
+/// The HELLO_MANIFEST payload.
+pub fn encode_hello_manifest(h: &HelloManifest) -> CanPayload {
+    let mut p = CanPayload::new(ID_HELLO_MANIFEST, 8);
+    p.data[0] = PROTOCOL_VERSION;
+    p.data[1] = h.sensor_count;
+    p.data[2] = h.axis_count;
+    p.put(4, &h.manifest_id.to_le_bytes());
+    p
+}
+
+/// Decodes a HELLO_MANIFEST; another protocol version is refused.
+pub fn decode_hello_manifest(d: &[u8]) -> Result<HelloManifest, DecodeError> {
+    need(ID_HELLO_MANIFEST, d, 8)?;
+    check_version(ID_HELLO_MANIFEST, d[0])?;
+    Ok(HelloManifest {
+        sensor_count: d[1],
+        axis_count: d[2],
+        manifest_id: u32_at(d, 4),
+    })
+}
+
 /// A controller's HELLO_REPLY, `0x2FF`, 8 bytes: `version` (byte 0), bytes 1–3 zero, the
 /// HELLO's `run_id` (bytes 4–7).
 pub fn encode_hello_reply(run_id: u32) -> CanPayload {
     let mut p = CanPayload::new(ID_HELLO_REPLY, 8);
-    p.data[0] = PROTOCOL_VERSION as u8;
+    p.data[0] = PROTOCOL_VERSION;
     p.put(4, &run_id.to_le_bytes());
     p
 }
@@ -474,19 +374,14 @@ pub fn encode_hello_reply(run_id: u32) -> CanPayload {
 /// Decodes a HELLO_REPLY to its run id; another protocol version is refused.
 pub fn decode_hello_reply(d: &[u8]) -> Result<u32, DecodeError> {
     need(ID_HELLO_REPLY, d, 8)?;
-    if u16::from(d[0]) != PROTOCOL_VERSION {
-        return Err(DecodeError::WrongVersion {
-            id: ID_HELLO_REPLY,
-            version: d[0],
-        });
-    }
+    check_version(ID_HELLO_REPLY, d[0])?;
     Ok(u32_at(d, 4))
 }
 
 /// Bits on the wire of one frame, worst case with stuff bits: classic CAN
-/// `47 + 8n + ⌊(34 + 8n − 1)/4⌋` (ISO 11898 with 11-bit ids, interframe space included); CAN FD as arbitration bits at the
-/// nominal rate plus data-phase bits (with the 17/21-bit CRC and fixed stuff bits) at the data
-/// rate.
+/// `47 + 8n + ⌊(34 + 8n − 1)/4⌋` (ISO 11898 with 11-bit ids, interframe space included); CAN FD
+/// as arbitration bits at the nominal rate plus data-phase bits (with the 17/21-bit CRC and
+/// fixed stuff bits) at the data rate.
 pub fn frame_time_s(len: usize, fd: bool, nominal_bit_rate: f64, data_bit_rate: f64) -> f64 {
     let n = len as f64;
     if !fd {
@@ -500,155 +395,35 @@ pub fn frame_time_s(len: usize, fd: bool, nominal_bit_rate: f64, data_bit_rate: 
     stuffed / nominal_bit_rate + data_bits * 1.2 / data_bit_rate
 }
 
+/// The bus time of one published step of `layout` with `counts`: its sensor frames and one
+/// answer (s).
+pub fn step_bus_time_s(layout: Layout, counts: Counts, nominal: f64, data: f64) -> f64 {
+    match layout {
+        Layout::Fd | Layout::Packed => {
+            let sensor_frames = if layout == Layout::Fd {
+                counts.fd_parts()
+            } else {
+                1
+            };
+            let mut t = sensor_frames as f64 * frame_time_s(64, true, nominal, data);
+            let mut left = counts.axes;
+            for _ in 0..counts.command_fd_parts() {
+                let k = left.min(FD_VALUES_PER_FRAME);
+                left -= k;
+                t += frame_time_s(command_fd_len(k), true, nominal, data);
+            }
+            t
+        }
+        Layout::Classic => {
+            let frames = counts.sensor_groups() + 2 * counts.current_groups();
+            frames as f64 * frame_time_s(8, false, nominal, data)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn frame() -> SensorFrame {
-        SensorFrame {
-            version: PROTOCOL_VERSION,
-            status: 3,
-            step: 70_000,
-            amb_x_m: 1.25e-6,
-            amb_y_m: -3.5e-6,
-            disk_x_m: 2e-5,
-            disk_y_m: -4e-4,
-            amb_x_code: 41,
-            amb_y_code: -115,
-            disk_x_code: 655,
-            disk_y_code: -13_107,
-            coil_current_x_a: 0.1234,
-            coil_current_y_a: -1.0,
-            speed_rad_per_s: 209.43951023931956,
-            ..SensorFrame::default()
-        }
-    }
-
-    #[test]
-    fn fd_round_trips_bit_for_bit() {
-        let f = frame();
-        let d = decode_sensor_fd(encode_sensor_fd(&f).bytes(), 69_990).expect("decodes");
-        assert_eq!(
-            (d.step, d.status, d.amb_x_m.to_bits(), d.amb_y_m.to_bits()),
-            (f.step, f.status, f.amb_x_m.to_bits(), f.amb_y_m.to_bits())
-        );
-        let c = CommandFrame::new(123_456, 0.123456789, -2.2, 0);
-        let back =
-            decode_command(ID_COMMAND_FD, encode_command_fd(&c).bytes(), 123_457).expect("decodes");
-        assert_eq!(
-            (
-                back.answers_step,
-                back.current_x_a.to_bits(),
-                back.current_y_a.to_bits()
-            ),
-            (
-                c.answers_step,
-                c.current_x_a.to_bits(),
-                c.current_y_a.to_bits()
-            )
-        );
-    }
-
-    #[test]
-    fn classic_command_is_quantised_to_a_tenth_of_a_milliampere() {
-        let c = CommandFrame::new(70_001, 0.12346, -9.0, 0);
-        let back = decode_command(ID_COMMAND, encode_command_classic(&c).bytes(), 70_002)
-            .expect("decodes");
-        assert_eq!(back.answers_step, 70_001);
-        assert!((back.current_x_a - 0.1235).abs() < 1e-12);
-        assert!(
-            (back.current_y_a + 3.2768).abs() < 1e-12,
-            "saturates at the i16 range"
-        );
-    }
-
-    #[test]
-    fn packed_samples_round_trip_and_bad_counts_are_refused() {
-        let mut samples = [PackedSample::default(); 5];
-        for (i, s) in (0i16..).zip(samples.iter_mut()) {
-            *s = PackedSample {
-                amb_x_code: 100 * i - 32_767,
-                amb_y_code: -7 * i,
-                disk_x_code: 32_767 - i,
-                disk_y_code: i,
-            };
-        }
-        let p = encode_sensor_packed(70_004, 2, &samples);
-        assert_eq!(p.len, 64);
-        let d = decode_sensor_packed(p.bytes(), 70_000).expect("decodes");
-        assert_eq!((d.step, d.status, d.samples()), (70_004, 2, &samples[..]));
-        let mut bad = p;
-        bad.data[7] = 8;
-        assert_eq!(
-            decode_sensor_packed(bad.bytes(), 0),
-            Err(DecodeError::BadCount {
-                id: ID_SENSOR_PACKED_FD,
-                count: 8
-            })
-        );
-        assert!(matches!(
-            decode_sensor_packed(&p.bytes()[..40], 0),
-            Err(DecodeError::TooShort { expected: 48, .. })
-        ));
-        let f = SensorFrame {
-            amb_x_code: 40_000,
-            ..SensorFrame::default()
-        };
-        assert_eq!(PackedSample::of(&f).amb_x_code, i16::MAX, "saturates");
-    }
-
-    #[test]
-    fn bad_payloads_are_refused() {
-        assert_eq!(
-            decode_command(0x7ff, &[0; 8], 0),
-            Err(DecodeError::UnknownId(0x7ff))
-        );
-        assert!(matches!(
-            decode_command(ID_COMMAND_FD, &[0; 8], 0),
-            Err(DecodeError::TooShort { .. })
-        ));
-        let mut c = encode_command_classic(&CommandFrame::new(1, 0.0, 0.0, 0));
-        c.data[6] = 9;
-        assert!(matches!(
-            decode_command(ID_COMMAND, c.bytes(), 1),
-            Err(DecodeError::WrongVersion { version: 9, .. })
-        ));
-    }
-
-    #[test]
-    fn fd_commands_longer_than_24_bytes_are_refused() {
-        let c = encode_command_fd(&CommandFrame::new(5, 0.1, 0.2, 0));
-        let mut long = [0u8; 32];
-        long[..24].copy_from_slice(c.bytes());
-        assert_eq!(
-            decode_command(ID_COMMAND_FD, &long, 5),
-            Err(DecodeError::TooLong {
-                id: ID_COMMAND_FD,
-                len: 32,
-                expected: 24
-            })
-        );
-        assert!(matches!(
-            decode_command(ID_COMMAND, &[0; 12], 5),
-            Err(DecodeError::TooLong { expected: 8, .. })
-        ));
-        assert!(decode_command(ID_COMMAND_FD, c.bytes(), 5).is_ok());
-    }
-
-    #[test]
-    fn the_packed_final_frame_carries_no_samples() {
-        let p = encode_sensor_packed(70_003, STATUS_FINAL, &[]);
-        assert_eq!(p.data[7], 0, "count");
-        assert!(p.data[8..].iter().all(|&b| b == 0), "no sample bytes");
-        let d = decode_sensor_packed(p.bytes(), 70_000).expect("the FINAL frame decodes");
-        assert_eq!((d.step, d.count, d.samples()), (70_003, 0, &[][..]));
-        // Outside the FINAL frame a count of 0 is still refused.
-        let empty = encode_sensor_packed(70_003, 1, &[]);
-        assert!(matches!(
-            decode_sensor_packed(empty.bytes(), 70_000),
-            Err(DecodeError::BadCount { count: 0, .. })
-        ));
-    }
 
     #[test]
     fn hello_and_its_reply_round_trip_and_check_the_version() {
@@ -658,11 +433,19 @@ mod tests {
             run_id: 0xdead_beef,
         };
         let p = encode_hello(&h);
-        assert_eq!((p.id, p.len), (ID_HELLO, 8));
+        assert_eq!((p.id, p.len, p.data[0]), (ID_HELLO, 8, 2));
         assert_eq!(decode_hello(p.bytes()), Ok(h));
         let r = encode_hello_reply(h.run_id);
         assert_eq!((r.id, r.len), (ID_HELLO_REPLY, 8));
         assert_eq!(decode_hello_reply(r.bytes()), Ok(0xdead_beef));
+        let m = HelloManifest {
+            sensor_count: 6,
+            axis_count: 4,
+            manifest_id: 0x1234_5678,
+        };
+        let mp = encode_hello_manifest(&m);
+        assert_eq!((mp.id, mp.len), (ID_HELLO_MANIFEST, 8));
+        assert_eq!(decode_hello_manifest(mp.bytes()), Ok(m));
         let mut bad = r;
         bad.data[0] = 9;
         assert_eq!(
@@ -676,6 +459,67 @@ mod tests {
             decode_hello(&p.bytes()[..4]),
             Err(DecodeError::TooShort { .. })
         ));
+    }
+
+    /// A version-1 daemon's HELLO (the same bytes with version 1) is refused by its version,
+    /// and a version-1 controller's reply too.
+    #[test]
+    fn version_1_hellos_and_replies_are_refused_by_their_version() {
+        let mut v1 = encode_hello(&Hello {
+            layout: HELLO_LAYOUT_FD,
+            stride_steps: 1,
+            run_id: 7,
+        });
+        v1.data[0] = 1;
+        assert_eq!(
+            decode_hello(v1.bytes()),
+            Err(DecodeError::WrongVersion {
+                id: ID_HELLO,
+                version: 1
+            })
+        );
+        let mut reply = encode_hello_reply(7);
+        reply.data[0] = 1;
+        assert_eq!(
+            decode_hello_reply(reply.bytes()),
+            Err(DecodeError::WrongVersion {
+                id: ID_HELLO_REPLY,
+                version: 1
+            })
+        );
+    }
+
+    #[test]
+    fn the_counts_give_the_frames_of_a_step() {
+        let rk4 = Counts {
+            sensors: 4,
+            axes: 2,
+        };
+        assert_eq!(
+            (
+                rk4.fd_parts(),
+                rk4.sensor_groups(),
+                rk4.current_groups(),
+                rk4.command_fd_parts(),
+                rk4.max_packed_samples()
+            ),
+            (1, 2, 1, 1, 7)
+        );
+        let full = Counts {
+            sensors: v2::MAX_SENSORS,
+            axes: v2::MAX_AXES,
+        };
+        assert_eq!(
+            (
+                full.fd_parts(),
+                full.sensor_groups(),
+                full.current_groups(),
+                full.command_fd_parts(),
+                full.max_packed_samples()
+            ),
+            (MAX_FD_PARTS, MAX_SENSOR_GROUPS, MAX_CURRENT_GROUPS, 2, 1)
+        );
+        assert_eq!((MAX_FD_PARTS, MAX_SENSOR_GROUPS, MAX_CURRENT_GROUPS), (4, 8, 4));
     }
 
     #[test]
