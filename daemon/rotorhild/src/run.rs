@@ -167,8 +167,10 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         if let Some(sig) = signals.name() {
             bail!("stopped by {sig} while waiting for the controller to connect (no run)");
         }
-        let hint = if args.transport.starts_with("socketcan:") {
-            "start rotorhil-ctrl --transport can:IFACE on the same interface; it answers the daemon's HELLO".to_owned()
+        let hint = if let Some(v) = source.foreign_version() {
+            format!("a controller of protocol version {v} answered; this daemon speaks CAN protocol version {}: update the controller", rotorhil_socketcan::codec::PROTOCOL_VERSION)
+        } else if args.transport.starts_with("socketcan:") {
+            "start rotorhil-ctrl --transport can:IFACE with the same rig file on the same interface; it answers the daemon's HELLO".to_owned()
         } else {
             format!(
                 "start rotorhil-ctrl with --iceoryx2-prefix {}",
@@ -407,8 +409,10 @@ fn can_source(args: &Args, spec: &str, rig: &Rig) -> anyhow::Result<(Source, Str
     };
     let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
     let wait = duration_s(args.wait_timeout_s);
-    let (mut t, description) = rotorhil_socketcan::DaemonCan::from_spec(spec, step_s, rates, wait)
-        .with_context(|| format!("--transport {}", args.transport))?;
+    let manifest = rotorhil_plant::manifest::manifest(rig);
+    let (mut t, description) =
+        rotorhil_socketcan::DaemonCan::from_spec(spec, &manifest, step_s, rates, wait)
+            .with_context(|| format!("--transport {}", args.transport))?;
     eprintln!("rotorhild: {description}");
     for w in t.warnings() {
         eprintln!("rotorhild: warning: {w}");

@@ -59,6 +59,14 @@ impl Source {
         }
     }
 
+    /// CAN: the protocol version of a refused frame from a controller of another version.
+    pub fn foreign_version(&self) -> Option<u8> {
+        match self {
+            Source::Can(t) => t.foreign_version,
+            Source::Internal(_) | Source::Iceoryx2(_) => None,
+        }
+    }
+
     /// Steps between two published frames, and so between two answers.
     pub fn answer_stride_steps(&self) -> u64 {
         match self {

@@ -25,7 +25,8 @@ pub struct TransportSummary {
     pub frames_published: u64,
     pub publish_failures: u64,
     pub commands_received: u64,
-    /// Commands of the transport's own frame type whose `version` is not 2.
+    /// Commands of the transport's own frame type whose `version` is not 2 (on CAN: any frame
+    /// from the controller with another version byte, e.g. a version-1 controller's).
     pub wrong_version: u64,
     /// Commands whose `axis_count` is not the manifest's.
     pub wrong_axis_count: u64,
@@ -54,6 +55,9 @@ pub struct TransportSummary {
     pub duplicate_answers: u64,
     /// CAN only: HELLO frames of the start handshake.
     pub hellos_sent: u64,
+    /// CAN only: commands of which only some frames came before a frame of another step
+    /// (dropped).
+    pub torn_commands: u64,
 }
 
 impl From<rotorhil_iceoryx2::TransportCounters> for TransportSummary {
@@ -76,6 +80,7 @@ impl From<rotorhil_iceoryx2::TransportCounters> for TransportSummary {
             wrong_layout: 0,
             duplicate_answers: 0,
             hellos_sent: 0,
+            torn_commands: 0,
         }
     }
 }
@@ -87,7 +92,7 @@ impl From<rotorhil_socketcan::CanCounters> for TransportSummary {
             publish_failures: c.send_failures,
             commands_received: c.commands_received,
             wrong_version: c.wrong_version,
-            wrong_axis_count: 0,
+            wrong_axis_count: c.wrong_axis_count,
             v1_commands: 0,
             v1_refusals: 0,
             wait_timeouts: c.wait_timeouts,
@@ -100,6 +105,7 @@ impl From<rotorhil_socketcan::CanCounters> for TransportSummary {
             wrong_layout: c.wrong_layout,
             duplicate_answers: c.duplicate_answers,
             hellos_sent: c.hellos_sent,
+            torn_commands: c.torn,
         }
     }
 }
@@ -321,6 +327,7 @@ mod tests {
             wrong_layout: 0,
             duplicate_answers: 3,
             hellos_sent: 0,
+            torn_commands: 0,
         };
         let r = RejectedCommands::new(checks, Some(&t));
         // 4 checks + 2 wrong versions + 7 version-1 commands + 5 wrong axis counts + 3

@@ -38,9 +38,7 @@ pub use commands::{
     command_fd_len, decode_command_part, encode_command, CommandAssembler, CommandPart,
     CommandPayloads, MAX_COMMAND_FRAMES,
 };
-pub use sensors::{
-    encode_sensors, PackedSample, SensorDecoder, SensorPayloads, MAX_SENSOR_FRAMES,
-};
+pub use sensors::{encode_sensors, PackedSample, SensorDecoder, SensorPayloads, MAX_SENSOR_FRAMES};
 
 use crate::v2;
 
@@ -519,7 +517,10 @@ mod tests {
             ),
             (MAX_FD_PARTS, MAX_SENSOR_GROUPS, MAX_CURRENT_GROUPS, 2, 1)
         );
-        assert_eq!((MAX_FD_PARTS, MAX_SENSOR_GROUPS, MAX_CURRENT_GROUPS), (4, 8, 4));
+        assert_eq!(
+            (MAX_FD_PARTS, MAX_SENSOR_GROUPS, MAX_CURRENT_GROUPS),
+            (4, 8, 4)
+        );
     }
 
     #[test]

@@ -11,8 +11,8 @@ use alloc::vec::Vec;
 use core::fmt::Write as _;
 
 use crate::can::{
-    command_fd_len, Counts, CURRENT_A_PER_BIT, FD_VALUES_PER_FRAME, HELLO_PERIOD_MS,
-    ID_COMMAND, ID_COMMAND_FD, ID_CURRENT_CLASSIC, ID_HELLO, ID_HELLO_MANIFEST, ID_HELLO_REPLY,
+    command_fd_len, Counts, CURRENT_A_PER_BIT, FD_VALUES_PER_FRAME, HELLO_PERIOD_MS, ID_COMMAND,
+    ID_COMMAND_FD, ID_CURRENT_CLASSIC, ID_HELLO, ID_HELLO_MANIFEST, ID_HELLO_REPLY,
     ID_SENSOR_CLASSIC, ID_SENSOR_FD, ID_SENSOR_PACKED_FD, PROTOCOL_VERSION, SPEED_RPM_PER_BIT,
 };
 use crate::v2::{name_str, Manifest};
@@ -130,7 +130,12 @@ fn messages(m: &Manifest) -> Vec<Message> {
                 s.push(double(sensor(v), start, range(v), "m"));
             } else if v < c.sensors + c.axes {
                 let a = v - c.sensors;
-                s.push(double(format!("coil_current_{}", axis(a)), start, limit(a), "A"));
+                s.push(double(
+                    format!("coil_current_{}", axis(a)),
+                    start,
+                    limit(a),
+                    "A",
+                ));
             } else if v == c.sensors + c.axes {
                 s.push(double("speed".into(), start, speed_limit, "rad/s"));
             }
@@ -250,7 +255,12 @@ fn messages(m: &Manifest) -> Vec<Message> {
         ]);
         for j in 0..k {
             let a = first + j;
-            s.push(double(format!("current_{}", axis(a)), 64 + 64 * j, limit(a), "A"));
+            s.push(double(
+                format!("current_{}", axis(a)),
+                64 + 64 * j,
+                limit(a),
+                "A",
+            ));
         }
         let len = command_fd_len(k);
         out.push(Message {
@@ -273,7 +283,12 @@ fn messages(m: &Manifest) -> Vec<Message> {
         for (k, start) in [(0, 16), (1, 32)] {
             let a = 2 * g + k;
             if a < c.axes {
-                s.push(scaled(format!("current_{}", axis(a)), start, CURRENT_A_PER_BIT, "A"));
+                s.push(scaled(
+                    format!("current_{}", axis(a)),
+                    start,
+                    CURRENT_A_PER_BIT,
+                    "A",
+                ));
             }
         }
         s.push(int("version", 48, 8));
@@ -454,7 +469,13 @@ mod tests {
         let m = m.with_id();
         let text = dbc(&m);
         assert_eq!(text, dbc(&m));
-        for name in ["SENSOR_FD_3", "SENSOR_7", "CURRENT_3", "COMMAND_FD_1", "COMMAND_3"] {
+        for name in [
+            "SENSOR_FD_3",
+            "SENSOR_7",
+            "CURRENT_3",
+            "COMMAND_FD_1",
+            "COMMAND_3",
+        ] {
             assert!(text.contains(&format!(" {name}: ")), "{name}");
         }
         assert!(!text.contains("SENSOR_FD_4"));

@@ -97,7 +97,11 @@ fn check(n: usize, m: usize) {
     let out = Command::new("python3")
         .args(["-c", SCRIPT])
         .arg(&path)
-        .args(frames.iter().map(|p| format!("{}:{}", p.id, hex(p.bytes()))))
+        .args(
+            frames
+                .iter()
+                .map(|p| format!("{}:{}", p.id, hex(p.bytes()))),
+        )
         .output()
         .expect("python3 runs");
     let text = String::from_utf8_lossy(&out.stdout).to_string();
@@ -109,13 +113,24 @@ fn check(n: usize, m: usize) {
     let message = |id: u16| -> (usize, bool) {
         let line = text
             .lines()
-            .find(|l| l.starts_with("message") && l.split_whitespace().nth(1) == Some(&id.to_string()))
+            .find(|l| {
+                l.starts_with("message") && l.split_whitespace().nth(1) == Some(&id.to_string())
+            })
             .unwrap_or_else(|| panic!("cantools has no message {id:#x}: {text}"));
         let w: Vec<&str> = line.split_whitespace().collect();
         (w[3].parse().expect("length"), w[4] == "1")
     };
     for p in &frames {
-        assert_eq!(message(p.id), (p.len, p.id >= ID_SENSOR_FD && p.id < ID_HELLO_MANIFEST || p.id >= ID_COMMAND_FD && p.id < ID_HELLO_REPLY), "{:#x} (length, CAN FD)", p.id);
+        assert_eq!(
+            message(p.id),
+            (
+                p.len,
+                p.id >= ID_SENSOR_FD && p.id < ID_HELLO_MANIFEST
+                    || p.id >= ID_COMMAND_FD && p.id < ID_HELLO_REPLY
+            ),
+            "{:#x} (length, CAN FD)",
+            p.id
+        );
     }
     for (id, len, fd) in [
         (ID_SENSOR_PACKED_FD, 64, true),
@@ -137,21 +152,32 @@ fn check(n: usize, m: usize) {
     let in_fd_part = |v: usize| ID_SENSOR_FD + (v / FD_VALUES_PER_FRAME) as u16;
     for i in 0..n {
         let name = name_str(&man.sensors[i].name);
-        assert_eq!(value(in_fd_part(i), name).to_bits(), f.sensor_m[i].to_bits(), "{name}");
+        assert_eq!(
+            value(in_fd_part(i), name).to_bits(),
+            f.sensor_m[i].to_bits(),
+            "{name}"
+        );
         let classic = value(ID_SENSOR_CLASSIC + (i / 2) as u16, name);
         assert!((classic - f.sensor_m[i]).abs() < 1e-15, "{name}: {classic}");
     }
+    #[allow(clippy::needless_range_loop)] // `a` indexes the manifest, the frame and the command
     for a in 0..m {
         let name = name_str(&man.axes[a].name);
         let coil = format!("coil_current_{name}");
-        assert_eq!(value(in_fd_part(n + a), &coil).to_bits(), f.coil_current_a[a].to_bits());
+        assert_eq!(
+            value(in_fd_part(n + a), &coil).to_bits(),
+            f.coil_current_a[a].to_bits()
+        );
         let cmd = format!("current_{name}");
         let part = ID_COMMAND_FD + (a / FD_VALUES_PER_FRAME) as u16;
         assert_eq!(value(part, &cmd).to_bits(), currents[a].to_bits(), "{cmd}");
         let classic = value(ID_COMMAND + (a / 2) as u16, &cmd);
         assert!((classic - currents[a]).abs() < 0.6e-4, "{cmd}: {classic}");
     }
-    assert_eq!(value(in_fd_part(n + m), "speed").to_bits(), f.speed_rad_per_s.to_bits());
+    assert_eq!(
+        value(in_fd_part(n + m), "speed").to_bits(),
+        f.speed_rad_per_s.to_bits()
+    );
     assert_eq!(value(ID_SENSOR_FD, "step"), 70_001.0);
     assert_eq!(value(ID_SENSOR_FD, "version"), f64::from(PROTOCOL_VERSION));
     assert_eq!(value(ID_COMMAND_FD, "axis_count"), m as f64);

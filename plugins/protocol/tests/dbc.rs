@@ -119,7 +119,10 @@ fn assert_close(got: &BTreeMap<String, f64>, want: &BTreeMap<String, f64>, tol: 
     );
     for (k, w) in want {
         let g = got[k];
-        assert!((g - w).abs() <= tol, "{what} {k}: DBC decodes {g}, codec encoded {w}");
+        assert!(
+            (g - w).abs() <= tol,
+            "{what} {k}: DBC decodes {g}, codec encoded {w}"
+        );
     }
 }
 
@@ -139,7 +142,12 @@ fn check_rig(n: usize, m: usize) {
     let got = union(
         &dbc,
         fd.as_slice(),
-        &[("step", f.step as f64), ("status", 3.0), ("version", v), ("parts", parts)],
+        &[
+            ("step", f.step as f64),
+            ("status", 3.0),
+            ("version", v),
+            ("parts", parts),
+        ],
     );
     let mut want: BTreeMap<String, f64> = (0..n).map(|i| (sensors(i), f.sensor_m[i])).collect();
     want.extend((0..m).map(|a| (format!("coil_current_{}", axes(a)), f.coil_current_a[a])));
@@ -153,7 +161,11 @@ fn check_rig(n: usize, m: usize) {
         .as_slice()
         .iter()
         .partition(|p| p.id >= ID_CURRENT_CLASSIC);
-    let got = union(&dbc, &codes, &[("step", step16), ("status", 3.0), ("version", v)]);
+    let got = union(
+        &dbc,
+        &codes,
+        &[("step", step16), ("status", 3.0), ("version", v)],
+    );
     let want: BTreeMap<String, f64> = (0..n).map(|i| (sensors(i), f.sensor_m[i])).collect();
     assert_close(&got, &want, 1e-15, "SENSOR_");
     let got = union(&dbc, &currents, &[("step", step16), ("speed", 2000.0)]);
@@ -178,7 +190,12 @@ fn check_rig(n: usize, m: usize) {
     let got = union(
         &dbc,
         packed.as_slice(),
-        &[("step", f.step as f64), ("status", 3.0), ("version", v), ("count", fit as f64)],
+        &[
+            ("step", f.step as f64),
+            ("status", 3.0),
+            ("version", v),
+            ("count", fit as f64),
+        ],
     );
     let mut want = BTreeMap::new();
     for (k, s) in samples[..fit].iter().enumerate() {
@@ -201,7 +218,10 @@ fn check_rig(n: usize, m: usize) {
     );
     let got = decode_by_dbc(&dbc, &fin.payloads[0]);
     assert_eq!(got["count"], 0.0);
-    assert!(got.iter().filter(|(k, _)| k.starts_with('s') && k.as_bytes()[1].is_ascii_digit()).all(|(_, v)| *v == 0.0));
+    assert!(got
+        .iter()
+        .filter(|(k, _)| k.starts_with('s') && k.as_bytes()[1].is_ascii_digit())
+        .all(|(_, v)| *v == 0.0));
 
     // Commands, both layouts.
     let currents_a: Vec<f64> = (0..m).map(|a| 0.5678 - 0.25 * a as f64).collect();
@@ -213,14 +233,22 @@ fn check_rig(n: usize, m: usize) {
     let got = union(
         &dbc,
         fd.as_slice(),
-        &[("answers_step", 70_001.0), ("version", v), ("axis_count", m as f64)],
+        &[
+            ("answers_step", 70_001.0),
+            ("version", v),
+            ("axis_count", m as f64),
+        ],
     );
     assert_close(&got, &want, 0.0, "COMMAND_FD");
     let classic = encode_command(Layout::Classic, &c);
     let got = union(
         &dbc,
         classic.as_slice(),
-        &[("answers_step", step16), ("version", v), ("axis_count", m as f64)],
+        &[
+            ("answers_step", step16),
+            ("version", v),
+            ("axis_count", m as f64),
+        ],
     );
     assert_close(&got, &want, 0.5e-4 + 1e-12, "COMMAND_");
     sent.extend(fd.as_slice().iter().chain(classic.as_slice()).map(|p| p.id));
@@ -233,17 +261,30 @@ fn check_rig(n: usize, m: usize) {
     });
     let got = decode_by_dbc(&dbc, &hello);
     assert_eq!(
-        (got["version"], got["layout"], got["stride_steps"], got["run_id"]),
+        (
+            got["version"],
+            got["layout"],
+            got["stride_steps"],
+            got["run_id"]
+        ),
         (v, 2.0, 4.0, f64::from(0x8765_4321u32))
     );
     let hm = encode_hello_manifest(&HelloManifest::of(&man));
     let got = decode_by_dbc(&dbc, &hm);
     assert_eq!(
-        (got["version"], got["sensor_count"], got["axis_count"], got["manifest_id"]),
+        (
+            got["version"],
+            got["sensor_count"],
+            got["axis_count"],
+            got["manifest_id"]
+        ),
         (v, n as f64, m as f64, f64::from(man.id))
     );
     let reply = encode_hello_reply(0x8765_4321);
-    assert_eq!(decode_by_dbc(&dbc, &reply)["run_id"], f64::from(0x8765_4321u32));
+    assert_eq!(
+        decode_by_dbc(&dbc, &reply)["run_id"],
+        f64::from(0x8765_4321u32)
+    );
     sent.extend([hello.id, hm.id, reply.id]);
 
     // Nothing in the DBC that the codec does not send, nothing sent that it lacks.
@@ -289,5 +330,8 @@ fn the_dbc_marks_the_fd_frames_and_names_the_version_and_status_bits() {
         assert!(text.contains(&format!("CM_ SG_ {id} status \"Bits: 0 AMB enabled")));
     }
     assert!(text.starts_with(&format!("VERSION \"rotorhil protocol {PROTOCOL_VERSION}\"")));
-    assert!(text.contains(&format!("(id {:#010x}", man.id)), "names the manifest id");
+    assert!(
+        text.contains(&format!("(id {:#010x}", man.id)),
+        "names the manifest id"
+    );
 }

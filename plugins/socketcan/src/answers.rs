@@ -5,9 +5,9 @@
 //! by the sink and does not claim the step, so the controller's valid answer that follows still
 //! counts.
 
-use rotorhil_plant::plant::Command;
-use rotorhil_protocol::CommandFrame;
+use rotorhil_protocol::v2::CommandFrame;
 use rotorhil_rt::command_check::{CommandSink, SLOTS};
+use rotorhil_rt::wire::command_v2;
 
 /// What became of one answer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -42,13 +42,7 @@ impl AnswerLog {
             return Answer::Duplicate;
         }
         let rejected = sink.rejections.total();
-        sink.submit(
-            c.answers_step,
-            Command {
-                current_x_a: c.current_x_a,
-                current_y_a: c.current_y_a,
-            },
-        );
+        sink.submit(c.answers_step, command_v2(c));
         if sink.rejections.total() != rejected {
             return Answer::Rejected;
         }
@@ -66,7 +60,7 @@ mod tests {
         let mut sink = CommandSink::new(1, 2.5);
         let mut log = AnswerLog::default();
         sink.published(0);
-        let answer = |x: f64| CommandFrame::new(0, x, 0.0, 0);
+        let answer = |x: f64| CommandFrame::new(0, &[x, 0.0], 0);
         assert_eq!(log.submit(&mut sink, &answer(f64::NAN)), Answer::Rejected);
         assert_eq!(log.submit(&mut sink, &answer(9.0)), Answer::Rejected);
         assert_eq!(log.submit(&mut sink, &answer(0.25)), Answer::Fresh);
@@ -79,7 +73,7 @@ mod tests {
             (1, 1)
         );
         // A step SLOTS later reuses the slot.
-        let later = CommandFrame::new(SLOTS as u64, 0.1, 0.0, 0);
+        let later = CommandFrame::new(SLOTS as u64, &[0.1, 0.0], 0);
         sink.published(SLOTS as u64);
         assert_eq!(log.submit(&mut sink, &later), Answer::Fresh);
     }

@@ -12,7 +12,9 @@ pub use rotorhil_rt::peer_wait::{Peer, PeerWait, StopWait, NOT_LIVE_POLL_PAUSE, 
 use std::time::Duration;
 
 use rotorhil_protocol::WaitMode;
-use socketcan::{CanAnyFrame, CanFdSocket, Socket};
+use socketcan::{CanAnyFrame, CanFdSocket};
+
+pub use crate::read_blocking;
 
 /// The longest one blocking read of a wait: the wait wakes this often to check its deadline,
 /// the stop flag and the re-offer period (poll(2)'s timeout is in whole ms).
@@ -56,15 +58,6 @@ pub fn take(p: Pause, socket: &CanFdSocket) -> Option<CanAnyFrame> {
         }
         Pause::Block(d) => read_blocking(socket, d),
     }
-}
-
-/// The next frame, blocking up to `timeout` (at least 1 ms, poll's unit) for it: socketcan's
-/// `poll(2)` then a read of the non-blocking socket. None on a timeout or an error (a signal):
-/// the caller decides again.
-pub fn read_blocking(socket: &CanFdSocket, timeout: Duration) -> Option<CanAnyFrame> {
-    socket
-        .read_frame_timeout(timeout.max(Duration::from_millis(1)))
-        .ok()
 }
 
 #[cfg(test)]

@@ -5,7 +5,7 @@
 use std::fmt;
 
 use crate::{bus_load, BitRates, Layout};
-use rotorhil_protocol::can::MAX_PACKED_SAMPLES;
+use rotorhil_protocol::can::{Counts, MAX_PACKED_SAMPLES};
 
 /// A parsed CAN transport spec.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -132,12 +132,12 @@ impl CanSpec {
             })
     }
 
-    /// The load this spec would put on a bus at `rates` with steps of `step_s`, and the warning
-    /// to report above 70 %. FD frames go out with the bit-rate switch, so their data phase is
-    /// at the data bit rate, as the estimate assumes.
-    pub fn bus_load(&self, step_s: f64, rates: BitRates) -> BusLoadReport {
+    /// The load this spec would put on a bus at `rates` with steps of `step_s` for a rig of
+    /// `counts`, and the warning to report above 70 %. FD frames go out with the bit-rate
+    /// switch, so their data phase is at the data bit rate, as the estimate assumes.
+    pub fn bus_load(&self, counts: Counts, step_s: f64, rates: BitRates) -> BusLoadReport {
         let stride = self.stride_steps.unwrap_or(1);
-        let load = bus_load(self.layout, stride, step_s, rates);
+        let load = bus_load(self.layout, counts, stride, step_s, rates);
         let warning = (load > BUS_LOAD_WARNING).then(|| {
             format!(
                 "CAN {}: a real bus at {} / {} bit/s would be {:.0} % loaded (above {:.0} %); raise the divider or packing",
@@ -234,15 +234,19 @@ mod tests {
             nominal_bit_per_s: 1e6,
             data_bit_per_s: 1e6,
         };
+        let rk4 = Counts {
+            sensors: 4,
+            axes: 2,
+        };
         let full = CanSpec::parse("can0,classic")
             .expect("parses")
-            .bus_load(50e-6, rates);
+            .bus_load(rk4, 50e-6, rates);
         assert!(full.load > 10.0);
         let w = full.warning.expect("a warning");
         assert!(w.contains("can0,classic") && w.contains("1080 %"), "{w}");
         let divided = CanSpec::parse("can0,classic,divider=20")
             .expect("parses")
-            .bus_load(50e-6, rates);
+            .bus_load(rk4, 50e-6, rates);
         assert!(divided.load < BUS_LOAD_WARNING && divided.warning.is_none());
     }
 

@@ -1,9 +1,12 @@
-/* A controller firmware that speaks raw SocketCAN, with no rotorhil library at all: it answers
- * the daemon's HELLO (id 0x1FF) with a HELLO_REPLY (0x2FF, the same run id), reads the CAN FD
- * sensor frame (id 0x110, config/rotorhil.dbc) and answers with the CAN FD command frame
- * (id 0x210). The control law is a plain PD on the AMB sensor with a one-step
- * difference, which is enough to levitate the rig (it is not Table VII's controller, so its run
- * differs from controller B's).
+/* A controller firmware that speaks raw SocketCAN (CAN protocol 2), with no rotorhil library at
+ * all: it reads the daemon's HELLO_MANIFEST (id 0x1FE: the manifest id and the sensor and axis
+ * counts), answers the HELLO that follows (0x1FF) with a HELLO_REPLY (0x2FF, the same run id),
+ * reads the CAN FD sensor frame (id 0x110, config/rotorhil.dbc) and answers with the CAN FD
+ * command frame (id 0x210) of every axis. The control law is a plain PD of axis i on sensor i
+ * (the built-in rig's order: the AMB sensor's x and y are sensors 0 and 1) with a one-step
+ * difference, which is enough to levitate the rig (it is not Table VII's controller, so its
+ * run differs from controller B's). It takes rigs whose step fits one FD frame (sensors + axes
+ * + 1 speed value <= 7, e.g. 4 sensors and 2 axes); others are refused with a message.
  *
  *   cc -O2 -o raw_socketcan raw_socketcan.c && ./raw_socketcan vcan0 [TIMEOUT_S]
  *
@@ -23,9 +26,10 @@
 
 #define ID_SENSOR_FD 0x110
 #define ID_COMMAND_FD 0x210
+#define ID_HELLO_MANIFEST 0x1FE
 #define ID_HELLO 0x1FF
 #define ID_HELLO_REPLY 0x2FF
-#define PROTOCOL_VERSION 1
+#define PROTOCOL_VERSION 2
 #define STATUS_FINAL 4
 
 static double f64_at(const uint8_t *d, int at) { double v; memcpy(&v, d + at, 8); return v; }
@@ -39,7 +43,7 @@ int main(int argc, char **argv) {
     int on = 1;
     if (setsockopt(s, SOL_CAN_RAW, CAN_RAW_FD_FRAMES, &on, sizeof on) < 0) { perror("CAN_RAW_FD_FRAMES"); return 1; }
     struct can_filter filter[2] = { { .can_id = ID_SENSOR_FD, .can_mask = CAN_SFF_MASK },
-                                    { .can_id = ID_HELLO, .can_mask = CAN_SFF_MASK } };
+                                    { .can_id = ID_HELLO_MANIFEST, .can_mask = 0x7FE } };
     setsockopt(s, SOL_CAN_RAW, CAN_RAW_FILTER, filter, sizeof filter);
     long timeout_s = argc > 2 ? strtol(argv[2], NULL, 10) : 30;
     if (timeout_s <= 0) { fprintf(stderr, "raw_socketcan.c: TIMEOUT_S must be a positive number of seconds\n"); return 1; }
@@ -56,13 +60,28 @@ int main(int argc, char **argv) {
 
     /* PD in SI: 8800 A/m and 20 A·s/m (controller B's gains without its filters). */
     const double kp = 8800.0, kd = 20.0, dt = 50e-6, limit = 2.5;
-    double last_x = 0.0, last_y = 0.0;
+    double last[8] = { 0 };
+    int sensors = -1, axes = -1;
     long answered = 0;
     for (;;) {
         struct canfd_frame f;
         ssize_t n = read(s, &f, sizeof f);
         if (n < 0) { fprintf(stderr, "raw_socketcan.c: no sensor frame for %ld s\n", timeout_s); return 1; }
-        if ((f.can_id & CAN_SFF_MASK) == ID_HELLO && f.len == 8 && f.data[0] == PROTOCOL_VERSION) {
+        canid_t id = f.can_id & CAN_SFF_MASK;
+        if ((id == ID_HELLO || id == ID_HELLO_MANIFEST) && f.len == 8 && f.data[0] != PROTOCOL_VERSION) {
+            fprintf(stderr, "raw_socketcan.c: the daemon speaks CAN protocol version %u, this firmware speaks %d\n", f.data[0], PROTOCOL_VERSION);
+            return 1;
+        }
+        if (id == ID_HELLO_MANIFEST && f.len == 8) {
+            sensors = f.data[1];
+            axes = f.data[2];
+            if (sensors + axes + 1 > 7 || axes > sensors) {
+                fprintf(stderr, "raw_socketcan.c: manifest %08x has %d sensors and %d axes; this example reads one FD frame per step (sensors + axes + 1 <= 7) and drives axis i from sensor i\n", u32_at(f.data, 4), sensors, axes);
+                return 1;
+            }
+            continue;
+        }
+        if (id == ID_HELLO && f.len == 8 && axes >= 0) {
             /* The start handshake: echo the run id (bytes 4-7) in a classic frame. */
             struct can_frame r;
             memset(&r, 0, sizeof r);
@@ -73,24 +92,28 @@ int main(int argc, char **argv) {
             if (write(s, &r, CAN_MTU) != CAN_MTU) { perror("write"); return 1; }
             continue;
         }
-        if (n != CANFD_MTU || (f.can_id & CAN_SFF_MASK) != ID_SENSOR_FD || f.len < 64) continue;
-        if (f.data[6] != PROTOCOL_VERSION) continue;
+        if (n != CANFD_MTU || id != ID_SENSOR_FD || f.len < 64 || axes < 0) continue;
+        /* Byte 7: the frames of a step (one for the rigs this example takes). */
+        if (f.data[6] != PROTOCOL_VERSION || f.data[7] != 1) continue;
         if (u16_at(f.data, 4) & STATUS_FINAL) break;
         uint32_t step = u32_at(f.data, 0);
-        double x = f64_at(f.data, 8), y = f64_at(f.data, 16);
-        double ix = -(kp * x + kd * (x - last_x) / dt), iy = -(kp * y + kd * (y - last_y) / dt);
-        last_x = x; last_y = y;
-        ix = ix > limit ? limit : (ix < -limit ? -limit : ix);
-        iy = iy > limit ? limit : (iy < -limit ? -limit : iy);
         struct canfd_frame c;
         memset(&c, 0, sizeof c);
         c.can_id = ID_COMMAND_FD;
-        c.len = 24;
+        /* 8 header bytes and 8 per axis, rounded up to a CAN FD length. */
+        int need = 8 + 8 * axes;
+        c.len = need <= 8 ? 8 : need <= 12 ? 12 : need <= 16 ? 16 : need <= 20 ? 20 : need <= 24 ? 24 : need <= 32 ? 32 : need <= 48 ? 48 : 64;
         c.flags = CANFD_BRS;
         memcpy(c.data, &step, 4);
         c.data[4] = PROTOCOL_VERSION;
-        memcpy(c.data + 8, &ix, 8);
-        memcpy(c.data + 16, &iy, 8);
+        c.data[5] = (uint8_t)axes;
+        for (int i = 0; i < axes; i++) {
+            double x = f64_at(f.data, 8 + 8 * i);
+            double current = -(kp * x + kd * (x - last[i]) / dt);
+            last[i] = x;
+            current = current > limit ? limit : (current < -limit ? -limit : current);
+            memcpy(c.data + 8 + 8 * i, &current, 8);
+        }
         if (write(s, &c, CANFD_MTU) != CANFD_MTU) { perror("write"); return 1; }
         answered++;
     }

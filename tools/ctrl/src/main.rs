@@ -113,10 +113,13 @@ impl Client {
         let spec = rotorhil_socketcan::CanSpec::parse(spec)
             .with_context(|| format!("--transport {transport}"))?;
         let (iface, layout) = (spec.iface.as_str(), spec.layout);
-        let mut can = rotorhil_socketcan::ControllerCan::open(iface, layout)
+        // CAN has no manifest service: the rig file's manifest, which the daemon's
+        // HELLO_MANIFEST must announce (checked at the handshake).
+        let manifest = rotorhil_plant::manifest::manifest(rig);
+        let mut can = rotorhil_socketcan::ControllerCan::open(iface, layout, &manifest)
             .context("opening the CAN interface")?;
         can.set_wait_mode(wait);
-        Ok(Client::Can(can, rotorhil_plant::manifest::manifest(rig)))
+        Ok(Client::Can(can, manifest))
     }
 
     /// The run's manifest (over iceoryx2 the daemon's, waited for up to `timeout`).
@@ -138,9 +141,8 @@ impl Client {
     fn next_frame(&mut self, timeout: Duration) -> anyhow::Result<Option<SensorFrame>> {
         match self {
             Client::Iceoryx2(c) => Ok(c.next_frame(timeout)?),
-            Client::Can(c, m) => {
-                let lsb = m.sensors().first().map_or(0.0, |s| s.metres_per_code);
-                let f = c.next_frame(timeout, lsb);
+            Client::Can(c, _) => {
+                let f = c.next_frame(timeout)?;
                 if f.is_none() {
                     if let Some(h) = c.layout_mismatch {
                         bail!(
@@ -150,7 +152,7 @@ impl Client {
                         );
                     }
                 }
-                Ok(f.map(|f| rotorhil_socketcan::frame_v2_of_v1(&f, m)))
+                Ok(f)
             }
         }
     }
@@ -158,13 +160,7 @@ impl Client {
     fn send(&mut self, step: u64, currents_a: &[f64]) -> anyhow::Result<()> {
         match self {
             Client::Iceoryx2(c) => Ok(c.send(step, currents_a)?),
-            Client::Can(c, _) => {
-                let (x, y) = (currents_a[0], currents_a.get(1).copied().unwrap_or(0.0));
-                if !c.send(step, x, y) {
-                    bail!("the CAN write of the answer to step {step} failed");
-                }
-                Ok(())
-            }
+            Client::Can(c, _) => Ok(c.send(step, currents_a)?),
         }
     }
 
@@ -176,10 +172,9 @@ impl Client {
             let s = c.packed_samples();
             if let Some((_, earlier)) = s.split_last() {
                 out.extend(earlier.iter().map(|p| {
-                    let codes = [p.amb_x_code, p.amb_y_code, p.disk_x_code, p.disk_y_code];
                     m.sensors()
                         .iter()
-                        .zip(codes)
+                        .zip(p.codes)
                         .map(|(ch, code)| f64::from(code) * ch.metres_per_code)
                         .collect()
                 }));

@@ -92,17 +92,71 @@ fn digest_of(stdout: &[u8]) -> String {
 
 const STEPS: &str = "2000";
 
-#[test]
-#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
-fn over_can_fd_a_controller_process_gives_the_internal_digest() {
+/// A rig file of the repository.
+fn config(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../config")
+        .join(name)
+}
+
+/// The digest of `STEPS` lockstep steps of `rig` with the daemon's internal controller
+/// `controller` (B or a controller file), computed once per rig and controller.
+fn internal_digest(rig: &std::path::Path, controller: &str) -> String {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static DONE: OnceLock<Mutex<HashMap<(PathBuf, String), String>>> = OnceLock::new();
+    let key = (rig.to_owned(), controller.to_owned());
+    if let Some(d) = DONE
+        .get_or_init(Default::default)
+        .lock()
+        .expect("lock")
+        .get(&key)
+    {
+        return d.clone();
+    }
+    let dir = scratch("internal");
+    let internal = Command::new(daemon_bin())
+        .args([
+            "--mode", "lockstep", "--steps", STEPS, "--quiet", "--config",
+        ])
+        .arg(rig)
+        .args(["--controller", &format!("internal:{controller}")])
+        .arg("--control-socket")
+        .arg(dir.join("b.sock"))
+        .output()
+        .expect("runs");
+    assert!(
+        internal.status.success(),
+        "{}",
+        String::from_utf8_lossy(&internal.stderr)
+    );
+    let d = digest_of(&internal.stdout);
+    std::fs::remove_dir_all(dir).ok();
+    DONE.get_or_init(Default::default)
+        .lock()
+        .expect("lock")
+        .insert(key, d.clone());
+    d
+}
+
+/// Over CAN FD, rotorhil-ctrl with `controller` on `rig` (the rig file gives it the manifest
+/// the daemon's HELLO_MANIFEST must announce) gives the digest of the daemon's own controller
+/// on that rig, bit for bit: CAN FD carries f64s, in as many frames per step as the rig needs.
+fn over_can_fd_a_controller_process_gives_the_internal_digest_of(
+    rig: &std::path::Path,
+    controller: &str,
+) {
     let iface = vcan();
     let dir = scratch("fd");
     let transport = format!("can:{iface}");
+    let rig_arg = rig.to_str().expect("a UTF-8 path");
     let (mut ctrl, ctrl_err) = ready_ctrl(&[
         "--transport",
         &transport,
+        "--config",
+        rig_arg,
         "--controller",
-        "B",
+        controller,
         "--timeout-s",
         "300",
     ]);
@@ -122,6 +176,8 @@ fn over_can_fd_a_controller_process_gives_the_internal_digest() {
             // Under emulation on a loaded machine the daemon's start-up can take minutes.
             "--connect-timeout-s",
             "300",
+            "--config",
+            rig_arg,
         ])
         .arg("--control-socket")
         .arg(dir.join("a.sock"))
@@ -140,24 +196,59 @@ fn over_can_fd_a_controller_process_gives_the_internal_digest() {
         err.contains(&format!("answered {STEPS} frames (0 gaps")),
         "{err}"
     );
-    let internal = Command::new(daemon_bin())
-        .args([
-            "--mode",
-            "lockstep",
-            "--steps",
-            STEPS,
-            "--quiet",
-            "--control-socket",
-        ])
-        .arg(dir.join("b.sock"))
-        .output()
-        .expect("runs");
     assert_eq!(
         digest_of(&d.stdout),
-        digest_of(&internal.stdout),
+        internal_digest(rig, controller),
         "CAN FD carries f64s: the run must be the same, bit for bit"
     );
     std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn over_can_fd_a_controller_process_gives_the_internal_digest() {
+    over_can_fd_a_controller_process_gives_the_internal_digest_of(&config("rk4-amb.toml"), "B");
+}
+
+/// Whether the daemon's time-domain plant steps the two-AMB rig. Today it refuses it (the lead
+/// generalises the plant to N axes); set this to `true` when `rotorhild --config
+/// config/rk4-two-amb.toml --mode lockstep --duration 0.05s` runs.
+const TWO_AMB_TIME_DOMAIN: bool = false;
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn over_can_fd_a_controller_process_gives_the_internal_digest_on_the_two_amb_rig() {
+    let rig = config("rk4-two-amb.toml");
+    if !TWO_AMB_TIME_DOMAIN {
+        // Until then the daemon refuses the rig, and this asserts that it still does, so the
+        // day it runs this test fails and asks for the switch above.
+        let dir = scratch("two-amb");
+        let out = Command::new(daemon_bin())
+            .args([
+                "--mode",
+                "lockstep",
+                "--duration",
+                "0.05s",
+                "--quiet",
+                "--config",
+            ])
+            .arg(&rig)
+            .arg("--control-socket")
+            .arg(dir.join("c.sock"))
+            .output()
+            .expect("runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains("steps the thesis layout only"),
+            "the daemon runs the two-AMB rig now: set TWO_AMB_TIME_DOMAIN = true ({err})"
+        );
+        std::fs::remove_dir_all(dir).ok();
+        return;
+    }
+    over_can_fd_a_controller_process_gives_the_internal_digest_of(
+        &rig,
+        config("controller-b2.toml").to_str().expect("a UTF-8 path"),
+    );
 }
 
 /// Waits for the daemon's HELLO on `s` (a raw socket) and returns its run id.
@@ -197,10 +288,10 @@ fn garbage_frames_on_the_bus_are_counted_and_the_loop_goes_on() {
     // A real-time CAN FD run whose "controller" only answers the HELLO, then a raw socket
     // sends, on the command ids, 50 classic 0x200 frames that are too short and 50 that are
     // well-formed classic commands (the other layout: refused in an FD run), 20 FD commands
-    // longer than 24 bytes, and 30 FD commands of another protocol version; and 100 frames
-    // of an id the daemon filters out. bad_frames counts the 120, wrong_version the 30, the
-    // filtered ones never reach it, none is a command, and every one of the 20 000 steps is
-    // stepped.
+    // longer than 24 bytes, 30 FD commands of another protocol version and 10 of 3 axes (the
+    // rig has 2); and 100 frames of an id the daemon filters out. bad_frames counts the 120,
+    // wrong_version the 30, wrong_axis_count the 10, the filtered ones never reach it, none is
+    // a command, and every one of the 20 000 steps is stepped.
     let iface = vcan();
     let dir = scratch("garbage");
     let summary = dir.join("s.json");
@@ -235,11 +326,14 @@ fn garbage_frames_on_the_bus_are_counted_and_the_loop_goes_on() {
         .expect("write");
     wait_for(&dir.join("a.sock"));
     let s = socketcan::CanFdSocket::open(&iface).expect("raw CAN socket");
-    let fd_command = |version: u8, len: usize| {
+    // An FD command header: version (byte 4) and axis count (byte 5; the rig has 2).
+    let fd_command = |version: u8, axes: u8, len: usize| {
         let mut d = [0u8; 64];
         d[4] = version;
+        d[5] = axes;
         CanFdFrame::new(id(0x210), &d[..len]).expect("FD frame")
     };
+    let v2 = rotorhil_protocol_can::PROTOCOL_VERSION;
     for i in 0..100u16 {
         let short = CanFrame::new(id(0x200), &[0, 0]).expect("frame");
         let classic = CanFrame::new(id(0x200), &[i as u8, 0, 0, 0, 0, 0, 1, 0]).expect("frame");
@@ -248,9 +342,11 @@ fn garbage_frames_on_the_bus_are_counted_and_the_loop_goes_on() {
         s.write_frame(&CanFrame::new(id(0x123), &[1, 2, 3]).expect("frame"))
             .expect("write");
         if i < 20 {
-            s.write_frame(&fd_command(1, 32)).expect("write");
+            s.write_frame(&fd_command(v2, 2, 32)).expect("write");
         } else if i < 50 {
-            s.write_frame(&fd_command(0xff, 24)).expect("write");
+            s.write_frame(&fd_command(0xff, 2, 24)).expect("write");
+        } else if i < 60 {
+            s.write_frame(&fd_command(v2, 3, 24)).expect("write");
         }
     }
     assert!(daemon.wait().expect("exits").success());
@@ -259,6 +355,9 @@ fn garbage_frames_on_the_bus_are_counted_and_the_loop_goes_on() {
     assert_eq!(v["steps"], 20_000);
     assert_eq!(v["transport"]["bad_frames"], 120, "{}", v["transport"]);
     assert_eq!(v["transport"]["wrong_version"], 30, "{}", v["transport"]);
+    assert_eq!(v["transport"]["wrong_axis_count"], 10, "{}", v["transport"]);
+    assert_eq!(v["rejected_commands"]["protocol_version"], 30, "{v}");
+    assert_eq!(v["rejected_commands"]["axis_count"], 10, "{v}");
     assert_eq!(v["transport"]["commands_received"], 0, "{}", v["transport"]);
     std::fs::remove_dir_all(dir).ok();
 }
@@ -334,8 +433,10 @@ fn a_stall_longer_than_the_wait_timeout_costs_one_late_step_not_the_run() {
     let spec = rotorhil_plant::controller_spec::ControllerSpec::resolve("B").expect("B");
     let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
     let max_current = rig.max_control_current_a();
-    let mut ctrl = rotorhil_socketcan::ControllerCan::open(&iface, rotorhil_socketcan::Layout::Fd)
-        .expect("controller socket");
+    let manifest = rotorhil_plant::manifest::manifest(&rig);
+    let mut ctrl =
+        rotorhil_socketcan::ControllerCan::open(&iface, rotorhil_socketcan::Layout::Fd, &manifest)
+            .expect("controller socket");
     let controller = std::thread::spawn(move || {
         let mut c =
             rotorhil_rt::controller_bridge::reference_controller(&spec, step_s, max_current)
@@ -343,7 +444,8 @@ fn a_stall_longer_than_the_wait_timeout_costs_one_late_step_not_the_run() {
         let (mut last, mut stalled, mut answered) = (None::<u64>, false, 0u64);
         loop {
             let f = ctrl
-                .next_frame(std::time::Duration::from_secs(300), 0.0)
+                .next_frame(std::time::Duration::from_secs(300))
+                .expect("no refusal")
                 .expect("a frame");
             if f.status & rotorhil_iceoryx2::STATUS_FINAL != 0 {
                 return answered;
@@ -356,8 +458,9 @@ fn a_stall_longer_than_the_wait_timeout_costs_one_late_step_not_the_run() {
                 stalled = true;
                 std::thread::sleep(std::time::Duration::from_secs(3));
             }
-            let (x, y) = c.step(f.amb_x_m, f.amb_y_m);
-            assert!(ctrl.send(f.step, x, y));
+            // The built-in rig's manifest: sensors 0 and 1 are the AMB's x and y.
+            let (x, y) = c.step(f.sensor_m[0], f.sensor_m[1]);
+            ctrl.send(f.step, &[x, y]).expect("sent");
             answered += 1;
         }
     });
@@ -540,5 +643,187 @@ fn packed_samples_every_fourth_step_levitate_with_no_late_answer() {
             "{axis}: rms {packed} m packed, {every_step} m every step"
         );
     }
+    std::fs::remove_dir_all(dir).ok();
+}
+
+/// A raw socket on `iface` (non-blocking, every id).
+fn raw_socket(iface: &str) -> socketcan::CanFdSocket {
+    use socketcan::Socket;
+    let s = socketcan::CanFdSocket::open(iface).expect("raw CAN socket");
+    s.set_nonblocking(true).expect("non-blocking");
+    s
+}
+
+fn classic(id: u16, data: &[u8]) -> socketcan::CanFrame {
+    use socketcan::EmbeddedFrame;
+    let id = socketcan::Id::Standard(socketcan::StandardId::new(id).expect("11-bit id"));
+    socketcan::CanFrame::new(id, data).expect("a classic frame")
+}
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn a_version_1_daemon_is_refused_by_the_controller_with_the_protocol_version() {
+    // A version-1 daemon on the bus (a raw socket sending version 1's HELLO every 100 ms):
+    // rotorhil-ctrl stops at once, naming the version, instead of timing out.
+    use socketcan::Socket;
+    let iface = vcan();
+    let (mut ctrl, ctrl_err) =
+        ready_ctrl(&["--transport", &format!("can:{iface}"), "--timeout-s", "120"]);
+    let s = raw_socket(&iface);
+    let start = std::time::Instant::now();
+    let status = loop {
+        // Version 1's HELLO: version 1, layout FD, stride 1, run id 7.
+        s.write_frame(&classic(0x1ff, &[1, 0, 1, 0, 7, 0, 0, 0]))
+            .expect("write");
+        if let Some(status) = ctrl.try_wait().expect("try_wait") {
+            break status;
+        }
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(60),
+            "rotorhil-ctrl did not refuse the version-1 HELLO"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    };
+    let err = ctrl_err.join().expect("stderr");
+    assert!(!status.success(), "{err}");
+    assert!(
+        err.contains("CAN protocol version 1") && err.contains("speaks 2"),
+        "{err}"
+    );
+}
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn a_version_1_controller_is_refused_counted_and_the_run_is_untouched() {
+    // Beside rotorhil-ctrl, a version-1 controller on the bus (a raw socket) answers the HELLO
+    // with version 1's HELLO_REPLY and sends five version-1 CAN FD commands (version byte 1):
+    // the daemon counts all six in wrong_version and rejected_commands.protocol_version, never
+    // takes them as answers, and the run's digest is the internal controller's.
+    use socketcan::{CanFdFrame, EmbeddedFrame, Id, Socket, StandardId};
+    let iface = vcan();
+    let dir = scratch("v1");
+    let summary = dir.join("s.json");
+    let hello = hello_socket(&iface);
+    let (mut ctrl, ctrl_err) = ready_ctrl(&[
+        "--transport",
+        &format!("can:{iface}"),
+        "--controller",
+        "B",
+        "--timeout-s",
+        "300",
+    ]);
+    let daemon = Command::new(daemon_bin())
+        .args([
+            "--mode",
+            "lockstep",
+            "--controller",
+            "external",
+            "--transport",
+            &format!("socketcan:{iface}"),
+            "--steps",
+            STEPS,
+            "--quiet",
+            "--wait-timeout-s",
+            "60",
+            "--connect-timeout-s",
+            "300",
+        ])
+        .arg("--control-socket")
+        .arg(dir.join("a.sock"))
+        .arg("--summary-json")
+        .arg(&summary)
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("rotorhild starts");
+    let run_id = await_hello(&hello);
+    let mut reply = [0u8; 8];
+    reply[0] = 1;
+    reply[4..].copy_from_slice(&run_id.to_le_bytes());
+    hello.write_frame(&classic(0x2ff, &reply)).expect("write");
+    let id = Id::Standard(StandardId::new(0x210).expect("11-bit id"));
+    for step in 0..5u32 {
+        // Version 1's FD command: step, version 1, then x and y currents.
+        let mut d = [0u8; 24];
+        d[..4].copy_from_slice(&step.to_le_bytes());
+        d[4] = 1;
+        hello
+            .write_frame(&CanFdFrame::new(id, &d).expect("FD frame"))
+            .expect("write");
+    }
+    let d = daemon.wait_with_output().expect("daemon exits");
+    let c = ctrl.wait().expect("ctrl exits");
+    let err = ctrl_err.join().expect("stderr");
+    assert!(
+        d.status.success() && c.success(),
+        "daemon {:?} ctrl {err}",
+        d.status
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("JSON");
+    assert_eq!(v["transport"]["wrong_version"], 6, "{}", v["transport"]);
+    assert_eq!(v["rejected_commands"]["protocol_version"], 6, "{v}");
+    assert_eq!(v["late_commands"], 0, "{v}");
+    assert_eq!(
+        digest_of(&d.stdout),
+        internal_digest(&config("rk4-amb.toml"), "B"),
+        "the version-1 frames changed nothing"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn a_controller_of_another_rig_file_refuses_the_daemons_manifest() {
+    // The daemon runs the built-in rig; rotorhil-ctrl is given the two-AMB rig file. Its
+    // manifest id differs from the one HELLO_MANIFEST announces: it stops with both ids and
+    // the hint, without answering the HELLO.
+    let iface = vcan();
+    let dir = scratch("manifest");
+    let rig = config("rk4-two-amb.toml");
+    let (mut ctrl, ctrl_err) = ready_ctrl(&[
+        "--transport",
+        &format!("can:{iface}"),
+        "--config",
+        rig.to_str().expect("a UTF-8 path"),
+        "--controller",
+        config("controller-b2.toml").to_str().expect("a UTF-8 path"),
+        "--timeout-s",
+        "300",
+    ]);
+    let mut daemon = Command::new(daemon_bin())
+        .args([
+            "--mode",
+            "lockstep",
+            "--controller",
+            "external",
+            "--transport",
+            &format!("socketcan:{iface}"),
+            "--steps",
+            STEPS,
+            "--quiet",
+            "--connect-timeout-s",
+            "300",
+        ])
+        .arg("--control-socket")
+        .arg(dir.join("a.sock"))
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("rotorhild starts");
+    let c = ctrl.wait().expect("ctrl exits");
+    daemon.kill().expect("stop the daemon");
+    daemon.wait().expect("reaped");
+    let err = ctrl_err.join().expect("stderr");
+    assert!(!c.success(), "{err}");
+    let ours = rotorhil_plant::manifest::manifest(
+        &rotorhil_plant::rig::Rig::builtin_or_load(Some(&rig)).expect("rig"),
+    );
+    let daemons =
+        rotorhil_plant::manifest::manifest(&rotorhil_plant::rig::Rig::builtin().expect("rig"));
+    assert!(
+        err.contains(&format!("the daemon runs manifest {:#010x}", daemons.id))
+            && err.contains(&format!("gives {:#010x}", ours.id))
+            && err.contains("same rig file"),
+        "{err}"
+    );
     std::fs::remove_dir_all(dir).ok();
 }

@@ -4,6 +4,7 @@
 mod bode_cmd;
 mod campbell_cmd;
 mod ctl_cmd;
+mod dbc_cmd;
 mod describe_cmd;
 mod export_cmd;
 mod heatmap;
@@ -42,6 +43,8 @@ enum Command {
     Bode(bode_cmd::BodeArgs),
     /// The rig's protocol-2 manifest: every channel of the frames, and the manifest id.
     Describe(describe_cmd::DescribeArgs),
+    /// The DBC of the rig's CAN frames, generated from its manifest.
+    Dbc(dbc_cmd::DbcArgs),
     /// Talk to a running rotorhild: speed, unbalance, AMB on/off, stats.
     Ctl(ctl_cmd::CtlArgs),
     /// Cost-function PD tuning over a K_P x K_D grid (thesis chapter 4).
@@ -66,6 +69,7 @@ fn main() -> ExitCode {
         Command::Campbell(args) => campbell_cmd::run(&mut out, &args),
         Command::Bode(args) => bode_cmd::run(&mut out, &args),
         Command::Describe(args) => describe_cmd::run(&mut out, &args),
+        Command::Dbc(args) => dbc_cmd::run(&mut out, &args),
         Command::Ctl(args) => ctl_cmd::run(&mut out, &args),
         Command::Tune(args) => tune_cmd::run(&mut out, &args),
         Command::Simulate(args) => simulate_cmd::run(&mut out, &args),

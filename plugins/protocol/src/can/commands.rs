@@ -247,7 +247,8 @@ mod tests {
         let mut a = CommandAssembler::new(layout, axes);
         let mut got = None;
         for (i, x) in p.as_slice().iter().enumerate() {
-            let part = decode_command_part(x.id, x.bytes(), axes, c.answers_step + 1).expect("decodes");
+            let part =
+                decode_command_part(x.id, x.bytes(), axes, c.answers_step + 1).expect("decodes");
             got = a.add(&part);
             assert_eq!(got.is_some(), i + 1 == p.count);
         }
@@ -336,10 +337,14 @@ mod tests {
         let a = encode_command(Layout::Fd, &v2::CommandFrame::new(10, &currents, 0));
         let b = encode_command(Layout::Fd, &v2::CommandFrame::new(11, &currents, 0));
         let mut asm = CommandAssembler::new(Layout::Fd, MAX_AXES);
-        let part = |x: &CanPayload| decode_command_part(x.id, x.bytes(), MAX_AXES, 10).expect("part");
+        let part =
+            |x: &CanPayload| decode_command_part(x.id, x.bytes(), MAX_AXES, 10).expect("part");
         assert_eq!(asm.add(&part(&a.payloads[0])), None);
         assert_eq!(asm.add(&part(&b.payloads[1])), None);
         assert_eq!(asm.torn_commands, 1);
-        assert_eq!(asm.add(&part(&b.payloads[0])).map(|c| c.answers_step), Some(11));
+        assert_eq!(
+            asm.add(&part(&b.payloads[0])).map(|c| c.answers_step),
+            Some(11)
+        );
     }
 }

@@ -242,16 +242,13 @@ impl SensorDecoder {
     /// Which frame of a step `id` is in this layout (its bit), or none: not read.
     fn frame_index(&self, id: u16) -> Option<usize> {
         let c = self.counts;
-        let within = |base: u16, n: usize| {
-            id.checked_sub(base)
-                .map(usize::from)
-                .filter(|&i| i < n)
-        };
+        let within = |base: u16, n: usize| id.checked_sub(base).map(usize::from).filter(|&i| i < n);
         match self.layout {
             Layout::Fd => within(ID_SENSOR_FD, c.fd_parts()),
             Layout::Packed => within(ID_SENSOR_PACKED_FD, 1),
-            Layout::Classic => within(ID_SENSOR_CLASSIC, c.sensor_groups())
-                .or_else(|| within(ID_CURRENT_CLASSIC, c.current_groups()).map(|g| g + MAX_SENSOR_GROUPS)),
+            Layout::Classic => within(ID_SENSOR_CLASSIC, c.sensor_groups()).or_else(|| {
+                within(ID_CURRENT_CLASSIC, c.current_groups()).map(|g| g + MAX_SENSOR_GROUPS)
+            }),
         }
     }
 
@@ -364,9 +361,8 @@ impl SensorDecoder {
                             f64::from(i16_at(d, at)) * CURRENT_A_PER_BIT;
                     }
                 }
-                self.frame.speed_rad_per_s = f64::from(u16_at(d, 6)) * SPEED_RPM_PER_BIT
-                    * core::f64::consts::TAU
-                    / 60.0;
+                self.frame.speed_rad_per_s =
+                    f64::from(u16_at(d, 6)) * SPEED_RPM_PER_BIT * core::f64::consts::TAU / 60.0;
             }
             Layout::Packed => {
                 need(id, d, 8)?;
@@ -442,7 +438,8 @@ mod tests {
             f.sensor_m[i] = f64::from(code) * m.sensors[i].metres_per_code;
         }
         for a in 0..c.axes {
-            f.coil_current_a[a] = 0.123_456_789 * (a as f64 + 1.0) * if a % 2 == 0 { 1.0 } else { -1.0 };
+            f.coil_current_a[a] =
+                0.123_456_789 * (a as f64 + 1.0) * if a % 2 == 0 { 1.0 } else { -1.0 };
         }
         f
     }
@@ -538,7 +535,11 @@ mod tests {
         let back = decode_all(&mut d, &p, 70_000).expect("a frame");
         assert_eq!((back.step, back.status), (70_004, 3));
         assert_eq!(d.packed_samples(), &samples[..]);
-        assert_eq!(back.sensor_code[3], i32::from(samples[4].codes[3]), "the newest");
+        assert_eq!(
+            back.sensor_code[3],
+            i32::from(samples[4].codes[3]),
+            "the newest"
+        );
         let mut bad = p.payloads[0];
         bad.data[7] = 8;
         assert!(matches!(
@@ -559,7 +560,10 @@ mod tests {
         let p = encode_sensors(Layout::Packed, &fin, &[]);
         let mut d = SensorDecoder::new(Layout::Packed, &man);
         let back = decode_all(&mut d, &p, 70_000).expect("FINAL decodes");
-        assert_eq!((back.status & STATUS_FINAL, d.packed_samples().len()), (STATUS_FINAL, 0));
+        assert_eq!(
+            (back.status & STATUS_FINAL, d.packed_samples().len()),
+            (STATUS_FINAL, 0)
+        );
         let empty = encode_sensors(Layout::Packed, &f, &[]);
         assert!(matches!(
             d.accept(empty.payloads[0].id, empty.payloads[0].bytes(), 70_000),

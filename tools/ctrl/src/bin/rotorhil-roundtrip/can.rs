@@ -39,7 +39,7 @@ fn read(
             }
         }
     } else {
-        rotorhil_socketcan::recovery::read_blocking(s, Duration::from_millis(1))
+        rotorhil_socketcan::read_blocking(s, Duration::from_millis(1))
     }
 }
 
@@ -96,11 +96,13 @@ pub fn bare_ping(iface: &str, iterations: u64, wait: WaitMode) -> anyhow::Result
 
 pub fn round_trip(iface: &str, iterations: u64, wait: WaitMode) -> anyhow::Result<Histogram<u64>> {
     use std::io::BufRead;
+    let manifest = rotorhil_plant::manifest::manifest(&rotorhil_plant::rig::Rig::builtin()?);
     let mut transport = rotorhil_socketcan::DaemonCan::open(
         iface,
         rotorhil_socketcan::Layout::Fd,
         1,
         Duration::from_secs(2),
+        &manifest,
     )?;
     transport.set_wait_mode(wait);
     let ctrl = std::env::current_exe()?.with_file_name("rotorhil-ctrl");
@@ -127,7 +129,9 @@ pub fn round_trip(iface: &str, iterations: u64, wait: WaitMode) -> anyhow::Resul
         }
     }
     let _child = KillOnDrop(child);
-    let manifest = rotorhil_plant::manifest::manifest(&rotorhil_plant::rig::Rig::builtin()?);
+    if !transport.wait_for_controller(Duration::from_secs(10)) {
+        bail!("rotorhil-ctrl did not answer the HELLO");
+    }
     let (h, _, _) = crate::transport::measure(&mut transport, &manifest, iterations, 100)?;
     transport.publish_final(iterations + 100);
     Ok(h)
