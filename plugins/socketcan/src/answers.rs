@@ -67,7 +67,7 @@ mod tests {
         // Another node's (or a repeated) answer to the same step is dropped.
         assert_eq!(log.submit(&mut sink, &answer(-1.0)), Answer::Duplicate);
         sink.published(1);
-        assert_eq!(sink.command_for(1).current_x_a, 0.25);
+        assert_eq!(sink.command_for(1).current_a[0], 0.25);
         assert_eq!(
             (sink.rejections.not_finite, sink.rejections.out_of_range),
             (1, 1)
