@@ -174,7 +174,8 @@ pub struct Args {
     pub bare_loop: bool,
     /// Transport to an external controller: iceoryx2, or socketcan:IFACE[,classic|,packed=N][,divider=N]
     /// (CAN FD by default; classic CAN with scaled integers; a sensor frame every N steps, for
-    /// real buses in real time).
+    /// real buses in real time). With an internal controller, can-loopback[,classic] puts it
+    /// behind the CAN codec with no bus: the run of an external controller over a perfect bus.
     #[arg(long, default_value = "iceoryx2")]
     pub transport: String,
     /// Bit rates for the CAN bus-load estimate (vcan has none): nominal and data phase.

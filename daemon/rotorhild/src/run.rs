@@ -123,7 +123,11 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
             let c = reference_axes(&spec, &manifest, plant.step_s, max_current)
                 .and_then(|axes| InternalController::per_axis(axes, &manifest))
                 .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
-            (Source::Internal(c), format!("internal:{}", spec.name))
+            if args.transport.starts_with(CAN_LOOPBACK) {
+                can_loopback(args, c, &manifest, &spec.name)?
+            } else {
+                (Source::Internal(c), format!("internal:{}", spec.name))
+            }
         }
         ControllerChoice::External if args.transport.starts_with("socketcan:") => {
             can_source(args, &args.transport["socketcan:".len()..], &rig)?
@@ -419,6 +423,39 @@ fn can_source(args: &Args, spec: &str, rig: &Rig) -> anyhow::Result<(Source, Str
     t.set_reconnect_timeout(duration_s(args.connect_timeout_s));
     t.set_wait_mode(args.wait_mode());
     Ok((Source::Can(t), description))
+}
+
+/// `--transport can-loopback[,classic]` with an internal controller: the controller behind the
+/// CAN codec of that layout, no bus (`rotorhil_socketcan::loopback`): the run an external
+/// controller gives over a perfect CAN bus, which the vcan tests compare a classic run with.
+const CAN_LOOPBACK: &str = "can-loopback";
+
+/// The internal controller `c` behind the CAN codec of `--transport can-loopback[,…]` (parsed
+/// by `rotorhil_socketcan::CanSpec`, the interface part being `can-loopback`).
+fn can_loopback(
+    args: &Args,
+    c: InternalController,
+    manifest: &rotorhil_protocol::v2::Manifest,
+    name: &str,
+) -> anyhow::Result<(Source, String)> {
+    let spec = rotorhil_socketcan::CanSpec::parse(&args.transport)
+        .with_context(|| format!("--transport {}", args.transport))?;
+    ensure!(
+        spec.iface == CAN_LOOPBACK,
+        "--transport {}: expected {CAN_LOOPBACK}[,classic]",
+        args.transport
+    );
+    let layout = spec.layout;
+    let c = rotorhil_socketcan::CodecLoopback::new(c, &spec, manifest)
+        .with_context(|| format!("--transport {}", args.transport))?;
+    let frames = rotorhil_socketcan::loopback::frames_per_step(
+        layout,
+        rotorhil_socketcan::codec::Counts::of(manifest),
+    );
+    Ok((
+        Source::CanLoopback(c),
+        format!("internal:{name} behind the CAN codec ({layout:?}, {frames} frame(s) a step, no bus)"),
+    ))
 }
 
 /// `--sine-sweep AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS` as scheduled injection events.

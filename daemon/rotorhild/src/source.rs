@@ -5,7 +5,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 use rotorhil_iceoryx2::DaemonTransport;
-use rotorhil_socketcan::DaemonCan;
+use rotorhil_socketcan::{CodecLoopback, DaemonCan};
 
 use crate::summary::TransportSummary;
 use rotorhil_protocol::v2::SensorFrame;
@@ -16,6 +16,8 @@ use rotorhil_rt::lockstep::{CommandSource, InternalController};
 #[allow(clippy::large_enum_variant)]
 pub enum Source {
     Internal(InternalController),
+    /// The internal controller behind the CAN codec (`--transport can-loopback[,classic]`).
+    CanLoopback(CodecLoopback),
     Iceoryx2(DaemonTransport),
     Can(DaemonCan),
 }
@@ -24,7 +26,7 @@ impl Source {
     /// Tells an external controller the run is over.
     pub fn finish(&mut self, step: u64) {
         match self {
-            Source::Internal(_) => {}
+            Source::Internal(_) | Source::CanLoopback(_) => {}
             Source::Iceoryx2(t) => t.publish_final(step),
             Source::Can(t) => t.publish_final(step),
         }
@@ -35,7 +37,7 @@ impl Source {
     /// `--connect-timeout-s`). The internal controller never waits.
     pub fn set_stop_flag(&mut self, stop: &Arc<AtomicBool>) {
         match self {
-            Source::Internal(_) => {}
+            Source::Internal(_) | Source::CanLoopback(_) => {}
             Source::Iceoryx2(t) => t.set_stop_flag(Arc::clone(stop)),
             Source::Can(t) => t.set_stop_flag(Arc::clone(stop)),
         }
@@ -44,7 +46,7 @@ impl Source {
     /// Waits for an external controller to connect (true at once for an internal one).
     pub fn wait_for_peer(&mut self, timeout: std::time::Duration) -> bool {
         match self {
-            Source::Internal(_) => true,
+            Source::Internal(_) | Source::CanLoopback(_) => true,
             Source::Iceoryx2(t) => t.wait_for_controller(timeout),
             // CAN has no connection: a HELLO handshake stands for it.
             Source::Can(t) => t.wait_for_controller(timeout),
@@ -55,7 +57,7 @@ impl Source {
     pub fn warnings(&self) -> Vec<String> {
         match self {
             Source::Can(t) => t.warnings().to_vec(),
-            Source::Internal(_) | Source::Iceoryx2(_) => Vec::new(),
+            Source::Internal(_) | Source::CanLoopback(_) | Source::Iceoryx2(_) => Vec::new(),
         }
     }
 
@@ -63,7 +65,7 @@ impl Source {
     pub fn foreign_version(&self) -> Option<u8> {
         match self {
             Source::Can(t) => t.foreign_version,
-            Source::Internal(_) | Source::Iceoryx2(_) => None,
+            Source::Internal(_) | Source::CanLoopback(_) | Source::Iceoryx2(_) => None,
         }
     }
 
@@ -71,14 +73,14 @@ impl Source {
     pub fn answer_stride_steps(&self) -> u64 {
         match self {
             Source::Can(t) => t.answer_stride_steps(),
-            Source::Internal(_) | Source::Iceoryx2(_) => 1,
+            Source::Internal(_) | Source::CanLoopback(_) | Source::Iceoryx2(_) => 1,
         }
     }
 
     /// The transport's counters, for the summary.
     pub fn transport_counters(&self) -> Option<TransportSummary> {
         match self {
-            Source::Internal(_) => None,
+            Source::Internal(_) | Source::CanLoopback(_) => None,
             Source::Iceoryx2(t) => Some(TransportSummary::from(t.counters)),
             Source::Can(t) => Some(TransportSummary::from(t.counters)),
         }
@@ -89,6 +91,7 @@ impl CommandSource for Source {
     fn on_frame(&mut self, frame: &SensorFrame, sink: &mut CommandSink) {
         match self {
             Source::Internal(c) => c.on_frame(frame, sink),
+            Source::CanLoopback(c) => c.on_frame(frame, sink),
             Source::Iceoryx2(t) => t.on_frame(frame, sink),
             Source::Can(t) => t.on_frame(frame, sink),
         }
@@ -97,6 +100,7 @@ impl CommandSource for Source {
     fn await_answer(&mut self, step: u64, sink: &mut CommandSink) {
         match self {
             Source::Internal(c) => c.await_answer(step, sink),
+            Source::CanLoopback(c) => c.await_answer(step, sink),
             Source::Iceoryx2(t) => t.await_answer(step, sink),
             Source::Can(t) => t.await_answer(step, sink),
         }
@@ -105,6 +109,7 @@ impl CommandSource for Source {
     fn latency_sample(&mut self) -> rotorhil_rt::lockstep::LatencySample {
         match self {
             Source::Internal(c) => c.latency_sample(),
+            Source::CanLoopback(c) => c.latency_sample(),
             Source::Iceoryx2(t) => t.latency_sample(),
             Source::Can(t) => t.latency_sample(),
         }

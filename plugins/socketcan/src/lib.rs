@@ -41,6 +41,8 @@ pub mod daemon;
 #[cfg(feature = "daemon")]
 pub mod incoming;
 #[cfg(feature = "daemon")]
+pub mod loopback;
+#[cfg(feature = "daemon")]
 pub mod recovery;
 pub mod spec;
 
@@ -51,6 +53,8 @@ pub use client::{ClientError, ControllerCan};
 pub use daemon::{DaemonCan, REOFFER_AFTER};
 #[cfg(feature = "daemon")]
 pub use incoming::{classify, Incoming};
+#[cfg(feature = "daemon")]
+pub use loopback::{CodecLoopback, LoopbackError};
 #[cfg(feature = "daemon")]
 pub use recovery::{Peer, PeerWait, StopWait};
 /// The CAN codec, for controllers and tests that speak the frames directly.

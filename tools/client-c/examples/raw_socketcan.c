@@ -1,12 +1,14 @@
 /* A controller firmware that speaks raw SocketCAN (CAN protocol 2), with no rotorhil library at
  * all: it reads the daemon's HELLO_MANIFEST (id 0x1FE: the manifest id and the sensor and axis
  * counts), answers the HELLO that follows (0x1FF) with a HELLO_REPLY (0x2FF, the same run id),
- * reads the CAN FD sensor frame (id 0x110, config/rotorhil.dbc) and answers with the CAN FD
- * command frame (id 0x210) of every axis. The control law is a plain PD of axis i on sensor i
- * (the built-in rig's order: the AMB sensor's x and y are sensors 0 and 1) with a one-step
- * difference, which is enough to levitate the rig (it is not Table VII's controller, so its
- * run differs from controller B's). It takes rigs whose step fits one FD frame (sensors + axes
- * + 1 speed value <= 7, e.g. 4 sensors and 2 axes); others are refused with a message.
+ * reads the CAN FD sensor frames of each step (ids 0x110 + p, as many parts as the counts need:
+ * one for 4 sensors and 2 axes, two for 6 and 4; config/rotorhil.dbc, `rotorhil dbc --rig FILE`)
+ * and, once the step's last part came, answers with the CAN FD command frame (id 0x210) of every
+ * axis. The control law is a plain PD of axis i on sensor i (both built-in rigs list their AMB
+ * sensors first, in their axes' order: rotorhil describe shows it) with a one-step difference,
+ * which is enough to levitate them (it is not Table VII's controller, so its run differs from
+ * controller B's). It takes rigs whose axes' sensors are in the first part and whose command
+ * fits one frame (axes <= sensors, axes <= 7); others are refused with a message.
  *
  *   cc -O2 -o raw_socketcan raw_socketcan.c && ./raw_socketcan vcan0 [TIMEOUT_S]
  *
@@ -42,7 +44,8 @@ int main(int argc, char **argv) {
     if (s < 0) { perror("socket"); return 1; }
     int on = 1;
     if (setsockopt(s, SOL_CAN_RAW, CAN_RAW_FD_FRAMES, &on, sizeof on) < 0) { perror("CAN_RAW_FD_FRAMES"); return 1; }
-    struct can_filter filter[2] = { { .can_id = ID_SENSOR_FD, .can_mask = CAN_SFF_MASK },
+    /* 0x110-0x113: the FD sensor parts; 0x1FE-0x1FF: HELLO_MANIFEST and HELLO. */
+    struct can_filter filter[2] = { { .can_id = ID_SENSOR_FD, .can_mask = 0x7FC },
                                     { .can_id = ID_HELLO_MANIFEST, .can_mask = 0x7FE } };
     setsockopt(s, SOL_CAN_RAW, CAN_RAW_FILTER, filter, sizeof filter);
     long timeout_s = argc > 2 ? strtol(argv[2], NULL, 10) : 30;
@@ -60,8 +63,11 @@ int main(int argc, char **argv) {
 
     /* PD in SI: 8800 A/m and 20 A·s/m (controller B's gains without its filters). */
     const double kp = 8800.0, kd = 20.0, dt = 50e-6, limit = 2.5;
-    double last[8] = { 0 };
+    double last[8] = { 0 }, x[8] = { 0 };
     int sensors = -1, axes = -1;
+    /* The step whose first part came, and how many of its parts have come (-1: none). */
+    uint32_t step = 0;
+    int parts_seen = -1;
     long answered = 0;
     for (;;) {
         struct canfd_frame f;
@@ -75,8 +81,8 @@ int main(int argc, char **argv) {
         if (id == ID_HELLO_MANIFEST && f.len == 8) {
             sensors = f.data[1];
             axes = f.data[2];
-            if (sensors + axes + 1 > 7 || axes > sensors) {
-                fprintf(stderr, "raw_socketcan.c: manifest %08x has %d sensors and %d axes; this example reads one FD frame per step (sensors + axes + 1 <= 7) and drives axis i from sensor i\n", u32_at(f.data, 4), sensors, axes);
+            if (axes < 1 || axes > sensors || axes > 7) {
+                fprintf(stderr, "raw_socketcan.c: manifest %08x has %d sensors and %d axes; this example drives axis i from sensor i, all in the first FD part, with one command frame (1 <= axes <= sensors, axes <= 7)\n", u32_at(f.data, 4), sensors, axes);
                 return 1;
             }
             continue;
@@ -92,11 +98,25 @@ int main(int argc, char **argv) {
             if (write(s, &r, CAN_MTU) != CAN_MTU) { perror("write"); return 1; }
             continue;
         }
-        if (n != CANFD_MTU || id != ID_SENSOR_FD || f.len < 64 || axes < 0) continue;
-        /* Byte 7: the frames of a step (one for the rigs this example takes). */
-        if (f.data[6] != PROTOCOL_VERSION || f.data[7] != 1) continue;
+        if (n != CANFD_MTU || f.len < 64 || axes < 0) continue;
+        /* Part p of a step of `parts` (byte 7): p = id - 0x110. */
+        int p = (int)id - ID_SENSOR_FD, parts = f.data[7];
+        if (p < 0 || p >= parts || f.data[6] != PROTOCOL_VERSION) continue;
         if (u16_at(f.data, 4) & STATUS_FINAL) break;
-        uint32_t step = u32_at(f.data, 0);
+        if (p == 0) {
+            /* A new step: its first part holds the axes' sensors (values 0 .. axes-1). */
+            step = u32_at(f.data, 0);
+            for (int i = 0; i < axes; i++) x[i] = f64_at(f.data, 8 + 8 * i);
+            parts_seen = 1;
+        } else if (parts_seen == p && u32_at(f.data, 0) == step) {
+            parts_seen++;
+        } else {
+            /* A part of another step, or one out of order: a torn step, not answered. */
+            parts_seen = -1;
+            continue;
+        }
+        if (parts_seen != parts) continue;
+        parts_seen = -1;
         struct canfd_frame c;
         memset(&c, 0, sizeof c);
         c.can_id = ID_COMMAND_FD;
@@ -108,9 +128,8 @@ int main(int argc, char **argv) {
         c.data[4] = PROTOCOL_VERSION;
         c.data[5] = (uint8_t)axes;
         for (int i = 0; i < axes; i++) {
-            double x = f64_at(f.data, 8 + 8 * i);
-            double current = -(kp * x + kd * (x - last[i]) / dt);
-            last[i] = x;
+            double current = -(kp * x[i] + kd * (x[i] - last[i]) / dt);
+            last[i] = x[i];
             current = current > limit ? limit : (current < -limit ? -limit : current);
             memcpy(c.data + 8 + 8 * i, &current, 8);
         }

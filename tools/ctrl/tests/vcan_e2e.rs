@@ -100,12 +100,15 @@ fn config(name: &str) -> PathBuf {
 }
 
 /// The digest of `STEPS` lockstep steps of `rig` with the daemon's internal controller
-/// `controller` (B or a controller file), computed once per rig and controller.
-fn internal_digest(rig: &std::path::Path, controller: &str) -> String {
+/// `controller` (B or a controller file), behind the CAN codec of `layout` ("" for none,
+/// `can-loopback,classic` for classic CAN's frames), computed once per rig, controller and
+/// layout.
+fn internal_digest(rig: &std::path::Path, controller: &str, layout: &str) -> String {
     use std::collections::HashMap;
     use std::sync::{Mutex, OnceLock};
-    static DONE: OnceLock<Mutex<HashMap<(PathBuf, String), String>>> = OnceLock::new();
-    let key = (rig.to_owned(), controller.to_owned());
+    type Digests = Mutex<HashMap<(PathBuf, String, String), String>>;
+    static DONE: OnceLock<Digests> = OnceLock::new();
+    let key = (rig.to_owned(), controller.to_owned(), layout.to_owned());
     if let Some(d) = DONE
         .get_or_init(Default::default)
         .lock()
@@ -115,12 +118,14 @@ fn internal_digest(rig: &std::path::Path, controller: &str) -> String {
         return d.clone();
     }
     let dir = scratch("internal");
-    let internal = Command::new(daemon_bin())
-        .args([
-            "--mode", "lockstep", "--steps", STEPS, "--quiet", "--config",
-        ])
+    let mut c = Command::new(daemon_bin());
+    c.args(["--mode", "lockstep", "--steps", STEPS, "--quiet", "--config"])
         .arg(rig)
-        .args(["--controller", &format!("internal:{controller}")])
+        .args(["--controller", &format!("internal:{controller}")]);
+    if !layout.is_empty() {
+        c.args(["--transport", layout]);
+    }
+    let internal = c
         .arg("--control-socket")
         .arg(dir.join("b.sock"))
         .output()
@@ -139,20 +144,22 @@ fn internal_digest(rig: &std::path::Path, controller: &str) -> String {
     d
 }
 
-/// Over CAN FD, rotorhil-ctrl with `controller` on `rig` (the rig file gives it the manifest
-/// the daemon's HELLO_MANIFEST must announce) gives the digest of the daemon's own controller
-/// on that rig, bit for bit: CAN FD carries f64s, in as many frames per step as the rig needs.
-fn over_can_fd_a_controller_process_gives_the_internal_digest_of(
+/// Over CAN (`layout` "" for CAN FD, ",classic"), rotorhil-ctrl with `controller` on `rig`
+/// (the rig file gives it the manifest the daemon's HELLO_MANIFEST must announce) gives the
+/// digest of the daemon's own controller on that rig behind the same codec, bit for bit: CAN
+/// FD carries f64s, in as many frames per step as the rig needs, so that is the internal run
+/// itself; classic CAN carries codes and 0.1 mA currents, as `--transport can-loopback,classic`.
+fn over_can_a_controller_process_gives_the_internal_digest_of(
     rig: &std::path::Path,
     controller: &str,
+    layout: &str,
 ) {
     let iface = vcan();
-    let dir = scratch("fd");
-    let transport = format!("can:{iface}");
+    let dir = scratch("digest");
     let rig_arg = rig.to_str().expect("a UTF-8 path");
     let (mut ctrl, ctrl_err) = ready_ctrl(&[
         "--transport",
-        &transport,
+        &format!("can:{iface}{layout}"),
         "--config",
         rig_arg,
         "--controller",
@@ -167,7 +174,7 @@ fn over_can_fd_a_controller_process_gives_the_internal_digest_of(
             "--controller",
             "external",
             "--transport",
-            &format!("socketcan:{iface}"),
+            &format!("socketcan:{iface}{layout}"),
             "--steps",
             STEPS,
             "--quiet",
@@ -196,10 +203,16 @@ fn over_can_fd_a_controller_process_gives_the_internal_digest_of(
         err.contains(&format!("answered {STEPS} frames (0 gaps")),
         "{err}"
     );
+    let reference = if layout.is_empty() {
+        internal_digest(rig, controller, "")
+    } else {
+        internal_digest(rig, controller, &format!("can-loopback{layout}"))
+    };
     assert_eq!(
         digest_of(&d.stdout),
-        internal_digest(rig, controller),
-        "CAN FD carries f64s: the run must be the same, bit for bit"
+        reference,
+        "{}{layout}: the run must be the in-process one behind the same codec, bit for bit",
+        rig.display()
     );
     std::fs::remove_dir_all(dir).ok();
 }
@@ -207,47 +220,38 @@ fn over_can_fd_a_controller_process_gives_the_internal_digest_of(
 #[test]
 #[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
 fn over_can_fd_a_controller_process_gives_the_internal_digest() {
-    over_can_fd_a_controller_process_gives_the_internal_digest_of(&config("rk4-amb.toml"), "B");
+    over_can_a_controller_process_gives_the_internal_digest_of(&config("rk4-amb.toml"), "B", "");
 }
-
-/// Whether the daemon's time-domain plant steps the two-AMB rig. Today it refuses it (the lead
-/// generalises the plant to N axes); set this to `true` when `rotorhild --config
-/// config/rk4-two-amb.toml --mode lockstep --duration 0.05s` runs.
-const TWO_AMB_TIME_DOMAIN: bool = false;
 
 #[test]
 #[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
 fn over_can_fd_a_controller_process_gives_the_internal_digest_on_the_two_amb_rig() {
-    let rig = config("rk4-two-amb.toml");
-    if !TWO_AMB_TIME_DOMAIN {
-        // Until then the daemon refuses the rig, and this asserts that it still does, so the
-        // day it runs this test fails and asks for the switch above.
-        let dir = scratch("two-amb");
-        let out = Command::new(daemon_bin())
-            .args([
-                "--mode",
-                "lockstep",
-                "--duration",
-                "0.05s",
-                "--quiet",
-                "--config",
-            ])
-            .arg(&rig)
-            .arg("--control-socket")
-            .arg(dir.join("c.sock"))
-            .output()
-            .expect("runs");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            !out.status.success() && err.contains("steps the thesis layout only"),
-            "the daemon runs the two-AMB rig now: set TWO_AMB_TIME_DOMAIN = true ({err})"
-        );
-        std::fs::remove_dir_all(dir).ok();
-        return;
-    }
-    over_can_fd_a_controller_process_gives_the_internal_digest_of(
-        &rig,
-        config("controller-b2.toml").to_str().expect("a UTF-8 path"),
+    // 6 sensors and 4 axes: two FD parts per step, a 48-byte command; controller B2 per axis.
+    over_can_a_controller_process_gives_the_internal_digest_of(
+        &config("rk4-two-amb.toml"),
+        "B2",
+        "",
+    );
+}
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn over_classic_can_a_controller_process_gives_the_codec_loopback_digest() {
+    over_can_a_controller_process_gives_the_internal_digest_of(
+        &config("rk4-amb.toml"),
+        "B",
+        ",classic",
+    );
+}
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn over_classic_can_a_controller_process_gives_the_codec_loopback_digest_on_the_two_amb_rig() {
+    // 3 sensor frames, 2 current frames and 2 command frames a step.
+    over_can_a_controller_process_gives_the_internal_digest_of(
+        &config("rk4-two-amb.toml"),
+        "B2",
+        ",classic",
     );
 }
 
@@ -497,11 +501,10 @@ fn a_stall_longer_than_the_wait_timeout_costs_one_late_step_not_the_run() {
     std::fs::remove_dir_all(dir).ok();
 }
 
-#[test]
-#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
-fn a_c_firmware_speaking_raw_socketcan_levitates_the_rotor() {
-    // tools/client-c/examples/raw_socketcan.c: no rotorhil library, its own PD. Every step is
-    // answered in lockstep and the rotor stays off the touchdown bearing.
+/// tools/client-c/examples/raw_socketcan.c on `rig`: no rotorhil library, its own PD, the
+/// frames laid out from the HELLO_MANIFEST's counts. Every step is answered in lockstep and
+/// the rotor stays off the touchdown bearings.
+fn a_c_firmware_speaking_raw_socketcan_levitates_the_rotor_of(rig: &std::path::Path) {
     let iface = vcan();
     let dir = scratch("rawc");
     let src =
@@ -540,7 +543,9 @@ fn a_c_firmware_speaking_raw_socketcan_levitates_the_rotor() {
             "20",
             "--connect-timeout-s",
             "300",
+            "--config",
         ])
+        .arg(rig)
         .arg("--control-socket")
         .arg(dir.join("a.sock"))
         .arg("--summary-json")
@@ -552,13 +557,26 @@ fn a_c_firmware_speaking_raw_socketcan_levitates_the_rotor() {
     assert!(d.success() && f.success(), "daemon {d:?}, firmware {err}");
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("JSON");
-    assert_eq!(v["late_commands"], 0);
+    assert_eq!(v["late_commands"], 0, "{}: {v}", rig.display());
     assert_eq!(
         v["touchdown_contacts"], 0,
         "the rotor touched down: {}",
         v["sensors"]
     );
     std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn a_c_firmware_speaking_raw_socketcan_levitates_the_rotor() {
+    a_c_firmware_speaking_raw_socketcan_levitates_the_rotor_of(&config("rk4-amb.toml"));
+}
+
+#[test]
+#[ignore = "needs vcan: run through tools/vcan-vm/run-in-vm.sh (CI does)"]
+fn a_c_firmware_speaking_raw_socketcan_levitates_the_two_amb_rotor() {
+    // Two FD sensor frames a step (6 sensors, 4 axes), one 48-byte command.
+    a_c_firmware_speaking_raw_socketcan_levitates_the_rotor_of(&config("rk4-two-amb.toml"));
 }
 
 #[test]
@@ -765,7 +783,7 @@ fn a_version_1_controller_is_refused_counted_and_the_run_is_untouched() {
     assert_eq!(v["late_commands"], 0, "{v}");
     assert_eq!(
         digest_of(&d.stdout),
-        internal_digest(&config("rk4-amb.toml"), "B"),
+        internal_digest(&config("rk4-amb.toml"), "B", ""),
         "the version-1 frames changed nothing"
     );
     std::fs::remove_dir_all(dir).ok();

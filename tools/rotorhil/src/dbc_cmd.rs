@@ -1,4 +1,4 @@
-//! `rotorhil dbc [--rig FILE] [-o FILE]`: the DBC of a rig's CAN frames (protocol 2), generated
+//! `rotorhil dbc [--rig FILE] [--out FILE]`: the DBC of a rig's CAN frames (protocol 2), generated
 //! from its manifest by `rotorhil_protocol::dbc`: signal names are the manifest's channel
 //! names, the classic and packed factors its converter steps, the ranges its converter and
 //! amplifier limits. `config/rotorhil.dbc` is this command's output for the built-in rig; a
@@ -16,7 +16,7 @@ pub struct DbcArgs {
     #[arg(long, visible_alias = "config", value_name = "FILE")]
     pub rig: Option<PathBuf>,
     /// Write the DBC here instead of to standard output.
-    #[arg(short = 'o', long, value_name = "FILE")]
+    #[arg(short = 'o', long = "out", visible_alias = "output", value_name = "FILE")]
     pub output: Option<PathBuf>,
 }
 
@@ -32,7 +32,7 @@ pub fn run(out: &mut String, args: &DbcArgs) -> anyhow::Result<()> {
     let text = dbc_of(args.rig.as_deref())?;
     match &args.output {
         Some(path) => std::fs::write(path, text)
-            .with_context(|| format!("-o {}: writing the DBC", path.display()))?,
+            .with_context(|| format!("--out {}: writing the DBC", path.display()))?,
         None => out.push_str(&text),
     }
     Ok(())
@@ -52,7 +52,7 @@ mod tests {
         let checked_in = std::fs::read_to_string(path).expect("read the DBC");
         assert!(
             checked_in == generated,
-            "config/rotorhil.dbc is stale: regenerate it with `ROTORHIL_BLESS=1 cargo test -p rotorhil dbc` (or `rotorhil dbc -o config/rotorhil.dbc`)"
+            "config/rotorhil.dbc is stale: regenerate it with `ROTORHIL_BLESS=1 cargo test -p rotorhil dbc` (or `rotorhil dbc --out config/rotorhil.dbc`)"
         );
         // It names the built-in rig's channels.
         for name in [
@@ -171,6 +171,30 @@ for arg in sys.argv[2:]:
         assert_eq!(value("coil_current_amb_y"), -1.0);
         assert_eq!(value("current_amb_x").to_bits(), 0.5678f64.to_bits());
         assert_eq!(value("axis_count"), 2.0);
+    }
+
+    #[test]
+    fn out_writes_the_rigs_dbc_to_the_file_and_nothing_to_stdout() {
+        let dir = std::env::temp_dir().join(format!("rotorhil-dbc-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let path = dir.join("two-amb.dbc");
+        let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/rk4-two-amb.toml");
+        let mut out = String::new();
+        let args = DbcArgs {
+            rig: Some(rig.into()),
+            output: Some(path.clone()),
+        };
+        run(&mut out, &args).expect("writes");
+        assert!(out.is_empty(), "{out}");
+        let written = std::fs::read_to_string(&path).expect("the DBC");
+        assert_eq!(written, dbc_of(Some(std::path::Path::new(rig))).expect("DBC"));
+        let bad = DbcArgs {
+            rig: None,
+            output: Some(dir.join("no/such/dir/x.dbc")),
+        };
+        let e = run(&mut out, &bad).expect_err("refused").to_string();
+        assert!(e.contains("--out") && e.contains("x.dbc"), "{e}");
+        std::fs::remove_dir_all(dir).ok();
     }
 
     #[test]
