@@ -13,7 +13,7 @@
 //! Nothing here allocates: the codec works on fixed arrays.
 
 use rotorhil_protocol::can::{
-    self, decode_command_part, encode_command, encode_sensors, CommandAssembler, Counts, Layout,
+    decode_command_part, encode_command, encode_sensors, CommandAssembler, Counts, Layout,
     SensorDecoder,
 };
 use rotorhil_protocol::v2::{self, MAX_AXES};
@@ -213,7 +213,7 @@ mod tests {
         for (n, m) in [(4, 2), (6, 4), (16, 8)] {
             let (looped, direct, errors) = run("loopback,classic", n, m, 50);
             assert_eq!(errors, 0);
-            let q = can::CURRENT_A_PER_BIT;
+            let q = rotorhil_protocol::can::CURRENT_A_PER_BIT;
             for (a, b) in looped.iter().zip(&direct) {
                 assert!((a - b).abs() <= q / 2.0 + 1e-12, "{n}/{m}: {a} vs {b}");
                 assert!(((a / q) - (a / q).round()).abs() < 1e-6, "{a} is on the 0.1 mA grid");
