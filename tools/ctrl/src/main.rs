@@ -1,7 +1,7 @@
 //! `rotorhil-ctrl`: a controller process. Runs the reference AMB controller (the `no_std`
 //! firmware core of `plugins/controller`, built for the host) against a running `rotorhild`:
 //! the manifest first, then every sensor frame in, one command out, tagged with the step it
-//! answers. One axis controller per axis of the manifest (`rotorhil_controller::AxesController`):
+//! answers. One axis controller per axis of the manifest (`rotorhil_client::AxesController`):
 //! no rig layout is assumed.
 
 use std::process::ExitCode;
@@ -89,7 +89,7 @@ fn main() -> ExitCode {
 enum Client {
     Iceoryx2(ControllerClient),
     /// CAN, with the rig's manifest (CAN has no manifest service).
-    Can(rotorhil_socketcan::ControllerCan, Manifest),
+    Can(rotorhil_client::can::ControllerCan, Manifest),
 }
 
 impl Client {
@@ -111,13 +111,13 @@ impl Client {
         else {
             bail!("--transport {transport}: expected iceoryx2 or can:IFACE[,classic|,packed[=N]][,divider=N]");
         };
-        let spec = rotorhil_socketcan::CanSpec::parse(spec)
+        let spec = rotorhil_client::can::CanSpec::parse(spec)
             .with_context(|| format!("--transport {transport}"))?;
         let (iface, layout) = (spec.iface.as_str(), spec.layout);
         // CAN has no manifest service: the rig file's manifest, which the daemon's
         // HELLO_MANIFEST must announce (checked at the handshake).
         let manifest = rotorhil_plant::manifest::manifest(rig);
-        let mut can = rotorhil_socketcan::ControllerCan::open(iface, layout, &manifest)
+        let mut can = rotorhil_client::can::ControllerCan::open(iface, layout, &manifest)
             .context("opening the CAN interface")?;
         can.set_wait_mode(wait);
         Ok(Client::Can(can, manifest))
