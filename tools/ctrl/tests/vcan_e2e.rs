@@ -451,7 +451,7 @@ fn a_stall_longer_than_the_wait_timeout_costs_one_late_step_not_the_run() {
                 .next_frame(std::time::Duration::from_secs(300))
                 .expect("no refusal")
                 .expect("a frame");
-            if f.status & rotorhil_iceoryx2::STATUS_FINAL != 0 {
+            if f.status & rotorhil_client::STATUS_FINAL != 0 {
                 return answered;
             }
             if last.is_some_and(|l| f.step <= l) {
