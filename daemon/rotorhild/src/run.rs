@@ -454,7 +454,9 @@ fn can_loopback(
     );
     Ok((
         Source::CanLoopback(c),
-        format!("internal:{name} behind the CAN codec ({layout:?}, {frames} frame(s) a step, no bus)"),
+        format!(
+            "internal:{name} behind the CAN codec ({layout:?}, {frames} frame(s) a step, no bus)"
+        ),
     ))
 }
 

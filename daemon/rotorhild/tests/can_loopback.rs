@@ -7,10 +7,8 @@ use std::path::PathBuf;
 use std::process::Command;
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!(
-        "rotorhild-loopback-{}-{name}",
-        std::process::id()
-    ));
+    let dir =
+        std::env::temp_dir().join(format!("rotorhild-loopback-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     dir
 }
@@ -25,7 +23,9 @@ fn run(rig: &str, controller: &str, extra: &[&str], name: &str) -> serde_json::V
     let dir = scratch(name);
     let summary = dir.join("s.json");
     let out = Command::new(env!("CARGO_BIN_EXE_rotorhild"))
-        .args(["--mode", "lockstep", "--steps", "2000", "--quiet", "--config"])
+        .args([
+            "--mode", "lockstep", "--steps", "2000", "--quiet", "--config",
+        ])
         .arg(config(rig))
         .args(["--controller", &format!("internal:{controller}")])
         .args(extra)
@@ -40,8 +40,8 @@ fn run(rig: &str, controller: &str, extra: &[&str], name: &str) -> serde_json::V
         "{extra:?}: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let v = serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary"))
-        .expect("JSON");
+    let v =
+        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary")).expect("JSON");
     std::fs::remove_dir_all(dir).ok();
     v
 }
@@ -50,12 +50,7 @@ fn run(rig: &str, controller: &str, extra: &[&str], name: &str) -> serde_json::V
 fn over_the_fd_codec_the_run_is_the_internal_one_and_classic_differs_reproducibly() {
     for (rig, controller) in [("rk4-amb.toml", "B"), ("rk4-two-amb.toml", "B2")] {
         let internal = run(rig, controller, &[], "internal");
-        let fd = run(
-            rig,
-            controller,
-            &["--transport", "can-loopback"],
-            "fd",
-        );
+        let fd = run(rig, controller, &["--transport", "can-loopback"], "fd");
         assert_eq!(
             fd["sensor_digest"], internal["sensor_digest"],
             "{rig}: CAN FD carries f64s"
@@ -73,7 +68,10 @@ fn over_the_fd_codec_the_run_is_the_internal_one_and_classic_differs_reproducibl
             a["sensor_digest"], internal["sensor_digest"],
             "{rig}: classic currents are quantised"
         );
-        assert_eq!(a["sensor_digest"], b["sensor_digest"], "{rig}: reproducible");
+        assert_eq!(
+            a["sensor_digest"], b["sensor_digest"],
+            "{rig}: reproducible"
+        );
         assert_eq!(a["late_commands"], 0, "{rig}: every step answered");
         assert_eq!(a["touchdown_contacts"], 0, "{rig}: still levitates");
     }

@@ -156,8 +156,8 @@ mod tests {
 
     fn controller(m: &v2::Manifest) -> InternalController {
         let spec = rotorhil_plant::controller_spec::ControllerSpec::resolve("B").expect("B");
-        let axes = rotorhil_rt::controller_bridge::reference_axes(&spec, m, 50e-6, 2.5)
-            .expect("axes");
+        let axes =
+            rotorhil_rt::controller_bridge::reference_axes(&spec, m, 50e-6, 2.5).expect("axes");
         InternalController::per_axis(axes, m).expect("controller")
     }
 
@@ -202,7 +202,10 @@ mod tests {
             let (looped, direct, errors) = run("loopback", n, m, 50);
             assert_eq!(errors, 0);
             assert!(
-                looped.iter().zip(&direct).all(|(a, b)| a.to_bits() == b.to_bits()),
+                looped
+                    .iter()
+                    .zip(&direct)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
                 "{n}/{m}"
             );
         }
@@ -216,7 +219,10 @@ mod tests {
             let q = rotorhil_protocol::can::CURRENT_A_PER_BIT;
             for (a, b) in looped.iter().zip(&direct) {
                 assert!((a - b).abs() <= q / 2.0 + 1e-12, "{n}/{m}: {a} vs {b}");
-                assert!(((a / q) - (a / q).round()).abs() < 1e-6, "{a} is on the 0.1 mA grid");
+                assert!(
+                    ((a / q) - (a / q).round()).abs() < 1e-6,
+                    "{a} is on the 0.1 mA grid"
+                );
             }
             assert!(looped.iter().zip(&direct).any(|(a, b)| a != b), "quantised");
         }

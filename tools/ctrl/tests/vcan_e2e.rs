@@ -119,9 +119,11 @@ fn internal_digest(rig: &std::path::Path, controller: &str, layout: &str) -> Str
     }
     let dir = scratch("internal");
     let mut c = Command::new(daemon_bin());
-    c.args(["--mode", "lockstep", "--steps", STEPS, "--quiet", "--config"])
-        .arg(rig)
-        .args(["--controller", &format!("internal:{controller}")]);
+    c.args([
+        "--mode", "lockstep", "--steps", STEPS, "--quiet", "--config",
+    ])
+    .arg(rig)
+    .args(["--controller", &format!("internal:{controller}")]);
     if !layout.is_empty() {
         c.args(["--transport", layout]);
     }

@@ -16,7 +16,12 @@ pub struct DbcArgs {
     #[arg(long, visible_alias = "config", value_name = "FILE")]
     pub rig: Option<PathBuf>,
     /// Write the DBC here instead of to standard output.
-    #[arg(short = 'o', long = "out", visible_alias = "output", value_name = "FILE")]
+    #[arg(
+        short = 'o',
+        long = "out",
+        visible_alias = "output",
+        value_name = "FILE"
+    )]
     pub output: Option<PathBuf>,
 }
 
@@ -187,7 +192,10 @@ for arg in sys.argv[2:]:
         run(&mut out, &args).expect("writes");
         assert!(out.is_empty(), "{out}");
         let written = std::fs::read_to_string(&path).expect("the DBC");
-        assert_eq!(written, dbc_of(Some(std::path::Path::new(rig))).expect("DBC"));
+        assert_eq!(
+            written,
+            dbc_of(Some(std::path::Path::new(rig))).expect("DBC")
+        );
         let bad = DbcArgs {
             rig: None,
             output: Some(dir.join("no/such/dir/x.dbc")),
