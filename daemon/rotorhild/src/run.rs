@@ -122,7 +122,11 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
             let spec = ControllerSpec::resolve(name).context("loading the controller")?;
             let c = internal_controller(&spec, &manifest, plant.step_s, max_current)
                 .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
-            (Source::Internal(c), format!("internal:{}", spec.name))
+            if args.transport.starts_with(CAN_LOOPBACK) {
+                can_loopback(args, c, &manifest, &spec.name)?
+            } else {
+                (Source::Internal(c), format!("internal:{}", spec.name))
+            }
         }
         ControllerChoice::External if args.transport.starts_with("socketcan:") => {
             can_source(args, &args.transport["socketcan:".len()..], &rig)?
@@ -165,8 +169,10 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         if let Some(sig) = signals.name() {
             bail!("stopped by {sig} while waiting for the controller to connect (no run)");
         }
-        let hint = if args.transport.starts_with("socketcan:") {
-            "start rotorhil-ctrl --transport can:IFACE on the same interface; it answers the daemon's HELLO".to_owned()
+        let hint = if let Some(v) = source.foreign_version() {
+            format!("a controller of protocol version {v} answered; this daemon speaks CAN protocol version {}: update the controller", rotorhil_socketcan::codec::PROTOCOL_VERSION)
+        } else if args.transport.starts_with("socketcan:") {
+            "start rotorhil-ctrl --transport can:IFACE with the same rig file on the same interface; it answers the daemon's HELLO".to_owned()
         } else {
             format!(
                 "start rotorhil-ctrl with --iceoryx2-prefix {}",
@@ -405,8 +411,10 @@ fn can_source(args: &Args, spec: &str, rig: &Rig) -> anyhow::Result<(Source, Str
     };
     let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
     let wait = duration_s(args.wait_timeout_s);
-    let (mut t, description) = rotorhil_socketcan::DaemonCan::from_spec(spec, step_s, rates, wait)
-        .with_context(|| format!("--transport {}", args.transport))?;
+    let manifest = rotorhil_plant::manifest::manifest(rig);
+    let (mut t, description) =
+        rotorhil_socketcan::DaemonCan::from_spec(spec, &manifest, step_s, rates, wait)
+            .with_context(|| format!("--transport {}", args.transport))?;
     eprintln!("rotorhild: {description}");
     for w in t.warnings() {
         eprintln!("rotorhild: warning: {w}");
@@ -414,6 +422,41 @@ fn can_source(args: &Args, spec: &str, rig: &Rig) -> anyhow::Result<(Source, Str
     t.set_reconnect_timeout(duration_s(args.connect_timeout_s));
     t.set_wait_mode(args.wait_mode());
     Ok((Source::Can(t), description))
+}
+
+/// `--transport can-loopback[,classic]` with an internal controller: the controller behind the
+/// CAN codec of that layout, no bus (`rotorhil_socketcan::loopback`): the run an external
+/// controller gives over a perfect CAN bus, which the vcan tests compare a classic run with.
+const CAN_LOOPBACK: &str = "can-loopback";
+
+/// The internal controller `c` behind the CAN codec of `--transport can-loopback[,…]` (parsed
+/// by `rotorhil_socketcan::CanSpec`, the interface part being `can-loopback`).
+fn can_loopback(
+    args: &Args,
+    c: InternalController,
+    manifest: &rotorhil_protocol::v2::Manifest,
+    name: &str,
+) -> anyhow::Result<(Source, String)> {
+    let spec = rotorhil_socketcan::CanSpec::parse(&args.transport)
+        .with_context(|| format!("--transport {}", args.transport))?;
+    ensure!(
+        spec.iface == CAN_LOOPBACK,
+        "--transport {}: expected {CAN_LOOPBACK}[,classic]",
+        args.transport
+    );
+    let layout = spec.layout;
+    let c = rotorhil_socketcan::CodecLoopback::new(c, &spec, manifest)
+        .with_context(|| format!("--transport {}", args.transport))?;
+    let frames = rotorhil_socketcan::loopback::frames_per_step(
+        layout,
+        rotorhil_socketcan::codec::Counts::of(manifest),
+    );
+    Ok((
+        Source::CanLoopback(c),
+        format!(
+            "internal:{name} behind the CAN codec ({layout:?}, {frames} frame(s) a step, no bus)"
+        ),
+    ))
 }
 
 /// `--sine-sweep AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS` as scheduled injection events.

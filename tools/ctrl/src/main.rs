@@ -1,7 +1,7 @@
 //! `rotorhil-ctrl`: a controller process. Runs the reference AMB controller (the `no_std`
 //! firmware core of `plugins/controller`, built for the host) against a running `rotorhild`:
 //! the manifest first, then every sensor frame in, one command out, tagged with the step it
-//! answers. One axis controller per axis of the manifest (`rotorhil_controller::AxesController`):
+//! answers. One axis controller per axis of the manifest (`rotorhil_client::AxesController`):
 //! no rig layout is assumed.
 
 use std::process::ExitCode;
@@ -89,7 +89,7 @@ fn main() -> ExitCode {
 enum Client {
     Iceoryx2(ControllerClient),
     /// CAN, with the rig's manifest (CAN has no manifest service).
-    Can(rotorhil_socketcan::ControllerCan, Manifest),
+    Can(rotorhil_client::can::ControllerCan, Manifest),
 }
 
 impl Client {
@@ -111,13 +111,16 @@ impl Client {
         else {
             bail!("--transport {transport}: expected iceoryx2 or can:IFACE[,classic|,packed[=N]][,divider=N]");
         };
-        let spec = rotorhil_socketcan::CanSpec::parse(spec)
+        let spec = rotorhil_client::can::CanSpec::parse(spec)
             .with_context(|| format!("--transport {transport}"))?;
         let (iface, layout) = (spec.iface.as_str(), spec.layout);
-        let mut can = rotorhil_socketcan::ControllerCan::open(iface, layout)
+        // CAN has no manifest service: the rig file's manifest, which the daemon's
+        // HELLO_MANIFEST must announce (checked at the handshake).
+        let manifest = rotorhil_plant::manifest::manifest(rig);
+        let mut can = rotorhil_client::can::ControllerCan::open(iface, layout, &manifest)
             .context("opening the CAN interface")?;
         can.set_wait_mode(wait);
-        Ok(Client::Can(can, rotorhil_plant::manifest::manifest(rig)))
+        Ok(Client::Can(can, manifest))
     }
 
     /// The run's manifest (over iceoryx2 the daemon's, waited for up to `timeout`).
@@ -139,9 +142,8 @@ impl Client {
     fn next_frame(&mut self, timeout: Duration) -> anyhow::Result<Option<SensorFrame>> {
         match self {
             Client::Iceoryx2(c) => Ok(c.next_frame(timeout)?),
-            Client::Can(c, m) => {
-                let lsb = m.sensors().first().map_or(0.0, |s| s.metres_per_code);
-                let f = c.next_frame(timeout, lsb);
+            Client::Can(c, _) => {
+                let f = c.next_frame(timeout)?;
                 if f.is_none() {
                     if let Some(h) = c.layout_mismatch {
                         bail!(
@@ -151,7 +153,7 @@ impl Client {
                         );
                     }
                 }
-                Ok(f.map(|f| rotorhil_socketcan::frame_v2_of_v1(&f, m)))
+                Ok(f)
             }
         }
     }
@@ -159,13 +161,7 @@ impl Client {
     fn send(&mut self, step: u64, currents_a: &[f64]) -> anyhow::Result<()> {
         match self {
             Client::Iceoryx2(c) => Ok(c.send(step, currents_a)?),
-            Client::Can(c, _) => {
-                let (x, y) = (currents_a[0], currents_a.get(1).copied().unwrap_or(0.0));
-                if !c.send(step, x, y) {
-                    bail!("the CAN write of the answer to step {step} failed");
-                }
-                Ok(())
-            }
+            Client::Can(c, _) => Ok(c.send(step, currents_a)?),
         }
     }
 
@@ -177,10 +173,9 @@ impl Client {
             let s = c.packed_samples();
             if let Some((_, earlier)) = s.split_last() {
                 out.extend(earlier.iter().map(|p| {
-                    let codes = [p.amb_x_code, p.amb_y_code, p.disk_x_code, p.disk_y_code];
                     m.sensors()
                         .iter()
-                        .zip(codes)
+                        .zip(p.codes)
                         .map(|(ch, code)| f64::from(code) * ch.metres_per_code)
                         .collect()
                 }));
