@@ -17,7 +17,7 @@ use rotorhil_rt::controller_bridge::internal_controller;
 use rotorhil_rt::histogram_log;
 use rotorhil_rt::histograms::{Histograms, Metric};
 use rotorhil_rt::link_faults::FaultCounters;
-use rotorhil_rt::lockstep::{LockstepOptions, Stepper, MAX_INPUT_DELAY_STEPS};
+use rotorhil_rt::lockstep::{InternalController, LockstepOptions, Stepper, MAX_INPUT_DELAY_STEPS};
 use rotorhil_rt::timeline::Timeline;
 
 use crate::source::Source;

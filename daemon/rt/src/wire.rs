@@ -1,40 +1,12 @@
 //! The loop's one frame is the protocol-2 [`v2::SensorFrame`] the plant fills itself
-//! (`Plant::sense_into`, in the rig's manifest order). Here: the version-1 frame the CAN
-//! transport still sends ([`sensor_frame_v1`]), the plant's command from per-axis currents
-//! ([`plant_command`], [`command_v2`]), and the bit-exact frame comparison of replay
-//! ([`same_bits`]).
+//! (`Plant::sense_into`, in the rig's manifest order); every transport speaks protocol 2.
+//! Here: the plant's command from per-axis currents ([`plant_command`], [`command_v2`]), and
+//! the bit-exact frame comparison of replay ([`same_bits`]).
 
 use rotorhil_plant::plant::Command;
+use rotorhil_protocol::v2;
 #[cfg(test)]
 use rotorhil_protocol::STATUS_AMB_ENABLED;
-use rotorhil_protocol::{v2, SensorFrame, PROTOCOL_VERSION};
-
-/// The version-1 frame of a v2 frame (the transports speak version 1 on the wire until they
-/// move to version 2): channels 0–3 are `amb_x, amb_y, disk_x, disk_y` and axes 0–1 are x and
-/// y, the RK-4 manifest order; `status`, `run_id` and the publish time are copied, and a
-/// transport adds its own bits.
-pub fn sensor_frame_v1(f: &v2::SensorFrame) -> SensorFrame {
-    SensorFrame {
-        version: PROTOCOL_VERSION,
-        status: f.status,
-        run_id: f.run_id,
-        step: f.step,
-        sim_time_ns: f.sim_time_ns,
-        publish_monotonic_ns: f.publish_monotonic_ns,
-        amb_x_m: f.sensor_m[0],
-        amb_y_m: f.sensor_m[1],
-        disk_x_m: f.sensor_m[2],
-        disk_y_m: f.sensor_m[3],
-        amb_x_code: f.sensor_code[0],
-        amb_y_code: f.sensor_code[1],
-        disk_x_code: f.sensor_code[2],
-        disk_y_code: f.sensor_code[3],
-        coil_current_x_a: f.coil_current_a[0],
-        coil_current_y_a: f.coil_current_a[1],
-        speed_rad_per_s: f.speed_rad_per_s,
-        rotor_angle_rad: f.rotor_angle_rad,
-    }
-}
 
 /// The plant's command from per-axis control currents in manifest axis order (A): the order
 /// the plant's frame reports the coil currents in; missing axes are 0.
