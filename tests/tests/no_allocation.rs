@@ -88,6 +88,8 @@ fn the_step_loop_does_not_allocate_over_100_000_steps() {
         manifest: rotorhil_rt::manifest_json::ManifestJson::of(
             &rotorhil_plant::manifest::manifest(&rotorhil_plant::rig::Rig::builtin().expect("rig")),
         ),
+        message_encoding: rotorhil_record::Encoding::Protobuf,
+        state_every_steps: 1,
     };
     let (mut port, recorder) = rotorhil_record::start(&file, &info).expect("recording");
     port.set_blocking(true);

@@ -209,10 +209,21 @@ pub struct Args {
     /// No live status line.
     #[arg(long)]
     pub quiet: bool,
-    /// Record every step's sensor frame, command and plant state to this MCAP file (written off
-    /// the real-time thread; any step it could not keep is counted and reported).
+    /// Record every step's sensor frame and command, and the plant state (see
+    /// `--record-state-every-steps`), to this MCAP file (written off the real-time thread; any
+    /// step it could not keep is counted and reported).
     #[arg(long, value_name = "FILE", conflicts_with = "replay")]
     pub record: Option<PathBuf>,
+    /// The recording's message encoding: `protobuf` (schema'd binary that Foxglove and the MCAP
+    /// readers decode from the file; about a sixth of JSON's bytes) or `json`.
+    #[arg(long, default_value = "protobuf", value_name = "ENCODING")]
+    pub record_encoding: rotorhil_record::Encoding,
+    /// Record the plant state at every N-th step (1: every step, which `rotorhil export
+    /// --state` and the bench's true displacements read; the frames and commands are always
+    /// recorded at every step).
+    #[arg(long, default_value_t = 2000, value_name = "N",
+          value_parser = clap::value_parser!(u64).range(1..=1_000_000_000))]
+    pub record_state_every_steps: u64,
     /// Stepped-sine injection like the rig's analyser, AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS
     /// (e.g. x:0.1:10:800:30): log-spaced frequencies from step 0, `--sweep-dwell-s` each, on
     /// top of the controller's command. Record it and read it with `rotorhil sweep --recording`.

@@ -222,6 +222,8 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
                 mode: format!("{:?}", args.mode).to_lowercase(),
                 state_count: plant.state_count(),
                 manifest: rotorhil_rt::manifest_json::ManifestJson::of(&manifest),
+                message_encoding: args.record_encoding,
+                state_every_steps: args.record_state_every_steps,
             };
             Some(crate::outputs::start_recording(
                 path,

@@ -14,6 +14,7 @@
 //! [`RecordingReader`] reads a file back for replay and export step by step (memory bounded by
 //! one chunk), with a clear error for a truncated or corrupt one; [`read`] collects it whole.
 
+mod encoding;
 mod messages;
 mod reader;
 mod record_check;
@@ -21,7 +22,7 @@ mod state_read;
 mod summary_read;
 mod writer;
 
-pub use messages::{CommandMsg, RunInfo, StateMsg, Summary, FORMAT};
+pub use messages::{CommandMsg, Encoding, RunInfo, StateMsg, Summary, FORMAT, FORMAT_2};
 pub use reader::{read, Recording, RecordingReader, Step};
 pub use summary_read::{MAX_STATE_COUNT, RECORD_LENGTH_LIMIT};
 pub use writer::{start, RecordPort, Recorder, RecordingOutcome};

@@ -145,10 +145,60 @@ pub struct RunInfo {
     pub state_count: usize,
     /// What the frames' channels are; every frame's `manifest_id` is its id.
     pub manifest: ManifestJson,
+    /// How the messages are encoded (format 2 had JSON only).
+    #[serde(default = "Encoding::json")]
+    pub message_encoding: Encoding,
+    /// The plant state is written at every step that is a multiple of this (1: every step;
+    /// format 2 wrote every step).
+    #[serde(default = "one")]
+    pub state_every_steps: u64,
 }
 
-/// The format tag of [`RunInfo::format`] (2: protocol-2 frames and the run's manifest).
-pub const FORMAT: &str = "rotorhil-recording/2";
+fn one() -> u64 {
+    1
+}
+
+/// How a recording's messages are encoded: protobuf (`rotorhil-schema`, the default: about a
+/// sixth of the bytes) or JSON (readable with any text tool). Both are exact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Encoding {
+    #[default]
+    Protobuf,
+    Json,
+}
+
+impl Encoding {
+    fn json() -> Self {
+        Encoding::Json
+    }
+
+    /// The MCAP message encoding (and, for protobuf, schema encoding) name.
+    pub fn mcap_name(self) -> &'static str {
+        match self {
+            Encoding::Protobuf => "protobuf",
+            Encoding::Json => "json",
+        }
+    }
+}
+
+impl std::str::FromStr for Encoding {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "protobuf" => Ok(Encoding::Protobuf),
+            "json" => Ok(Encoding::Json),
+            _ => Err(format!("{s:?}: expected protobuf or json")),
+        }
+    }
+}
+
+/// The format tag of [`RunInfo::format`] (3: the message encoding and the state interval; 2:
+/// protocol-2 frames and the run's manifest, JSON, state every step — still read).
+pub const FORMAT: &str = "rotorhil-recording/3";
+/// The older format this version still reads.
+pub const FORMAT_2: &str = "rotorhil-recording/2";
 
 /// What a run did, written at its end (metadata `rotorhil.summary`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

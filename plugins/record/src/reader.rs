@@ -17,8 +17,8 @@ use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
 use rotorhil_protocol::v2::{Manifest, SensorFrame};
 
-use crate::messages::{read_frame, CommandMsg, RunInfo, StateMsg, Summary};
-use crate::state_read::BoundedState;
+use crate::encoding::{decode_command, decode_frame, decode_state};
+use crate::messages::{CommandMsg, Encoding, RunInfo, StateMsg, Summary};
 use crate::summary_read::{read_some, RECORD_LENGTH_LIMIT};
 use crate::RecordError;
 
@@ -32,7 +32,8 @@ pub struct Recording {
     pub manifest: Manifest,
     pub sensors: Vec<SensorFrame>,
     pub commands: Vec<CommandMsg>,
-    /// Empty unless asked for.
+    /// Empty unless asked for; one per step that carries one (every
+    /// [`RunInfo::state_every_steps`]-th).
     pub states: Vec<StateMsg>,
 }
 
@@ -110,8 +111,10 @@ impl StepOrder {
 
 /// Pairs each step's messages (written sensor, command, state) into [`Step`]s.
 struct Assembler {
-    topics: BTreeMap<u16, Topic>,
+    topics: BTreeMap<u16, (Topic, Encoding)>,
     with_state: bool,
+    /// Steps that are multiples of this carry a state message.
+    state_every: u64,
     steps_lost: u64,
     sensors: StepOrder,
     commands: StepOrder,
@@ -120,10 +123,6 @@ struct Assembler {
     state_count: usize,
     /// The run manifest's id, which every frame must carry.
     manifest_id: u32,
-}
-
-fn json<'a, T: serde::Deserialize<'a>>(what: &str, data: &'a [u8]) -> Result<T, String> {
-    serde_json::from_slice(data).map_err(|e| format!("a {what} message is not valid: {e}"))
 }
 
 impl Assembler {
@@ -145,20 +144,35 @@ impl Assembler {
                     "/rotorhil/state" => Topic::State,
                     _ => Topic::Other,
                 };
-                self.topics.insert(c.id, topic);
+                let encoding = match (topic, c.message_encoding.parse::<Encoding>()) {
+                    (_, Ok(e)) => e,
+                    // Another topic's messages are skipped, whatever their encoding.
+                    (Topic::Other, Err(_)) => Encoding::Json,
+                    (_, Err(e)) => {
+                        return Err(format!(
+                            "channel {} ({}) has message encoding {e}",
+                            c.id, c.topic
+                        ))
+                    }
+                };
+                self.topics.insert(c.id, (topic, encoding));
                 Ok(None)
             }
             Record::Message { header, data } => match self.topics.get(&header.channel_id) {
-                Some(Topic::Sensors) => self.on_sensor(
-                    read_frame(&data).map_err(|e| format!("a sensor message is not valid: {e}"))?,
-                ),
-                Some(Topic::Command) => self.on_command(json("command", &data)?),
-                Some(Topic::State) if self.with_state => {
-                    let state: BoundedState = json("state", &data)?;
-                    self.on_state(StateMsg {
-                        step: state.step,
-                        x: state.x.0,
-                    })
+                Some(&(Topic::Sensors, e)) => {
+                    self.on_sensor(decode_frame(e, &data, header.log_time)?)
+                }
+                Some(&(Topic::Command, e)) => {
+                    // The frame of its step came just before it, at the same log time.
+                    let step = self
+                        .sensor
+                        .filter(|s| s.sim_time_ns == header.log_time)
+                        .map(|s| s.step);
+                    self.on_command(decode_command(e, &data, step)?)
+                }
+                Some(&(Topic::State, e)) if self.with_state => {
+                    let state = decode_state(e, &data)?;
+                    self.on_state(state)
                 }
                 Some(_) => Ok(None),
                 None => Err(format!(
@@ -205,7 +219,7 @@ impl Assembler {
                 ))
             }
         }
-        if self.with_state {
+        if self.with_state && m.step.is_multiple_of(self.state_every) {
             self.command = Some(m);
             return Ok(None);
         }
@@ -323,6 +337,7 @@ impl<R: Read + Seek> RecordingReader<R> {
             parts: Assembler {
                 topics: BTreeMap::new(),
                 with_state,
+                state_every: opened.info.state_every_steps,
                 steps_lost: opened.summary.steps_lost,
                 sensors: StepOrder::default(),
                 commands: StepOrder::default(),

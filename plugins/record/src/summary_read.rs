@@ -10,7 +10,7 @@ use std::io::{Read, Seek, SeekFrom};
 
 use mcap::records::{op, Record};
 
-use crate::messages::{RunInfo, Summary, FORMAT};
+use crate::messages::{RunInfo, Summary, FORMAT, FORMAT_2};
 use crate::RecordError;
 
 /// The longest MCAP record (or chunk, compressed or not) this reader accepts. rotorhil's
@@ -134,10 +134,19 @@ pub(crate) fn open<R: Read + Seek>(src: &mut R, path: &str) -> Result<Opened, Re
     let run_json = metadata_json(src, path, run, summary_start)?;
     let info: RunInfo = serde_json::from_str(&run_json)
         .map_err(|e| content(path, format!("the run metadata is not valid: {e}")))?;
-    if info.format != FORMAT {
+    if info.format != FORMAT && info.format != FORMAT_2 {
         return Err(content(
             path,
-            format!("format {:?}; this rotorhil reads {FORMAT:?}", info.format),
+            format!(
+                "format {:?}; this rotorhil reads {FORMAT:?} and {FORMAT_2:?}",
+                info.format
+            ),
+        ));
+    }
+    if info.state_every_steps == 0 {
+        return Err(content(
+            path,
+            "the run metadata's state_every_steps is 0 (at least 1)",
         ));
     }
     let manifest = info

@@ -15,8 +15,22 @@ use rotorhil_protocol::v2::SensorFrame;
 use rotorhil_rt::lockstep::{CurrentAxis, ScheduledEvent, Stepper};
 use rotorhil_rt::realtime::StepObserver;
 
-use crate::messages::{schemas, write_frame, RunInfo, Summary};
+use crate::encoding::Encoder;
+use crate::messages::{schemas, Encoding, RunInfo, Summary};
 use crate::RecordError;
+
+/// zstd level and chunk size of protobuf recordings (see `start`).
+const PROTOBUF_ZSTD_LEVEL: u32 = 6;
+const PROTOBUF_CHUNK_BYTES: u64 = 4 << 20;
+
+/// The protobuf message of a topic (see `rotorhil-schema`).
+fn protobuf_schema_name(topic: &str) -> &'static str {
+    match topic {
+        "/rotorhil/sensors" => rotorhil_schema::SENSOR_FRAME,
+        "/rotorhil/command" => rotorhil_schema::COMMAND,
+        _ => rotorhil_schema::PLANT_STATE,
+    }
+}
 
 /// Steps per batch (0.1 s at 20 kHz) and batches in the pool (0.8 s of slack for the writer).
 const BATCH_STEPS: usize = 2048;
@@ -132,22 +146,6 @@ impl StepObserver for RecordPort {
     }
 }
 
-/// [`CommandMsg`] without copying the currents out of the batch.
-#[derive(serde::Serialize)]
-struct CommandRef<'a> {
-    step: u64,
-    current_a: &'a [f64],
-    injected_axis: CurrentAxis,
-    injected_a: f64,
-}
-
-/// [`crate::StateMsg`] without copying the state out of the batch.
-#[derive(serde::Serialize)]
-struct StateRef<'a> {
-    step: u64,
-    x: &'a [f64],
-}
-
 struct Thread {
     /// None once a write failed: the file is abandoned (it cannot get its footer).
     writer: Option<Writer<BufWriter<File>>>,
@@ -200,22 +198,43 @@ pub fn start(path: &Path, info: &RunInfo) -> Result<(RecordPort, Recorder), Reco
         what: "creating the recording",
         source,
     })?;
-    let mut writer = WriteOptions::new()
-        // Level 1: on these JSON messages it is both the fastest and (measured) the smallest of
+    let options = match info.message_encoding {
+        // Level 1: on the JSON messages it is both the fastest and (measured) the smallest of
         // levels 1, 3 (the default), 6 and 12.
+        Encoding::Json => WriteOptions::new().compression_level(1),
+        // Measured on a 1 s RK-4 run (README, "Compact recordings"): message indexes (16
+        // bytes per message, uncompressed, which no reader of ours or Foxglove's needs: chunk
+        // indexes locate the chunks) were a quarter of the file; level 6 and 4 MiB chunks take
+        // another 7 % off level 3 and 1 MiB.
+        Encoding::Protobuf => WriteOptions::new()
+            .compression_level(PROTOBUF_ZSTD_LEVEL)
+            .chunk_size(Some(PROTOBUF_CHUNK_BYTES))
+            .emit_message_indexes(false),
+    };
+    let mut writer = options
         .compression(Some(mcap::Compression::Zstd))
-        .compression_level(1)
         .profile("")
         .library(concat!("rotorhil ", env!("CARGO_PKG_VERSION")))
         .create(BufWriter::new(file))
         .map_err(mcap_err(&name, "starting the MCAP file"))?;
     let mut channels = [0u16; 3];
-    for (slot, (topic, schema_name, schema)) in channels.iter_mut().zip(schemas()) {
-        let schema_id = writer
-            .add_schema(schema_name, "jsonschema", schema.to_string().as_bytes())
-            .map_err(mcap_err(&name, "writing a schema"))?;
+    let encoding = info.message_encoding.mcap_name();
+    for (slot, (topic, json_schema_name, json_schema)) in channels.iter_mut().zip(schemas()) {
+        let schema_id = match info.message_encoding {
+            Encoding::Json => writer.add_schema(
+                json_schema_name,
+                "jsonschema",
+                json_schema.to_string().as_bytes(),
+            ),
+            Encoding::Protobuf => writer.add_schema(
+                protobuf_schema_name(topic),
+                "protobuf",
+                rotorhil_schema::FILE_DESCRIPTOR_SET,
+            ),
+        }
+        .map_err(mcap_err(&name, "writing a schema"))?;
         *slot = writer
-            .add_channel(schema_id, topic, "json", &BTreeMap::new())
+            .add_channel(schema_id, topic, encoding, &BTreeMap::new())
             .map_err(mcap_err(&name, "writing a channel"))?;
     }
     let info_json = serde_json::to_string(info).expect("RunInfo serialises");
@@ -231,9 +250,20 @@ pub fn start(path: &Path, info: &RunInfo) -> Result<(RecordPort, Recorder), Reco
         let _ = empty_tx.try_send(Batch::new(info.state_count));
     }
     let thread_name = name.clone();
+    let (info_encoding, state_every) = (info.message_encoding, info.state_every_steps.max(1));
     let handle = std::thread::Builder::new()
         .name("rotorhil-record".to_owned())
-        .spawn(move || write_batches(writer, channels, full_rx, empty_tx, &thread_name))
+        .spawn(move || {
+            let encoder = Encoder::new(info_encoding);
+            write_batches(
+                writer,
+                channels,
+                (encoder, state_every),
+                full_rx,
+                empty_tx,
+                &thread_name,
+            )
+        })
         .map_err(|source| RecordError::Io {
             path: name.clone(),
             what: "starting the writer thread",
@@ -256,6 +286,7 @@ pub fn start(path: &Path, info: &RunInfo) -> Result<(RecordPort, Recorder), Reco
 fn write_batches(
     writer: Writer<BufWriter<File>>,
     [sensors, command, state]: [u16; 3],
+    (mut encoder, state_every): (Encoder, u64),
     full: Receiver<Batch>,
     empty: Sender<Batch>,
     path: &str,
@@ -288,6 +319,7 @@ fn write_batches(
                 w,
                 &batch,
                 [sensors, command, state],
+                (&mut encoder, state_every),
                 &mut sequence,
                 &mut buf,
             ),
@@ -330,11 +362,13 @@ fn chain(e: &dyn std::error::Error) -> String {
     text
 }
 
-/// Writes one batch's messages; returns how many.
+/// Writes one batch's messages; returns how many. The state goes only with the steps that are
+/// multiples of `state_every`.
 fn write_batch(
     writer: &mut Writer<BufWriter<File>>,
     batch: &Batch,
     [sensors, command, state]: [u16; 3],
+    (encoder, state_every): (&mut Encoder, u64),
     sequence: &mut u32,
     buf: &mut Vec<u8>,
 ) -> Result<u64, mcap::McapError> {
@@ -346,28 +380,27 @@ fn write_batch(
     let mut messages = 0;
     for (i, s) in batch.steps.iter().enumerate() {
         let step = s.frame.step;
-        let x = &batch.states[i * n..(i + 1) * n];
+        let with_state = step.is_multiple_of(state_every);
         for channel in [sensors, command, state] {
             buf.clear();
-            let written = if channel == sensors {
-                write_frame(&mut *buf, &s.frame)
+            if channel == sensors {
+                encoder.frame(buf, &s.frame);
             } else if channel == command {
                 let axes = usize::from(s.frame.axis_count).min(s.command.current_a.len());
-                let command = CommandRef {
-                    step,
-                    current_a: &s.command.current_a[..axes],
-                    injected_axis: s.injection.0,
-                    injected_a: s.injection.1,
-                };
-                serde_json::to_writer(&mut *buf, &command)
+                encoder.command(buf, step, &s.command.current_a[..axes], s.injection);
+            } else if with_state {
+                encoder.state(buf, step, &batch.states[i * n..(i + 1) * n]);
             } else {
-                serde_json::to_writer(&mut *buf, &StateRef { step, x })
-            };
-            written.expect("messages serialise to a Vec");
+                continue;
+            }
             writer.write_to_known_channel(
                 &MessageHeader {
                     channel_id: channel,
-                    sequence: *sequence,
+                    sequence: if encoder.numbers_messages() {
+                        *sequence
+                    } else {
+                        0
+                    },
                     log_time: s.frame.sim_time_ns,
                     publish_time: s.frame.sim_time_ns,
                 },

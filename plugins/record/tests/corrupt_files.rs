@@ -65,7 +65,7 @@ fn peak_of<T>(f: impl FnOnce() -> T) -> (T, usize) {
 
 const BOUND_BYTES: usize = 64 << 20;
 
-fn info(state_count: usize) -> RunInfo {
+fn info(state_count: usize, message_encoding: rotorhil_record::Encoding) -> RunInfo {
     RunInfo {
         format: FORMAT.to_owned(),
         rig_source: "test".to_owned(),
@@ -78,6 +78,8 @@ fn info(state_count: usize) -> RunInfo {
         mode: "lockstep".to_owned(),
         state_count,
         manifest: rotorhil_rt::manifest_json::ManifestJson::of(&manifest()),
+        message_encoding,
+        state_every_steps: 1,
     }
 }
 
@@ -90,8 +92,17 @@ fn manifest() -> rotorhil_protocol::v2::Manifest {
 
 /// A recording of `steps` steps with `states` plant states (written by the real writer).
 fn recording(name: &str, steps: u64, states: usize) -> std::path::PathBuf {
+    recording_as(name, steps, states, rotorhil_record::Encoding::Protobuf)
+}
+
+fn recording_as(
+    name: &str,
+    steps: u64,
+    states: usize,
+    encoding: rotorhil_record::Encoding,
+) -> std::path::PathBuf {
     let file = std::env::temp_dir().join(format!("rotorhil-cf-{}-{name}.mcap", std::process::id()));
-    let (mut port, recorder) = start(&file, &info(states)).expect("starts");
+    let (mut port, recorder) = start(&file, &info(states, encoding)).expect("starts");
     port.set_blocking(true);
     let x: Vec<f64> = (0..states).map(|i| i as f64 * 0.37).collect();
     for k in 0..steps {
@@ -320,24 +331,32 @@ fn a_huge_chunk_length_is_an_error_not_an_allocation() {
 
 #[test]
 fn a_long_recording_streams_in_the_memory_of_a_chunk() {
+    use rotorhil_record::Encoding;
     let _m = MEASURING.lock().unwrap_or_else(|e| e.into_inner());
-    let file = recording("long", 200_000, 30);
-    let len = std::fs::metadata(&file).expect("file").len() as usize;
-    let (steps, peak) = peak_of(|| {
-        let mut r = RecordingReader::open(&file, true).expect("opens");
-        let mut steps = 0u64;
-        while let Some(s) = r.next_step().expect("reads") {
-            assert_eq!(s.sensor.step, steps);
-            assert_eq!(s.state.expect("state").x.len(), 30);
-            steps += 1;
-        }
-        steps
-    });
-    assert_eq!(steps, 200_000);
-    // Chunks are 1 MiB: the decompressed chunk, its compressed bytes and the file buffer.
-    assert!(
-        peak < 6 << 20 && len > 4 * peak,
-        "{peak} bytes at the peak for a {len}-byte recording"
-    );
-    std::fs::remove_file(file).ok();
+    // JSON files have 1 MiB chunks, protobuf files 4 MiB ones (plugins/record/src/writer.rs):
+    // the decompressed chunk, its compressed bytes and the file buffer are the bound, and the
+    // file is made several times larger than it.
+    for (encoding, steps, bound, times) in [
+        (Encoding::Json, 200_000u64, 6usize << 20, 4usize),
+        (Encoding::Protobuf, 1_000_000, 14 << 20, 2),
+    ] {
+        let file = recording_as(&format!("long-{encoding:?}"), steps, 30, encoding);
+        let len = std::fs::metadata(&file).expect("file").len() as usize;
+        let (read, peak) = peak_of(|| {
+            let mut r = RecordingReader::open(&file, true).expect("opens");
+            let mut read = 0u64;
+            while let Some(s) = r.next_step().expect("reads") {
+                assert_eq!(s.sensor.step, read);
+                assert_eq!(s.state.expect("state").x.len(), 30);
+                read += 1;
+            }
+            read
+        });
+        assert_eq!(read, steps);
+        assert!(
+            peak < bound && len > times * peak,
+            "{encoding:?}: {peak} bytes at the peak for a {len}-byte recording"
+        );
+        std::fs::remove_file(file).ok();
+    }
 }

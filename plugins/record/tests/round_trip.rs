@@ -3,10 +3,14 @@
 
 use rotorhil_plant::plant::Command;
 use rotorhil_protocol::v2::{Manifest, SensorFrame};
-use rotorhil_record::{read, start, RecordError, RunInfo, FORMAT};
+use rotorhil_record::{read, start, Encoding, RecordError, RunInfo, FORMAT};
 use rotorhil_rt::lockstep::CurrentAxis;
 
 fn info() -> RunInfo {
+    info_of(Encoding::Protobuf, 1)
+}
+
+fn info_of(message_encoding: Encoding, state_every_steps: u64) -> RunInfo {
     RunInfo {
         format: FORMAT.to_owned(),
         rig_source: "test".to_owned(),
@@ -19,6 +23,8 @@ fn info() -> RunInfo {
         mode: "lockstep".to_owned(),
         state_count: 2,
         manifest: rotorhil_rt::manifest_json::ManifestJson::of(&manifest()),
+        message_encoding,
+        state_every_steps,
     }
 }
 
@@ -48,8 +54,17 @@ fn readings(k: u64) -> SensorFrame {
 }
 
 fn write(name: &str, steps: impl Iterator<Item = u64>, counted_lost: u64) -> std::path::PathBuf {
+    write_as(name, steps, counted_lost, &info())
+}
+
+fn write_as(
+    name: &str,
+    steps: impl Iterator<Item = u64>,
+    counted_lost: u64,
+    info: &RunInfo,
+) -> std::path::PathBuf {
     let file = std::env::temp_dir().join(format!("rotorhil-rt-{}-{name}.mcap", std::process::id()));
-    let (mut port, recorder) = start(&file, &info()).expect("starts");
+    let (mut port, recorder) = start(&file, info).expect("starts");
     for k in steps {
         let c = Command::xy(1.0 / (k as f64 + 3.0), 0.1);
         port.push(
@@ -64,40 +79,94 @@ fn write(name: &str, steps: impl Iterator<Item = u64>, counted_lost: u64) -> std
     file
 }
 
+/// Every value comes back with its bits, in both encodings (JSON has no infinity: it writes
+/// `null`, read back as NaN; protobuf keeps it).
 #[test]
 fn values_come_back_bit_for_bit() {
-    let file = write("exact", 0..5000, 0);
-    let rec = read(&file, true).expect("reads");
-    assert_eq!(
-        (rec.sensors.len(), rec.commands.len(), rec.states.len()),
-        (5000, 5000, 5000)
-    );
-    for k in [0usize, 1, 2047, 2048, 4999] {
-        let want = readings(k as u64);
+    for encoding in [Encoding::Protobuf, Encoding::Json] {
+        let file = write_as(
+            &format!("exact-{encoding:?}"),
+            0..5000,
+            0,
+            &info_of(encoding, 1),
+        );
+        let rec = read(&file, true).expect("reads");
+        assert_eq!(rec.info.message_encoding, encoding);
+        assert_eq!(
+            (rec.sensors.len(), rec.commands.len(), rec.states.len()),
+            (5000, 5000, 5000)
+        );
+        for k in [0usize, 1, 2047, 2048, 4999] {
+            let want = readings(k as u64);
+            assert!(
+                rotorhil_rt::wire::same_bits(&rec.sensors[k], &want),
+                "step {k} ({encoding:?})"
+            );
+            assert_eq!(
+                rec.commands[k].current_a[0].to_bits(),
+                (1.0 / (k as f64 + 3.0)).to_bits()
+            );
+            assert_eq!(rec.states[k].x[0].to_bits(), (k as f64 * 0.1).to_bits());
+            match encoding {
+                Encoding::Json => assert!(
+                    rec.states[k].x[1].is_nan(),
+                    "an infinity is written as null, read as NaN"
+                ),
+                Encoding::Protobuf => assert_eq!(rec.states[k].x[1], f64::INFINITY),
+            }
+        }
         assert!(
-            rotorhil_rt::wire::same_bits(&rec.sensors[k], &want),
-            "step {k}"
+            rec.sensors[3].coil_current_a[1].is_sign_negative(),
+            "-0.0 stays -0.0"
         );
         assert_eq!(
-            rec.commands[k].current_a[0].to_bits(),
-            (1.0 / (k as f64 + 3.0)).to_bits()
+            rec.manifest,
+            manifest(),
+            "the recording carries the run's manifest"
         );
-        assert_eq!(rec.states[k].x[0].to_bits(), (k as f64 * 0.1).to_bits());
-        assert!(
-            rec.states[k].x[1].is_nan(),
-            "an infinity is written as null, read as NaN"
-        );
+        assert_eq!(rec.sensors[3].currents_a().len(), 2);
+        std::fs::remove_file(file).ok();
     }
-    assert!(
-        rec.sensors[3].coil_current_a[1].is_sign_negative(),
-        "-0.0 stays -0.0"
-    );
+}
+
+/// With a state interval, the state comes with every N-th step only, and every frame and
+/// command is still there.
+#[test]
+fn the_state_is_written_at_every_nth_step() {
+    for encoding in [Encoding::Protobuf, Encoding::Json] {
+        let file = write_as(
+            &format!("every-{encoding:?}"),
+            0..5000,
+            0,
+            &info_of(encoding, 1000),
+        );
+        let rec = read(&file, true).expect("reads");
+        assert_eq!((rec.sensors.len(), rec.commands.len()), (5000, 5000));
+        let steps: Vec<u64> = rec.states.iter().map(|s| s.step).collect();
+        assert_eq!(steps, [0, 1000, 2000, 3000, 4000], "{encoding:?}");
+        assert_eq!(rec.states[2].x[0].to_bits(), (2000.0f64 * 0.1).to_bits());
+        let without = read(&file, false).expect("reads without the state");
+        assert_eq!(without.sensors, rec.sensors);
+        std::fs::remove_file(file).ok();
+    }
+}
+
+/// A file of format 2 (JSON, no encoding or interval in its metadata) still reads.
+#[test]
+fn format_2_metadata_reads_as_json_with_every_state() {
+    let mut v = serde_json::to_value(info_of(Encoding::Json, 1)).expect("serialises");
+    let o = v.as_object_mut().expect("an object");
+    o.remove("message_encoding");
+    o.remove("state_every_steps");
+    o.insert("format".into(), rotorhil_record::FORMAT_2.into());
+    let old: RunInfo = serde_json::from_value(v).expect("format 2 parses");
     assert_eq!(
-        rec.manifest,
-        manifest(),
-        "the recording carries the run's manifest"
+        (old.message_encoding, old.state_every_steps),
+        (Encoding::Json, 1)
     );
-    assert_eq!(rec.sensors[3].currents_a().len(), 2);
+    let file = write_as("format2", 0..10, 0, &old);
+    let rec = read(&file, true).expect("reads");
+    assert_eq!((rec.sensors.len(), rec.states.len()), (10, 10));
     std::fs::remove_file(file).ok();
 }
 

@@ -59,7 +59,9 @@ pub fn run_case(
         .arg("--summary-json")
         .arg(&files.summary_json)
         .arg("--record")
-        .arg(&files.recording);
+        .arg(&files.recording)
+        // The checks read the true displacements from the plant state of every step.
+        .args(["--record-state-every-steps", "1"]);
     let sock = dir.join("ctl.sock");
     // A Unix socket path has at most 108 bytes; a long one falls back to the per-prefix default.
     if sock.as_os_str().len() < 100 {

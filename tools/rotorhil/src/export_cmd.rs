@@ -19,7 +19,8 @@ pub struct ExportArgs {
     /// Write CSV (the only format so far; required, so a later one does not change the meaning).
     #[arg(long, required = true)]
     pub csv: bool,
-    /// Also the plant state of every step (one column per state).
+    /// Also the plant state (one column per state), at the steps the recording carries it
+    /// (every `state_every_steps`: `rotorhild --record-state-every-steps`), empty elsewhere.
     #[arg(long)]
     pub state: bool,
     /// Write here instead of standard output (created owner-only, never through a symlink).
@@ -63,7 +64,9 @@ fn header(m: &Manifest) -> String {
     h.join(",")
 }
 
-fn row(w: &mut dyn Write, step: &Step) -> std::io::Result<()> {
+/// One CSV row; `state_columns` is the number of state columns asked for (0: none), left empty
+/// on a step that carries no state.
+fn row(w: &mut dyn Write, step: &Step, state_columns: usize) -> std::io::Result<()> {
     let (s, c) = (&step.sensor, &step.command);
     write!(w, "{},{}", s.step, s.sim_time_ns as f64 * 1e-9)?;
     for v in s.sensors_m() {
@@ -95,9 +98,16 @@ fn row(w: &mut dyn Write, step: &Step) -> std::io::Result<()> {
         },
         c.injected_a
     )?;
-    if let Some(x) = &step.state {
-        for v in &x.x {
-            write!(w, ",{v}")?;
+    match &step.state {
+        Some(x) => {
+            for v in &x.x {
+                write!(w, ",{v}")?;
+            }
+        }
+        None => {
+            for _ in 0..state_columns {
+                write!(w, ",")?;
+            }
         }
     }
     writeln!(w)
@@ -127,8 +137,13 @@ pub fn run(_out: &mut String, args: &ExportArgs) -> anyhow::Result<()> {
             }
         }
         writeln!(w).map_err(io)?;
+        let state_columns = if args.state {
+            rec.info().state_count
+        } else {
+            0
+        };
         while let Some(step) = rec.next_step()? {
-            row(&mut w, &step).map_err(io)?;
+            row(&mut w, &step, state_columns).map_err(io)?;
         }
         w.flush().map_err(io)
     })();

@@ -249,6 +249,8 @@ fn export_writes_a_csv_row_per_recorded_step_with_exact_values() {
         mode: "lockstep".to_owned(),
         state_count: 2,
         manifest: rotorhil_rt::manifest_json::ManifestJson::of(&manifest),
+        message_encoding: rotorhil_record::Encoding::Json,
+        state_every_steps: 1,
     };
     let (mut port, recorder) = rotorhil_record::start(&file, &info).expect("starts");
     for k in 0..5u64 {

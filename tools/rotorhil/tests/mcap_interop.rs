@@ -9,7 +9,7 @@ use std::process::Command;
 
 fn python_has_mcap() -> Result<(), String> {
     let out = Command::new("python3")
-        .args(["-c", "import mcap.reader, zstandard"])
+        .args(["-c", "import mcap.reader, zstandard, mcap_protobuf.decoder"])
         .output()
         .map_err(|e| format!("python3: {e}"))?;
     if out.status.success() {
@@ -19,20 +19,20 @@ fn python_has_mcap() -> Result<(), String> {
     }
 }
 
-#[test]
-fn the_reference_mcap_reader_reads_a_daemon_recording() {
-    if let Err(why) = python_has_mcap() {
-        if std::env::var_os("CI").is_some() {
-            panic!("python3 -m pip install mcap zstandard is needed under CI: {why}");
-        }
-        eprintln!("skipped: the python mcap reader is not installed ({why})");
-        return;
-    }
+/// Records 300 steps in `encoding` (the plant state every 100th) and returns the recording and
+/// what the Python reader decoded of it.
+fn record_and_decode(encoding: &str) -> (rotorhil_record::Recording, serde_json::Value) {
     let daemon = common::daemon();
-    let dir = common::scratch("mcap");
+    let dir = common::scratch(&format!("mcap-{encoding}"));
     let file = dir.join("r.mcap");
     let out = Command::new(&daemon)
         .args(["--mode", "lockstep", "--steps", "300", "--quiet"])
+        .args([
+            "--record-encoding",
+            encoding,
+            "--record-state-every-steps",
+            "100",
+        ])
         .arg("--record")
         .arg(&file)
         .arg("--control-socket")
@@ -56,28 +56,113 @@ fn the_reference_mcap_reader_reads_a_daemon_recording() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
-    for topic in ["/rotorhil/sensors", "/rotorhil/command", "/rotorhil/state"] {
-        assert_eq!(v["topics"][topic], "json", "{v}");
-        assert_eq!(v["counts"][topic], 300, "{v}");
-        assert_eq!(v["first"][topic]["step"], 0, "{v}");
-    }
-    for schema in [
-        "rotorhil.SensorFrame.v2",
-        "rotorhil.Command",
-        "rotorhil.PlantState",
-    ] {
-        assert_eq!(v["schemas"][schema], "jsonschema", "{v}");
-    }
-    assert_eq!(
-        v["metadata"],
-        serde_json::json!(["rotorhil.run", "rotorhil.summary"])
-    );
-    assert_eq!(
-        v["first"]["/rotorhil/state"]["x"]
-            .as_array()
-            .expect("x")
-            .len(),
-        30
-    );
+    let rec = rotorhil_record::read(&file, true).expect("rotorhil reads it");
     std::fs::remove_dir_all(dir).ok();
+    (rec, v)
+}
+
+fn f64s(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap_or_else(|| panic!("an array: {v}"))
+        .iter()
+        .map(|x| x.as_f64().expect("a number"))
+        .collect()
+}
+
+/// Every message the reference reader decodes (protobuf from the file's descriptor set, or
+/// JSON) equals what rotorhil reads, value for value, at the log time of its step.
+#[test]
+fn the_reference_mcap_reader_decodes_every_message_of_a_daemon_recording() {
+    if let Err(why) = python_has_mcap() {
+        if std::env::var_os("CI").is_some() {
+            panic!("python3 -m pip install mcap zstandard mcap-protobuf-support is needed under CI: {why}");
+        }
+        eprintln!("skipped: the python mcap reader is not installed ({why})");
+        return;
+    }
+    for (encoding, schema_encoding, names) in [
+        (
+            "protobuf",
+            "protobuf",
+            [
+                "rotorhil.SensorFrame",
+                "rotorhil.Command",
+                "rotorhil.PlantState",
+            ],
+        ),
+        (
+            "json",
+            "jsonschema",
+            [
+                "rotorhil.SensorFrame.v2",
+                "rotorhil.Command",
+                "rotorhil.PlantState",
+            ],
+        ),
+    ] {
+        let (rec, v) = record_and_decode(encoding);
+        for topic in ["/rotorhil/sensors", "/rotorhil/command", "/rotorhil/state"] {
+            assert_eq!(v["topics"][topic], encoding, "{encoding}: {v}");
+        }
+        for schema in names {
+            assert_eq!(v["schemas"][schema], schema_encoding, "{encoding}: {v}");
+        }
+        assert_eq!(
+            v["metadata"],
+            serde_json::json!(["rotorhil.run", "rotorhil.summary"])
+        );
+        let sensors = v["messages"]["/rotorhil/sensors"]
+            .as_array()
+            .expect("sensors");
+        let commands = v["messages"]["/rotorhil/command"]
+            .as_array()
+            .expect("commands");
+        let states = v["messages"]["/rotorhil/state"].as_array().expect("states");
+        assert_eq!((sensors.len(), commands.len()), (300, 300), "{encoding}");
+        assert_eq!((rec.sensors.len(), rec.commands.len()), (300, 300));
+        let state_steps: Vec<u64> = states
+            .iter()
+            .map(|s| s["step"].as_u64().unwrap_or(0))
+            .collect();
+        assert_eq!(state_steps, [0, 100, 200], "{encoding}");
+        assert_eq!(f64s(&states[1]["x"]).len(), 30);
+        for (k, (py, ours)) in sensors.iter().zip(&rec.sensors).enumerate() {
+            assert_eq!(py["step"].as_u64(), Some(ours.step), "{encoding} step {k}");
+            assert_eq!(
+                py["log_time"].as_u64(),
+                Some(ours.sim_time_ns),
+                "{encoding} step {k}"
+            );
+            assert_eq!(
+                f64s(&py["sensor_m"]),
+                ours.sensors_m(),
+                "{encoding} step {k}"
+            );
+            assert_eq!(
+                f64s(&py["coil_current_a"]),
+                ours.currents_a(),
+                "{encoding} step {k}"
+            );
+            let codes: Vec<i64> = py["sensor_code"]
+                .as_array()
+                .map(|a| a.iter().filter_map(|c| c.as_i64()).collect())
+                .unwrap_or_default();
+            let want: Vec<i64> = ours.codes().iter().map(|&c| i64::from(c)).collect();
+            assert_eq!(codes, want, "{encoding} step {k}");
+        }
+        for (k, (py, ours)) in commands.iter().zip(&rec.commands).enumerate() {
+            assert_eq!(
+                f64s(&py["current_a"]),
+                ours.current_a,
+                "{encoding} step {k}"
+            );
+            assert_eq!(py["log_time"].as_u64(), Some(rec.sensors[k].sim_time_ns));
+        }
+        assert!(
+            rec.sensors
+                .iter()
+                .any(|s| s.sensors_m().iter().any(|&x| x != 0.0)),
+            "the rotor moved: the comparison compared something"
+        );
+    }
 }

@@ -1,20 +1,45 @@
 """Reads a rotorhil recording with the MCAP project's own Python reader (`pip install mcap
-zstandard`), independent of rotorhil's, and prints what a viewer would see as JSON."""
+zstandard mcap-protobuf-support`), independent of rotorhil's, and prints what a viewer would see
+as JSON: channels, schemas, every message decoded (protobuf from the descriptor set in the file,
+JSON as text) with its log time, and the metadata names."""
 import json
 import sys
 
 from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+
+def plain(message):
+    """A decoded protobuf message as a dict of every field (proto3 leaves defaults out of the
+    bytes: they read as 0), repeated ones as lists."""
+    out = {}
+    for field in message.DESCRIPTOR.fields:
+        value = getattr(message, field.name)
+        out[field.name] = list(value) if hasattr(value, "__len__") else value
+    return out
+
 
 with open(sys.argv[1], "rb") as f:
     reader = make_reader(f)
     summary = reader.get_summary()
     topics = {c.topic: c.message_encoding for c in summary.channels.values()}
     schemas = {s.name: s.encoding for s in summary.schemas.values()}
-    counts = {}
-    first = {}
-    for schema, channel, message in reader.iter_messages():
-        counts[channel.topic] = counts.get(channel.topic, 0) + 1
-        first.setdefault(channel.topic, json.loads(message.data))
+    protobuf = DecoderFactory()
+    decoders = {}
+    messages = {}
+    for schema, channel, message in reader.iter_messages(log_time_order=True):
+        if channel.message_encoding == "json":
+            value = json.loads(message.data)
+        else:
+            decode = decoders.get(channel.id)
+            if decode is None:
+                decode = protobuf.decoder_for(channel.message_encoding, schema)
+                if decode is None:
+                    sys.exit(f"no decoder for {channel.topic}: {channel.message_encoding}")
+                decoders[channel.id] = decode
+            value = plain(decode(message.data))
+        value["log_time"] = message.log_time
+        messages.setdefault(channel.topic, []).append(value)
     metadata = [m.name for m in reader.iter_metadata()]
-print(json.dumps({"topics": topics, "schemas": schemas, "counts": counts, "first": first,
+print(json.dumps({"topics": topics, "schemas": schemas, "messages": messages,
                   "metadata": metadata}))
