@@ -330,8 +330,8 @@ fn the_discrete_loop_matches_the_transfer_function_model_of_the_sweep() {
         let mut worst = 0.0f64;
         for f in [3.0, 29.0, 100.0, 514.0, 1200.0, 3000.0, 9000.0] {
             for (axis, cur) in [(Axis::X, CurrentAxis::X), (Axis::Y, CurrentAxis::Y)] {
-                let (closed, _) = tf.response(cur, f).expect("tf");
-                let s_tf = tf.sensitivity(cur, f).expect("tf");
+                let (closed, _) = tf.response(cur.index(), cur.index(), f).expect("tf");
+                let s_tf = tf.sensitivity(cur.index(), f).expect("tf");
                 let y = dl
                     .frequency_response(
                         Signal::Current(axis as u8),
@@ -339,7 +339,7 @@ fn the_discrete_loop_matches_the_transfer_function_model_of_the_sweep() {
                         &[f],
                     )
                     .expect("phi")[0];
-                let s = dl.sensitivity(axis, f).expect("phi");
+                let s = dl.sensitivity(axis as usize, f).expect("phi");
                 worst = worst
                     .max((y - closed).norm() / closed.norm())
                     .max((s - s_tf).norm() / s_tf.norm());

@@ -22,8 +22,11 @@ fn runs_repeat_bit_for_bit_and_match_the_frequency_domain_at_2000_rpm() {
     let ctl = || internal_controller(&rig, &plant, "B");
     let a = run_at_speed(&plant, ctl(), 2000.0, &settings());
     let b = run_at_speed(&plant, ctl(), 2000.0, &settings());
-    assert_eq!(a.cost_x.to_bits(), b.cost_x.to_bits());
-    assert_eq!(a.cost_y.to_bits(), b.cost_y.to_bits());
+    let cost = |r: &rotorhil_rt::unbalance_run::SpeedRun, axis: &str| {
+        r.axis(axis).expect("an axis of the rig").cost
+    };
+    assert_eq!(cost(&a, "amb_x").to_bits(), cost(&b, "amb_x").to_bits());
+    assert_eq!(cost(&a, "amb_y").to_bits(), cost(&b, "amb_y").to_bits());
     assert_eq!(a, b, "the same run twice");
     let expected = discrete_unbalance_response(
         &rig,
@@ -31,22 +34,20 @@ fn runs_repeat_bit_for_bit_and_match_the_frequency_domain_at_2000_rpm() {
         &internal_controller(&rig, &plant, "B"),
         2000.0,
     );
-    let got = [a.amb_x, a.amb_y, a.disk_x, a.disk_y].map(|h| h.amplitude_m);
-    for (name, (g, e)) in ["AMB x", "AMB y", "disk x", "disk y"]
-        .iter()
-        .zip(got.iter().zip(expected))
-    {
+    let names = ["amb_x", "amb_y", "disk_x", "disk_y"];
+    let got = names.map(|n| a.harmonic(n).expect("a channel of the rig").amplitude_m);
+    for (name, (g, e)) in names.iter().zip(got.iter().zip(expected)) {
         assert!(
             (g / e - 1.0).abs() < 0.005,
             "{name}: {g} m simulated, {e} m from the frequency response"
         );
     }
     // The cost is of the order the amplitudes give: x² ≈ A²/2 on average (µm²·s).
-    let x_um = a.amb_x.amplitude_m * 1e6;
+    let x_um = a.harmonic("amb_x").expect("amb_x").amplitude_m * 1e6;
     assert!(
-        a.cost_x > 0.5 * x_um * x_um * 0.1,
+        cost(&a, "amb_x") > 0.5 * x_um * x_um * 0.1,
         "{} vs {x_um} µm",
-        a.cost_x
+        cost(&a, "amb_x")
     );
 }
 
@@ -64,10 +65,7 @@ fn the_run_up_peaks_near_the_closed_loop_critical_speed() {
         0.1,
         2.5,
     );
-    let peak = env
-        .iter()
-        .max_by(|a, b| a.amb_x_m.total_cmp(&b.amb_x_m))
-        .expect("points");
+    let peak = rotorhil_rt::unbalance_run::envelope_peak(&env, 0).expect("points");
     assert!(
         (1700.0..1950.0).contains(&peak.speed_rpm),
         "peak at {} rpm",

@@ -22,7 +22,7 @@ fn check(speed_rpm: f64, axis: CurrentAxis) {
         &plant,
         ctl,
         &SweepSettings {
-            axis,
+            axis: axis.index(),
             amplitude_a: 0.05,
             frequencies_hz: frequencies,
             speed_rpm,
@@ -31,14 +31,16 @@ fn check(speed_rpm: f64, axis: CurrentAxis) {
             max_current_a: 2.5,
             keep_unbalance: false,
         },
-    );
+    )
+    .expect("a sweep on an axis of the rig");
     let model = DiscreteLoopModel::new(&rig, &pair, speed_rpm).expect("model");
     let mut worst = (0.0f64, 0.0f64);
     for p in &points {
-        let (closed, open) = model.response(axis, p.frequency_hz).expect("model");
+        let k = axis.index();
+        let (closed, open) = model.response(k, k, p.frequency_hz).expect("model");
         for (name, got, want) in [
-            ("closed", p.closed_loop, closed),
-            ("open", p.open_loop, open),
+            ("closed", p.closed_loop(k), closed),
+            ("open", p.open_loop(k), open),
         ] {
             let db = 20.0 * (got.norm() / want.norm()).log10();
             let deg = (got / want).arg().to_degrees();

@@ -20,7 +20,6 @@ use rotorhil_controller::{AxisController, Controller, LinearModel};
 use serde::Serialize;
 
 use crate::lti::{Lti, LtiError, Signal};
-use crate::mechanical::Axis;
 use crate::modes::{modes_with_planar_threshold, Mode, ModesError};
 
 /// A discrete closed loop at one speed.
@@ -322,15 +321,20 @@ impl DiscreteLoop {
             .collect())
     }
 
-    /// The ISO 14839-3 sensitivity `S = u/w = 1/(1 + L)` on `axis`: the applied command per
-    /// current injected on top of it, both loops closed.
-    pub fn sensitivity(&self, axis: Axis, frequency_hz: f64) -> Result<Complex<f64>, LtiError> {
-        let i = self.input_index(Signal::Current(axis as u8))?;
-        // The thesis rig's axes: x is current 0, y current 1.
-        let row = &self.command_rows[match axis {
-            Axis::X => 0,
-            Axis::Y => 1,
-        }];
+    /// The ISO 14839-3 sensitivity `S = u/w = 1/(1 + L)` on current axis `axis` (its index
+    /// in the rig's axis order, any rig; on the thesis rig 0 is x, 1 is y): the applied command
+    /// per current injected on top of it, every loop closed. An axis the loop does not close
+    /// is an error naming the inputs it has.
+    pub fn sensitivity(&self, axis: usize, frequency_hz: f64) -> Result<Complex<f64>, LtiError> {
+        let signal = Signal::Current(u8::try_from(axis).unwrap_or(u8::MAX));
+        let i = self.input_index(signal)?;
+        let Some(row) = self.command_rows.get(axis) else {
+            return Err(LtiError::NoSuchSignal {
+                kind: "closed current axis",
+                signal,
+                available: format!("{} closed axes", self.command_rows.len()),
+            });
+        };
         Ok(match self.state_response(i, frequency_hz) {
             Some(x) => row.map(|v| Complex::new(v, 0.0)).dot(&x) + Complex::new(1.0, 0.0),
             None => Complex::new(f64::INFINITY, 0.0),

@@ -185,10 +185,12 @@ pub use rotorhil_plant::fault::{Fault, FaultTarget};
 /// An axis of the AMB's current command (one type with the faults' axis).
 pub use rotorhil_plant::fault::CurrentAxis;
 
-/// The sine being injected: axis, amplitude, phase advance per step, first step.
+/// The sine being injected: axis (index into the manifest's current axes), amplitude, phase
+/// advance per step, first step. An index rather than a [`CurrentAxis`] so an in-process sweep
+/// can inject on any axis of any rig ([`Stepper::inject_sine_on`]); the events name x or y.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Injection {
-    axis: CurrentAxis,
+    axis: usize,
     amplitude_a: f64,
     radians_per_step: f64,
     start_step: u64,
@@ -303,9 +305,10 @@ pub struct Stepper<'p> {
     steps: u64,
     unlogged_events: u64,
     injection: Option<Injection>,
-    /// The last step's command (before injection) and what was injected on which axis.
+    /// The last step's command (before injection) and what was injected on which axis (index
+    /// into the manifest's current axes).
     last_command: Command,
-    last_injection: (CurrentAxis, f64),
+    last_injection: (usize, f64),
     /// The step after which the state was found non-finite, once it was.
     fault_step: Option<u64>,
     /// Where loop transitions are told, if anywhere, and what tells them.
@@ -346,7 +349,7 @@ impl<'p> Stepper<'p> {
             steps: 0,
             injection: None,
             last_command: Command::default(),
-            last_injection: (CurrentAxis::X, 0.0),
+            last_injection: (0, 0.0),
             fault_step: None,
             loop_log: None,
             watch: TransitionWatch::default(),
@@ -423,12 +426,7 @@ impl<'p> Stepper<'p> {
                 amplitude_a,
                 frequency_hz,
             } => {
-                self.injection = (amplitude_a != 0.0).then_some(Injection {
-                    axis,
-                    amplitude_a,
-                    radians_per_step: std::f64::consts::TAU * frequency_hz * self.plant.step_s,
-                    start_step: state.step,
-                });
+                self.start_injection(state, axis.index(), amplitude_a, frequency_hz);
             }
             _ => apply_event(self.plant, state, event),
         }
@@ -473,14 +471,54 @@ impl<'p> Stepper<'p> {
         true
     }
 
-    /// The current injected at step `k` on top of the command (0 without an injection).
-    fn injected_at(&self, k: u64) -> (CurrentAxis, f64) {
+    /// Starts (amplitude 0: stops) the sine on current axis `axis` from the next step on.
+    fn start_injection(
+        &mut self,
+        state: &PlantState,
+        axis: usize,
+        amplitude_a: f64,
+        frequency_hz: f64,
+    ) {
+        self.injection = (amplitude_a != 0.0).then_some(Injection {
+            axis,
+            amplitude_a,
+            radians_per_step: std::f64::consts::TAU * frequency_hz * self.plant.step_s,
+            start_step: state.step,
+        });
+    }
+
+    /// Injects `amplitude_a · sin(2π f (k − k₀) T)` on current axis `axis` (an index into the
+    /// manifest's axes, any rig) from the next step `k₀` on, as [`Event::InjectSine`] does on
+    /// x or y; amplitude 0 stops it. For in-process sweeps on rigs with more than two axes:
+    /// the injection is not an event, so it is not logged (the event log, the control API and
+    /// recordings name x and y only). An axis beyond the manifest's is refused.
+    pub fn inject_sine_on(
+        &mut self,
+        state: &PlantState,
+        axis: usize,
+        amplitude_a: f64,
+        frequency_hz: f64,
+    ) -> Result<(), String> {
+        let axes = self.manifest.axes();
+        if axis >= axes.len() {
+            return Err(format!(
+                "current axis {axis} is beyond the manifest's {} axes",
+                axes.len()
+            ));
+        }
+        self.start_injection(state, axis, amplitude_a, frequency_hz);
+        Ok(())
+    }
+
+    /// The current injected at step `k` on top of the command (0 without an injection), and
+    /// the index of its axis.
+    fn injected_at(&self, k: u64) -> (usize, f64) {
         match self.injection {
             Some(i) => (
                 i.axis,
                 i.amplitude_a * (i.radians_per_step * (k - i.start_step) as f64).sin(),
             ),
-            None => (CurrentAxis::X, 0.0),
+            None => (0, 0.0),
         }
     }
 
@@ -541,7 +579,8 @@ impl<'p> Stepper<'p> {
         let injection = self.injected_at(k);
         self.last_command = command;
         self.last_injection = injection;
-        self.plant.step(state, &with_injection(command, injection));
+        self.plant
+            .step(state, &with_injection_on(command, injection.0, injection.1));
         self.steps += 1;
         if self.fault_step.is_none() && !state_is_finite(state) {
             self.fault_step = Some(k);
@@ -576,9 +615,23 @@ impl<'p> Stepper<'p> {
 
     /// The last step's command as the sink gave it (the controller's answer, held or safe),
     /// and the current injected on top of it on which axis (A); the plant got
-    /// [`with_injection`] of the two.
+    /// [`with_injection`] of the two. Events inject on x or y only; an injection on a later
+    /// axis (only [`Stepper::inject_sine_on`] makes one) shows here as none, and
+    /// [`Stepper::last_injection`] has it.
     pub fn last_command(&self) -> (Command, (CurrentAxis, f64)) {
-        (self.last_command, self.last_injection)
+        let injection = match self.last_injection {
+            (0, w) => (CurrentAxis::X, w),
+            (1, w) => (CurrentAxis::Y, w),
+            _ => (CurrentAxis::X, 0.0),
+        };
+        (self.last_command, injection)
+    }
+
+    /// The current injected on top of the last step's command (A) and the index of its axis
+    /// in the manifest (any axis, unlike [`Stepper::last_command`]); the plant got
+    /// [`with_injection_on`] of the command and it.
+    pub fn last_injection(&self) -> (usize, f64) {
+        self.last_injection
     }
 
     /// Logs an applied event; past the log's fixed capacity it is only counted (never a
@@ -659,8 +712,15 @@ pub fn run_lockstep(
 }
 
 /// The command a step applies: `command` with the injected current added on its axis.
-pub fn with_injection(mut command: Command, (axis, w): (CurrentAxis, f64)) -> Command {
-    command.current_a[axis.index()] += w;
+pub fn with_injection(command: Command, (axis, w): (CurrentAxis, f64)) -> Command {
+    with_injection_on(command, axis.index(), w)
+}
+
+/// [`with_injection`] on the current axis of index `axis` (none beyond the command's axes).
+pub fn with_injection_on(mut command: Command, axis: usize, w: f64) -> Command {
+    if let Some(c) = command.current_a.get_mut(axis) {
+        *c += w;
+    }
     command
 }
 

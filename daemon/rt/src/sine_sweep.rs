@@ -3,34 +3,34 @@
 //! one frequency after another, and the response is read off the recorded signals by a
 //! single-bin DFT over a whole number of periods after the transient has settled.
 //!
-//! Two responses come from the same run: the **closed loop** `y / w` (AMB sensor per injected
-//! current) and the **open loop** `y / u` (sensor per applied command, controller plus
-//! injection), which is the plant measured while levitated. Each frequency is nudged so the
-//! window holds a whole number of periods of the 20 kHz step exactly (bin-exact DFT, no
-//! leakage); the frequency used is reported.
+//! Any rig: the sine goes onto one current axis of the manifest, and every sensor channel is
+//! read. Three responses come from the same run: the **closed loop** `y / w` (a sensor per
+//! injected current), the **open loop** `y / u` (a sensor per applied command on the injected
+//! axis, controller plus injection), which at the axis's own sensor is the plant measured while
+//! levitated, and the **sensitivity** `u / w`. Each frequency is nudged so the window holds a
+//! whole number of periods of the 20 kHz step exactly (bin-exact DFT, no leakage); the
+//! frequency used is reported.
 //!
-//! [`discrete_loop_response`] gives the same two responses of the model the loop steps (the
-//! ZOH plant at the speed, the controller's discrete `G(z)`, one step of input delay), for the
-//! check that the sweep recovers it.
+//! [`DiscreteLoopModel`] gives the same responses of the model the loop steps (the ZOH plant
+//! at the speed, each axis's discrete `G(z)` from its own sensor, one step of input delay), for
+//! the check that the sweep recovers it.
 
 use nalgebra::{Complex, DMatrix, DVector};
-use rotorhil_controller::Controller;
+use rotorhil_controller::{AxisController, Controller};
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::discrete::DiscretePlant;
 use rotorhil_plant::lti::{Lti, LtiError, Signal};
-use rotorhil_plant::mechanical::{Axis, MechanicalModel, Supports};
+use rotorhil_plant::mechanical::{MechanicalModel, Supports};
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
-use serde::Serialize;
 
-use crate::lockstep::{
-    with_injection, CurrentAxis, Event, InternalController, LockstepOptions, Stepper,
-};
+use crate::lockstep::{CurrentAxis, Event, InternalController, LockstepOptions, Stepper};
 
 /// What to inject and how long to wait and measure at each frequency.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SweepSettings {
-    pub axis: CurrentAxis,
+    /// The current axis to inject on: its index among the manifest's axes.
+    pub axis: usize,
     pub amplitude_a: f64,
     pub frequencies_hz: Vec<f64>,
     pub speed_rpm: f64,
@@ -44,27 +44,43 @@ pub struct SweepSettings {
     pub keep_unbalance: bool,
 }
 
-/// One measured point.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+/// One measured point: the phasors of every sensor channel, of the applied command on the
+/// injected axis and of the injection, on one common scale (single-bin DFT sums over the
+/// window, or fitted amplitudes off a recording), so only their ratios are responses.
+#[derive(Debug, Clone, PartialEq)]
 pub struct SweepPoint {
     /// The frequency used (a whole number of periods in the window).
     pub frequency_hz: f64,
-    /// Sensor per injected current (m/A).
-    #[serde(serialize_with = "complex")]
-    pub closed_loop: Complex<f64>,
-    /// Sensor per applied command (m/A).
-    #[serde(serialize_with = "complex")]
-    pub open_loop: Complex<f64>,
+    /// Every sensor channel, manifest order (m).
+    pub sensor_m: Vec<Complex<f64>>,
+    /// The command applied on the injected axis, controller's plus injected (A).
+    pub applied_a: Complex<f64>,
+    /// The injected current (A).
+    pub injected_a: Complex<f64>,
 }
 
-fn complex<S: serde::Serializer>(c: &Complex<f64>, s: S) -> Result<S::Ok, S::Error> {
-    use serde::ser::SerializeStruct;
-    let mut st = s.serialize_struct("Complex", 4)?;
-    st.serialize_field("re", &c.re)?;
-    st.serialize_field("im", &c.im)?;
-    st.serialize_field("magnitude_db", &(20.0 * c.norm().log10()))?;
-    st.serialize_field("phase_deg", &c.arg().to_degrees())?;
-    st.end()
+impl SweepPoint {
+    /// Sensor `sensor` per injected current (m/A); NaN for a sensor the point does not have.
+    pub fn closed_loop(&self, sensor: usize) -> Complex<f64> {
+        self.sensor(sensor) / self.injected_a
+    }
+
+    /// Sensor `sensor` per applied command (m/A); NaN for a sensor the point does not have.
+    pub fn open_loop(&self, sensor: usize) -> Complex<f64> {
+        self.sensor(sensor) / self.applied_a
+    }
+
+    /// The sensitivity `u/w`: applied command per injected current (A/A).
+    pub fn sensitivity(&self) -> Complex<f64> {
+        self.applied_a / self.injected_a
+    }
+
+    fn sensor(&self, k: usize) -> Complex<f64> {
+        self.sensor_m
+            .get(k)
+            .copied()
+            .unwrap_or(Complex::new(f64::NAN, f64::NAN))
+    }
 }
 
 /// `(window steps, periods)` for a frequency: at least `min_steps` and 10 periods, with
@@ -76,12 +92,14 @@ fn window(frequency_hz: f64, step_s: f64, min_steps: u64) -> (u64, u64) {
     (steps.max(1), periods)
 }
 
-/// Runs the sweep on `plant` with `controller` in the loop, as the daemon steps it.
+/// Runs the sweep on `plant` with `controller` in the loop, as the daemon steps it, injecting
+/// on current axis `s.axis` (any axis of the controller's manifest; an error names one beyond
+/// it) and reading every sensor channel.
 pub fn run_sweep(
     plant: &Plant,
     controller: InternalController,
     s: &SweepSettings,
-) -> Vec<SweepPoint> {
+) -> Result<Vec<SweepPoint>, String> {
     let options = LockstepOptions {
         steps: u64::MAX,
         input_delay_steps: 1,
@@ -91,6 +109,7 @@ pub fn run_sweep(
         answer_stride_steps: 1,
         manifest: *controller.manifest(),
     };
+    let sensors = controller.manifest().sensors().len();
     let mut stepper = Stepper::new(plant, &options);
     let mut state = plant.initial_state(s.speed_rpm * RAD_PER_S_PER_RPM);
     let mut source = controller;
@@ -110,96 +129,114 @@ pub fn run_sweep(
         let (n, periods) = window(f, plant.step_s, min_steps);
         let f_used = periods as f64 / (n as f64 * plant.step_s);
         // Start on a whole period, so the sine starts at phase 0 after the settling time.
-        stepper.apply_now(
-            &mut state,
-            Event::InjectSine {
-                axis: s.axis,
-                amplitude_a: s.amplitude_a,
-                frequency_hz: f_used,
-            },
-        );
+        stepper.inject_sine_on(&state, s.axis, s.amplitude_a, f_used)?;
         for _ in 0..settle {
             stepper.tick(&mut state, &mut source, &mut |_, _| {});
         }
         let zero = Complex::new(0.0f64, 0.0);
-        let (mut y, mut u, mut w) = (zero, zero, zero);
+        let (mut y, mut u, mut w) = (vec![zero; sensors], zero, zero);
         let step_angle = std::f64::consts::TAU * periods as f64 / n as f64;
         for j in 0..n {
             let r = stepper.tick(&mut state, &mut source, &mut |_, _| {});
-            let (command, injection) = stepper.last_command();
-            let applied = with_injection(command, injection);
-            let injected = injection.1;
-            // Axis x is the AMB sensor channel 0 (`amb_x`), y channel 1 (`amb_y`).
-            let (sensor, command) = (
-                r.sensor_m[s.axis.index()],
-                applied.current_a[s.axis.index()],
-            );
+            let (command, _) = stepper.last_command();
+            let (on, injected) = stepper.last_injection();
+            let mut applied = command.current_a[s.axis];
+            if on == s.axis {
+                applied += injected;
+            }
             let e = Complex::from_polar(1.0, -step_angle * j as f64);
-            y += e * sensor;
-            u += e * command;
+            for (y, &sensor) in y.iter_mut().zip(&r.sensor_m[..sensors]) {
+                *y += e * sensor;
+            }
+            u += e * applied;
             w += e * injected;
         }
         out.push(SweepPoint {
             frequency_hz: f_used,
-            closed_loop: y / w,
-            open_loop: y / u,
+            sensor_m: y,
+            applied_a: u,
+            injected_a: w,
         });
     }
-    stepper.apply_now(
-        &mut state,
-        Event::InjectSine {
-            axis: s.axis,
-            amplitude_a: 0.0,
-            frequency_hz: 0.0,
-        },
-    );
-    out
+    stepper.inject_sine_on(&state, s.axis, 0.0, 0.0)?;
+    Ok(out)
 }
 
 /// The loop the daemon steps, as a model: the linear-AMB step model of the rig by exact ZOH at
-/// one speed, each axis closed by the controller's discrete `G(z)` with one step of delay,
-/// `u = w − G z⁻¹ y`.
+/// one speed, every current axis closed by its controller's discrete `G(z)` from the sensor it
+/// reads, with one step of delay, `u = w − G z⁻¹ y`. The controllers enter as their frequency
+/// responses, so the solve is over the plant's states only.
 pub struct DiscreteLoopModel {
     plant: DiscretePlant,
-    controller: Controller,
+    /// Per current axis (manifest order): its controller and the index of its sensor.
+    axes: Vec<(AxisController, usize)>,
 }
 
 impl DiscreteLoopModel {
+    /// The thesis rig's loop: `controller.x` on current axis 0 from sensor 0, `controller.y`
+    /// on axis 1 from sensor 1. Any rig: [`DiscreteLoopModel::per_axis`].
     pub fn new(rig: &Rig, controller: &Controller, speed_rpm: f64) -> Result<Self, LtiError> {
+        Self::per_axis(rig, &[(controller.x, 0), (controller.y, 1)], speed_rpm)
+    }
+
+    /// The loop of any rig: `axes[k]` is the controller of current axis `k` and the index of
+    /// the sensor it reads (the manifest's axis sensor, as the daemon runs it).
+    pub fn per_axis(
+        rig: &Rig,
+        axes: &[(AxisController, usize)],
+        speed_rpm: f64,
+    ) -> Result<Self, LtiError> {
         let mech = MechanicalModel::finite_element(rig, Supports::Supported, false)?;
         let lti = Lti::for_step(&mech, rig, true)?;
         let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
         Ok(DiscreteLoopModel {
             plant: DiscretePlant::zoh(&lti, speed_rpm * RAD_PER_S_PER_RPM, step_s),
-            controller: *controller,
+            axes: axes.to_vec(),
         })
     }
 
-    /// The closed-loop (`y/w`) and open-loop (`y/u`) responses on `axis` at `frequency_hz`.
+    /// The loop `controller` closes (its axes in manifest order, each from its own sensor).
+    pub fn of_controller(
+        rig: &Rig,
+        controller: &InternalController,
+        speed_rpm: f64,
+    ) -> Result<Self, LtiError> {
+        let axes: Vec<(AxisController, usize)> = controller
+            .axes()
+            .iter()
+            .zip(controller.manifest().axes())
+            .map(|(c, a)| (*c, usize::from(a.sensor)))
+            .collect();
+        Self::per_axis(rig, &axes, speed_rpm)
+    }
+
+    /// The closed-loop (`y/w`) and open-loop (`y/u`) responses of sensor `sensor` to current
+    /// injected on axis `axis` at `frequency_hz`.
     pub fn response(
         &self,
-        axis: CurrentAxis,
+        axis: usize,
+        sensor: usize,
         frequency_hz: f64,
     ) -> Result<(Complex<f64>, Complex<f64>), LtiError> {
-        let (y, u) = self.per_injected(axis, frequency_hz)?;
+        let (y, u) = self.per_injected(axis, sensor, frequency_hz)?;
         Ok((y, y / u))
     }
 
     /// The ISO 14839-3 sensitivity function on `axis` at `frequency_hz`: the applied command
-    /// per injected current, `S = u/w = (c + w)/w = 1/(1 + L)` with `L = G z⁻¹ P`, both
-    /// loops closed (so at speed the gyroscopic coupling through the other axis is in it).
-    pub fn sensitivity(
-        &self,
-        axis: CurrentAxis,
-        frequency_hz: f64,
-    ) -> Result<Complex<f64>, LtiError> {
-        Ok(self.per_injected(axis, frequency_hz)?.1)
+    /// per injected current, `S = u/w = (c + w)/w = 1/(1 + L)` with `L = G z⁻¹ P`, every
+    /// loop closed (so the coupling through the other axes, the gyroscopic one at speed and
+    /// the rotor's between bearings, is in it).
+    pub fn sensitivity(&self, axis: usize, frequency_hz: f64) -> Result<Complex<f64>, LtiError> {
+        let sensor = self.axes.get(axis).map_or(0, |a| a.1);
+        Ok(self.per_injected(axis, sensor, frequency_hz)?.1)
     }
 
-    /// Sensor `y` and applied command `u` per unit injected current `w` on `axis`.
+    /// Sensor `sensor`'s reading `y` and the applied command `u` on `axis` per unit injected
+    /// current `w` on `axis`.
     fn per_injected(
         &self,
-        axis: CurrentAxis,
+        axis: usize,
+        sensor: usize,
         frequency_hz: f64,
     ) -> Result<(Complex<f64>, Complex<f64>), LtiError> {
         let d = &self.plant;
@@ -207,34 +244,44 @@ impl DiscreteLoopModel {
         let c = |v: f64| Complex::new(v, 0.0);
         let n = d.phi.nrows();
         let mut m = DMatrix::<Complex<f64>>::identity(n, n) * z - d.phi.map(c);
-        let mut loops = Vec::new();
-        for (a, g) in [
-            (Axis::X, self.controller.x.frequency_response(frequency_hz)),
-            (Axis::Y, self.controller.y.frequency_response(frequency_hz)),
-        ] {
+        let mut loops = Vec::with_capacity(self.axes.len());
+        for (a, (controller, read)) in self.axes.iter().enumerate() {
+            let g = controller.frequency_response(frequency_hz);
             let gamma = d
                 .gamma
-                .column(d.input_index(Signal::Current(a as u8))?)
+                .column(d.input_index(Signal::Current(index_u8(a)?))?)
                 .map(c);
-            let sensor = d.c.row(d.output_index(Signal::Sensor(a as u8))?).map(c);
+            let own = d.c.row(d.output_index(Signal::Sensor(index_u8(*read)?))?).map(c);
             let g = Complex::new(g.re, g.im) / z;
-            m += &gamma * &sensor * g;
-            loops.push((gamma, sensor, g));
+            m += &gamma * &own * g;
+            loops.push((gamma, g));
         }
-        let k = match axis {
-            CurrentAxis::X => 0,
-            CurrentAxis::Y => 1,
+        let Some((gamma, g)) = loops.get(axis) else {
+            return Err(LtiError::Layout(format!(
+                "current axis {axis} (the loop has {} axes)",
+                self.axes.len()
+            )));
         };
-        let (gamma, sensor, g) = &loops[k];
+        let own = d
+            .c
+            .row(d.output_index(Signal::Sensor(index_u8(self.axes[axis].1)?))?)
+            .map(c);
+        let out = d.c.row(d.output_index(Signal::Sensor(index_u8(sensor)?))?).map(c);
         let Some(x): Option<DVector<Complex<f64>>> = m.lu().solve(gamma) else {
             // A pole exactly on the unit circle at this frequency.
             let inf = Complex::new(f64::INFINITY, 0.0);
             return Ok((inf, inf));
         };
-        let y = (sensor * x)[0];
-        let u = Complex::new(1.0, 0.0) - g * y;
+        let y = (out * &x)[0];
+        let u = Complex::new(1.0, 0.0) - g * (own * &x)[0];
         Ok((y, u))
     }
+}
+
+/// A channel index as the signal's `u8` (a frame has at most 16 sensors and 8 axes, so only a
+/// hostile index is refused here).
+fn index_u8(k: usize) -> Result<u8, LtiError> {
+    u8::try_from(k).map_err(|_| LtiError::Layout(format!("channel index {k}")))
 }
 
 /// The steps of a stepped-sine schedule: `points` log-spaced frequencies from `from_hz` to
@@ -381,12 +428,13 @@ impl SinePlan {
     }
 }
 
-/// The responses in recorded signals (indexed by step): for each injection on `axis` in
-/// `events`, the second half of its span (the first half lets the transient settle) is fitted
-/// at its frequency ([`crate::unbalance_run::fit_phasor`], exact over any window), giving
-/// `y/w` and `y/u` as [`run_sweep`] does. Spans shorter than 10 steps are skipped.
+/// The responses in recorded signals (indexed by step; `sensors_m` one series per sensor
+/// channel): for each injection on `axis` in `events`, the second half of its span (the first
+/// half lets the transient settle) is fitted at its frequency
+/// ([`crate::unbalance_run::fit_phasor`], exact over any window), giving the phasors
+/// [`run_sweep`] gives. Spans shorter than 10 steps are skipped.
 pub fn analyse(
-    sensor_m: &[f64],
+    sensors_m: &[Vec<f64>],
     applied_a: &[f64],
     injected_a: &[f64],
     events: &[crate::lockstep::ScheduledEvent],
@@ -394,7 +442,8 @@ pub fn analyse(
     step_s: f64,
 ) -> Vec<SweepPoint> {
     use crate::unbalance_run::fit_phasor;
-    let n = sensor_m.len().min(applied_a.len()).min(injected_a.len()) as u64;
+    let shortest = sensors_m.iter().map(Vec::len).min().unwrap_or(0);
+    let n = shortest.min(applied_a.len()).min(injected_a.len()) as u64;
     let starts: Vec<u64> = events
         .iter()
         .filter(|e| matches!(e.event, Event::InjectSine { .. }))
@@ -430,15 +479,14 @@ pub fn analyse(
                 .map(|k| ((k - e.step) as f64 * step_s, v[k as usize]))
                 .collect()
         };
-        let (y, u, w) = (
-            fit_phasor(&series(sensor_m), omega),
-            fit_phasor(&series(applied_a), omega),
-            fit_phasor(&series(injected_a), omega),
-        );
         out.push(SweepPoint {
             frequency_hz,
-            closed_loop: y / w,
-            open_loop: y / u,
+            sensor_m: sensors_m
+                .iter()
+                .map(|v| fit_phasor(&series(v), omega))
+                .collect(),
+            applied_a: fit_phasor(&series(applied_a), omega),
+            injected_a: fit_phasor(&series(injected_a), omega),
         });
     }
     out

@@ -3,14 +3,16 @@
 //! recorded for a window; and a run-up at constant acceleration whose response envelope shows
 //! the critical speed.
 //!
-//! The cost of a window is eq. 4.4 on one axis, `J = ∫ (W1 x² + W2 I_c²) dt` with `x` the AMB
-//! sensor in µm and `I_c` the coil control current in A (the units `rotorhil_plant::tune`
-//! decides), by the trapezoidal rule over the recorded samples, as the thesis evaluated Table
-//! VIII.
+//! Any rig: every sensor channel and current axis of the manifest, by its names. The cost of a
+//! window is eq. 4.4 on one current axis, `J = ∫ (W1 x² + W2 I_c²) dt` with `x` the sensor the
+//! manifest says the axis is controlled from (its position sensor: on the thesis rig `amb_x`
+//! for axis `amb_x`) in µm and `I_c` the axis's coil control current in A (the units
+//! `rotorhil_plant::tune` decides), by the trapezoidal rule over the recorded samples, as the
+//! thesis evaluated Table VIII.
 
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::plant::Plant;
-use rotorhil_protocol::v2::{Manifest, SensorFrame};
+use rotorhil_protocol::v2::{name_str, Manifest, SensorFrame};
 use serde::Serialize;
 
 use crate::lockstep::{run_lockstep, Event, InternalController, LockstepOptions, ScheduledEvent};
@@ -26,31 +28,210 @@ pub struct RunSettings {
     pub max_current_a: f64,
 }
 
-/// One recorded sample.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Sample {
-    pub time_s: f64,
-    pub amb_x_m: f64,
-    pub amb_y_m: f64,
-    pub disk_x_m: f64,
-    pub disk_y_m: f64,
-    pub current_x_a: f64,
-    pub current_y_a: f64,
+/// What a run's signals are called, from the manifest: every sensor channel, and every
+/// current axis with the sensor it is controlled from (its position sensor, the manifest's
+/// `AxisChannel::sensor`), which is the sensor its eq. 4.4 cost weighs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunChannels {
+    pub sensors: Vec<SensorName>,
+    pub axes: Vec<AxisName>,
 }
 
-impl Sample {
-    /// The sample of a frame of the RK-4 channel order (`amb_x, amb_y, disk_x, disk_y`; axes
-    /// x, y).
-    fn of(r: &SensorFrame, t0_s: f64) -> Self {
-        Sample {
-            time_s: r.sim_time_ns as f64 * 1e-9 - t0_s,
-            amb_x_m: r.sensor_m[0],
-            amb_y_m: r.sensor_m[1],
-            disk_x_m: r.sensor_m[2],
-            disk_y_m: r.sensor_m[3],
-            current_x_a: r.coil_current_a[0],
-            current_y_a: r.coil_current_a[1],
+/// A sensor channel of the manifest.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SensorName {
+    pub name: String,
+    /// The rotor station it measures at (1-based, as in the rotor file).
+    pub station: u16,
+    /// Its direction: angle from x towards y (degrees).
+    pub angle_deg: f64,
+}
+
+/// A current axis of the manifest and the sensor it is controlled from.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AxisName {
+    pub name: String,
+    pub sensor: String,
+    /// Index of `sensor` among the manifest's sensor channels.
+    #[serde(skip)]
+    pub sensor_index: usize,
+}
+
+/// A signal name the rig does not have; the message lists the ones it has.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("no {kind} `{name}` on this rig; it has: {valid}")]
+pub struct UnknownName {
+    /// `sensor channel` or `current axis`.
+    pub kind: &'static str,
+    pub name: String,
+    /// The valid names, comma-separated, in manifest order.
+    pub valid: String,
+}
+
+impl RunChannels {
+    /// The channels of `manifest`. An axis without a position sensor in the manifest (no rig
+    /// file allows one) names sensor index 0, so nothing downstream indexes out of range.
+    pub fn of(manifest: &Manifest) -> Self {
+        let sensors: Vec<SensorName> = manifest
+            .sensors()
+            .iter()
+            .map(|c| SensorName {
+                name: name_str(&c.name).to_owned(),
+                station: c.station,
+                angle_deg: c.angle_rad.to_degrees(),
+            })
+            .collect();
+        let axes = manifest
+            .axes()
+            .iter()
+            .map(|a| {
+                let sensor_index = Some(usize::from(a.sensor))
+                    .filter(|&s| s < sensors.len())
+                    .unwrap_or(0);
+                AxisName {
+                    name: name_str(&a.name).to_owned(),
+                    sensor: sensors
+                        .get(sensor_index)
+                        .map(|s| s.name.clone())
+                        .unwrap_or_default(),
+                    sensor_index,
+                }
+            })
+            .collect();
+        RunChannels { sensors, axes }
+    }
+
+    /// The index of the sensor channel called `name`.
+    pub fn sensor_index(&self, name: &str) -> Result<usize, UnknownName> {
+        self.sensors
+            .iter()
+            .position(|s| s.name == name)
+            .ok_or_else(|| UnknownName {
+                kind: "sensor channel",
+                name: name.to_owned(),
+                valid: join(self.sensors.iter().map(|s| s.name.as_str())),
+            })
+    }
+
+    /// The index of the current axis called `name`.
+    pub fn axis_index(&self, name: &str) -> Result<usize, UnknownName> {
+        self.axes
+            .iter()
+            .position(|a| a.name == name)
+            .ok_or_else(|| UnknownName {
+                kind: "current axis",
+                name: name.to_owned(),
+                valid: join(self.axes.iter().map(|a| a.name.as_str())),
+            })
+    }
+
+    /// The orbit planes: pairs of radial channels at one station whose directions are
+    /// perpendicular, each ordered so the second is 90° on from the first (the orbit is drawn
+    /// with the first horizontal, the second vertical, as x and y). A channel pairs at most
+    /// once, with the first perpendicular partner after it in manifest order; one with no
+    /// partner is in no plane (its time response still shows).
+    pub fn orbit_planes(&self) -> Vec<OrbitPlane> {
+        let mut used = vec![false; self.sensors.len()];
+        let mut planes = Vec::new();
+        for i in 0..self.sensors.len() {
+            if used[i] {
+                continue;
+            }
+            let a = &self.sensors[i];
+            let partner = (i + 1..self.sensors.len()).find(|&j| {
+                let b = &self.sensors[j];
+                !used[j]
+                    && b.station == a.station
+                    && (b.angle_deg - a.angle_deg).to_radians().cos().abs() < 1e-6
+            });
+            let Some(j) = partner else { continue };
+            used[i] = true;
+            used[j] = true;
+            let b = &self.sensors[j];
+            // +90° from `first` to `second` (counter-clockwise, x towards y).
+            let turn = (b.angle_deg - a.angle_deg).to_radians().sin();
+            let (first, second) = if turn > 0.0 { (i, j) } else { (j, i) };
+            planes.push(OrbitPlane {
+                station: a.station,
+                first,
+                second,
+            });
         }
+        planes
+    }
+}
+
+/// Two perpendicular sensor channels at one station (indices into the manifest's sensors),
+/// `second` 90° on from `first`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct OrbitPlane {
+    pub station: u16,
+    pub first: usize,
+    pub second: usize,
+}
+
+fn join<'a>(names: impl Iterator<Item = &'a str>) -> String {
+    names.collect::<Vec<_>>().join(", ")
+}
+
+/// A value with the name of its channel, serialized as one entry of a JSON object keyed by
+/// the names ([`by_name`]), so a client reads e.g. `harmonics.amb_x.amplitude_m`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Named<T> {
+    pub name: String,
+    pub value: T,
+}
+
+/// Serializes named values as an object in their order (the manifest's): names are unique
+/// within a rig (the rig file refuses duplicates).
+pub fn by_name<T: Serialize, S: serde::Serializer>(
+    values: &[Named<T>],
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeMap;
+    let mut m = s.serialize_map(Some(values.len()))?;
+    for v in values {
+        m.serialize_entry(&v.name, &v.value)?;
+    }
+    m.end()
+}
+
+fn find<'a, T>(values: &'a [Named<T>], name: &str) -> Option<&'a T> {
+    values.iter().find(|v| v.name == name).map(|v| &v.value)
+}
+
+/// The steady-state window of a run, from its first sample (t = 0).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Window {
+    pub time_s: Vec<f64>,
+    /// Per sensor channel (manifest order), its reading at each time (m).
+    pub sensor_m: Vec<Vec<f64>>,
+    /// Per current axis (manifest order), the coil control current the frame reports (A).
+    pub current_a: Vec<Vec<f64>>,
+}
+
+impl Window {
+    fn new(sensors: usize, axes: usize, capacity: usize) -> Self {
+        Window {
+            time_s: Vec::with_capacity(capacity),
+            sensor_m: vec![Vec::with_capacity(capacity); sensors],
+            current_a: vec![Vec::with_capacity(capacity); axes],
+        }
+    }
+
+    fn push(&mut self, r: &SensorFrame, t0_s: f64) {
+        self.time_s.push(r.sim_time_ns as f64 * 1e-9 - t0_s);
+        for (k, v) in self.sensor_m.iter_mut().enumerate() {
+            v.push(r.sensor_m.get(k).copied().unwrap_or(f64::NAN));
+        }
+        for (k, v) in self.current_a.iter_mut().enumerate() {
+            v.push(r.coil_current_a.get(k).copied().unwrap_or(f64::NAN));
+        }
+    }
+
+    /// `(t, value)` pairs of one signal.
+    fn series(&self, values: &[f64]) -> Vec<(f64, f64)> {
+        self.time_s.iter().copied().zip(values.iter().copied()).collect()
     }
 }
 
@@ -61,31 +242,70 @@ pub struct Harmonic {
     pub phase_deg: f64,
 }
 
+/// What one current axis did over the window.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AxisRun {
+    /// The sensor the axis is controlled from, whose reading the cost weighs.
+    pub sensor: String,
+    /// Eq. 4.4 over the window (W1 µm²·s + W2 A²·s).
+    pub cost: f64,
+    /// The 1× harmonic of the coil control current (amplitude in A).
+    pub current_amplitude_a: f64,
+    pub current_phase_deg: f64,
+}
+
 /// What a constant-speed run gives.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SpeedRun {
     pub speed_rpm: f64,
-    pub amb_x: Harmonic,
-    pub amb_y: Harmonic,
-    pub disk_x: Harmonic,
-    pub disk_y: Harmonic,
-    /// Eq. 4.4 over the window, per axis.
-    pub cost_x: f64,
-    pub cost_y: f64,
-    /// The steady-state window, from its first sample (t = 0).
+    /// The 1× harmonic of every sensor channel, manifest order.
+    #[serde(serialize_with = "by_name")]
+    pub harmonics: Vec<Named<Harmonic>>,
+    /// Every current axis: its cost and current, manifest order.
+    #[serde(serialize_with = "by_name")]
+    pub axes: Vec<Named<AxisRun>>,
+    /// The steady-state window.
     #[serde(skip)]
-    pub samples: Vec<Sample>,
+    pub window: Window,
+}
+
+impl SpeedRun {
+    /// The harmonic of the sensor channel called `name`.
+    pub fn harmonic(&self, name: &str) -> Option<Harmonic> {
+        find(&self.harmonics, name).copied()
+    }
+
+    /// What the current axis called `name` did.
+    pub fn axis(&self, name: &str) -> Option<&AxisRun> {
+        find(&self.axes, name)
+    }
 }
 
 /// One point of a run-up envelope.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EnvelopePoint {
     pub speed_rpm: f64,
-    /// Half the peak-to-peak over one window, per channel.
-    pub amb_x_m: f64,
-    pub amb_y_m: f64,
-    pub disk_x_m: f64,
-    pub disk_y_m: f64,
+    /// Half the peak-to-peak over one window, per sensor channel (manifest order).
+    #[serde(serialize_with = "by_name")]
+    pub half_peak_to_peak_m: Vec<Named<f64>>,
+}
+
+impl EnvelopePoint {
+    /// The envelope of the sensor channel called `name`.
+    pub fn of(&self, name: &str) -> Option<f64> {
+        find(&self.half_peak_to_peak_m, name).copied()
+    }
+}
+
+/// The point of `envelope` where sensor channel `sensor` (its index) is largest; `None` for
+/// an empty envelope.
+pub fn envelope_peak(envelope: &[EnvelopePoint], sensor: usize) -> Option<&EnvelopePoint> {
+    let at = |p: &EnvelopePoint| {
+        p.half_peak_to_peak_m
+            .get(sensor)
+            .map_or(f64::NEG_INFINITY, |v| v.value)
+    };
+    envelope.iter().max_by(|a, b| at(a).total_cmp(&at(b)))
 }
 
 fn options(
@@ -146,7 +366,8 @@ pub fn window_cost(samples: &[(f64, f64, f64)], w1: f64, w2: f64) -> f64 {
         .sum()
 }
 
-/// Runs `controller` at `speed_rpm`: `settle_s` to steady state, then `record_s` recorded.
+/// Runs `controller` at `speed_rpm`: `settle_s` to steady state, then `record_s` recorded;
+/// every sensor channel and current axis of the controller's manifest, by its names.
 pub fn run_at_speed(
     plant: &Plant,
     controller: InternalController,
@@ -158,9 +379,14 @@ pub fn run_at_speed(
     let record = (s.record_s / plant.step_s).round() as u64 + 1;
     let mut state = plant.initial_state(omega);
     let manifest = *controller.manifest();
+    let channels = RunChannels::of(&manifest);
     let mut source = controller;
     let t0 = settle as f64 * plant.step_s;
-    let mut samples = Vec::with_capacity(record as usize);
+    let mut window = Window::new(
+        channels.sensors.len(),
+        channels.axes.len(),
+        record as usize,
+    );
     run_lockstep(
         plant,
         &mut state,
@@ -168,31 +394,54 @@ pub fn run_at_speed(
         &options(settle + record, Vec::new(), s.max_current_a, &manifest),
         &mut |r, _| {
             if r.step >= settle {
-                samples.push(Sample::of(r, t0));
+                window.push(r, t0);
             }
         },
     );
-    let channel = |f: fn(&Sample) -> f64| -> Vec<(f64, f64)> {
-        samples.iter().map(|p| (p.time_s, f(p))).collect()
-    };
-    let cost = |x: fn(&Sample) -> f64, i: fn(&Sample) -> f64| {
-        let v: Vec<(f64, f64, f64)> = samples.iter().map(|p| (p.time_s, x(p), i(p))).collect();
-        window_cost(&v, s.w1, s.w2)
-    };
+    let harmonics = channels
+        .sensors
+        .iter()
+        .zip(&window.sensor_m)
+        .map(|(c, v)| Named {
+            name: c.name.clone(),
+            value: fit_harmonic(&window.series(v), omega),
+        })
+        .collect();
+    let axes = channels
+        .axes
+        .iter()
+        .zip(&window.current_a)
+        .map(|(a, i)| {
+            let x = &window.sensor_m[a.sensor_index];
+            let v: Vec<(f64, f64, f64)> = window
+                .time_s
+                .iter()
+                .zip(x.iter().zip(i))
+                .map(|(&t, (&x, &i))| (t, x, i))
+                .collect();
+            let current = fit_harmonic(&window.series(i), omega);
+            Named {
+                name: a.name.clone(),
+                value: AxisRun {
+                    sensor: a.sensor.clone(),
+                    cost: window_cost(&v, s.w1, s.w2),
+                    current_amplitude_a: current.amplitude_m,
+                    current_phase_deg: current.phase_deg,
+                },
+            }
+        })
+        .collect();
     SpeedRun {
         speed_rpm,
-        amb_x: fit_harmonic(&channel(|p| p.amb_x_m), omega),
-        amb_y: fit_harmonic(&channel(|p| p.amb_y_m), omega),
-        disk_x: fit_harmonic(&channel(|p| p.disk_x_m), omega),
-        disk_y: fit_harmonic(&channel(|p| p.disk_y_m), omega),
-        cost_x: cost(|p| p.amb_x_m, |p| p.current_x_a),
-        cost_y: cost(|p| p.amb_y_m, |p| p.current_y_a),
-        samples,
+        harmonics,
+        axes,
+        window,
     }
 }
 
-/// A run-up from rest to `to_rpm` at `accel_rpm_per_s`: the response envelope in windows of
-/// `window_s` (half the peak-to-peak in each), against the speed at the window's middle.
+/// A run-up from rest to `to_rpm` at `accel_rpm_per_s`: the response envelope of every sensor
+/// channel in windows of `window_s` (half the peak-to-peak in each), against the speed at the
+/// window's middle.
 pub fn run_up(
     plant: &Plant,
     controller: InternalController,
@@ -206,6 +455,11 @@ pub fn run_up(
     let window = ((window_s / plant.step_s).round() as usize).max(2);
     let mut state = plant.initial_state(0.0);
     let manifest = *controller.manifest();
+    let names: Vec<String> = RunChannels::of(&manifest)
+        .sensors
+        .into_iter()
+        .map(|c| c.name)
+        .collect();
     let mut source = controller;
     let events = vec![ScheduledEvent {
         step: 0,
@@ -215,8 +469,9 @@ pub fn run_up(
         },
     }];
     let mut out = Vec::new();
-    let mut lo = [f64::INFINITY; 4];
-    let mut hi = [f64::NEG_INFINITY; 4];
+    let channels = names.len();
+    let mut lo = vec![f64::INFINITY; channels];
+    let mut hi = vec![f64::NEG_INFINITY; channels];
     let (mut n, mut speed_sum) = (0usize, 0.0);
     run_lockstep(
         plant,
@@ -224,25 +479,26 @@ pub fn run_up(
         &mut source,
         &options(steps, events, max_current_a, &manifest),
         &mut |r, _| {
-            // The RK-4 order: amb_x, amb_y, disk_x, disk_y.
-            let v = [r.sensor_m[0], r.sensor_m[1], r.sensor_m[2], r.sensor_m[3]];
-            for k in 0..4 {
-                lo[k] = lo[k].min(v[k]);
-                hi[k] = hi[k].max(v[k]);
+            for (k, &v) in r.sensor_m.iter().take(channels).enumerate() {
+                lo[k] = lo[k].min(v);
+                hi[k] = hi[k].max(v);
             }
             speed_sum += r.speed_rad_per_s;
             n += 1;
             if n == window {
-                let half = |k: usize| 0.5 * (hi[k] - lo[k]);
                 out.push(EnvelopePoint {
                     speed_rpm: speed_sum / n as f64 / RAD_PER_S_PER_RPM,
-                    amb_x_m: half(0),
-                    amb_y_m: half(1),
-                    disk_x_m: half(2),
-                    disk_y_m: half(3),
+                    half_peak_to_peak_m: names
+                        .iter()
+                        .zip(lo.iter().zip(&hi))
+                        .map(|(name, (lo, hi))| Named {
+                            name: name.clone(),
+                            value: 0.5 * (hi - lo),
+                        })
+                        .collect(),
                 });
-                lo = [f64::INFINITY; 4];
-                hi = [f64::NEG_INFINITY; 4];
+                lo.fill(f64::INFINITY);
+                hi.fill(f64::NEG_INFINITY);
                 n = 0;
                 speed_sum = 0.0;
             }

@@ -12,7 +12,6 @@ use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::controller_spec::{ControllerSpec, SisoStateSpace};
 use rotorhil_plant::iso::StabilityBoundaries;
 use rotorhil_plant::lti::{Lti, LtiError, Signal};
-use rotorhil_plant::mechanical::Axis as PlaneAxis;
 use rotorhil_rt::lockstep::CurrentAxis;
 use rotorhil_rt::sensitivity::{peak, AxisStep, SensitivityPoint};
 
@@ -74,21 +73,35 @@ fn siso_response(k: &SisoStateSpace, frequency_hz: f64) -> Complex<f64> {
     }
 }
 
-/// The continuous model's sensitivity on `axis`, both loops closed: `S = u/w = 1 − K T`
-/// with `T` the closed loop's injected current → sensor response (`closed` from
-/// `Lti::closed_loop` with `spec`). No sampling or delay: the margin an analogue
-/// controller with these gains would have.
+/// The continuous model's sensitivity on current axis `axis` of `rig` (its index in the
+/// rig's axis order), every loop closed: `S = u/w = 1 − K T` with `K` the axis's controller
+/// (its section of `spec`) and `T` the closed loop's injected current → the axis's own sensor
+/// response (`closed` from `Lti::closed_loop` with `spec`). No sampling or delay: the margin
+/// an analogue controller with these gains would have.
 pub(crate) fn continuous_sensitivity(
     closed: &Lti,
     spec: &ControllerSpec,
-    axis: PlaneAxis,
+    rig: &rotorhil_plant::rig::Rig,
+    axis: usize,
     speed_rad_per_s: f64,
     frequencies_hz: &[f64],
 ) -> Result<Vec<Complex<f64>>, LtiError> {
-    let k = spec.axis(axis).state_space(spec.total_gain);
+    let axes = rig.spec.amb_axes();
+    let a = axes.get(axis).ok_or_else(|| {
+        LtiError::Layout(format!(
+            "current axis {axis} is beyond the rig's {} axes",
+            axes.len()
+        ))
+    })?;
+    let index = |k: usize| {
+        u8::try_from(k).map_err(|_| LtiError::Layout(format!("channel index {k}")))
+    };
+    let k = spec
+        .for_axis(&a.name, a.angle_rad)
+        .state_space(spec.total_gain);
     let t = closed.frequency_response(
-        Signal::Current(axis as u8),
-        Signal::Sensor(axis as u8),
+        Signal::Current(index(axis)?),
+        Signal::Sensor(index(a.sensor)?),
         speed_rad_per_s,
         frequencies_hz,
     )?;
@@ -261,16 +274,23 @@ fn sensitivity(
     let crate::model_args::LoopKind::ClosedLoop(spec) = &built.loop_kind else {
         anyhow::bail!("--sensitivity needs --closed-loop A|B|FILE");
     };
-    let (plane, axis) = match input {
-        Signal::Current(0) => (PlaneAxis::X, CurrentAxis::X),
-        Signal::Current(1) => (PlaneAxis::Y, CurrentAxis::Y),
-        _ => anyhow::bail!(
-            "--sensitivity: --input {} is not amb-current-x or amb-current-y (the axis of the loop)",
-            args.input()
-        ),
+    // Any current axis of the rig; a recording names its injections x or y (axes 0 and 1).
+    let Signal::Current(k) = input else {
+        anyhow::bail!(
+            "--sensitivity: --input {} is not a current axis (e.g. {}; the axis of the loop)",
+            args.input(),
+            lti.signal_name(Signal::Current(0))
+        );
+    };
+    let plane = usize::from(k);
+    let axis = match k {
+        0 => Some(CurrentAxis::X),
+        1 => Some(CurrentAxis::Y),
+        _ => None,
     };
     let omega = args.speed_rpm * RAD_PER_S_PER_RPM;
-    let cont: Vec<SensitivityPoint> = continuous_sensitivity(lti, spec, plane, omega, freqs)?
+    let cont: Vec<SensitivityPoint> =
+        continuous_sensitivity(lti, spec, &built.rig, plane, omega, freqs)?
         .into_iter()
         .zip(freqs)
         .map(|(s, &f)| SensitivityPoint::new(f, s))
@@ -284,7 +304,15 @@ fn sensitivity(
         disc.push(SensitivityPoint::new(f, discrete.sensitivity(plane, f)?));
     }
     let measured: Vec<SensitivityPoint> = match &args.recording {
-        Some(path) => recorded_sensitivity(path, axis)?,
+        Some(path) => {
+            let axis = axis.ok_or_else(|| {
+                anyhow::anyhow!(
+                    "--sensitivity --recording: --input {} is not the first or second current axis, and a recording names its injections x or y only",
+                    args.input()
+                )
+            })?;
+            recorded_sensitivity(path, axis)?
+        }
         None => Vec::new(),
     };
     let shown = if built.is_discrete() { &disc } else { &cont };
@@ -369,7 +397,7 @@ fn sensitivity(
         (
             "model, continuous",
             crate::sweep_cmd::model_peak(freqs, |f| {
-                Ok(continuous_sensitivity(lti, spec, plane, omega, f)?)
+                Ok(continuous_sensitivity(lti, spec, &built.rig, plane, omega, f)?)
             })?,
         ),
         (

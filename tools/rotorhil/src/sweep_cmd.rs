@@ -1,5 +1,7 @@
 //! `rotorhil sweep`: stepped-sine identification on the daemon's loop, like the rig's MBScope
-//! analyser (`rotorhil_rt::sine_sweep`), plotted beside the model's `rotorhil bode` curve.
+//! analyser (`rotorhil_rt::sine_sweep`), plotted beside the model's `rotorhil bode` curve. Any
+//! rig: the sine goes onto one current axis of the manifest (`--axis`), the response is read
+//! at one of its sensor channels (`--output`, by default the axis's own sensor), both by name.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -11,11 +13,12 @@ use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::controller_spec::ControllerSpec;
 use rotorhil_plant::iso::StabilityBoundaries;
 use rotorhil_plant::lti::{Lti, Signal};
-use rotorhil_plant::mechanical::{Axis as PlaneAxis, MechanicalModel, Supports};
+use rotorhil_plant::mechanical::{MechanicalModel, Supports};
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
-use rotorhil_rt::controller_bridge::{internal_controller, reference_controller};
+use rotorhil_rt::controller_bridge::internal_controller;
 use rotorhil_rt::lockstep::CurrentAxis;
+use rotorhil_rt::unbalance_run::RunChannels;
 use rotorhil_rt::sensitivity::{peak, SensitivityPeak, SensitivityPoint};
 use rotorhil_rt::sine_sweep::{run_sweep, DiscreteLoopModel, SweepPoint, SweepSettings};
 use serde::Serialize;
@@ -26,9 +29,10 @@ use crate::plot::{write_svg, Axis, Figure, Panel, Series, SeriesStyle};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LoopChoice {
-    /// AMB sensor per injected current (figs. 5.1, 5.2).
+    /// The output sensor per injected current (figs. 5.1, 5.2).
     Closed,
-    /// AMB sensor per applied command: the plant, measured while levitated (fig. 2.12).
+    /// The output sensor per applied command: at the axis's own sensor, the plant measured
+    /// while levitated (fig. 2.12).
     Open,
     /// Applied command per injected current, `(c + w)/w = 1/(1 + L)`: the ISO 14839-3
     /// sensitivity function, whose peak is the stability margin.
@@ -40,15 +44,21 @@ pub struct SweepArgs {
     /// Rig file (default: the built-in config/rk4-amb.toml).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Controller in the loop: A, B (built in) or a controller file.
+    /// Controller in the loop: A, B, B2 (built in) or a controller file.
     #[arg(long, default_value = "B")]
     pub controller: String,
     /// Which response to print and plot (both are measured).
     #[arg(long = "loop", value_enum, default_value_t = LoopChoice::Closed)]
     pub loop_choice: LoopChoice,
-    /// Axis to inject on and measure.
-    #[arg(long, value_parser = ["x", "y"], default_value = "x")]
-    pub axis: String,
+    /// Current axis to inject on, by its manifest name (`rotorhil describe`; default the rig's
+    /// first). `x` and `y` name the first and second axis, as `rotorhild --sine-sweep` and
+    /// recordings do, unless the rig has axes of those names.
+    #[arg(long, value_name = "AXIS")]
+    pub axis: Option<String>,
+    /// Sensor channel to read the closed- and open-loop response at, by its manifest name
+    /// (default: the axis's own sensor). Not for `--loop sensitivity`, which is of the axis.
+    #[arg(long, value_name = "SENSOR")]
+    pub output: Option<String>,
     /// Injected amplitude (A).
     #[arg(long, default_value_t = 0.1)]
     pub amplitude_a: f64,
@@ -129,10 +139,6 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
         anyhow::ensure!(v.is_finite() && v > 0.0, "{name} {v} must be positive");
     }
     let rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
-    // Not yet any rig: its model comparison is the x/y loop of the thesis rig. Refused rather than mislabelled.
-    rig.spec
-        .has_thesis_layout()
-        .map_err(|e| anyhow::anyhow!("rotorhil sweep runs rigs of the thesis layout only (its model comparison is the x/y loop of the thesis rig): {e}"))?;
     let nyquist = 0.5e9 / rig.spec.rig.time_step_ns as f64;
     anyhow::ensure!(
         args.to_hz < nyquist,
@@ -145,32 +151,44 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
         "--speed-rpm {} is outside 0 to {max_rpm} rpm",
         args.speed_rpm
     );
+    let manifest = rotorhil_plant::manifest::manifest(&rig);
+    let channels = RunChannels::of(&manifest);
+    let axis = pick_axis(&channels, args.axis.as_deref())?;
+    anyhow::ensure!(
+        !(args.output.is_some() && args.loop_choice == LoopChoice::Sensitivity),
+        "--output: the sensitivity is of the axis (applied command per injected current), not of a sensor"
+    );
+    let output = match &args.output {
+        Some(name) => channels
+            .sensor_index(name)
+            .map_err(|e| anyhow::anyhow!("--output: {e}"))?,
+        None => channels.axes[axis].sensor_index,
+    };
+    let (axis_name, output_name) = (
+        channels.axes[axis].name.clone(),
+        channels.sensors[output].name.clone(),
+    );
     let spec = ControllerSpec::resolve(&args.controller).context("loading the controller")?;
     let plant = Plant::new(&rig, false).context("building the plant")?;
     let max_current = rig.max_control_current_a();
-    let controller = reference_controller(&spec, plant.step_s, max_current)
+    let controller = internal_controller(&spec, &manifest, plant.step_s, max_current)
         .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?;
-    let (axis, plane) = if args.axis == "y" {
-        (CurrentAxis::Y, PlaneAxis::Y)
-    } else {
-        (CurrentAxis::X, PlaneAxis::X)
-    };
     let ratio = (args.to_hz / args.from_hz).powf(1.0 / (args.points - 1) as f64);
     let frequencies: Vec<f64> = (0..args.points)
         .map(|k| args.from_hz * ratio.powi(k as i32))
         .collect();
     let (points, speed_rpm): (Vec<SweepPoint>, f64) = match &args.recording {
-        Some(path) => (from_recording(path, axis)?, recorded_speed(path)?),
+        Some(path) => {
+            let on = recorded_axis(axis, &axis_name)?;
+            (
+                from_recording(path, on, &manifest)?,
+                recorded_speed(path)?,
+            )
+        }
         None => (
             run_sweep(
                 &plant,
-                internal_controller(
-                    &spec,
-                    &rotorhil_plant::manifest::manifest(&rig),
-                    plant.step_s,
-                    max_current,
-                )
-                .map_err(|e| anyhow::anyhow!("controller {}: {e}", spec.name))?,
+                controller.clone(),
                 &SweepSettings {
                     axis,
                     amplitude_a: args.amplitude_a,
@@ -181,40 +199,48 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
                     max_current_a: max_current,
                     keep_unbalance: args.keep_unbalance,
                 },
-            ),
+            )
+            .map_err(|e| anyhow::anyhow!("--axis {axis_name}: {e}"))?,
             args.speed_rpm,
         ),
     };
     anyhow::ensure!(
         !points.is_empty(),
-        "no sine injection on axis {} to measure (record a run with rotorhild --sine-sweep)",
-        args.axis
+        "no sine injection on axis {axis_name} to measure (record a run with rotorhild --sine-sweep)"
     );
     let mech = MechanicalModel::finite_element(&rig, Supports::Supported, false)?;
     let closed_lti = Lti::closed_loop(&mech, &rig, &spec)?;
+    // The continuous open loop is the plant with every loop open (`rotorhil bode`'s), while
+    // the sweep's y/u has the other axes' loops closed: the two agree at the axis's own sensor
+    // where nothing couples into it (the thesis rig at rest), not in general.
     let continuous = match args.loop_choice {
         LoopChoice::Closed | LoopChoice::Sensitivity => closed_lti.clone(),
         LoopChoice::Open => Lti::open_loop(&mech, &rig)?,
     };
-    let discrete = DiscreteLoopModel::new(&rig, &controller, speed_rpm)?;
+    let discrete = DiscreteLoopModel::of_controller(&rig, &controller, speed_rpm)?;
     let model_at = |f: f64| -> anyhow::Result<Complex<f64>> {
-        let (closed, open) = discrete.response(axis, f)?;
         Ok(match args.loop_choice {
-            LoopChoice::Closed => closed,
-            LoopChoice::Open => open,
+            LoopChoice::Closed => discrete.response(axis, output, f)?.0,
+            LoopChoice::Open => discrete.response(axis, output, f)?.1,
             LoopChoice::Sensitivity => discrete.sensitivity(axis, f)?,
         })
     };
     let freqs: Vec<f64> = points.iter().map(|p| p.frequency_hz).collect();
     let omega = speed_rpm * RAD_PER_S_PER_RPM;
+    let signal = |k: usize| u8::try_from(k).unwrap_or(u8::MAX);
     let cont_at = |freqs: &[f64]| -> anyhow::Result<Vec<Complex<f64>>> {
         Ok(match args.loop_choice {
-            LoopChoice::Sensitivity => {
-                crate::bode_cmd::continuous_sensitivity(&closed_lti, &spec, plane, omega, freqs)?
-            }
+            LoopChoice::Sensitivity => crate::bode_cmd::continuous_sensitivity(
+                &closed_lti,
+                &spec,
+                &rig,
+                axis,
+                omega,
+                freqs,
+            )?,
             _ => continuous.frequency_response(
-                Signal::Current(plane as u8),
-                Signal::Sensor(plane as u8),
+                Signal::Current(signal(axis)),
+                Signal::Sensor(signal(output)),
                 omega,
                 freqs,
             )?,
@@ -239,9 +265,9 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
     for (p, c) in points.iter().zip(cont) {
         let model = model_at(p.frequency_hz)?;
         let measured = match args.loop_choice {
-            LoopChoice::Closed => p.closed_loop,
-            LoopChoice::Open => p.open_loop,
-            LoopChoice::Sensitivity => p.closed_loop / p.open_loop,
+            LoopChoice::Closed => p.closed_loop(output),
+            LoopChoice::Open => p.open_loop(output),
+            LoopChoice::Sensitivity => p.sensitivity(),
         };
         rows.push(Row {
             frequency_hz: p.frequency_hz,
@@ -254,15 +280,15 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
         });
     }
     let what = match args.loop_choice {
-        LoopChoice::Closed => "closed loop, AMB sensor / injected current",
-        LoopChoice::Open => "open loop, AMB sensor / applied command",
-        LoopChoice::Sensitivity => "sensitivity, applied command / injected current",
+        LoopChoice::Closed => format!("closed loop, {output_name} / injected current"),
+        LoopChoice::Open => format!("open loop, {output_name} / applied command"),
+        LoopChoice::Sensitivity => "sensitivity, applied command / injected current".to_owned(),
     };
     let unit = match args.loop_choice {
         LoopChoice::Sensitivity => "dB re 1 A/A",
         _ => "dB re 1 m/A",
     };
-    let margins = Margins::new(&points, &discrete, &closed_lti, &spec, axis, omega, &dense)?;
+    let margins = Margins::new(&points, &discrete, &closed_lti, &spec, &rig, axis, omega, &dense)?;
     if let Some(path) = &args.csv {
         let mut csv = String::from("frequency_hz,measured_db,measured_phase_deg,model_discrete_db,model_discrete_phase_deg,model_continuous_db,model_continuous_phase_deg\n");
         for r in &rows {
@@ -281,13 +307,21 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
         std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &args.svg {
-        write_svg(&figure(&rows, &curves, &spec.name, what, unit, args), path)?;
+        write_svg(
+            &figure(&rows, &curves, &spec.name, &what, &axis_name, unit, args),
+            path,
+        )?;
     }
     if args.json {
         let v = serde_json::json!({
+            "rig": rig.spec.rig.name,
             "controller": spec.name,
             "loop": args.loop_choice,
-            "axis": args.axis,
+            "axis": axis_name,
+            "output": match args.loop_choice {
+                LoopChoice::Sensitivity => serde_json::Value::Null,
+                _ => serde_json::Value::from(output_name.as_str()),
+            },
             "speed_rpm": args.speed_rpm,
             "amplitude_a": args.amplitude_a,
             "unit": unit,
@@ -300,8 +334,8 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
     }
     writeln!(
         out,
-        "rotorhil sweep: {what} ({}), controller {}, {} A on {}, {} rpm; {unit}",
-        args.axis, spec.name, args.amplitude_a, args.axis, args.speed_rpm
+        "rotorhil sweep: {what} (axis {axis_name}), controller {}, {} A on {axis_name}, {} rpm; {unit}",
+        spec.name, args.amplitude_a, args.speed_rpm
     )?;
     writeln!(
         out,
@@ -321,8 +355,35 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
             r.model_continuous_phase_deg
         )?;
     }
-    margins.print(out, &args.axis)?;
+    margins.print(out, &axis_name)?;
     Ok(())
+}
+
+/// The current axis `name` names (default: the rig's first): a manifest axis name, or `x` /
+/// `y` for the first / second axis (the spelling of `rotorhild --sine-sweep` and of
+/// recordings) when no axis has that name. Anything else is an error listing the names.
+fn pick_axis(channels: &RunChannels, name: Option<&str>) -> anyhow::Result<usize> {
+    let Some(name) = name else {
+        anyhow::ensure!(!channels.axes.is_empty(), "the rig has no current axis");
+        return Ok(0);
+    };
+    match channels.axis_index(name) {
+        Ok(k) => Ok(k),
+        Err(_) if name == "x" && !channels.axes.is_empty() => Ok(0),
+        Err(_) if name == "y" && channels.axes.len() > 1 => Ok(1),
+        Err(e) => Err(anyhow::anyhow!("--axis: {e} (or x, y for the first two)")),
+    }
+}
+
+/// A recording's injections name x or y: the first or second current axis.
+fn recorded_axis(axis: usize, name: &str) -> anyhow::Result<CurrentAxis> {
+    match axis {
+        0 => Ok(CurrentAxis::X),
+        1 => Ok(CurrentAxis::Y),
+        _ => anyhow::bail!(
+            "--recording: a recording names its injections x or y (the first two current axes), not {name}; sweep the later axes in-process (without --recording)"
+        ),
+    }
 }
 
 /// The ISO 14839-3 peak sensitivity of one axis, measured and from the two models: the
@@ -339,23 +400,21 @@ pub struct Margins {
 }
 
 impl Margins {
+    #[allow(clippy::too_many_arguments)]
     fn new(
         points: &[SweepPoint],
         discrete: &DiscreteLoopModel,
         closed: &Lti,
         spec: &ControllerSpec,
-        axis: CurrentAxis,
+        rig: &Rig,
+        axis: usize,
         omega: f64,
         dense: &[f64],
     ) -> anyhow::Result<Self> {
         let b = StabilityBoundaries::default();
-        let plane = match axis {
-            CurrentAxis::X => PlaneAxis::X,
-            CurrentAxis::Y => PlaneAxis::Y,
-        };
         let measured: Vec<SensitivityPoint> = points
             .iter()
-            .map(|p| SensitivityPoint::new(p.frequency_hz, p.closed_loop / p.open_loop))
+            .map(|p| SensitivityPoint::new(p.frequency_hz, p.sensitivity()))
             .collect();
         let disc = |f: &[f64]| -> anyhow::Result<Vec<Complex<f64>>> {
             f.iter()
@@ -364,7 +423,7 @@ impl Margins {
         };
         let cont = |f: &[f64]| -> anyhow::Result<Vec<Complex<f64>>> {
             Ok(crate::bode_cmd::continuous_sensitivity(
-                closed, spec, plane, omega, f,
+                closed, spec, rig, axis, omega, f,
             )?)
         };
         Ok(Margins {
@@ -400,10 +459,12 @@ fn recorded_speed(path: &std::path::Path) -> anyhow::Result<f64> {
     Ok(rotorhil_record::read(path, false)?.info.speed_rpm)
 }
 
-/// The sweep points of a recording's injections on `axis`.
+/// The sweep points of a recording's injections on `axis`, every sensor channel of
+/// `manifest` (the rig the model is of: its channel count must be the recording's).
 pub(crate) fn from_recording(
     path: &std::path::Path,
     axis: CurrentAxis,
+    manifest: &rotorhil_protocol::v2::Manifest,
 ) -> anyhow::Result<Vec<SweepPoint>> {
     let rec = rotorhil_record::read(path, false)?;
     anyhow::ensure!(
@@ -412,11 +473,27 @@ pub(crate) fn from_recording(
         path.display(),
         rec.summary.steps_lost
     );
-    let on_axis = |x: f64, y: f64| if axis == CurrentAxis::X { x } else { y };
-    let sensor: Vec<f64> = rec
-        .sensors
-        .iter()
-        .map(|s| on_axis(s.sensor_m[0], s.sensor_m[1]))
+    let names = |m: &rotorhil_protocol::v2::Manifest| -> Vec<String> {
+        m.sensors()
+            .iter()
+            .map(|c| rotorhil_protocol::v2::name_str(&c.name).to_owned())
+            .collect()
+    };
+    anyhow::ensure!(
+        names(&rec.manifest) == names(manifest),
+        "{}: the recording's sensor channels ({}) are not the rig's ({}); pass its rig with --config",
+        path.display(),
+        names(&rec.manifest).join(", "),
+        names(manifest).join(", ")
+    );
+    let channels = manifest.sensors().len();
+    let sensors: Vec<Vec<f64>> = (0..channels)
+        .map(|k| {
+            rec.sensors
+                .iter()
+                .map(|s| s.sensor_m.get(k).copied().unwrap_or(f64::NAN))
+                .collect()
+        })
         .collect();
     let injected: Vec<f64> = rec
         .commands
@@ -436,7 +513,7 @@ pub(crate) fn from_recording(
         .map(|(c, w)| c.current_a.get(axis.index()).copied().unwrap_or(0.0) + w)
         .collect();
     Ok(rotorhil_rt::sine_sweep::analyse(
-        &sensor,
+        &sensors,
         &applied,
         &injected,
         &rec.summary.events,
@@ -450,6 +527,7 @@ fn figure(
     curves: &[Curve],
     controller: &str,
     what: &str,
+    axis_name: &str,
     unit: &str,
     args: &SweepArgs,
 ) -> Figure {
@@ -470,7 +548,7 @@ fn figure(
     };
     Figure {
         title: format!(
-            "Sine sweep, {what}, controller {controller}, {} rpm",
+            "Sine sweep on {axis_name}, {what}, controller {controller}, {} rpm",
             args.speed_rpm
         ),
         x: axis("Frequency [Hz]", true),

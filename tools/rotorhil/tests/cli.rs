@@ -186,8 +186,17 @@ fn simulate_repeats_its_json_and_writes_its_plots() {
     assert_eq!(a.stdout, b.stdout, "the same run twice, bit for bit");
     let v: serde_json::Value = serde_json::from_slice(&a.stdout).expect("JSON");
     assert_eq!(v["runs"].as_array().expect("runs").len(), 2);
-    assert!(v["runs"][1]["cost_x"].as_f64().expect("J") > 0.0);
-    for f in ["orbit-2000rpm.svg", "time-1000rpm.svg", "run-up.svg"] {
+    assert!(v["runs"][1]["axes"]["amb_x"]["cost"].as_f64().expect("J") > 0.0);
+    assert_eq!(v["runs"][1]["axes"]["amb_y"]["sensor"], "amb_y");
+    assert!(v["runs"][0]["harmonics"]["disk_y"]["amplitude_m"].as_f64().expect("m") > 0.0);
+    assert!(v["run_up"][0]["half_peak_to_peak_m"]["amb_x"].as_f64().expect("m") >= 0.0);
+    assert_eq!(v["run_up_peak_sensor"], "amb_x");
+    for f in [
+        "orbit-2000rpm-amb_x-amb_y.svg",
+        "orbit-1000rpm-disk_x-disk_y.svg",
+        "time-1000rpm.svg",
+        "run-up.svg",
+    ] {
         let text = std::fs::read_to_string(dir.join(f)).expect(f);
         assert!(text.starts_with("<svg"), "{f}");
     }
@@ -296,10 +305,10 @@ fn export_writes_a_csv_row_per_recorded_step_with_exact_values() {
 }
 
 /// The second built-in rig (two AMBs, no bushing): the analyses run on it with its own channel
-/// names and supports; the tools that still read the thesis channel order refuse it, naming
-/// the layout, rather than mislabel its channels.
+/// names and supports, `simulate` and `sweep` among them; names it does not have are refused
+/// with the list of those it has.
 #[test]
-fn the_two_amb_rig_is_analysed_by_its_own_names_and_thesis_only_tools_refuse_it() {
+fn the_two_amb_rig_is_analysed_by_its_own_names() {
     let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/rk4-two-amb.toml");
     let out = rotorhil(&["modes", "--config", rig]);
     let text = String::from_utf8_lossy(&out.stdout);
@@ -319,15 +328,132 @@ fn the_two_amb_rig_is_analysed_by_its_own_names_and_thesis_only_tools_refuse_it(
     );
     assert!(text.contains("current-amb1_x -> amb1_x at 0 rpm"), "{text}");
 
-    for cmd in ["simulate", "sweep"] {
-        let out = rotorhil(&[cmd, "--config", rig, "--controller", "B2"]);
-        assert!(!out.status.success(), "{cmd}");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            err.contains(&format!(
-                "rotorhil {cmd} runs rigs of the thesis layout only"
-            )) && err.contains("2 AMB(s) with 4 current axes, 6 sensors"),
-            "{cmd}: {err}"
-        );
+    let out = rotorhil(&[
+        "simulate", "--config", rig, "--controller", "B2", "--speeds", "1000", "--settle-s",
+        "0.5", "--run-up-to-rpm", "0",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for want in [
+        "rig rk4-two-amb, controller B2",
+        "amb1_x µm",
+        "disk_y µm",
+        "J amb2_y",
+        "amb2_y from amb2_y",
+    ] {
+        assert!(text.contains(want), "{want}: {text}");
     }
+    assert!(!text.contains("Table VIII"), "{text}");
+    let dir = scratch("two-amb-simulate");
+    let out = rotorhil(&[
+        "simulate",
+        "--config",
+        rig,
+        "--controller",
+        "B2",
+        "--speeds",
+        "1000",
+        "--settle-s",
+        "0.5",
+        "--run-up-to-rpm",
+        "1500",
+        "--accel-rpm-per-s",
+        "3000",
+        "--peak-sensor",
+        "disk_x",
+        "--json",
+        "--svg",
+        dir.to_str().expect("utf-8 path"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let harmonics = v["runs"][0]["harmonics"].as_object().expect("harmonics");
+    assert_eq!(
+        harmonics.keys().map(String::as_str).collect::<Vec<_>>(),
+        ["amb1_x", "amb1_y", "amb2_x", "amb2_y", "disk_x", "disk_y"],
+        "manifest order"
+    );
+    assert!(v["runs"][0]["axes"]["amb2_x"]["cost"].as_f64().expect("J") > 0.0);
+    assert_eq!(v["run_up_peak_sensor"], "disk_x");
+    for f in [
+        "orbit-1000rpm-amb1_x-amb1_y.svg",
+        "orbit-1000rpm-amb2_x-amb2_y.svg",
+        "orbit-1000rpm-disk_x-disk_y.svg",
+        "time-1000rpm.svg",
+        "run-up.svg",
+    ] {
+        let text = std::fs::read_to_string(dir.join(f)).expect(f);
+        assert!(text.starts_with("<svg"), "{f}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    let out = rotorhil(&[
+        "simulate", "--config", rig, "--controller", "B2", "--peak-sensor", "amb_x",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && err.contains("--peak-sensor: no sensor channel `amb_x`")
+            && err.contains("amb1_x, amb1_y, amb2_x, amb2_y, disk_x, disk_y"),
+        "{err}"
+    );
+
+    let out = rotorhil(&[
+        "sweep", "--config", rig, "--controller", "B2", "--axis", "amb2_y", "--points", "3",
+        "--from-hz", "20", "--to-hz", "400", "--settle-s", "0.5", "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!((&v["axis"], &v["output"]), (&"amb2_y".into(), &"amb2_y".into()));
+    let points = v["points"].as_array().expect("points");
+    assert_eq!(points.len(), 3);
+    for p in points {
+        let err_db =
+            p["measured_db"].as_f64().expect("dB") - p["model_discrete_db"].as_f64().expect("dB");
+        assert!(err_db.abs() < 0.5, "{p}");
+    }
+    let out = rotorhil(&[
+        "sweep", "--config", rig, "--controller", "B2", "--axis", "amb1_x", "--output",
+        "disk_x", "--points", "2", "--settle-s", "0.2",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        text.contains("closed loop, disk_x / injected current (axis amb1_x)"),
+        "{text}"
+    );
+    for (args, want) in [
+        (
+            ["--axis", "amb_x"],
+            "--axis: no current axis `amb_x` on this rig; it has: amb1_x, amb1_y, amb2_x, amb2_y",
+        ),
+        (
+            ["--output", "amb_y"],
+            "--output: no sensor channel `amb_y` on this rig",
+        ),
+    ] {
+        let out = rotorhil(&[&["sweep", "--config", rig, "--controller", "B2"][..], &args[..]].concat());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(want), "{err}");
+    }
+    let out = rotorhil(&[
+        "sweep", "--config", rig, "--controller", "B2", "--axis", "amb2_x", "--recording",
+        "/nonexistent.mcap",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("names its injections x or y"),
+        "{err}"
+    );
 }

@@ -133,7 +133,7 @@ fn a_recorded_daemon_sweep_gives_the_model_sensitivity() {
     let model = DiscreteLoopModel::new(&rig, &ctl, 0.0).expect("model");
     for p in &measured {
         let s = model
-            .sensitivity(CurrentAxis::X, p.frequency_hz)
+            .sensitivity(CurrentAxis::X.index(), p.frequency_hz)
             .expect("model");
         let db = p.magnitude_db - 20.0 * s.norm().log10();
         let deg = (p.phase_deg - s.arg().to_degrees() + 540.0).rem_euclid(360.0) - 180.0;
