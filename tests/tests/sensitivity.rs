@@ -36,7 +36,9 @@ fn check(controller: &str, axis: CurrentAxis) {
     let modelled: Vec<SensitivityPoint> = measured
         .iter()
         .map(|p| {
-            let s = model.sensitivity(axis.index(), p.frequency_hz).expect("model");
+            let s = model
+                .sensitivity(axis.index(), p.frequency_hz)
+                .expect("model");
             SensitivityPoint::new(p.frequency_hz, s)
         })
         .collect();

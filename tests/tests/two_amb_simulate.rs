@@ -166,8 +166,9 @@ fn a_sweep_on_every_axis_recovers_the_discrete_loop_at_every_sensor() {
     let rig = two_amb();
     let plant = Plant::new(&rig, false).expect("plant");
     let rpm = 1000.0;
-    let model = DiscreteLoopModel::of_controller(&rig, &internal_controller(&rig, &plant, "B2"), rpm)
-        .expect("model");
+    let model =
+        DiscreteLoopModel::of_controller(&rig, &internal_controller(&rig, &plant, "B2"), rpm)
+            .expect("model");
     let c = channels(&rig);
     let frequencies = vec![12.0, 30.0, 90.0, 280.0, 700.0];
     let mut worst = (0.0f64, 0.0f64, 0.0f64);

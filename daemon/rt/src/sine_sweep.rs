@@ -251,7 +251,9 @@ impl DiscreteLoopModel {
                 .gamma
                 .column(d.input_index(Signal::Current(index_u8(a)?))?)
                 .map(c);
-            let own = d.c.row(d.output_index(Signal::Sensor(index_u8(*read)?))?).map(c);
+            let own =
+                d.c.row(d.output_index(Signal::Sensor(index_u8(*read)?))?)
+                    .map(c);
             let g = Complex::new(g.re, g.im) / z;
             m += &gamma * &own * g;
             loops.push((gamma, g));
@@ -262,11 +264,12 @@ impl DiscreteLoopModel {
                 self.axes.len()
             )));
         };
-        let own = d
-            .c
-            .row(d.output_index(Signal::Sensor(index_u8(self.axes[axis].1)?))?)
-            .map(c);
-        let out = d.c.row(d.output_index(Signal::Sensor(index_u8(sensor)?))?).map(c);
+        let own =
+            d.c.row(d.output_index(Signal::Sensor(index_u8(self.axes[axis].1)?))?)
+                .map(c);
+        let out =
+            d.c.row(d.output_index(Signal::Sensor(index_u8(sensor)?))?)
+                .map(c);
         let Some(x): Option<DVector<Complex<f64>>> = m.lu().solve(gamma) else {
             // A pole exactly on the unit circle at this frequency.
             let inf = Complex::new(f64::INFINITY, 0.0);

@@ -231,7 +231,11 @@ impl Window {
 
     /// `(t, value)` pairs of one signal.
     fn series(&self, values: &[f64]) -> Vec<(f64, f64)> {
-        self.time_s.iter().copied().zip(values.iter().copied()).collect()
+        self.time_s
+            .iter()
+            .copied()
+            .zip(values.iter().copied())
+            .collect()
     }
 }
 
@@ -382,11 +386,7 @@ pub fn run_at_speed(
     let channels = RunChannels::of(&manifest);
     let mut source = controller;
     let t0 = settle as f64 * plant.step_s;
-    let mut window = Window::new(
-        channels.sensors.len(),
-        channels.axes.len(),
-        record as usize,
-    );
+    let mut window = Window::new(channels.sensors.len(), channels.axes.len(), record as usize);
     run_lockstep(
         plant,
         &mut state,

@@ -93,9 +93,8 @@ pub(crate) fn continuous_sensitivity(
             axes.len()
         ))
     })?;
-    let index = |k: usize| {
-        u8::try_from(k).map_err(|_| LtiError::Layout(format!("channel index {k}")))
-    };
+    let index =
+        |k: usize| u8::try_from(k).map_err(|_| LtiError::Layout(format!("channel index {k}")));
     let k = spec
         .for_axis(&a.name, a.angle_rad)
         .state_space(spec.total_gain);
@@ -291,10 +290,10 @@ fn sensitivity(
     let omega = args.speed_rpm * RAD_PER_S_PER_RPM;
     let cont: Vec<SensitivityPoint> =
         continuous_sensitivity(lti, spec, &built.rig, plane, omega, freqs)?
-        .into_iter()
-        .zip(freqs)
-        .map(|(s, &f)| SensitivityPoint::new(f, s))
-        .collect();
+            .into_iter()
+            .zip(freqs)
+            .map(|(s, &f)| SensitivityPoint::new(f, s))
+            .collect();
     // The discrete loop at the requested input delay (1 step unless `--discrete
     // --input-delay-steps` says otherwise), whether or not `--discrete` makes it the curve.
     let discrete = built.discrete_loop(args.speed_rpm)?;
@@ -397,7 +396,9 @@ fn sensitivity(
         (
             "model, continuous",
             crate::sweep_cmd::model_peak(freqs, |f| {
-                Ok(continuous_sensitivity(lti, spec, &built.rig, plane, omega, f)?)
+                Ok(continuous_sensitivity(
+                    lti, spec, &built.rig, plane, omega, f,
+                )?)
             })?,
         ),
         (

@@ -387,7 +387,9 @@ fn run_up_figure(r: &SimulateResult) -> Figure {
                             .map(|p| {
                                 (
                                     p.speed_rpm,
-                                    p.half_peak_to_peak_m.get(k).map_or(f64::NAN, |v| um(v.value)),
+                                    p.half_peak_to_peak_m
+                                        .get(k)
+                                        .map_or(f64::NAN, |v| um(v.value)),
                                 )
                             })
                             .collect(),

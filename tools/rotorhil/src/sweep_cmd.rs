@@ -18,9 +18,9 @@ use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
 use rotorhil_rt::controller_bridge::internal_controller;
 use rotorhil_rt::lockstep::CurrentAxis;
-use rotorhil_rt::unbalance_run::RunChannels;
 use rotorhil_rt::sensitivity::{peak, SensitivityPeak, SensitivityPoint};
 use rotorhil_rt::sine_sweep::{run_sweep, DiscreteLoopModel, SweepPoint, SweepSettings};
+use rotorhil_rt::unbalance_run::RunChannels;
 use serde::Serialize;
 
 use crate::plot::{write_svg, Axis, Figure, Panel, Series, SeriesStyle};
@@ -180,10 +180,7 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
     let (points, speed_rpm): (Vec<SweepPoint>, f64) = match &args.recording {
         Some(path) => {
             let on = recorded_axis(axis, &axis_name)?;
-            (
-                from_recording(path, on, &manifest)?,
-                recorded_speed(path)?,
-            )
+            (from_recording(path, on, &manifest)?, recorded_speed(path)?)
         }
         None => (
             run_sweep(
@@ -288,7 +285,16 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
         LoopChoice::Sensitivity => "dB re 1 A/A",
         _ => "dB re 1 m/A",
     };
-    let margins = Margins::new(&points, &discrete, &closed_lti, &spec, &rig, axis, omega, &dense)?;
+    let margins = Margins::new(
+        &points,
+        &discrete,
+        &closed_lti,
+        &spec,
+        &rig,
+        axis,
+        omega,
+        &dense,
+    )?;
     if let Some(path) = &args.csv {
         let mut csv = String::from("frequency_hz,measured_db,measured_phase_deg,model_discrete_db,model_discrete_phase_deg,model_continuous_db,model_continuous_phase_deg\n");
         for r in &rows {

@@ -188,8 +188,18 @@ fn simulate_repeats_its_json_and_writes_its_plots() {
     assert_eq!(v["runs"].as_array().expect("runs").len(), 2);
     assert!(v["runs"][1]["axes"]["amb_x"]["cost"].as_f64().expect("J") > 0.0);
     assert_eq!(v["runs"][1]["axes"]["amb_y"]["sensor"], "amb_y");
-    assert!(v["runs"][0]["harmonics"]["disk_y"]["amplitude_m"].as_f64().expect("m") > 0.0);
-    assert!(v["run_up"][0]["half_peak_to_peak_m"]["amb_x"].as_f64().expect("m") >= 0.0);
+    assert!(
+        v["runs"][0]["harmonics"]["disk_y"]["amplitude_m"]
+            .as_f64()
+            .expect("m")
+            > 0.0
+    );
+    assert!(
+        v["run_up"][0]["half_peak_to_peak_m"]["amb_x"]
+            .as_f64()
+            .expect("m")
+            >= 0.0
+    );
     assert_eq!(v["run_up_peak_sensor"], "amb_x");
     for f in [
         "orbit-2000rpm-amb_x-amb_y.svg",
@@ -329,8 +339,17 @@ fn the_two_amb_rig_is_analysed_by_its_own_names() {
     assert!(text.contains("current-amb1_x -> amb1_x at 0 rpm"), "{text}");
 
     let out = rotorhil(&[
-        "simulate", "--config", rig, "--controller", "B2", "--speeds", "1000", "--settle-s",
-        "0.5", "--run-up-to-rpm", "0",
+        "simulate",
+        "--config",
+        rig,
+        "--controller",
+        "B2",
+        "--speeds",
+        "1000",
+        "--settle-s",
+        "0.5",
+        "--run-up-to-rpm",
+        "0",
     ]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
@@ -395,7 +414,13 @@ fn the_two_amb_rig_is_analysed_by_its_own_names() {
     }
     std::fs::remove_dir_all(&dir).ok();
     let out = rotorhil(&[
-        "simulate", "--config", rig, "--controller", "B2", "--peak-sensor", "amb_x",
+        "simulate",
+        "--config",
+        rig,
+        "--controller",
+        "B2",
+        "--peak-sensor",
+        "amb_x",
     ]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -406,8 +431,22 @@ fn the_two_amb_rig_is_analysed_by_its_own_names() {
     );
 
     let out = rotorhil(&[
-        "sweep", "--config", rig, "--controller", "B2", "--axis", "amb2_y", "--points", "3",
-        "--from-hz", "20", "--to-hz", "400", "--settle-s", "0.5", "--json",
+        "sweep",
+        "--config",
+        rig,
+        "--controller",
+        "B2",
+        "--axis",
+        "amb2_y",
+        "--points",
+        "3",
+        "--from-hz",
+        "20",
+        "--to-hz",
+        "400",
+        "--settle-s",
+        "0.5",
+        "--json",
     ]);
     assert!(
         out.status.success(),
@@ -415,7 +454,10 @@ fn the_two_amb_rig_is_analysed_by_its_own_names() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
-    assert_eq!((&v["axis"], &v["output"]), (&"amb2_y".into(), &"amb2_y".into()));
+    assert_eq!(
+        (&v["axis"], &v["output"]),
+        (&"amb2_y".into(), &"amb2_y".into())
+    );
     let points = v["points"].as_array().expect("points");
     assert_eq!(points.len(), 3);
     for p in points {
@@ -424,11 +466,26 @@ fn the_two_amb_rig_is_analysed_by_its_own_names() {
         assert!(err_db.abs() < 0.5, "{p}");
     }
     let out = rotorhil(&[
-        "sweep", "--config", rig, "--controller", "B2", "--axis", "amb1_x", "--output",
-        "disk_x", "--points", "2", "--settle-s", "0.2",
+        "sweep",
+        "--config",
+        rig,
+        "--controller",
+        "B2",
+        "--axis",
+        "amb1_x",
+        "--output",
+        "disk_x",
+        "--points",
+        "2",
+        "--settle-s",
+        "0.2",
     ]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(
         text.contains("closed loop, disk_x / injected current (axis amb1_x)"),
         "{text}"
@@ -443,12 +500,25 @@ fn the_two_amb_rig_is_analysed_by_its_own_names() {
             "--output: no sensor channel `amb_y` on this rig",
         ),
     ] {
-        let out = rotorhil(&[&["sweep", "--config", rig, "--controller", "B2"][..], &args[..]].concat());
+        let out = rotorhil(
+            &[
+                &["sweep", "--config", rig, "--controller", "B2"][..],
+                &args[..],
+            ]
+            .concat(),
+        );
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success() && err.contains(want), "{err}");
     }
     let out = rotorhil(&[
-        "sweep", "--config", rig, "--controller", "B2", "--axis", "amb2_x", "--recording",
+        "sweep",
+        "--config",
+        rig,
+        "--controller",
+        "B2",
+        "--axis",
+        "amb2_x",
+        "--recording",
         "/nonexistent.mcap",
     ]);
     let err = String::from_utf8_lossy(&out.stderr);
