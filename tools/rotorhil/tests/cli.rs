@@ -492,12 +492,16 @@ fn the_two_amb_rig_is_analysed_by_its_own_names() {
     );
     for (args, want) in [
         (
-            ["--axis", "amb_x"],
+            &["--axis", "amb_x"][..],
             "--axis: no current axis `amb_x` on this rig; it has: amb1_x, amb1_y, amb2_x, amb2_y",
         ),
         (
-            ["--output", "amb_y"],
+            &["--output", "amb_y"][..],
             "--output: no sensor channel `amb_y` on this rig",
+        ),
+        (
+            &["--loop", "sensitivity", "--output", "disk_x"][..],
+            "--output: the sensitivity is of the axis",
         ),
     ] {
         let out = rotorhil(
@@ -525,5 +529,26 @@ fn the_two_amb_rig_is_analysed_by_its_own_names() {
     assert!(
         !out.status.success() && err.contains("names its injections x or y"),
         "{err}"
+    );
+    // The sensitivity of a later axis, in the continuous model and the discrete loop.
+    let out = rotorhil(&[
+        "bode",
+        "--config",
+        rig,
+        "--closed-loop",
+        "B2",
+        "--sensitivity",
+        "--input",
+        "current-amb2_y",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("on current-amb2_y") && text.contains("model, discrete loop"),
+        "{text}"
     );
 }
