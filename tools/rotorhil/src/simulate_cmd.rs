@@ -75,14 +75,15 @@ pub struct SimulateResult {
     pub axes: Vec<AxisName>,
     pub runs: Vec<SpeedRun>,
     pub run_up: Vec<EnvelopePoint>,
-    /// The sensor channel whose run-up peak is reported.
+    /// The sensor channel whose run-up peak is reported (`--peak-sensor`; by default the
+    /// sensor of the rig's first current axis: on RK-4 amb_x, the AMB sensor).
     pub run_up_peak_sensor: String,
     /// Speed of that channel's largest response in the run-up (rpm).
     pub run_up_peak_rpm: Option<f64>,
 }
 
-/// Table VIII, simulation columns, for the built-in controllers on the thesis rig (one J per
-/// speed; the thesis gives no axis, and its rig is symmetric in x and y but for gravity).
+/// Table VIII, simulation columns, for the built-in controllers on the thesis rig: one J per
+/// speed, printed after the per-axis costs it compares with.
 fn thesis_cost(controller: &str, rpm: f64) -> Option<f64> {
     let table: [(f64, f64, f64); 4] = [
         (1000.0, 0.0020, 0.1473),
