@@ -504,13 +504,7 @@ fn the_two_amb_rig_is_analysed_by_its_own_names() {
             "--output: the sensitivity is of the axis",
         ),
     ] {
-        let out = rotorhil(
-            &[
-                &["sweep", "--config", rig, "--controller", "B2"][..],
-                &args[..],
-            ]
-            .concat(),
-        );
+        let out = rotorhil(&[&["sweep", "--config", rig, "--controller", "B2"][..], args].concat());
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success() && err.contains(want), "{err}");
     }
