@@ -4,9 +4,7 @@
 //! cleared, the effect is gone; two runs give the same bits.
 
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
-use rotorhil_plant::fault::{
-    Coil, CurrentAxis, DropoutReads, Fault, FaultKind, FaultTarget, SensorChannel,
-};
+use rotorhil_plant::fault::{ChannelName, Coil, DropoutReads, Fault, FaultKind, FaultTarget};
 use rotorhil_plant::plant::{Command, Plant};
 use rotorhil_plant::rig::{AmbForceModel, Rig};
 use rotorhil_rt::lockstep::{LockstepOptions, Stepper};
@@ -68,9 +66,8 @@ fn clear_of(f: &Fault) -> Act {
 
 const K0: u64 = 3_000;
 const K1: u64 = 5_000;
-const DISK_X: SensorChannel = SensorChannel::DiskX;
 
-fn sensor_faults(channel: SensorChannel) -> Vec<Fault> {
+fn sensor_faults(channel: ChannelName) -> Vec<Fault> {
     vec![
         Fault::SensorStuck { channel },
         Fault::SensorOffset {
@@ -118,7 +115,7 @@ fn each_sensor_fault_shows_on_its_channel_from_its_step_and_clear_restores() {
     let base = run(&plant, &rig, 2000.0, 6_000, &[]);
     let lsb = 2.0 * rig.spec.sensor[2].adc_range_m / 2f64.powi(32);
     let t = plant.step_s;
-    for f in sensor_faults(DISK_X) {
+    for f in sensor_faults(ChannelName::of("disk_x")) {
         let r = run(
             &plant,
             &rig,
@@ -198,7 +195,7 @@ fn a_delay_longer_than_the_history_reads_the_oldest_sample() {
     let plant = Plant::new(&rig, false).expect("plant");
     let base = run(&plant, &rig, 2000.0, 20, &[]);
     let f = Fault::SensorDelay {
-        channel: DISK_X,
+        channel: ChannelName::of("disk_x"),
         delay_steps: 64,
     };
     let r = run(&plant, &rig, 2000.0, 20, &[(3, Act::Apply(f))]);
@@ -217,19 +214,19 @@ fn sensor_faults_in_the_loop_read_the_true_displacement_through_the_fault() {
     let lsb = 2.0 * rig.spec.sensor[0].adc_range_m / 2f64.powi(32);
     for f in [
         Fault::SensorOffset {
-            channel: SensorChannel::AmbX,
+            channel: ChannelName::of("amb_x"),
             offset_m: 2e-5,
         },
         Fault::SensorGain {
-            channel: SensorChannel::AmbY,
+            channel: ChannelName::of("amb_y"),
             factor: 1.5,
         },
         Fault::SensorDrift {
-            channel: SensorChannel::AmbX,
+            channel: ChannelName::of("amb_x"),
             drift_m_per_s: 2e-4,
         },
         Fault::SensorSignFlip {
-            channel: SensorChannel::AmbY,
+            channel: ChannelName::of("amb_y"),
         },
     ] {
         let r = run(
@@ -253,7 +250,7 @@ fn sensor_faults_in_the_loop_read_the_true_displacement_through_the_fault() {
         for (k, (fr, tr)) in r.frames.iter().zip(&r.truth).enumerate() {
             let in_fault = (K0..K1).contains(&(k as u64));
             let (got, d) = match f.channel() {
-                Some(SensorChannel::AmbX) => (fr.amb_x.value_m, tr[0]),
+                Some(c) if c.as_str() == "amb_x" => (fr.amb_x.value_m, tr[0]),
                 _ => (fr.amb_y.value_m, tr[1]),
             };
             let want = match f {
@@ -282,7 +279,7 @@ fn a_noise_fault_leaves_the_sensors_own_noise_alone() {
     let plant = Plant::new(&rig, false).expect("plant");
     let base = run(&plant, &rig, 2000.0, 6_000, &[]);
     let f = Fault::SensorNoise {
-        channel: SensorChannel::DiskY,
+        channel: ChannelName::of("disk_y"),
         noise_rms_m: 5e-6,
     };
     let r = run(
@@ -306,11 +303,11 @@ fn a_noise_fault_leaves_the_sensors_own_noise_alone() {
 fn plant_faults() -> Vec<Fault> {
     vec![
         Fault::CoilOpen {
-            axis: CurrentAxis::X,
+            axis: ChannelName::of("x"),
             coil: Coil::Positive,
         },
         Fault::CoilOpen {
-            axis: CurrentAxis::Y,
+            axis: ChannelName::of("y"),
             coil: Coil::Negative,
         },
         Fault::CurrentLimit { limit_a: 0.501 },
@@ -376,7 +373,7 @@ fn a_fault_cleared_at_the_boundary_it_was_applied_at_leaves_no_trace() {
     let plant = Plant::new(&rig, false).expect("plant");
     let base = run(&plant, &rig, 2000.0, 4_000, &[]);
     let mut faults = plant_faults();
-    faults.extend(sensor_faults(SensorChannel::AmbX));
+    faults.extend(sensor_faults(ChannelName::of("amb_x")));
     for f in faults {
         let r = run(
             &plant,
@@ -402,9 +399,9 @@ fn two_runs_with_every_plant_fault_give_the_same_bits() {
     let plant = Plant::new(&rig, false).expect("plant");
     let mut acts = Vec::new();
     let mut k = 1_000;
-    for f in sensor_faults(SensorChannel::AmbX)
+    for f in sensor_faults(ChannelName::of("amb_x"))
         .into_iter()
-        .chain(sensor_faults(SensorChannel::DiskY))
+        .chain(sensor_faults(ChannelName::of("disk_y")))
         .chain(plant_faults())
     {
         acts.push((k, Act::Apply(f)));
@@ -549,7 +546,7 @@ fn an_open_coil_and_a_lost_bias_follow_eq_2_1_in_both_amb_models() {
         let healthy = plant.amb_force_n(&state);
         let rel = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1e-9);
         let open = Fault::CoilOpen {
-            axis: CurrentAxis::X,
+            axis: ChannelName::of("x"),
             coil: Coil::Positive,
         };
         plant.apply_fault(&mut state, &open);
@@ -563,7 +560,7 @@ fn an_open_coil_and_a_lost_bias_follow_eq_2_1_in_both_amb_models() {
         plant.apply_fault(
             &mut state,
             &Fault::CoilOpen {
-                axis: CurrentAxis::X,
+                axis: ChannelName::of("x"),
                 coil: Coil::Negative,
             },
         );
@@ -598,7 +595,7 @@ fn linear_and_force_law_plants_agree_on_an_open_coil_axis() {
         plant.apply_fault(
             &mut state,
             &Fault::CoilOpen {
-                axis: CurrentAxis::X,
+                axis: ChannelName::of("x"),
                 coil: Coil::Positive,
             },
         );
@@ -660,9 +657,9 @@ fn clear_targets_follow_fault_target_matches() {
     let rig = ideal_sensor_rig(false);
     let plant = Plant::new(&rig, false).expect("plant");
     let mut state = plant.initial_state(0.0);
-    for f in sensor_faults(SensorChannel::AmbX)
+    for f in sensor_faults(ChannelName::of("amb_x"))
         .into_iter()
-        .chain(sensor_faults(SensorChannel::DiskY))
+        .chain(sensor_faults(ChannelName::of("disk_y")))
         .chain(plant_faults())
     {
         plant.apply_fault(&mut state, &f);
@@ -677,7 +674,7 @@ fn clear_targets_follow_fault_target_matches() {
     );
     let t = FaultTarget {
         fault: FaultKind::SensorStuck,
-        channel: Some(SensorChannel::DiskY),
+        channel: Some(ChannelName::of("disk_y")),
         axis: None,
     };
     plant.clear_faults(&mut state, &t);

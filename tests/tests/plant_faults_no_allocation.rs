@@ -8,7 +8,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
-use rotorhil_plant::fault::{Coil, CurrentAxis, DropoutReads, Fault, SensorChannel};
+use rotorhil_plant::fault::{ChannelName, Coil, DropoutReads, Fault};
 use rotorhil_plant::plant::Plant;
 use rotorhil_rt::lockstep::{LockstepOptions, Stepper};
 use rotorhil_tests::internal_controller;
@@ -47,7 +47,7 @@ fn plant_faults_apply_clear_sense_and_step_without_allocating() {
     let plant = Plant::new(&rig, false).expect("plant");
     let mut ctl = internal_controller(&rig, &plant, "B");
     let mut state = plant.initial_state(2000.0 * RAD_PER_S_PER_RPM);
-    let c = SensorChannel::AmbX;
+    let c = ChannelName::of("amb_x");
     let faults = [
         Fault::SensorStuck { channel: c },
         Fault::SensorOffset {
@@ -67,18 +67,18 @@ fn plant_faults_apply_clear_sense_and_step_without_allocating() {
             noise_rms_m: 1e-6,
         },
         Fault::SensorDropout {
-            channel: SensorChannel::DiskX,
+            channel: ChannelName::of("disk_x"),
             reads: DropoutReads::RailHigh,
         },
         Fault::SensorSignFlip {
-            channel: SensorChannel::DiskY,
+            channel: ChannelName::of("disk_y"),
         },
         Fault::SensorDelay {
             channel: c,
             delay_steps: 10,
         },
         Fault::CoilOpen {
-            axis: CurrentAxis::Y,
+            axis: ChannelName::of("y"),
             coil: Coil::Positive,
         },
         Fault::CurrentLimit { limit_a: 1.0 },

@@ -13,9 +13,11 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::fault_names::{ChannelName, FaultNames};
 use crate::rig::Rig;
 
-/// An axis of the AMB (its current command, its coils).
+/// An axis of the thesis rig's AMB, as a sine injection names it (faults name axes by their
+/// manifest name: [`ChannelName`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum CurrentAxis {
@@ -27,35 +29,6 @@ impl CurrentAxis {
     /// The AMB axis it names: 0 for x, 1 for y (the RK-4 rig's axis order).
     pub fn index(self) -> usize {
         self as usize
-    }
-}
-
-/// A sensor channel, in frame order.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SensorChannel {
-    AmbX,
-    AmbY,
-    DiskX,
-    DiskY,
-}
-
-impl SensorChannel {
-    pub const ALL: [SensorChannel; 4] = [
-        SensorChannel::AmbX,
-        SensorChannel::AmbY,
-        SensorChannel::DiskX,
-        SensorChannel::DiskY,
-    ];
-
-    /// Index in frame order (0..4).
-    pub fn index(self) -> usize {
-        self as usize
-    }
-
-    /// The name used in files and messages (`amb_x` …).
-    pub fn name(self) -> &'static str {
-        ["amb_x", "amb_y", "disk_x", "disk_y"][self.index()]
     }
 }
 
@@ -89,42 +62,39 @@ pub enum Fault {
     // Sensors, per channel. They act on the analog value before the converter, except the
     // dropout (a converter code) and the delay (of the converted samples).
     /// The channel repeats the last sample it gave before the fault.
-    SensorStuck { channel: SensorChannel },
+    SensorStuck { channel: ChannelName },
     /// A constant offset added to the channel (m).
-    SensorOffset {
-        channel: SensorChannel,
-        offset_m: f64,
-    },
+    SensorOffset { channel: ChannelName, offset_m: f64 },
     /// An offset growing from 0 at the fault's step at this rate (m/s).
     SensorDrift {
-        channel: SensorChannel,
+        channel: ChannelName,
         drift_m_per_s: f64,
     },
     /// The channel's gain multiplied by this factor (1 = healthy).
-    SensorGain { channel: SensorChannel, factor: f64 },
+    SensorGain { channel: ChannelName, factor: f64 },
     /// Extra white noise on the channel (m rms), from the fault generator (seeded from the
     /// rig's `plant.noise_seed`, apart from the sensors' own noise). With a duration: a burst.
     SensorNoise {
-        channel: SensorChannel,
+        channel: ChannelName,
         noise_rms_m: f64,
     },
     /// The channel reads a fixed converter code.
     SensorDropout {
-        channel: SensorChannel,
+        channel: ChannelName,
         #[serde(default)]
         reads: DropoutReads,
     },
     /// The channel's sign flipped (a probe wired the wrong way round).
-    SensorSignFlip { channel: SensorChannel },
+    SensorSignFlip { channel: ChannelName },
     /// The channel's samples arrive this many steps late (on top of the loop's own delay).
     SensorDelay {
-        channel: SensorChannel,
+        channel: ChannelName,
         delay_steps: u32,
     },
 
     // Amplifier and AMB.
     /// One coil of an axis carries no current (a broken winding or a blown stage).
-    CoilOpen { axis: CurrentAxis, coil: Coil },
+    CoilOpen { axis: ChannelName, coil: Coil },
     /// Every coil's current limit lowered to this (A).
     CurrentLimit { limit_a: f64 },
     /// The amplifiers' current bandwidth lowered to this (Hz).
@@ -229,9 +199,9 @@ impl FaultKind {
 pub struct FaultTarget {
     pub fault: FaultKind,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub channel: Option<SensorChannel>,
+    pub channel: Option<ChannelName>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub axis: Option<CurrentAxis>,
+    pub axis: Option<ChannelName>,
 }
 
 /// The longest extra sensor delay (steps): the plant keeps this many samples per channel.
@@ -256,10 +226,9 @@ pub struct FaultLimits {
     /// The largest extra unbalance (kg·m).
     pub max_unbalance_kg_m: f64,
     pub step_s: f64,
-    /// Whether the rig has the thesis's channels (`amb_x`, `amb_y`, `disk_x`, `disk_y`; axes
-    /// x and y), the ones sensor and coil faults name: on another rig they are refused rather
-    /// than applied to whatever channel has that index.
-    pub thesis_channels: bool,
+    /// The rig's sensor channels and AMB axes, by manifest name: what sensor and coil faults
+    /// name, resolved to their index by [`Fault::resolve`].
+    pub names: FaultNames,
 }
 
 /// Forces may be up to this many times the AMB's rated force (a shock the bearing cannot
@@ -284,7 +253,7 @@ impl FaultLimits {
             max_force_n: FORCE_MULTIPLE_OF_RATED * rated_n.max(1.0),
             max_unbalance_kg_m,
             step_s,
-            thesis_channels: s.has_thesis_layout().is_ok(),
+            names: FaultNames::of(&crate::manifest::manifest(rig)),
         }
     }
 }
@@ -335,7 +304,7 @@ impl Fault {
     }
 
     /// The sensor channel it acts on, if it is a sensor fault.
-    pub fn channel(&self) -> Option<SensorChannel> {
+    pub fn channel(&self) -> Option<ChannelName> {
         use Fault::*;
         match *self {
             SensorStuck { channel }
@@ -362,19 +331,78 @@ impl Fault {
         }
     }
 
-    /// Checks every parameter against the rig's ranges; the error names the key, the value and
-    /// the range (a NaN or an infinity is always refused).
+    /// The sensor channel or AMB axis it names, mutable (for resolving it).
+    fn name_mut(&mut self) -> Option<(&mut ChannelName, bool)> {
+        use Fault::*;
+        match self {
+            SensorStuck { channel }
+            | SensorOffset { channel, .. }
+            | SensorDrift { channel, .. }
+            | SensorGain { channel, .. }
+            | SensorNoise { channel, .. }
+            | SensorDropout { channel, .. }
+            | SensorSignFlip { channel }
+            | SensorDelay { channel, .. } => Some((channel, true)),
+            CoilOpen { axis, .. } => Some((axis, false)),
+            _ => None,
+        }
+    }
+
+    /// Resolves the channel or axis it names against `names` (see
+    /// [`crate::fault_names`]); the error names the value and lists the rig's names.
+    pub fn resolve_names(&mut self, names: &FaultNames) -> Result<(), String> {
+        let kind = self.kind();
+        if let Some((n, sensor)) = self.name_mut() {
+            *n = if sensor {
+                n.resolve_sensor(names)
+            } else {
+                n.resolve_axis(names)
+            }
+            .map_err(|e| format!("{}: {e}", kind_name(kind)))?;
+        }
+        Ok(())
+    }
+
+    /// [`Fault::resolve_names`] without an error message: no allocation (the plant's own
+    /// lookup, for a fault that reached it unresolved). False for an unknown name.
+    pub fn resolve_quietly(&mut self, names: &FaultNames) -> bool {
+        match self.name_mut() {
+            None => true,
+            Some((n, _)) if n.index().is_some() => true,
+            Some((n, sensor)) => {
+                let found = if sensor {
+                    n.find_sensor(names)
+                } else {
+                    n.find_axis(names)
+                };
+                match found {
+                    Some(r) => {
+                        *n = r;
+                        true
+                    }
+                    None => false,
+                }
+            }
+        }
+    }
+
+    /// Checks every parameter against the rig's ranges and resolves the channel or axis it
+    /// names to the rig's index: what every way a fault arrives calls before the loop sees it.
+    /// The error names the key, the value and the range (a NaN or an infinity is always
+    /// refused), or the unknown name and the rig's names.
+    pub fn resolve(&mut self, limits: &FaultLimits) -> Result<(), String> {
+        self.resolve_names(&limits.names)?;
+        self.validate(limits)
+    }
+
+    /// Checks every parameter against the rig's ranges, and that the channel or axis it names
+    /// is the rig's ([`Fault::resolve`] also records its index).
     pub fn validate(&self, limits: &FaultLimits) -> Result<(), String> {
         let a = limits.adc_range_m;
         use Fault::*;
-        if !limits.thesis_channels && (self.channel().is_some() || matches!(self, CoilOpen { .. }))
-        {
-            return Err(format!(
-                "{}: sensor and coil faults name the thesis rig's channels (amb_x, amb_y, \
-                 disk_x, disk_y; axes x and y), and this rig has other channels: not supported \
-                 on it yet",
-                kind_name(self.kind())
-            ));
+        if self.channel().is_some() || matches!(self, CoilOpen { .. }) {
+            let mut resolved = *self;
+            resolved.resolve_names(&limits.names)?;
         }
         match *self {
             SensorStuck { .. } | SensorSignFlip { .. } | SensorDropout { .. } => Ok(()),
@@ -505,7 +533,7 @@ impl FaultTarget {
         let k = self.fault;
         if k.is_sensor() && self.channel.is_none() {
             return Err(format!(
-                "clear-fault {}: needs channel= (amb_x, amb_y, disk_x or disk_y)",
+                "clear-fault {}: needs channel= (a sensor channel of the rig, e.g. amb_x)",
                 kind_name(k)
             ));
         }
@@ -518,15 +546,72 @@ impl FaultTarget {
         Ok(())
     }
 
+    /// [`FaultTarget::validate`], and the channel or axis it names resolved against `names`
+    /// (the error names the value and lists the rig's names).
+    pub fn resolve(&mut self, names: &FaultNames) -> Result<(), String> {
+        self.validate()?;
+        let k = kind_name(self.fault);
+        if let Some(c) = &mut self.channel {
+            *c = c
+                .resolve_sensor(names)
+                .map_err(|e| format!("clear-fault {k}: {e}"))?;
+        }
+        if let Some(a) = &mut self.axis {
+            *a = a
+                .resolve_axis(names)
+                .map_err(|e| format!("clear-fault {k}: {e}"))?;
+        }
+        Ok(())
+    }
+
+    /// [`FaultTarget::resolve`] without a message or allocation (the plant's own lookup);
+    /// false for an unknown name.
+    pub fn resolve_quietly(&mut self, names: &FaultNames) -> bool {
+        let mut ok = true;
+        if let Some(c) = &mut self.channel {
+            match c.find_sensor(names) {
+                Some(r) if c.index().is_none() => *c = r,
+                None if c.index().is_none() => ok = false,
+                _ => {}
+            }
+        }
+        if let Some(a) = &mut self.axis {
+            match a.find_axis(names) {
+                Some(r) if a.index().is_none() => *a = r,
+                None if a.index().is_none() => ok = false,
+                _ => {}
+            }
+        }
+        ok
+    }
+
     /// Whether a fault is what this clear names.
     pub fn matches(&self, fault: &Fault) -> bool {
-        if self.fault == FaultKind::All {
-            return true;
-        }
-        let t = fault.target();
-        t.fault == self.fault
-            && (self.channel.is_none() || t.channel == self.channel)
-            && (self.axis.is_none() || t.axis == self.axis)
+        self.covers(&fault.target())
+    }
+
+    /// Whether a clear of this covers the target `t` (of a fault, or a pending end): `all`
+    /// covers everything, a kind without a channel (axis) every channel (axis) of it.
+    pub fn covers(&self, t: &FaultTarget) -> bool {
+        let same = |mine: &Option<ChannelName>, theirs: &Option<ChannelName>| match (mine, theirs) {
+            (None, _) => true,
+            (Some(m), Some(t)) => m.same_target(t),
+            (Some(_), None) => false,
+        };
+        self.fault == FaultKind::All
+            || (t.fault == self.fault
+                && same(&self.channel, &t.channel)
+                && same(&self.axis, &t.axis))
+    }
+
+    /// Whether both are the same target (kind, channel and axis; by index once resolved).
+    pub fn same_target(&self, t: &FaultTarget) -> bool {
+        let same = |a: &Option<ChannelName>, b: &Option<ChannelName>| match (a, b) {
+            (None, None) => true,
+            (Some(a), Some(b)) => a.same_target(b),
+            _ => false,
+        };
+        self.fault == t.fault && same(&self.channel, &t.channel) && same(&self.axis, &t.axis)
     }
 }
 
@@ -583,125 +668,5 @@ fn args_to_map(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn limits() -> FaultLimits {
-        FaultLimits {
-            station_count: 30,
-            nyquist_hz: 10_000.0,
-            current_limit_a: 3.0,
-            adc_range_m: 1e-3,
-            max_force_n: 3000.0,
-            max_unbalance_kg_m: 1.18e-4,
-            step_s: 50e-6,
-            thesis_channels: true,
-        }
-    }
-
-    #[test]
-    fn sensor_and_coil_faults_are_refused_on_a_rig_without_the_thesis_channels() {
-        let other = FaultLimits {
-            thesis_channels: false,
-            ..limits()
-        };
-        for f in [
-            Fault::SensorStuck {
-                channel: SensorChannel::AmbX,
-            },
-            Fault::CoilOpen {
-                axis: CurrentAxis::Y,
-                coil: Coil::Positive,
-            },
-        ] {
-            assert!(f.validate(&limits()).is_ok());
-            let e = f.validate(&other).expect_err("refused");
-            assert!(e.contains("thesis rig's channels"), "{e}");
-        }
-        assert!(Fault::PowerLoss {}.validate(&other).is_ok());
-        let r = crate::rig::Rig::builtin_two_amb().expect("rig");
-        assert!(!FaultLimits::from_rig(&r, 1e-4).thesis_channels);
-        let r = crate::rig::Rig::builtin().expect("rig");
-        assert!(FaultLimits::from_rig(&r, 1e-4).thesis_channels);
-    }
-
-    #[test]
-    fn json_toml_and_args_give_the_same_fault() {
-        let json: Fault =
-            serde_json::from_str(r#"{"fault":"sensor_offset","channel":"amb_x","offset_m":2e-5}"#)
-                .expect("json");
-        let toml: Fault =
-            toml::from_str("fault = \"sensor_offset\"\nchannel = \"amb_x\"\noffset_m = 2e-5\n")
-                .expect("toml");
-        let args =
-            Fault::from_args("sensor_offset", &["channel=amb_x", "offset_m=2e-5"]).expect("args");
-        assert_eq!(json, toml);
-        assert_eq!(json, args);
-        assert_eq!(
-            Fault::from_args("power_loss", &[]).expect("no params"),
-            Fault::PowerLoss {}
-        );
-        assert_eq!(
-            Fault::from_args("sensor_delay", &["channel=disk_y", "delay_steps=3"]),
-            Ok(Fault::SensorDelay {
-                channel: SensorChannel::DiskY,
-                delay_steps: 3
-            })
-        );
-    }
-
-    #[test]
-    fn bad_requests_name_what_is_wrong() {
-        let e = Fault::from_args("sensor_stuck", &["channel=amb_z"]).unwrap_err();
-        assert!(e.contains("amb_z"), "{e}");
-        let e = Fault::from_args("sensor_warp", &[]).unwrap_err();
-        assert!(e.contains("sensor_warp"), "{e}");
-        let e = Fault::from_args("sensor_offset", &["channel=amb_x"]).unwrap_err();
-        assert!(e.contains("offset_m"), "{e}");
-        let e = Fault::from_args("sensor_offset", &["channel=amb_x", "offset_m=NaN"]).unwrap_err();
-        assert!(e.contains("NaN"), "{e}");
-        let e = Fault::from_args("power_loss", &["extra=1"]).unwrap_err();
-        assert!(e.contains("extra"), "{e}");
-        let l = limits();
-        let bw = Fault::AmplifierBandwidth {
-            bandwidth_hz: 10_000.0,
-        };
-        assert!(bw.validate(&l).unwrap_err().contains("Nyquist"));
-        let f = Fault::ForceStep {
-            station: 31,
-            force_x_n: 1.0,
-            force_y_n: 0.0,
-        };
-        assert!(f.validate(&l).unwrap_err().contains("station = 31"));
-        let f = Fault::SensorOffset {
-            channel: SensorChannel::AmbX,
-            offset_m: f64::INFINITY,
-        };
-        assert!(f.validate(&l).unwrap_err().contains("offset_m = inf"));
-        assert!(Fault::DropFrames { fraction: 1.5 }.validate(&l).is_err());
-        assert!(Fault::CurrentLimit { limit_a: 4.0 }.validate(&l).is_err());
-        assert!(Fault::CurrentLimit { limit_a: 1.0 }.validate(&l).is_ok());
-    }
-
-    #[test]
-    fn clears_name_their_target() {
-        let t = FaultTarget::from_args("sensor_stuck", &["channel=amb_x"]).expect("target");
-        let stuck_x = Fault::SensorStuck {
-            channel: SensorChannel::AmbX,
-        };
-        let stuck_y = Fault::SensorStuck {
-            channel: SensorChannel::AmbY,
-        };
-        assert!(t.matches(&stuck_x) && !t.matches(&stuck_y));
-        assert!(FaultTarget::ALL.matches(&stuck_y));
-        assert!(FaultTarget::from_args("sensor_stuck", &[]).is_err());
-        assert!(FaultTarget::from_args("power_loss", &["channel=amb_x"]).is_err());
-        let coil = FaultTarget::from_args("coil_open", &[]).expect("both axes");
-        assert!(coil.matches(&Fault::CoilOpen {
-            axis: CurrentAxis::Y,
-            coil: Coil::Negative
-        }));
-        assert_eq!(stuck_x.target().fault, FaultKind::SensorStuck);
-        assert_eq!(kind_name(FaultKind::DuplicateFrames), "duplicate_frames");
-    }
-}
+#[path = "fault_tests.rs"]
+mod tests;

@@ -16,6 +16,7 @@ pub mod discrete;
 pub mod discrete_loop;
 pub mod eigen;
 pub mod fault;
+pub mod fault_names;
 pub mod iso;
 pub mod lti;
 pub mod manifest;

@@ -16,7 +16,7 @@ use rand_core::SeedableRng;
 
 use crate::campbell::RAD_PER_S_PER_RPM;
 use crate::discrete::mat_vec;
-use crate::fault::{Fault, FaultTarget};
+use crate::fault::{Fault, FaultNames, FaultTarget};
 use crate::lti::{Lti, LtiError};
 use crate::mechanical::Axis;
 use crate::mechanical::{MechanicalModel, ModelError, Supports};
@@ -309,6 +309,9 @@ pub struct Plant {
     sensors: Vec<Sensor>,
     /// The id of the rig's manifest, carried in every frame.
     manifest_id: u32,
+    /// The manifest's channel and axis names, what a fault that reaches the plant unresolved
+    /// is looked up in ([`Plant::apply_fault`]).
+    fault_names: FaultNames,
     noise_seed: u64,
     max_speed_rad_per_s: f64,
     initial_unbalance: Unbalance,
@@ -428,6 +431,7 @@ impl Plant {
             touchdowns,
             sensors: spec.sensor.clone(),
             manifest_id: crate::manifest::manifest(rig).id,
+            fault_names: FaultNames::of(&crate::manifest::manifest(rig)),
             noise_seed: spec.plant.noise_seed,
             max_speed_rad_per_s: max_speed,
             initial_unbalance,
@@ -727,6 +731,14 @@ impl Plant {
         if fault.is_link() {
             return;
         }
+        // Every way a fault arrives resolves its channel or axis ([`Fault::resolve`]); one
+        // that did not (a test, a replayed event) is looked up here, without allocating. A
+        // name the rig does not have does nothing, like a station outside the rotor.
+        let mut fault = *fault;
+        if !fault.resolve_quietly(&self.fault_names) {
+            return;
+        }
+        let fault = &fault;
         if let Fault::ForceImpulse {
             station,
             impulse_x_n_s,
@@ -756,6 +768,11 @@ impl Plant {
     /// plant fault, link kinds are the loop's). A held force ends with its last half kick;
     /// the unbalance change removes only the extra unbalance.
     pub fn clear_faults(&self, state: &mut PlantState, target: &FaultTarget) {
+        let mut target = *target;
+        if !target.resolve_quietly(&self.fault_names) {
+            return;
+        }
+        let target = &target;
         let mut ended: Option<ActiveFault> = None;
         state.faults.remove_matching(target, |a| {
             if matches!(a.fault, Fault::ForceStep { .. }) {

@@ -30,13 +30,12 @@ use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::fault::{
-    Coil, CurrentAxis, DropoutReads, Fault, FaultKind, FaultTarget, SensorChannel,
-    MAX_SENSOR_DELAY_STEPS,
-};
+use crate::fault::{Coil, DropoutReads, Fault, FaultKind, FaultTarget, MAX_SENSOR_DELAY_STEPS};
 use crate::plant::Sample;
+use crate::plant::MAX_AXES;
 use crate::rig::Sensor;
 use crate::unbalance::Unbalance;
+use rotorhil_protocol::v2::MAX_SENSORS;
 
 /// XORed into `plant.noise_seed` for the fault noise generator ("faults!!" in ASCII): a fixed
 /// constant, so a run is reproducible from the rig file alone.
@@ -57,18 +56,19 @@ const SENSOR_KINDS: [FaultKind; 8] = [
     FaultKind::SensorDelay,
 ];
 
-/// Slot indices of the non-sensor kinds (after the 4 × 8 sensor slots).
+/// Slot indices: 8 sensor kinds × [`MAX_SENSORS`] channels (kind-major), one open coil per
+/// axis, then the other kinds.
 mod slot {
-    pub const SENSORS: usize = 32;
-    pub const COIL_OPEN_X: usize = SENSORS;
-    pub const COIL_OPEN_Y: usize = SENSORS + 1;
-    pub const CURRENT_LIMIT: usize = SENSORS + 2;
-    pub const BANDWIDTH: usize = SENSORS + 3;
-    pub const BIAS_LOSS: usize = SENSORS + 4;
-    pub const POWER_LOSS: usize = SENSORS + 5;
-    pub const FORCE_STEP: usize = SENSORS + 6;
-    pub const UNBALANCE: usize = SENSORS + 7;
-    pub const COUNT: usize = SENSORS + 8;
+    use super::{MAX_AXES, MAX_SENSORS};
+    pub const SENSORS: usize = 8 * MAX_SENSORS;
+    pub const COIL_OPEN: usize = SENSORS;
+    pub const CURRENT_LIMIT: usize = COIL_OPEN + MAX_AXES;
+    pub const BANDWIDTH: usize = CURRENT_LIMIT + 1;
+    pub const BIAS_LOSS: usize = CURRENT_LIMIT + 2;
+    pub const POWER_LOSS: usize = CURRENT_LIMIT + 3;
+    pub const FORCE_STEP: usize = CURRENT_LIMIT + 4;
+    pub const UNBALANCE: usize = CURRENT_LIMIT + 5;
+    pub const COUNT: usize = CURRENT_LIMIT + 6;
 }
 
 /// An active fault and the step it was applied at (the drift's and the force step's origin).
@@ -92,13 +92,13 @@ pub struct HeldForce {
 pub struct PlantFaults {
     slots: [Option<ActiveFault>; slot::COUNT],
     /// Whether any sensor fault is active on each channel (the healthy path is taken if not).
-    channel_faulted: [bool; 4],
+    channel_faulted: [bool; MAX_SENSORS],
     /// The last sample each channel gave (what a stuck channel repeats).
-    last_output: [Sample; 4],
+    last_output: [Sample; MAX_SENSORS],
     /// What each stuck channel repeats.
-    stuck_at: [Sample; 4],
+    stuck_at: [Sample; MAX_SENSORS],
     /// Pre-delay samples, `RING` per channel; `head` is the newest, `filled` how many are valid.
-    history: [[Sample; RING]; 4],
+    history: [[Sample; RING]; MAX_SENSORS],
     head: usize,
     filled: usize,
     noise_rng: ChaCha8Rng,
@@ -126,10 +126,10 @@ impl PlantFaults {
     pub fn new(noise_seed: u64) -> Self {
         PlantFaults {
             slots: [None; slot::COUNT],
-            channel_faulted: [false; 4],
-            last_output: [Sample::default(); 4],
-            stuck_at: [Sample::default(); 4],
-            history: [[Sample::default(); RING]; 4],
+            channel_faulted: [false; MAX_SENSORS],
+            last_output: [Sample::default(); MAX_SENSORS],
+            stuck_at: [Sample::default(); MAX_SENSORS],
+            history: [[Sample::default(); RING]; MAX_SENSORS],
             head: 0,
             filled: 0,
             noise_rng: ChaCha8Rng::seed_from_u64(noise_seed ^ FAULT_NOISE_SALT),
@@ -137,22 +137,19 @@ impl PlantFaults {
         }
     }
 
-    /// The slot of a plant fault; None for a link fault or an instant one (the impulse).
+    /// The slot of a plant fault; None for a link fault, an instant one (the impulse), or a
+    /// channel or axis not resolved to an index within the frame's.
     fn slot_of(fault: &Fault) -> Option<usize> {
         let kind = fault.kind();
         if let Some(ch) = fault.channel() {
             let k = SENSOR_KINDS.iter().position(|&s| s == kind)?;
-            return Some(k * 4 + ch.index());
+            let ch = ch.index().filter(|&c| c < MAX_SENSORS)?;
+            return Some(k * MAX_SENSORS + ch);
         }
         Some(match *fault {
-            Fault::CoilOpen {
-                axis: CurrentAxis::X,
-                ..
-            } => slot::COIL_OPEN_X,
-            Fault::CoilOpen {
-                axis: CurrentAxis::Y,
-                ..
-            } => slot::COIL_OPEN_Y,
+            Fault::CoilOpen { axis, .. } => {
+                slot::COIL_OPEN + axis.index().filter(|&k| k < MAX_AXES)?
+            }
             Fault::CurrentLimit { .. } => slot::CURRENT_LIMIT,
             Fault::AmplifierBandwidth { .. } => slot::BANDWIDTH,
             Fault::BiasLoss {} => slot::BIAS_LOSS,
@@ -167,11 +164,12 @@ impl PlantFaults {
     /// the last sample it gave. Link and instant faults are not kept (None, nothing stored).
     pub fn insert(&mut self, fault: Fault, step: u64) -> Option<ActiveFault> {
         let s = Self::slot_of(&fault)?;
-        if let Fault::SensorStuck { channel } = fault {
+        if let Fault::SensorStuck { .. } = fault {
             // A stuck channel that is stuck again keeps its frozen value (the last sample it
             // gave before the fault is that value).
+            let ch = s % MAX_SENSORS;
             if self.slots[s].is_none() {
-                self.stuck_at[channel.index()] = self.last_output[channel.index()];
+                self.stuck_at[ch] = self.last_output[ch];
             }
         }
         let old = self.slots[s].replace(ActiveFault {
@@ -196,9 +194,9 @@ impl PlantFaults {
     }
 
     fn refresh_channels(&mut self) {
-        for ch in 0..4 {
+        for ch in 0..MAX_SENSORS {
             self.channel_faulted[ch] =
-                (0..SENSOR_KINDS.len()).any(|k| self.slots[k * 4 + ch].is_some());
+                (0..SENSOR_KINDS.len()).any(|k| self.slots[k * MAX_SENSORS + ch].is_some());
         }
     }
 
@@ -208,7 +206,7 @@ impl PlantFaults {
     }
 
     fn sensor_fault(&self, kind_index: usize, ch: usize) -> Option<ActiveFault> {
-        self.slots[kind_index * 4 + ch]
+        self.slots[kind_index * MAX_SENSORS + ch]
     }
 
     /// Whether the amplifiers have lost power.
@@ -238,14 +236,10 @@ impl PlantFaults {
         }
     }
 
-    /// The magnet faults of axis `k` (0 x, 1 y on the RK-4 rig). A coil fault names axis x or
-    /// y (axes 0 and 1); the bias loss acts on every axis.
+    /// The magnet faults of axis `k` (manifest order: 0 x, 1 y on the RK-4 rig); the bias
+    /// loss acts on every axis.
     pub fn magnet(&self, k: usize) -> MagnetFaults {
-        let coil_slot = match k {
-            0 => Some(slot::COIL_OPEN_X),
-            1 => Some(slot::COIL_OPEN_Y),
-            _ => None,
-        };
+        let coil_slot = (k < MAX_AXES).then_some(slot::COIL_OPEN + k);
         let open = match coil_slot.and_then(|s| self.slots[s]) {
             Some(ActiveFault {
                 fault: Fault::CoilOpen { coil, .. },
@@ -302,8 +296,8 @@ impl PlantFaults {
     /// noise from `rng` exactly as a healthy channel does), through the pipeline of the module
     /// docs; records it for the delay ring and the stuck value. Call for every channel in
     /// frame order, then [`PlantFaults::end_sense`].
-    /// Channels beyond the four a [`SensorChannel`] names (other rigs' extra sensors) read
-    /// as healthy channels do and keep no history.
+    /// A channel beyond the frame's [`MAX_SENSORS`] (none passes the rig's checks) reads as a
+    /// healthy channel and keeps no history.
     pub fn sample(
         &mut self,
         ch: usize,
@@ -314,7 +308,7 @@ impl PlantFaults {
         rng: &mut ChaCha8Rng,
     ) -> Sample {
         let own = own_noise(sensor, rng);
-        if ch >= SensorChannel::ALL.len() {
+        if ch >= MAX_SENSORS {
             return convert(sensor, sensor.gain * d + sensor.offset_m + own);
         }
         let pre = if !self.channel_faulted[ch] {
@@ -343,7 +337,7 @@ impl PlantFaults {
         out
     }
 
-    /// Advances the history ring after the four channels of a sense.
+    /// Advances the history ring after every channel of a sense.
     pub fn end_sense(&mut self) {
         self.head = (self.head + 1) % RING;
         self.filled = (self.filled + 1).min(RING - 1);

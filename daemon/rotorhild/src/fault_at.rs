@@ -67,7 +67,7 @@ fn seconds(text: &str) -> Result<f64, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rotorhil_plant::fault::SensorChannel;
+    use rotorhil_plant::fault::ChannelName;
 
     #[test]
     fn the_documented_forms_parse() {
@@ -78,7 +78,7 @@ mod tests {
                 at_s: 0.5,
                 event: Event::Fault {
                     fault: Fault::SensorDropout {
-                        channel: SensorChannel::AmbX,
+                        channel: ChannelName::of("amb_x"),
                         reads: Default::default()
                     },
                     duration_s: Some(0.1)
@@ -97,7 +97,12 @@ mod tests {
             ("x:power_loss", "time `x`"),
             ("-1:power_loss", "time `-1`"),
             ("1:warp", "warp"),
-            ("1:sensor_stuck:channel=amb_z", "amb_z"),
+            // An unknown name is the rig's to refuse (run.rs, naming the flag); one no rig
+            // could have is refused here.
+            (
+                "1:sensor_stuck:channel=amb_zzzzzzzzzzzzzzzzzzzzzzzz",
+                "amb_zzz",
+            ),
             ("1:power_loss:duration_s=-2", "duration_s `-2`"),
             ("1:sensor_offset:channel=amb_x,offset_m=NaN", "NaN"),
         ] {

@@ -84,7 +84,8 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         );
     }
     for f in &args.fault_at {
-        if let Err(e) = f.event.event.validate(&event_limits) {
+        let mut event = f.event;
+        if let Err(e) = event.event.resolve(&event_limits) {
             // A usage error like clap's own (exit 2), naming the flag and the value.
             <Args as clap::CommandFactory>::command()
                 .error(
@@ -93,7 +94,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
                 )
                 .exit();
         }
-        events.push(f.event.scheduled(step_ns));
+        events.push(event.scheduled(step_ns));
     }
     let steps = args
         .steps

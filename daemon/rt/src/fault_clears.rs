@@ -5,9 +5,9 @@
 
 use rotorhil_plant::fault::FaultTarget;
 
-/// Pending ends held at once (distinct targets: 8 sensor kinds × 4 channels, 2 coil axes and
-/// the 11 other kinds are 45).
-pub const MAX_PENDING_CLEARS: usize = 64;
+/// Pending ends held at once: one per distinct target, 8 sensor kinds × 16 channels
+/// ([`rotorhil_protocol::v2::MAX_SENSORS`]), 8 coil axes and the 11 other kinds are 147.
+pub const MAX_PENDING_CLEARS: usize = 160;
 
 const UNUSED: (u64, FaultTarget) = (u64::MAX, FaultTarget::ALL);
 
@@ -42,12 +42,12 @@ impl PendingClears {
 
     /// Forgets the pending end of exactly `target` (a new fault on it replaced the old one).
     pub fn cancel_exact(&mut self, target: &FaultTarget) {
-        self.retain(|t| t != target);
+        self.retain(|t| !t.same_target(target));
     }
 
     /// Forgets every pending end a clear of `clear` covers (it cleared them already).
     pub fn cancel_covered(&mut self, clear: &FaultTarget) {
-        self.retain(|t| !covers(clear, t));
+        self.retain(|t| !clear.covers(t));
     }
 
     /// The first end due at or before `step`, taken out of the table.
@@ -89,22 +89,12 @@ impl PendingClears {
     }
 }
 
-/// Whether a clear of `clear` covers the fault target `t` (as [`FaultTarget::matches`] does
-/// for a fault).
-fn covers(clear: &FaultTarget, t: &FaultTarget) -> bool {
-    use rotorhil_plant::fault::FaultKind;
-    clear.fault == FaultKind::All
-        || (clear.fault == t.fault
-            && (clear.channel.is_none() || clear.channel == t.channel)
-            && (clear.axis.is_none() || clear.axis == t.axis))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rotorhil_plant::fault::{FaultKind, SensorChannel};
+    use rotorhil_plant::fault::{ChannelName, FaultKind};
 
-    fn t(fault: FaultKind, channel: Option<SensorChannel>) -> FaultTarget {
+    fn t(fault: FaultKind, channel: Option<ChannelName>) -> FaultTarget {
         FaultTarget {
             fault,
             channel,
@@ -115,8 +105,8 @@ mod tests {
     #[test]
     fn ends_come_due_in_order_and_a_new_fault_replaces_its_targets_end() {
         let mut p = PendingClears::default();
-        let stuck_x = t(FaultKind::SensorStuck, Some(SensorChannel::AmbX));
-        let stuck_y = t(FaultKind::SensorStuck, Some(SensorChannel::AmbY));
+        let stuck_x = t(FaultKind::SensorStuck, Some(ChannelName::of("amb_x")));
+        let stuck_y = t(FaultKind::SensorStuck, Some(ChannelName::of("amb_y")));
         assert!(p.schedule(10, stuck_x));
         assert!(p.schedule(5, stuck_y));
         assert!(p.schedule(20, stuck_x), "replaces the end at 10");
@@ -131,6 +121,30 @@ mod tests {
         p.cancel_covered(&t(FaultKind::SensorStuck, None));
         assert_eq!(p.len(), 1);
         p.cancel_covered(&FaultTarget::ALL);
+        assert!(p.is_empty());
+    }
+
+    #[test]
+    fn one_axis_by_two_names_is_one_target_once_resolved() {
+        let rig = rotorhil_plant::rig::Rig::builtin().expect("rig");
+        let names =
+            rotorhil_plant::fault::FaultNames::of(&rotorhil_plant::manifest::manifest(&rig));
+        let coil = |axis: &str| {
+            let mut t = FaultTarget {
+                fault: FaultKind::CoilOpen,
+                channel: None,
+                axis: Some(ChannelName::of(axis)),
+            };
+            t.resolve(&names).expect("an axis of the thesis rig");
+            t
+        };
+        let mut p = PendingClears::default();
+        assert!(p.schedule(10, coil("x")));
+        assert!(p.schedule(20, coil("amb_x")), "replaces the end at 10");
+        assert!(p.schedule(30, coil("y")));
+        assert_eq!(p.len(), 2);
+        p.cancel_covered(&coil("amb_y"));
+        assert_eq!(p.take_due(u64::MAX), Some(coil("amb_x")));
         assert!(p.is_empty());
     }
 

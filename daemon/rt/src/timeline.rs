@@ -88,9 +88,15 @@ impl Timeline {
 
     /// Checks every entry against `limits` (see [`Event::validate`]).
     pub fn validate(&self, limits: &EventLimits, origin: &str) -> Result<(), String> {
-        for (i, e) in self.timeline.iter().enumerate() {
+        self.clone().resolve(limits, origin)
+    }
+
+    /// Checks every entry against `limits` and resolves the channels and axes its faults and
+    /// clears name to the rig's indices (see [`Event::resolve`]).
+    pub fn resolve(&mut self, limits: &EventLimits, origin: &str) -> Result<(), String> {
+        for (i, e) in self.timeline.iter_mut().enumerate() {
             e.event
-                .validate(limits)
+                .resolve(limits)
                 .map_err(|m| format!("{origin}: timeline[{i}] ({}): {m}", name(&e.event)))?;
         }
         Ok(())
@@ -108,8 +114,8 @@ impl Timeline {
         limits: &EventLimits,
         step_ns: u64,
     ) -> Result<Vec<ScheduledEvent>, String> {
-        let t = Timeline::load(path)?;
-        t.validate(limits, &path.display().to_string())?;
+        let mut t = Timeline::load(path)?;
+        t.resolve(limits, &path.display().to_string())?;
         Ok(t.scheduled(step_ns))
     }
 }
@@ -205,7 +211,7 @@ fn with_key(table: &toml::Table, message: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rotorhil_plant::fault::{Fault, FaultKind, FaultTarget, SensorChannel};
+    use rotorhil_plant::fault::{ChannelName, Fault, FaultKind, FaultTarget};
 
     fn parse(text: &str) -> Result<Timeline, String> {
         Timeline::parse(text, "s.toml")
@@ -252,7 +258,7 @@ fault = "all"
                     at_s: 1.0,
                     event: Event::Fault {
                         fault: Fault::SensorDropout {
-                            channel: SensorChannel::AmbX,
+                            channel: ChannelName::of("amb_x"),
                             reads: Default::default()
                         },
                         duration_s: Some(0.2)
@@ -315,10 +321,6 @@ fault = "all"
                 "s.toml: timeline[1] (event = \"warp\"): unknown variant `warp`",
             ),
             (
-                "[[timeline]]\nat_s = 0\nevent = \"fault\"\nfault = \"sensor_stuck\"\nchannel = \"amb_z\"",
-                "timeline[0] (event = \"fault\"): channel: unknown variant `amb_z`",
-            ),
-            (
                 "[[timeline]]\nat_s = 0\nevent = \"set_unbalance\"",
                 "missing field `magnitude_kg_m`",
             ),
@@ -360,6 +362,14 @@ fault = "all"
                 "event = \"clear_fault\"\nfault = \"sensor_stuck\"",
                 "needs channel=",
             ),
+            (
+                "event = \"fault\"\nfault = \"sensor_stuck\"\nchannel = \"amb_z\"",
+                "timeline[0] (fault): sensor_stuck: channel = \"amb_z\": no such sensor channel on rig rk4 (its channels: amb_x, amb_y, disk_x, disk_y)",
+            ),
+            (
+                "event = \"clear_fault\"\nfault = \"coil_open\"\naxis = \"z\"",
+                "timeline[0] (clear_fault): clear-fault coil_open: axis = \"z\"",
+            ),
         ] {
             let t = parse(&format!("[[timeline]]\nat_s = 0\n{text}")).expect(text);
             let e = t.validate(&limits, "s.toml").expect_err(text);
@@ -370,6 +380,17 @@ fault = "all"
         )
         .expect("parses");
         assert!(ok.validate(&limits, "s.toml").is_ok());
+        // Resolving keeps the name as written and records the rig's index.
+        let mut t = parse(
+            "[[timeline]]\nat_s = 0\nevent = \"fault\"\nfault = \"sensor_gain\"\nchannel = \"disk_y\"\nfactor = 2",
+        )
+        .expect("parses");
+        t.resolve(&limits, "s.toml").expect("resolves");
+        let Event::Fault { fault, .. } = t.timeline[0].event else {
+            panic!("a fault");
+        };
+        let c = fault.channel().expect("a channel");
+        assert_eq!((c.as_str(), c.index()), ("disk_y", Some(3)));
         assert_eq!(
             FaultKind::CommandDelay,
             match ok.timeline[0].event {

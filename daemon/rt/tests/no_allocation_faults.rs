@@ -7,7 +7,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use rotorhil_plant::controller_spec::ControllerSpec;
-use rotorhil_plant::fault::{Fault, FaultTarget, SensorChannel};
+use rotorhil_plant::fault::{ChannelName, Fault, FaultTarget};
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
 use rotorhil_rt::controller_bridge::reference_controller;
@@ -70,7 +70,7 @@ fn the_step_loop_does_not_allocate_with_faults_active() {
         at(
             6000,
             Fault::SensorNoise {
-                channel: SensorChannel::AmbX,
+                channel: ChannelName::of("amb_x"),
                 noise_rms_m: 1e-6,
             },
             Some(0.2),
@@ -91,7 +91,7 @@ fn the_step_loop_does_not_allocate_with_faults_active() {
         events.push(at(
             9000 + 100 * k,
             Fault::SensorOffset {
-                channel: SensorChannel::DiskX,
+                channel: ChannelName::of("disk_x"),
                 offset_m: 1e-7 * k as f64,
             },
             Some(0.004),

@@ -73,9 +73,17 @@ fn faults_from_ctl_land_are_logged_and_refusals_are_counted() {
     let err = String::from_utf8_lossy(&no.stderr);
     assert_eq!(no.status.code(), Some(1), "{err}");
     assert!(err.contains("refused") && err.contains("Nyquist"), "{err}");
+    // A channel is the rig's to know: the daemon refuses one it does not have, listing its own.
+    let no = ctl(&socket, &["fault", "sensor_stuck", "channel=amb_z"]);
+    let err = String::from_utf8_lossy(&no.stderr);
+    assert_eq!(no.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("amb_z") && err.contains("amb_x, amb_y, disk_x, disk_y"),
+        "{err}"
+    );
     // Refused by ctl itself (the one parser of --fault-at): never sent.
     for (args, named) in [
-        (&["fault", "sensor_stuck", "channel=amb_z"][..], "amb_z"),
+        (&["fault", "sensor_stuck", "channel="][..], "channel"),
         (
             &["fault", "power_loss", "--duration-s", "-1"][..],
             "--duration-s -1",

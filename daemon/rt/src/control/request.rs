@@ -4,7 +4,7 @@
 //! more (an unbalance the bearing cannot carry, to watch the touchdown), but never for a state
 //! the plant was not built for (an unbalance of 1 kg·m at 15 000 rpm is 2.5 MN on a 1 kg disk).
 
-use rotorhil_plant::fault::{Fault, FaultKind, FaultLimits, FaultTarget, SensorChannel};
+use rotorhil_plant::fault::{ChannelName, Fault, FaultKind, FaultLimits, FaultTarget};
 use rotorhil_plant::rig::Rig;
 use serde::Deserialize;
 
@@ -45,9 +45,9 @@ pub enum Request {
     ClearFault {
         fault: FaultKind,
         #[serde(default)]
-        channel: Option<SensorChannel>,
+        channel: Option<ChannelName>,
         #[serde(default)]
-        axis: Option<CurrentAxis>,
+        axis: Option<ChannelName>,
     },
     /// A struct variant, not a unit one, so serde refuses extra fields here too.
     Stats {},
@@ -230,7 +230,7 @@ impl Request {
 
 /// Parses and checks a request line; the error says what was wrong with which value.
 pub fn parse_request(line: &str, limits: &EventLimits) -> Result<Request, String> {
-    let req = match fault_request(line) {
+    let mut req = match fault_request(line) {
         Some(r) => r,
         None => serde_json::from_str(line).map_err(|e| e.to_string()),
     }
@@ -241,10 +241,28 @@ pub fn parse_request(line: &str, limits: &EventLimits) -> Result<Request, String
         }
         format!("bad request: {e}")
     })?;
-    if let Some(event) = req.event() {
-        event.validate(limits)?;
-    }
+    req.resolve(limits)?;
     Ok(req)
+}
+
+impl Request {
+    /// Checks the request's event ([`Event::resolve`]) and keeps the channel or axis its
+    /// fault or clear names resolved to the rig's index.
+    pub fn resolve(&mut self, limits: &EventLimits) -> Result<(), String> {
+        let Some(mut event) = self.event() else {
+            return Ok(());
+        };
+        event.resolve(limits)?;
+        match (self, event) {
+            (Request::Fault { fault, .. }, Event::Fault { fault: f, .. }) => *fault = f,
+            (Request::ClearFault { channel, axis, .. }, Event::ClearFault { target }) => {
+                *channel = target.channel;
+                *axis = target.axis;
+            }
+            _ => {}
+        }
+        Ok(())
+    }
 }
 
 /// A `{"cmd":"fault", ...}` line as its request (none for any other line): the fault's keys
@@ -275,8 +293,32 @@ fn fault_request(line: &str) -> Option<Result<Request, String>> {
 }
 
 impl Event {
+    /// [`Event::validate`], and a fault's or clear's channel or axis resolved to the rig's
+    /// index ([`Fault::resolve`]): what the control API, timeline files and `--fault-at` call
+    /// before an event reaches the loop.
+    pub fn resolve(&mut self, limits: &EventLimits) -> Result<(), String> {
+        self.validate(limits)?;
+        if let (Some(faults), Event::Fault { fault, .. }) = (&limits.faults, &mut *self) {
+            fault.resolve_names(&faults.names)?;
+        }
+        if let Event::ClearFault { target } = self {
+            match &limits.faults {
+                Some(faults) => target.resolve(&faults.names)?,
+                None if target.channel.is_some() || target.axis.is_some() => {
+                    return Err(
+                        "clear_fault: refused, this loop has no rig to resolve channels against"
+                            .into(),
+                    )
+                }
+                None => {}
+            }
+        }
+        Ok(())
+    }
+
     /// Checks every value of the event against the rig's ranges: one check for the control
-    /// API, timeline files and `--fault-at`. The error names the key, the value and the range.
+    /// API, timeline files and `--fault-at`. The error names the key, the value and the range,
+    /// or an unknown channel or axis and the rig's names.
     pub fn validate(&self, limits: &EventLimits) -> Result<(), String> {
         let l = &limits.request;
         match *self {
@@ -347,7 +389,13 @@ impl Event {
                     _ => Ok(()),
                 }
             }
-            Event::ClearFault { target } => target.validate(),
+            Event::ClearFault { target } => match &limits.faults {
+                Some(f) => {
+                    let mut t = target;
+                    t.resolve(&f.names)
+                }
+                None => target.validate(),
+            },
         }
     }
 }
@@ -520,7 +568,7 @@ mod tests {
             ),
             Ok(Request::Fault {
                 fault: Fault::SensorGain {
-                    channel: SensorChannel::DiskY,
+                    channel: ChannelName::of("disk_y"),
                     factor: 0.5
                 },
                 duration_s: Some(0.5)
@@ -534,9 +582,43 @@ mod tests {
             Ok(Request::ClearFault {
                 fault: FaultKind::CoilOpen,
                 channel: None,
-                axis: Some(CurrentAxis::Y)
+                axis: Some(ChannelName::of("y"))
             })
         );
+        // Resolved to the rig's index on the way in, printed as typed.
+        let Ok(Request::ClearFault { axis: Some(y), .. }) = parse_request(
+            r#"{"cmd":"clear_fault","fault":"coil_open","axis":"y"}"#,
+            &l,
+        ) else {
+            panic!("a clear");
+        };
+        assert_eq!((y.index(), y.as_str()), (Some(1), "y"));
+        let two = Rig::builtin_two_amb().expect("two-AMB rig");
+        let l2 = EventLimits::from_rig(&two, 1);
+        let Ok(Request::Fault { fault, .. }) = parse_request(
+            r#"{"cmd":"fault","fault":"sensor_stuck","channel":"amb2_y"}"#,
+            &l2,
+        ) else {
+            panic!("a fault on the two-AMB rig");
+        };
+        assert_eq!(fault.channel().and_then(|c| c.index()), Some(3));
+        for (line, named) in [
+            (
+                r#"{"cmd":"fault","fault":"sensor_stuck","channel":"amb_x"}"#,
+                "\"amb_x\": no such sensor channel on rig rk4-two-amb (its channels: amb1_x, amb1_y, amb2_x, amb2_y, disk_x, disk_y)",
+            ),
+            (
+                r#"{"cmd":"fault","fault":"coil_open","axis":"x","coil":"positive"}"#,
+                "(its axes: amb1_x, amb1_y, amb2_x, amb2_y)",
+            ),
+            (
+                r#"{"cmd":"clear_fault","fault":"coil_open","axis":"disk_x"}"#,
+                "axis = \"disk_x\": no such AMB axis",
+            ),
+        ] {
+            let e = parse_request(line, &l2).unwrap_err();
+            assert!(e.contains(named), "{line}: {e}");
+        }
         let e = parse_request(r#"{"cmd":"fault","fault":"power_loss"}"#, &LIMITS).unwrap_err();
         assert!(e.contains("no rig"), "{e}");
         let e = parse_request(
