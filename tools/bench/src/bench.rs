@@ -12,7 +12,7 @@ use crate::checks::{CheckSpec, Context};
 use crate::evaluate::evaluate;
 use crate::result::{CaseResult, Outcome};
 use crate::rig_variant::write_variant_rig;
-use crate::run::{run_case, Binaries};
+use crate::run::{run_case, Binaries, CaseRig};
 use crate::scenario::Mode;
 
 /// How to run the cases.
@@ -61,7 +61,7 @@ pub fn run_one(case: &Case, index: usize, opts: &Options) -> CaseResult {
         name: case.name.clone(),
         scenario_file: s.file.clone(),
         variant: case.variant_values(),
-        controller: s.controller.describe(),
+        controller: s.describe_controller(),
         expected_failure: s.expected_failure.clone(),
         outcome: Outcome::Error,
         error: None,
@@ -103,15 +103,25 @@ fn run_and_check(
     let rig = Rig::builtin_or_load(rig_path.as_deref())
         .map_err(|e| anyhow::anyhow!("{}: rig: {e}", s.file.display()))?;
     let manifest = rotorhil_plant::manifest::manifest(&rig);
+    let touchdown_bearings: Vec<String> = rig
+        .spec
+        .touchdown
+        .iter()
+        .map(|t| t.bearing.clone())
+        .collect();
     for (i, c) in s.checks.iter().enumerate() {
-        c.check_signal(&manifest)
+        c.check_signal(&manifest, &touchdown_bearings)
             .map_err(|e| anyhow::anyhow!("{}: [[check]] {}: {e}", s.file.display(), i + 1))?;
     }
     let step_s = rig.spec.rig.time_step_ns as f64 * 1e-9;
     let steps = ((s.duration_s / step_s).round() as u64).max(1);
     // Short (iceoryx2 names are limited) and unique per process and case.
     let prefix = format!("rhb{}c{index}", std::process::id());
-    let files = run_case(case, &opts.bins, &dir, rig_path.as_deref(), steps, &prefix)?;
+    let case_rig = CaseRig {
+        name: rig.spec.rig.name.clone(),
+        file: rig_path.clone(),
+    };
+    let files = run_case(case, &opts.bins, &dir, &case_rig, steps, &prefix)?;
     let summary: serde_json::Value = std::fs::read_to_string(&files.summary_json)
         .map_err(anyhow::Error::from)
         .and_then(|t| Ok(serde_json::from_str(&t)?))
@@ -126,11 +136,18 @@ fn run_and_check(
         // typed (2.3 s, not 2.3000000000000003 s).
         duration_s: (steps as f64 * step_s * 1e9).round() / 1e9,
         step_s,
-        touchdown_clearance_m: rig.spec.touchdown[0].radial_clearance_m,
+        // The smallest clearance: `touchdown_radius` is the largest radius of the bearings.
+        touchdown_clearance_m: rig
+            .spec
+            .touchdown
+            .iter()
+            .map(|t| t.radial_clearance_m)
+            .fold(f64::INFINITY, f64::min),
         // The recorded coil current is the control current I_c, which the amplifier stops at
         // its coil limit minus the bias (each coil carries I_b ± I_c within [0, limit]).
         current_limit_a: rig.max_control_current_a(),
         manifest,
+        touchdown_bearings,
         summary,
         bless: opts.bless,
     };

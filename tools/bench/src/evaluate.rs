@@ -5,10 +5,10 @@ use std::path::Path;
 use nalgebra::DVector;
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
+use rotorhil_protocol::v2::{MAX_AXES, MAX_SENSORS};
 use rotorhil_record::RecordingReader;
-use rotorhil_rt::lockstep::CurrentAxis;
 
-use crate::checks::{CheckSpec, Context, Frame};
+use crate::checks::{CheckSpec, Context, Frame, MAX_TOUCHDOWNS};
 use crate::result::CheckResult;
 
 /// Every check's verdict, or the first reason a check could not be evaluated.
@@ -41,29 +41,43 @@ pub fn evaluate(
         ));
     }
     let mut x = DVector::<f64>::zeros(plant.as_ref().map_or(0, |p| p.state_count()));
+    let (sensors, axes) = (ctx.manifest.sensors().len(), ctx.manifest.axes().len());
+    let touchdowns = ctx.touchdown_bearings.len().min(MAX_TOUCHDOWNS);
     while let Some(step) = reader.next_step().map_err(|e| e.to_string())? {
         let s = &step.sensor;
         let c = &step.command;
-        let injected = match c.injected_axis {
-            CurrentAxis::X => [c.injected_a, 0.0],
-            CurrentAxis::Y => [0.0, c.injected_a],
-        };
         let mut frame = Frame {
             step: s.step,
             t_s: s.sim_time_ns as f64 * 1e-9,
+            sensor_count: sensors,
+            axis_count: axes,
+            touchdown_count: touchdowns,
             sensed_m: s.sensor_m,
-            true_m: [f64::NAN; 6],
-            // The RK-4 axes x, y (the coil checks' axes).
-            coil_a: [s.coil_current_a[0], s.coil_current_a[1]],
-            command_a: [0, 1].map(|k| c.current_a.get(k).copied().unwrap_or(0.0)),
-            injected_a: injected,
+            true_m: [f64::NAN; MAX_SENSORS],
+            touchdown_m: [[f64::NAN; 2]; MAX_TOUCHDOWNS],
+            coil_a: s.coil_current_a,
+            command_a: [0.0; MAX_AXES],
+            injected_a: [0.0; MAX_AXES],
             in_contact: s.status & rotorhil_protocol::STATUS_IN_CONTACT != 0,
         };
+        for (a, i) in frame.command_a.iter_mut().zip(&c.current_a) {
+            *a = *i;
+        }
+        // The injection names the thesis rig's axis x or y: axis 0 or 1 of the frame.
+        frame.injected_a[c.injected_axis.index()] = c.injected_a;
         if let (Some(p), Some(st)) = (&plant, &step.state) {
             if st.x.len() == x.len() {
                 x.as_mut_slice().copy_from_slice(&st.x);
-                for (t, d) in frame.true_m.iter_mut().zip(p.displacements_of(&x)) {
-                    *t = d;
+                // Every sensor channel's true displacement, then x, y of every touchdown
+                // bearing ([`Plant::displacements_of`]).
+                let d = p.displacements_of(&x);
+                for (t, v) in frame.true_m[..sensors].iter_mut().zip(&d) {
+                    *t = *v;
+                }
+                for (k, t) in frame.touchdown_m[..touchdowns].iter_mut().enumerate() {
+                    if let [tx, ty] = d[sensors + 2 * k..].get(..2).unwrap_or(&[f64::NAN; 2]) {
+                        *t = [*tx, *ty];
+                    }
                 }
             }
         }

@@ -41,7 +41,7 @@ pub fn run_case(
     case: &Case,
     bins: &Binaries,
     dir: &Path,
-    rig: Option<&Path>,
+    rig: &CaseRig,
     steps: u64,
     prefix: &str,
 ) -> anyhow::Result<RunFiles> {
@@ -65,7 +65,7 @@ pub fn run_case(
     if sock.as_os_str().len() < 100 {
         cmd.arg("--control-socket").arg(sock);
     }
-    if let Some(r) = rig {
+    if let Some(r) = &rig.file {
         cmd.arg("--config").arg(r);
     }
     match &s.controller {
@@ -102,9 +102,13 @@ pub fn run_case(
     let controller = match &s.controller {
         Controller::External(argv) => Some(Guard(start_controller(
             argv,
-            &s.transport,
-            prefix,
-            dir,
+            &ControllerCase {
+                transport: &s.transport,
+                prefix,
+                dir,
+                rig,
+                controller: s.reference_controller.as_deref(),
+            },
             &s.file,
             bins,
             s.timeout_s,
@@ -169,52 +173,94 @@ fn log_file(path: &Path) -> anyhow::Result<std::fs::File> {
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
-/// The external controller's command line: `{prefix}`, `{iface}` and `{case_dir}` are
-/// substituted; `rotorhil-ctrl` without either placeholder gets `--iceoryx2-prefix P` or
-/// `--transport can:IFACE` appended.
-pub fn controller_argv(
-    argv: &[String],
-    transport: &Transport,
-    prefix: &str,
-    dir: &Path,
-) -> Vec<String> {
-    let iface = match transport {
+/// The rig a case runs on, as an external controller needs it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CaseRig {
+    /// The rig's `rig.name` (it names the iceoryx2 services).
+    pub name: String,
+    /// The rig file the daemon gets (`None`: the built-in rig).
+    pub file: Option<PathBuf>,
+}
+
+/// What an external controller's command line is made for: the case's transport, iceoryx2
+/// prefix, directory and rig, and the built-in controller the scenario names (`B`, `B2`)
+/// that the external one stands in for.
+#[derive(Debug, Clone, Copy)]
+pub struct ControllerCase<'a> {
+    pub transport: &'a Transport,
+    pub prefix: &'a str,
+    pub dir: &'a Path,
+    pub rig: &'a CaseRig,
+    pub controller: Option<&'a str>,
+}
+
+/// The external controller's command line: `{prefix}`, `{iface}`, `{case_dir}`, `{rig}` (the
+/// rig's name) and `{controller}` (the scenario's built-in controller, `B` or `B2`) are
+/// substituted. `rotorhil-ctrl` without `{prefix}` or `{iface}` gets `--iceoryx2-prefix P`
+/// or `--transport can:IFACE` appended, without `--config` the case's rig file (if it has
+/// one), and without `--controller` or `{controller}` the scenario's controller. An unknown
+/// `{controller}` is an error naming it.
+pub fn controller_argv(argv: &[String], case: &ControllerCase) -> Result<Vec<String>, String> {
+    let iface = match case.transport {
         Transport::SocketCan(t) => t["socketcan:".len()..].to_owned(),
         Transport::Iceoryx2 => String::new(),
     };
-    let placeholders = argv
-        .iter()
-        .any(|a| a.contains("{prefix}") || a.contains("{iface}"));
+    let has = |p: &str| argv.iter().any(|a| a.contains(p));
+    let placeholders = has("{prefix}") || has("{iface}");
+    if has("{controller}") && case.controller.is_none() {
+        return Err(format!(
+            "`{}`: {{controller}} is the built-in controller a scenario of internal:B or              internal:B2 names, and this scenario names none",
+            argv.join(" ")
+        ));
+    }
+    let controller = case.controller.unwrap_or_default();
     let mut out: Vec<String> = argv
         .iter()
         .map(|a| {
-            a.replace("{prefix}", prefix)
+            a.replace("{prefix}", case.prefix)
                 .replace("{iface}", &iface)
-                .replace("{case_dir}", &dir.display().to_string())
+                .replace("{case_dir}", &case.dir.display().to_string())
+                .replace("{rig}", &case.rig.name)
+                .replace("{controller}", controller)
         })
         .collect();
     let is_ctrl = Path::new(&argv[0])
         .file_name()
         .is_some_and(|n| n == "rotorhil-ctrl");
-    if is_ctrl && !placeholders {
-        match transport {
-            Transport::Iceoryx2 => out.extend(["--iceoryx2-prefix".into(), prefix.into()]),
-            Transport::SocketCan(_) => out.extend(["--transport".into(), format!("can:{iface}")]),
+    if is_ctrl {
+        if !placeholders {
+            match case.transport {
+                Transport::Iceoryx2 => out.extend(["--iceoryx2-prefix".into(), case.prefix.into()]),
+                Transport::SocketCan(_) => {
+                    out.extend(["--transport".into(), format!("can:{iface}")])
+                }
+            }
+        }
+        let given = |flag: &str| {
+            argv.iter()
+                .any(|a| a == flag || a.starts_with(&format!("{flag}=")))
+        };
+        if let (false, Some(file)) = (given("--config"), &case.rig.file) {
+            out.extend(["--config".into(), file.display().to_string()]);
+        }
+        if let (false, false, Some(c)) =
+            (given("--controller"), has("{controller}"), case.controller)
+        {
+            out.extend(["--controller".into(), c.into()]);
         }
     }
-    out
+    Ok(out)
 }
 
 fn start_controller(
     argv: &[String],
-    transport: &Transport,
-    prefix: &str,
-    dir: &Path,
+    case: &ControllerCase,
     scenario_file: &Path,
     bins: &Binaries,
     timeout_s: f64,
 ) -> anyhow::Result<Child> {
-    let mut argv = controller_argv(argv, transport, prefix, dir);
+    let mut argv = controller_argv(argv, case)
+        .map_err(|e| anyhow::anyhow!("{}: controller: {e}", scenario_file.display()))?;
     // rotorhil-ctrl gives up after 10 s without a frame by default; the daemon's start-up can
     // take longer (an emulated VM builds the plant for tens of seconds): the case's timeout
     // bounds the wait instead, unless the scenario sets its own.
@@ -239,8 +285,8 @@ fn start_controller(
     Command::new(&program)
         .args(&argv[1..])
         .stdin(Stdio::null())
-        .stdout(log_file(&dir.join("controller.out"))?)
-        .stderr(log_file(&dir.join("controller.log"))?)
+        .stdout(log_file(&case.dir.join("controller.out"))?)
+        .stderr(log_file(&case.dir.join("controller.log"))?)
         .spawn()
         .map_err(|e| anyhow::anyhow!("cannot start the controller {}: {e}", program.display()))
 }

@@ -8,6 +8,14 @@ use serde::Deserialize;
 
 use crate::checks::CheckSpec;
 
+/// The built-in controllers (`rotorhil_plant::controller_spec`): A and B (Table VII, the
+/// RK-4 rig), B2 (B for the two-AMB rig).
+pub const BUILTIN_CONTROLLERS: [&str; 3] = ["A", "B", "B2"];
+
+/// The reference controllers `rotorhil test --controller` replaces: B, and B2 where the rig
+/// needs B's two-AMB design. Scenarios written for A or a controller file keep theirs.
+pub const REFERENCE_CONTROLLERS: [&str; 2] = ["B", "B2"];
+
 /// The largest scenario file read (a scenario is a few dozen lines; this refuses a mistake).
 const MAX_SCENARIO_BYTES: u64 = 1 << 20;
 
@@ -107,6 +115,10 @@ pub struct Scenario {
     /// The rig file (absolute or relative to the working directory), or `None` for the built-in.
     pub rig: Option<PathBuf>,
     pub controller: Controller,
+    /// The built-in controller the scenario names (`A`, `B`, `B2`), kept when `--controller`
+    /// replaces it: what an external command's `{controller}` stands for (see
+    /// [`crate::run::controller_argv`]).
+    pub reference_controller: Option<String>,
     pub transport: Transport,
     pub mode: Mode,
     pub duration_s: f64,
@@ -270,6 +282,12 @@ impl Scenario {
             name: raw.name,
             description: raw.description,
             rig: raw.rig.as_deref().map(rel),
+            reference_controller: match &controller {
+                Controller::Internal(n) if BUILTIN_CONTROLLERS.contains(&n.as_str()) => {
+                    Some(n.clone())
+                }
+                _ => None,
+            },
             controller,
             transport,
             mode: raw.mode,
@@ -309,9 +327,22 @@ fn check_pairing(controller: &Controller, transport: &Transport) -> Result<(), S
 }
 
 impl Scenario {
+    /// The controller as results and tables show it: an external command with its
+    /// `{controller}` filled in (the other placeholders are per case).
+    pub fn describe_controller(&self) -> String {
+        let d = self.controller.describe();
+        match &self.reference_controller {
+            Some(c) if matches!(self.controller, Controller::External(_)) => {
+                d.replace("{controller}", c)
+            }
+            _ => d,
+        }
+    }
+
     /// The scenario with its controller and/or transport replaced, as `rotorhil test
     /// --controller/--transport` give them: the same suite against another controller. Only a
-    /// scenario of the reference controller `internal:B` takes another controller.
+    /// scenario of a reference controller (`internal:B`, or `internal:B2` on the two-AMB rig)
+    /// takes another controller; an external command's `{controller}` is then that name.
     /// `controller` is `internal:A|B|FILE` or `external:PROGRAM ARG ...` (split at spaces;
     /// a relative controller file is relative to the working directory).
     pub fn with_overrides(
@@ -321,7 +352,7 @@ impl Scenario {
     ) -> anyhow::Result<Scenario> {
         // Only the suite's reference controller is replaced: a scenario written for another
         // one (controller A, a deliberately broken file) keeps it.
-        let reference = matches!(&self.controller, Controller::Internal(n) if n == "B");
+        let reference = matches!(&self.controller, Controller::Internal(n) if REFERENCE_CONTROLLERS.contains(&n.as_str()));
         if let Some(c) = controller.filter(|_| reference) {
             self.controller = match c.strip_prefix("external:") {
                 Some(cmd) => {
@@ -359,11 +390,11 @@ fn parse_controller(
     file: &Path,
     rel: &dyn Fn(&Path) -> PathBuf,
 ) -> anyhow::Result<Controller> {
-    let expected = "expected \"internal:A\", \"internal:B\", \"internal:FILE\" or \
-                    { external = [\"program\", \"arg\", ...] }";
+    let expected = "expected \"internal:A\", \"internal:B\", \"internal:B2\", \
+                    \"internal:FILE\" or { external = [\"program\", \"arg\", ...] }";
     match value {
         toml::Value::String(s) => match s.strip_prefix("internal:") {
-            Some("A") | Some("B") => Ok(Controller::Internal(s["internal:".len()..].to_owned())),
+            Some(n) if BUILTIN_CONTROLLERS.contains(&n) => Ok(Controller::Internal(n.to_owned())),
             Some(f) if !f.is_empty() => Ok(Controller::Internal(
                 rel(Path::new(f)).display().to_string(),
             )),

@@ -14,6 +14,7 @@ fn ctx(duration_s: f64) -> Context {
         manifest: rotorhil_plant::manifest::manifest(
             &rotorhil_plant::rig::Rig::builtin().expect("rig"),
         ),
+        touchdown_bearings: vec!["amb".into()],
         summary: serde_json::json!({
             "late_commands": 3,
             "safe_action_steps": 0,
@@ -59,7 +60,12 @@ fn amb_x(v: f64) -> Frame {
             s[0] = v;
             s
         },
-        true_m: [v, 0.0, 0.0, 0.0, v, 0.0],
+        true_m: {
+            let mut t = [0.0; 16];
+            t[0] = v;
+            t
+        },
+        touchdown_m: [[v, 0.0]; 8],
         ..Frame::default()
     }
 }
@@ -134,7 +140,11 @@ fn true_signals_and_radii_come_from_the_state() {
         "kind = \"displacement\"\nsignal = \"touchdown_radius\"\nstat = \"max\"\nlimit_m = 1e-3",
         0.1,
         |_| Frame {
-            true_m: [0.0, 0.0, 0.0, 0.0, 3e-6, 4e-6],
+            touchdown_m: {
+                let mut t = [[0.0; 2]; 8];
+                t[0] = [3e-6, 4e-6];
+                t
+            },
             ..Frame::default()
         },
     )
@@ -202,7 +212,16 @@ fn settles_measures_the_settling_time() {
 #[test]
 fn current_peak_and_time_at_the_limit() {
     let f = |t: f64| Frame {
-        coil_a: [if (0.5..0.6).contains(&t) { -3.0 } else { 1.0 }, 0.5],
+        coil_a: [
+            if (0.5..0.6).contains(&t) { -3.0 } else { 1.0 },
+            0.5,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ],
         ..Frame::default()
     };
     let peak = eval("kind = \"coil_current_peak\"\nlimit_a = 2.5", 1.0, f).unwrap();
@@ -215,6 +234,19 @@ fn current_peak_and_time_at_the_limit() {
     )
     .unwrap();
     assert!(y.passed && y.measured == 0.5);
+    // By manifest name: the RK-4 rig's y axis is amb_y.
+    let amb_y = eval(
+        "kind = \"coil_current_peak\"\naxis = \"amb_y\"\nlimit_a = 2.5",
+        1.0,
+        f,
+    )
+    .unwrap();
+    assert_eq!((amb_y.measured, amb_y.name.contains("amb_y")), (0.5, true));
+    let s = spec("kind = \"coil_current_peak\"\naxis = \"amb2_x\"\nlimit_a = 2.5");
+    let e = s
+        .check_signal(&ctx(1.0).manifest, &["amb".into()])
+        .unwrap_err();
+    assert!(e.contains("amb2_x") && e.contains("amb_x, amb_y"), "{e}");
     let at = eval(
         "kind = \"time_at_current_limit\"\nmax_time_s = 0.05",
         1.0,
@@ -310,8 +342,17 @@ fn stability_margin_reads_the_sensitivity_off_the_commands() {
             e.feed(&Frame {
                 step: k,
                 t_s: k as f64 * STEP_S,
-                command_a: [0.3 + (sensitivity - 1.0) * w, 0.0],
-                injected_a: [w, 0.0],
+                command_a: [
+                    0.3 + (sensitivity - 1.0) * w,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                ],
+                injected_a: [w, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
                 ..Frame::default()
             });
         }

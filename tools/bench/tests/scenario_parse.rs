@@ -145,3 +145,25 @@ fn the_shipped_scenarios_parse() {
         Scenario::load(&f).unwrap_or_else(|e| panic!("{e:#}"));
     }
 }
+
+#[test]
+fn a_b2_scenario_is_a_reference_one_and_keeps_its_name_for_external_runs() {
+    let b2 = parse("name = \"x\"\nduration_s = 1.0\ncontroller = \"internal:B2\"\n").unwrap();
+    assert_eq!(b2.controller, Controller::Internal("B2".into()));
+    let ext = b2
+        .with_overrides(
+            Some("external:rotorhil-ctrl --controller {controller}"),
+            None,
+        )
+        .unwrap();
+    assert_eq!(ext.reference_controller.as_deref(), Some("B2"));
+    assert_eq!(ext.describe_controller(), "rotorhil-ctrl --controller B2");
+    // A scenario of controller A keeps it, and a scenario that names no built-in has none.
+    let a = parse("name = \"x\"\nduration_s = 1.0\ncontroller = \"internal:A\"\n").unwrap();
+    let a = a
+        .with_overrides(Some("external:fw {controller}"), None)
+        .unwrap();
+    assert_eq!(a.controller, Controller::Internal("A".into()));
+    let e = err("name = \"x\"\nduration_s = 1.0\ncontroller = \"internal:\"\n");
+    assert!(e.contains("internal:B2"), "{e}");
+}

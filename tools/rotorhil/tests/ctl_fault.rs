@@ -125,8 +125,9 @@ fn faults_from_ctl_land_are_logged_and_refusals_are_counted() {
     assert_eq!(find("clear_fault", "all").len(), 1);
     assert_eq!(s["faults"]["applied"], 2, "{}", s["faults"]);
     assert_eq!(s["faults"]["cleared"], 2, "{}", s["faults"]);
-    assert_eq!(s["faults"]["refused"], 1, "{}", s["faults"]);
+    // The bandwidth at Nyquist and the channel the rig does not have.
+    assert_eq!(s["faults"]["refused"], 2, "{}", s["faults"]);
     assert!(s["faults"]["dropped_frames"].as_u64().expect("dropped") > 0);
-    assert_eq!(s["rejected_control_lines"], 1);
+    assert_eq!(s["rejected_control_lines"], 2);
     std::fs::remove_dir_all(&dir).ok();
 }

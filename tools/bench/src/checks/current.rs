@@ -1,41 +1,103 @@
 //! Coil current: the peak, and the time spent at the amplifier's current limit.
 
+use rotorhil_protocol::v2::{name_field, name_str, Manifest, NAME_LEN};
 use serde::Deserialize;
 
 use super::{in_window, show, Context, Envelope, Evaluator, Frame};
 use crate::result::CheckResult;
 
-/// Which coil axis a check looks at.
+/// Which coil axes a check looks at: `x` every axis at 0°, `y` every axis at 90°, `xy` (the
+/// default) every axis, or one axis by its manifest name (`amb2_x`). On the RK-4 rig `x` and
+/// `y` are its two axes, as they always were.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
+#[serde(try_from = "String")]
 pub enum Axis {
     X,
     Y,
-    /// Both: the larger of the two.
+    /// Every axis: the largest.
     #[default]
     Xy,
+    Named([u8; NAME_LEN]),
 }
 
+impl TryFrom<String> for Axis {
+    type Error = String;
+
+    fn try_from(s: String) -> Result<Self, String> {
+        Ok(match s.as_str() {
+            "x" => Axis::X,
+            "y" => Axis::Y,
+            "xy" => Axis::Xy,
+            n => Axis::Named(name_field(n).map_err(|e| {
+                format!("axis {n:?}: expected x, y, xy or an axis name of the rig ({e:?})")
+            })?),
+        })
+    }
+}
+
+/// A set of axes (bit `k`: manifest axis `k`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AxisSet(u16);
+
 impl Axis {
-    pub fn name(self) -> &'static str {
+    pub fn name(self) -> String {
         match self {
-            Axis::X => "x",
-            Axis::Y => "y",
-            Axis::Xy => "xy",
+            Axis::X => "x".into(),
+            Axis::Y => "y".into(),
+            Axis::Xy => "xy".into(),
+            Axis::Named(n) => name_str(&n).to_owned(),
         }
     }
 
-    fn abs_value(self, f: &Frame) -> f64 {
-        match self {
-            Axis::X => f.coil_a[0].abs(),
-            Axis::Y => f.coil_a[1].abs(),
-            Axis::Xy => f.coil_a[0].abs().max(f.coil_a[1].abs()),
+    /// The manifest axes this names; an error when none (naming the axes there are).
+    pub fn resolve(self, m: &Manifest) -> Result<AxisSet, String> {
+        let along = |angle: f64| {
+            m.axes()
+                .iter()
+                .enumerate()
+                .filter(|(_, a)| (a.angle_rad - angle).abs() < 1e-9)
+                .fold(0u16, |set, (k, _)| set | 1 << k)
+        };
+        let set = match self {
+            Axis::X => along(0.0),
+            Axis::Y => along(std::f64::consts::FRAC_PI_2),
+            Axis::Xy => (1u16 << m.axes().len()) - 1,
+            Axis::Named(n) => m.axis_index(name_str(&n)).map_or(0, |k| 1 << k),
+        };
+        if set == 0 {
+            let names: Vec<&str> = m.axes().iter().map(|a| name_str(&a.name)).collect();
+            return Err(format!(
+                "axis {:?}: the rig's manifest has no such axis (its axes: {}; or x, y, xy)",
+                self.name(),
+                names.join(", ")
+            ));
         }
+        Ok(AxisSet(set))
+    }
+}
+
+impl AxisSet {
+    /// The largest |coil current| of the set's axes (NaN only if every one is NaN, as
+    /// `f64::max` gives it).
+    fn abs_value(self, f: &Frame) -> f64 {
+        let mut v: Option<f64> = None;
+        for (k, i) in f.coil_a.iter().enumerate() {
+            if self.0 & (1 << k) != 0 {
+                v = Some(v.map_or(i.abs(), |m| m.max(i.abs())));
+            }
+        }
+        v.unwrap_or(f64::NAN)
+    }
+
+    /// Every axis of `m`.
+    fn all(m: &Manifest) -> Self {
+        AxisSet((1u16 << m.axes().len()) - 1)
     }
 }
 
 pub struct PeakEval {
     axis: Axis,
+    axes: AxisSet,
     window: (f64, f64),
     limit_a: f64,
     env: Envelope,
@@ -45,9 +107,10 @@ pub struct PeakEval {
 }
 
 impl PeakEval {
-    pub fn new(axis: Axis, window: (f64, f64), limit_a: f64, ctx: &Context) -> Self {
+    pub fn new(axis: Axis, axes: AxisSet, window: (f64, f64), limit_a: f64, ctx: &Context) -> Self {
         PeakEval {
             axis,
+            axes,
             window,
             limit_a,
             env: Envelope::new(ctx.duration_s, ctx.step_s),
@@ -60,7 +123,7 @@ impl PeakEval {
 
 impl Evaluator for PeakEval {
     fn feed(&mut self, f: &Frame) {
-        let v = self.axis.abs_value(f);
+        let v = self.axes.abs_value(f);
         self.env.feed(f.t_s, v);
         if !in_window(f.t_s, self.window) {
             return;
@@ -108,6 +171,7 @@ impl Evaluator for PeakEval {
 const AT_LIMIT_TOLERANCE_A: f64 = 1e-9;
 
 pub struct LimitTimeEval {
+    axes: AxisSet,
     window: (f64, f64),
     max_time_s: f64,
     current_limit_a: f64,
@@ -120,6 +184,7 @@ pub struct LimitTimeEval {
 impl LimitTimeEval {
     pub fn new(window: (f64, f64), max_time_s: f64, current_limit_a: f64, ctx: &Context) -> Self {
         LimitTimeEval {
+            axes: AxisSet::all(&ctx.manifest),
             window,
             max_time_s,
             current_limit_a,
@@ -133,7 +198,7 @@ impl LimitTimeEval {
 
 impl Evaluator for LimitTimeEval {
     fn feed(&mut self, f: &Frame) {
-        let v = Axis::Xy.abs_value(f);
+        let v = self.axes.abs_value(f);
         self.env.feed(f.t_s, v);
         if in_window(f.t_s, self.window)
             && (v.is_nan() || v >= self.current_limit_a - AT_LIMIT_TOLERANCE_A)

@@ -13,6 +13,7 @@ mod signal;
 mod stability;
 mod touchdown;
 
+use rotorhil_protocol::v2::{MAX_AXES, MAX_SENSORS};
 use serde::Deserialize;
 
 pub use counters::{Counter, LatencyMetric, Percentile};
@@ -260,6 +261,13 @@ impl CheckSpec {
                 _ => Ok(()),
             },
             CheckSpec::Latency { .. } => Ok(()),
+            CheckSpec::StabilityMargin {
+                axis: current::Axis::Named(_),
+                ..
+            } => Err(key(
+                "axis",
+                "x or y: the sweep injects on the thesis rig's axis x or y",
+            )),
             CheckSpec::StabilityMargin { zone, limit_db, .. } => match (zone, limit_db) {
                 (Some(z), None) => zone_letter("zone", *z),
                 (None, Some(l)) => positive("limit_db", *l),
@@ -290,13 +298,19 @@ impl CheckSpec {
         }
     }
 
-    /// Whether the check's signal (if it has one) is a channel of `m`: a scenario naming a
-    /// channel the rig does not have is refused before its case runs.
-    pub fn check_signal(&self, m: &rotorhil_protocol::v2::Manifest) -> Result<(), String> {
+    /// Whether the check's signal and axis (if it has them) are a channel and an axis of `m`
+    /// (and a touchdown bearing among `touchdowns`, the rig's in rig order): a scenario naming
+    /// one the rig does not have is refused before its case runs.
+    pub fn check_signal(
+        &self,
+        m: &rotorhil_protocol::v2::Manifest,
+        touchdowns: &[String],
+    ) -> Result<(), String> {
         match self {
             CheckSpec::Displacement { signal, .. }
             | CheckSpec::Iso14839_2Zone { signal, .. }
-            | CheckSpec::Settles { signal, .. } => signal.resolve(m).map(|_| ()),
+            | CheckSpec::Settles { signal, .. } => signal.resolve(m, touchdowns).map(|_| ()),
+            CheckSpec::CoilCurrentPeak { axis, .. } => axis.resolve(m).map(|_| ()),
             _ => Ok(()),
         }
     }
@@ -304,7 +318,7 @@ impl CheckSpec {
     /// The check's evaluator for a run of `ctx` (an error when a signal is not a channel of
     /// the run's manifest).
     pub fn evaluator(&self, ctx: &Context) -> Result<Box<dyn Evaluator>, String> {
-        let resolve = |s: &Signal| s.resolve(&ctx.manifest);
+        let resolve = |s: &Signal| s.resolve(&ctx.manifest, &ctx.touchdown_bearings);
         let end = |to: &Option<f64>| to.unwrap_or(ctx.duration_s);
         Ok(match self {
             CheckSpec::Displacement {
@@ -360,6 +374,7 @@ impl CheckSpec {
                 limit_a,
             } => Box::new(current::PeakEval::new(
                 *axis,
+                axis.resolve(&ctx.manifest)?,
                 (*from_s, end(to_s)),
                 *limit_a,
                 ctx,
@@ -410,29 +425,42 @@ pub struct Context {
     pub current_limit_a: f64,
     /// The run's manifest: what the recorded frames' channels are (signals are named by it).
     pub manifest: rotorhil_protocol::v2::Manifest,
+    /// The rig's `[[touchdown]]` bearings in rig order (the frames' `touchdown_m` order).
+    pub touchdown_bearings: Vec<String>,
     /// The daemon's summary JSON (`serde_json::Value::Null` when none was written).
     pub summary: serde_json::Value,
     /// `rotorhil test --bless`: a digest check records the run's digest instead of failing.
     pub bless: bool,
 }
 
-/// One recorded step as the checks see it.
+/// Most touchdown bearings a rig's frames carry for the checks: one per AMB at most, and a
+/// frame carries at most [`MAX_AXES`] AMB axes.
+pub const MAX_TOUCHDOWNS: usize = MAX_AXES;
+
+/// One recorded step as the checks see it, shaped like the protocol-2 frame: per channel and
+/// per axis arrays in manifest order, of which the first `sensor_count` / `axis_count` are
+/// used (the rest 0, or NaN for the true values).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Frame {
     pub step: u64,
     /// The sensor frame's time (s).
     pub t_s: f64,
+    pub sensor_count: usize,
+    pub axis_count: usize,
+    pub touchdown_count: usize,
     /// Every sensor channel as the controller saw it, in manifest order (m).
-    pub sensed_m: [f64; rotorhil_protocol::v2::MAX_SENSORS],
-    /// True displacements `[amb_x, amb_y, disk_x, disk_y, td_x, td_y]` from the plant state
-    /// (m); NaN when the state was not read.
-    pub true_m: [f64; 6],
-    /// Coil control currents x, y (A).
-    pub coil_a: [f64; 2],
-    /// The applied command x, y (A), without the injection.
-    pub command_a: [f64; 2],
-    /// The sine injected on top of the command, x and y (A).
-    pub injected_a: [f64; 2],
+    pub sensed_m: [f64; MAX_SENSORS],
+    /// The true displacement along every sensor channel, in manifest order, from the plant
+    /// state (m); NaN when the state was not read.
+    pub true_m: [f64; MAX_SENSORS],
+    /// The true x and y at every touchdown bearing, in rig order (m); NaN when not read.
+    pub touchdown_m: [[f64; 2]; MAX_TOUCHDOWNS],
+    /// Coil control current of every axis, in manifest order (A).
+    pub coil_a: [f64; MAX_AXES],
+    /// The applied command of every axis (A), without the injection.
+    pub command_a: [f64; MAX_AXES],
+    /// The sine injected on top of the command, per axis (A).
+    pub injected_a: [f64; MAX_AXES],
     pub in_contact: bool,
 }
 
