@@ -259,11 +259,7 @@ impl FaultNames {
 }
 
 fn list(names: &[[u8; NAME_LEN]]) -> String {
-    names
-        .iter()
-        .map(name_str)
-        .collect::<Vec<_>>()
-        .join(", ")
+    names.iter().map(name_str).collect::<Vec<_>>().join(", ")
 }
 
 #[cfg(test)]
