@@ -133,9 +133,9 @@ impl RigSpec {
 
     /// Whether the rig has the thesis rig's channel layout: one AMB with axes at 0° and 90°
     /// read by sensors 0 and 1, sensors 2 and 3 at 0° and 90°, four sensors, one touchdown
-    /// bearing (of the AMB) and one unbalance. The plant steps any rig; the tools that still
-    /// read their channels by the thesis order (sensor and coil faults, `rotorhil simulate`
-    /// and `sweep`) ask this first and refuse other rigs with its message.
+    /// bearing (of the AMB) and one unbalance. The plant steps any rig, and faults name any
+    /// rig's channels; the tools that still read their channels by the thesis order
+    /// (`rotorhil simulate` and `sweep`) ask this first and refuse other rigs with its message.
     pub fn has_thesis_layout(&self) -> Result<(), String> {
         let axes = self.amb_axes();
         let angles: Vec<f64> = self.sensor.iter().map(|s| s.angle_deg).collect();
