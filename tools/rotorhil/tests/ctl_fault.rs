@@ -73,9 +73,17 @@ fn faults_from_ctl_land_are_logged_and_refusals_are_counted() {
     let err = String::from_utf8_lossy(&no.stderr);
     assert_eq!(no.status.code(), Some(1), "{err}");
     assert!(err.contains("refused") && err.contains("Nyquist"), "{err}");
+    // A channel is the rig's to know: the daemon refuses one it does not have, listing its own.
+    let no = ctl(&socket, &["fault", "sensor_stuck", "channel=amb_z"]);
+    let err = String::from_utf8_lossy(&no.stderr);
+    assert_eq!(no.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("amb_z") && err.contains("amb_x, amb_y, disk_x, disk_y"),
+        "{err}"
+    );
     // Refused by ctl itself (the one parser of --fault-at): never sent.
     for (args, named) in [
-        (&["fault", "sensor_stuck", "channel=amb_z"][..], "amb_z"),
+        (&["fault", "sensor_stuck", "channel="][..], "channel"),
         (
             &["fault", "power_loss", "--duration-s", "-1"][..],
             "--duration-s -1",
@@ -117,8 +125,9 @@ fn faults_from_ctl_land_are_logged_and_refusals_are_counted() {
     assert_eq!(find("clear_fault", "all").len(), 1);
     assert_eq!(s["faults"]["applied"], 2, "{}", s["faults"]);
     assert_eq!(s["faults"]["cleared"], 2, "{}", s["faults"]);
-    assert_eq!(s["faults"]["refused"], 1, "{}", s["faults"]);
+    // The bandwidth at Nyquist and the channel the rig does not have.
+    assert_eq!(s["faults"]["refused"], 2, "{}", s["faults"]);
     assert!(s["faults"]["dropped_frames"].as_u64().expect("dropped") > 0);
-    assert_eq!(s["rejected_control_lines"], 1);
+    assert_eq!(s["rejected_control_lines"], 2);
     std::fs::remove_dir_all(&dir).ok();
 }
