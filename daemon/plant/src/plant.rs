@@ -356,9 +356,9 @@ static NEXT_PLANT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU6
 const FRICTION_SLIP_SCALE_M_PER_S: f64 = 1e-3;
 
 impl Plant {
-    /// Builds the plant of `rig` (reduced or full order as the rig says, or `full_order`).
-    /// The rig must have the thesis layout ([`crate::rig::RigSpec::has_thesis_layout`]);
-    /// another layout is refused with a message saying what this version steps.
+    /// Builds the plant of `rig` (reduced or full order as the rig says, or `full_order`): any
+    /// layout whose AMBs share one force model and whose counts fit a frame (see
+    /// `force_model`); another is refused with a message naming the bearing or the counts.
     pub fn new(rig: &Rig, full_order: bool) -> Result<Self, PlantError> {
         let spec = &rig.spec;
         let linear_amb = force_model(rig)? == AmbForceModel::Linear;
