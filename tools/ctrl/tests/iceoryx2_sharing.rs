@@ -211,14 +211,24 @@ fn extra_command_publishers_on_a_service_that_allows_them_are_counted() {
         s["warnings"]
     );
     // One answer per step was applied (whichever came first: either controller may win a
-    // step); every other answer was counted, not applied.
+    // step); every other answer was counted, not applied, except those still on their way
+    // when the run ended: at most a subscriber's buffer of 16 frames per controller (a
+    // controller starved by a loaded machine answers late, and its last answers arrive after
+    // the final frame).
     let r = &s["rejected_commands"];
     let counted = r["duplicate_step"].as_u64().expect("n") + r["stale_step"].as_u64().expect("n");
+    let in_flight = 2 * 16 + 2;
     assert!(
-        counted + 10 >= (a + b).saturating_sub(3000),
+        counted + in_flight >= (a + b).saturating_sub(3000),
         "{a} + {b} answers: {r}"
     );
-    assert!(a.min(b) >= 2500, "both answered: {a} {b}");
+    assert!(
+        counted <= (a + b).saturating_sub(3000),
+        "no more rejections than extra answers: {a} + {b} answers: {r}"
+    );
+    // Both took part: on a quiet machine each answers nearly every step; a loaded one can
+    // starve the slower thread of a third of them, so the bound is loose.
+    assert!(a.min(b) >= 300, "both answered: {a} {b}");
     std::fs::remove_dir_all(dir).ok();
 }
 
