@@ -19,9 +19,14 @@ use crate::encoding::Encoder;
 use crate::messages::{schemas, Encoding, RunInfo, Summary};
 use crate::RecordError;
 
-/// zstd level and chunk size of protobuf recordings (see `start`).
+/// zstd level of protobuf recordings (see `start`).
 const PROTOBUF_ZSTD_LEVEL: u32 = 6;
-const PROTOBUF_CHUNK_BYTES: u64 = 4 << 20;
+/// Message bytes per chunk (before compression; the writer ends each chunk itself, see
+/// `Thread::write`). JSON: 1 MiB, the MCAP writer's own default; protobuf: 3 MiB (about 16 000
+/// RK-4 steps, 1.2 MB compressed), which compresses 7 % better. Both far below the reader's
+/// record length limit.
+const JSON_CHUNK_BYTES: usize = 1 << 20;
+const PROTOBUF_CHUNK_BYTES: usize = 3 << 20;
 
 /// The protobuf message of a topic (see `rotorhil-schema`).
 fn protobuf_schema_name(topic: &str) -> &'static str {
@@ -150,11 +155,143 @@ struct Thread {
     /// None once a write failed: the file is abandoned (it cannot get its footer).
     writer: Option<Writer<BufWriter<File>>>,
     messages: u64,
-    /// Steps of batches written whole, and steps/batches the writer could not write.
+    /// Steps of chunks written to the file, and steps/batches the writer could not write.
     steps_written: u64,
     steps_lost: u64,
     batches_lost: u64,
+    /// Steps, batches and message bytes in the chunk being built (in memory: in the file only
+    /// once it is flushed), and the bytes at which the writer ends a chunk.
+    open_steps: u64,
+    open_batches: u64,
+    open_bytes: usize,
+    chunk_bytes: usize,
     error: Option<String>,
+}
+
+impl Thread {
+    /// A write failed: the file is abandoned, and the open chunk's steps are lost with it.
+    fn fail(&mut self, error: String) {
+        self.error.get_or_insert(error);
+        self.writer = None;
+        self.lose_open_chunk();
+    }
+
+    fn lose_open_chunk(&mut self) {
+        self.steps_lost += self.open_steps;
+        self.batches_lost += self.open_batches;
+        (self.open_steps, self.open_batches, self.open_bytes) = (0, 0, 0);
+    }
+
+    /// The open chunk reached the file.
+    fn open_chunk_written(&mut self) {
+        self.steps_written += self.open_steps;
+        (self.open_steps, self.open_batches, self.open_bytes) = (0, 0, 0);
+    }
+
+    /// Writes one batch's messages, ending the chunk whenever it holds `chunk_bytes`. The
+    /// writer ends every chunk itself (not the MCAP writer at a size), so it knows which steps
+    /// are in the file: a write that fails (a full disk) abandons the file and counts exactly
+    /// the open chunk's steps and the rest of the batch lost. After a failure the batches keep
+    /// coming (the run goes on, and in lockstep the port would otherwise wait forever); their
+    /// steps are counted lost.
+    fn write(&mut self, batch: &Batch, out: &mut MessageOut, path: &str) {
+        let steps = batch.steps.len() as u64;
+        let Some(mut writer) = self.writer.take() else {
+            self.steps_lost += steps;
+            self.batches_lost += u64::from(steps > 0);
+            return;
+        };
+        let mut in_open_chunk = false;
+        for i in 0..batch.steps.len() {
+            let rest = steps - i as u64;
+            match out.write_step(&mut writer, batch, i) {
+                Ok((messages, bytes)) => {
+                    self.messages += messages;
+                    self.open_bytes += bytes;
+                    self.open_steps += 1;
+                    self.open_batches += u64::from(!in_open_chunk);
+                    in_open_chunk = true;
+                }
+                Err(e) => {
+                    self.batches_lost += u64::from(!in_open_chunk);
+                    self.fail(format!("{path}: writing a message: {}", chain(&e)));
+                    self.steps_lost += rest;
+                    return;
+                }
+            }
+            if self.open_bytes >= self.chunk_bytes {
+                if let Err(e) = writer.flush() {
+                    self.fail(format!("{path}: writing a chunk: {}", chain(&e)));
+                    self.steps_lost += rest - 1;
+                    return;
+                }
+                self.open_chunk_written();
+                in_open_chunk = false;
+            }
+        }
+        self.writer = Some(writer);
+    }
+}
+
+/// What turns a batch's steps into messages: the channels, the encoder and its buffer, the
+/// state interval and the message counter.
+struct MessageOut {
+    channels: [u16; 3],
+    encoder: Encoder,
+    state_every: u64,
+    sequence: u32,
+    buf: Vec<u8>,
+}
+
+impl MessageOut {
+    /// Writes step `i` of `batch` (its frame, its command and, every `state_every` steps, the
+    /// state); returns the messages and their bytes.
+    fn write_step(
+        &mut self,
+        writer: &mut Writer<BufWriter<File>>,
+        batch: &Batch,
+        i: usize,
+    ) -> Result<(u64, usize), mcap::McapError> {
+        let [sensors, command, state] = self.channels;
+        let n = batch.states.len() / batch.steps.len().max(1);
+        let s = &batch.steps[i];
+        let step = s.frame.step;
+        let with_state = step.is_multiple_of(self.state_every);
+        let (mut messages, mut bytes) = (0, 0);
+        for channel in [sensors, command, state] {
+            let buf = &mut self.buf;
+            buf.clear();
+            if channel == sensors {
+                self.encoder.frame(buf, &s.frame);
+            } else if channel == command {
+                let axes = usize::from(s.frame.axis_count).min(s.command.current_a.len());
+                self.encoder
+                    .command(buf, step, &s.command.current_a[..axes], s.injection);
+            } else if with_state {
+                self.encoder
+                    .state(buf, step, &batch.states[i * n..(i + 1) * n]);
+            } else {
+                continue;
+            }
+            writer.write_to_known_channel(
+                &MessageHeader {
+                    channel_id: channel,
+                    sequence: if self.encoder.numbers_messages() {
+                        self.sequence
+                    } else {
+                        0
+                    },
+                    log_time: s.frame.sim_time_ns,
+                    publish_time: s.frame.sim_time_ns,
+                },
+                buf,
+            )?;
+            messages += 1;
+            bytes += buf.len();
+        }
+        self.sequence = self.sequence.wrapping_add(1);
+        Ok((messages, bytes))
+    }
 }
 
 /// The writer side: joins the thread and closes the file.
@@ -168,8 +305,8 @@ pub struct Recorder {
 /// missing instead of `null`.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct RecordingOutcome {
-    /// Steps in batches the writer wrote whole (after a failure, some of them may sit in the
-    /// chunk that could not be written: at most this many are in the file).
+    /// Steps in chunks that reached the file (the writer ends every chunk itself, so after a
+    /// failure these are exactly the steps the file holds).
     pub steps_recorded: u64,
     /// Steps not in the file: dropped on the real-time side (no free batch), or in batches
     /// the writer could not write after a failure.
@@ -201,14 +338,14 @@ pub fn start(path: &Path, info: &RunInfo) -> Result<(RecordPort, Recorder), Reco
     let options = match info.message_encoding {
         // Level 1: on the JSON messages it is both the fastest and (measured) the smallest of
         // levels 1, 3 (the default), 6 and 12.
-        Encoding::Json => WriteOptions::new().compression_level(1),
+        Encoding::Json => WriteOptions::new().compression_level(1).chunk_size(None),
         // Measured on a 1 s RK-4 run (README, "Compact recordings"): message indexes (16
         // bytes per message, uncompressed, which no reader of ours or Foxglove's needs: chunk
-        // indexes locate the chunks) were a quarter of the file; level 6 and 4 MiB chunks take
-        // another 7 % off level 3 and 1 MiB.
+        // indexes locate the chunks) were a quarter of the file; level 6 and chunks of about
+        // 3 MiB take another 7 % off level 3 and 1 MiB.
         Encoding::Protobuf => WriteOptions::new()
             .compression_level(PROTOBUF_ZSTD_LEVEL)
-            .chunk_size(Some(PROTOBUF_CHUNK_BYTES))
+            .chunk_size(None)
             .emit_message_indexes(false),
     };
     let mut writer = options
@@ -251,18 +388,21 @@ pub fn start(path: &Path, info: &RunInfo) -> Result<(RecordPort, Recorder), Reco
     }
     let thread_name = name.clone();
     let (info_encoding, state_every) = (info.message_encoding, info.state_every_steps.max(1));
+    let chunk_bytes = match info.message_encoding {
+        Encoding::Json => JSON_CHUNK_BYTES,
+        Encoding::Protobuf => PROTOBUF_CHUNK_BYTES,
+    };
     let handle = std::thread::Builder::new()
         .name("rotorhil-record".to_owned())
         .spawn(move || {
-            let encoder = Encoder::new(info_encoding);
-            write_batches(
-                writer,
+            let out = MessageOut {
                 channels,
-                (encoder, state_every),
-                full_rx,
-                empty_tx,
-                &thread_name,
-            )
+                encoder: Encoder::new(info_encoding),
+                state_every,
+                sequence: 0,
+                buf: Vec::with_capacity(4096),
+            };
+            write_batches(writer, out, chunk_bytes, full_rx, empty_tx, &thread_name)
         })
         .map_err(|source| RecordError::Io {
             path: name.clone(),
@@ -285,8 +425,8 @@ pub fn start(path: &Path, info: &RunInfo) -> Result<(RecordPort, Recorder), Reco
 
 fn write_batches(
     writer: Writer<BufWriter<File>>,
-    [sensors, command, state]: [u16; 3],
-    (mut encoder, state_every): (Encoder, u64),
+    mut out: MessageOut,
+    chunk_bytes: usize,
     full: Receiver<Batch>,
     empty: Sender<Batch>,
     path: &str,
@@ -297,10 +437,12 @@ fn write_batches(
         steps_written: 0,
         steps_lost: 0,
         batches_lost: 0,
+        open_steps: 0,
+        open_batches: 0,
+        open_bytes: 0,
+        chunk_bytes,
         error: None,
     };
-    let mut buf = Vec::with_capacity(4096);
-    let mut sequence = 0u32;
     // Polled, never `recv`: a blocked receiver would make the real-time side's `try_send` lock
     // the channel's waker and wake this thread (a futex call) at every batch.
     loop {
@@ -312,36 +454,7 @@ fn write_batches(
             }
             Err(crossbeam_channel::TryRecvError::Disconnected) => break,
         };
-        // After a failure the batches keep coming back to the pool (the run goes on, and in
-        // lockstep the port would otherwise wait forever); their steps are counted lost.
-        let written = match t.writer.as_mut() {
-            Some(w) => write_batch(
-                w,
-                &batch,
-                [sensors, command, state],
-                (&mut encoder, state_every),
-                &mut sequence,
-                &mut buf,
-            ),
-            None => Ok(0),
-        };
-        match written {
-            Ok(m) if t.writer.is_some() => {
-                t.messages += m;
-                t.steps_written += batch.steps.len() as u64;
-            }
-            Ok(_) => {
-                t.steps_lost += batch.steps.len() as u64;
-                t.batches_lost += u64::from(!batch.steps.is_empty());
-            }
-            Err(e) => {
-                t.error = Some(format!("{path}: writing a message: {}", chain(&e)));
-                // Dropped without its footer: `Writer`'s drop ignores the error.
-                t.writer = None;
-                t.steps_lost += batch.steps.len() as u64;
-                t.batches_lost += 1;
-            }
-        }
+        t.write(&batch, &mut out, path);
         let _ = empty.try_send(batch);
     }
     t
@@ -360,57 +473,6 @@ fn chain(e: &dyn std::error::Error) -> String {
         cause = c.source();
     }
     text
-}
-
-/// Writes one batch's messages; returns how many. The state goes only with the steps that are
-/// multiples of `state_every`.
-fn write_batch(
-    writer: &mut Writer<BufWriter<File>>,
-    batch: &Batch,
-    [sensors, command, state]: [u16; 3],
-    (encoder, state_every): (&mut Encoder, u64),
-    sequence: &mut u32,
-    buf: &mut Vec<u8>,
-) -> Result<u64, mcap::McapError> {
-    let n = if batch.steps.is_empty() {
-        0
-    } else {
-        batch.states.len() / batch.steps.len()
-    };
-    let mut messages = 0;
-    for (i, s) in batch.steps.iter().enumerate() {
-        let step = s.frame.step;
-        let with_state = step.is_multiple_of(state_every);
-        for channel in [sensors, command, state] {
-            buf.clear();
-            if channel == sensors {
-                encoder.frame(buf, &s.frame);
-            } else if channel == command {
-                let axes = usize::from(s.frame.axis_count).min(s.command.current_a.len());
-                encoder.command(buf, step, &s.command.current_a[..axes], s.injection);
-            } else if with_state {
-                encoder.state(buf, step, &batch.states[i * n..(i + 1) * n]);
-            } else {
-                continue;
-            }
-            writer.write_to_known_channel(
-                &MessageHeader {
-                    channel_id: channel,
-                    sequence: if encoder.numbers_messages() {
-                        *sequence
-                    } else {
-                        0
-                    },
-                    log_time: s.frame.sim_time_ns,
-                    publish_time: s.frame.sim_time_ns,
-                },
-                buf,
-            )?;
-            messages += 1;
-        }
-        *sequence = sequence.wrapping_add(1);
-    }
-    Ok(messages)
 }
 
 impl Recorder {
@@ -452,13 +514,17 @@ impl Recorder {
             steps_written: 0,
             steps_lost: handed_over,
             batches_lost: 0,
+            open_steps: 0,
+            open_batches: 0,
+            open_bytes: 0,
+            chunk_bytes: 0,
             error: Some(format!("{}: the recording thread panicked", self.path)),
         });
-        let lost = dropped + t.steps_lost;
         if let Some(mut writer) = t.writer.take() {
+            // The open chunk goes to the file with the summary: the file then holds it.
             let summary = Summary {
-                steps_recorded: t.steps_written,
-                steps_lost: lost,
+                steps_recorded: t.steps_written + t.open_steps,
+                steps_lost: dropped + t.steps_lost,
                 sensor_digest: sensor_digest.to_owned(),
                 events: events.to_vec(),
                 unlogged_events,
@@ -495,10 +561,15 @@ impl Recorder {
                         source,
                     })
                 });
-            if let Err(e) = closed {
-                t.error = Some(chain(&e));
+            match closed {
+                Ok(()) => t.open_chunk_written(),
+                Err(e) => {
+                    t.error = Some(chain(&e));
+                    t.lose_open_chunk();
+                }
             }
         }
+        let lost = dropped + t.steps_lost;
         let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
         RecordingOutcome {
             steps_recorded: t.steps_written,

@@ -333,7 +333,7 @@ fn a_huge_chunk_length_is_an_error_not_an_allocation() {
 fn a_long_recording_streams_in_the_memory_of_a_chunk() {
     use rotorhil_record::Encoding;
     let _m = MEASURING.lock().unwrap_or_else(|e| e.into_inner());
-    // JSON files have 1 MiB chunks, protobuf files 4 MiB ones (plugins/record/src/writer.rs):
+    // JSON chunks hold 1 MiB of messages, protobuf ones 3 MiB (plugins/record/src/writer.rs):
     // the decompressed chunk, its compressed bytes and the file buffer are the bound, and the
     // file is made several times larger than it.
     for (encoding, steps, bound, times) in [
