@@ -90,6 +90,16 @@ fn connect_timeout_s(s: &str) -> Result<f64, String> {
     seconds_in(s, 0.001..=86_400.0)
 }
 
+fn live_wait_s(s: &str) -> Result<f64, String> {
+    seconds_in(s, 0.0..=86_400.0)
+}
+
+/// Up to the loop's rate: at the built-in 50 µs step, 20 kHz is every step (the live view
+/// checks it against the rig's step).
+fn live_rate_hz(s: &str) -> Result<f64, String> {
+    number_in(s, 0.001..=1e9, "Hz")
+}
+
 fn sweep_dwell_s(s: &str) -> Result<f64, String> {
     seconds_in(s, 0.001..=3_600.0)
 }
@@ -224,6 +234,23 @@ pub struct Args {
     #[arg(long, default_value_t = 2000, value_name = "N",
           value_parser = clap::value_parser!(u64).range(1..=1_000_000_000))]
     pub record_state_every_steps: u64,
+    /// Serve a live view over the Foxglove WebSocket protocol on IP:PORT (default
+    /// 127.0.0.1:8765; port 0 lets the OS choose). No authentication, no TLS: anyone who can
+    /// reach the address sees the run, so bind beyond 127.0.0.1 only on a trusted network
+    /// (docs/live-view.md).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = rotorhil_live::DEFAULT_ADDR,
+          value_parser = rotorhil_live::parse_addr, conflicts_with_all = ["replay", "bare_loop"])]
+    pub live: Option<std::net::SocketAddr>,
+    /// Steps a second the live view sends (decimated from the loop's; what the viewer cannot
+    /// take is dropped and counted, never waited for).
+    #[arg(long, default_value_t = rotorhil_live::DEFAULT_RATE_HZ, value_name = "HZ", requires = "live",
+          value_parser = live_rate_hz)]
+    pub live_rate_hz: f64,
+    /// Before step 0, wait up to this long for a viewer to subscribe to the sensor channel
+    /// (0: start at once; a viewer then sees the run from when it connects).
+    #[arg(long, default_value_t = 0.0, value_name = "S", requires = "live",
+          value_parser = live_wait_s)]
+    pub live_wait_s: f64,
     /// Stepped-sine injection like the rig's analyser, AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS
     /// (e.g. x:0.1:10:800:30): log-spaced frequencies from step 0, `--sweep-dwell-s` each, on
     /// top of the controller's command. Record it and read it with `rotorhil sweep --recording`.

@@ -4,6 +4,7 @@
 mod args;
 mod exit;
 mod fault_at;
+mod live;
 mod lockstep_loop;
 mod outputs;
 mod print;

@@ -107,6 +107,13 @@ pub fn write_summary(out: &mut impl Write, s: &Summary) -> std::io::Result<()> {
             writeln!(out, "  recording FAILED: {e}")?;
         }
     }
+    if let Some(l) = &s.live {
+        writeln!(
+            out,
+            "  live view ws://{}: {} of {} steps sent at {} Hz ({} dropped), {} events, up to {} viewer(s)",
+            l.addr, l.steps_sent, l.steps_offered, l.rate_hz, l.steps_dropped, l.events_sent, l.max_clients
+        )?;
+    }
     if let Some(h) = &s.histograms {
         writeln!(
             out,

@@ -235,6 +235,8 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     };
     let (tx, rx) = crossbeam_channel::bounded::<Status>(4);
     let (latency_tx, latency_rx) = crossbeam_channel::bounded(1);
+    let manifest_json = rotorhil_rt::manifest_json::ManifestJson::of(&manifest);
+    let (live, latency_tx) = crate::live::start(args, &manifest_json, latency_tx)?;
     let interval_ns = (rig.spec.daemon.histogram_interval_s * 1e9) as u64;
     let (mut histograms, hlog_writer) =
         histogram_log::start(args.histograms.as_deref(), interval_ns, Some(latency_tx))
@@ -252,10 +254,14 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     .context("choosing the control socket")?;
     let (control, port) = ControlServer::start(&socket, event_limits, &manifest)
         .with_context(|| format!("starting the control API on {}", socket.display()))?;
+    let both = crate::live::Both::of(
+        recording.as_ref().map(|r| &r.0),
+        live.as_ref().map(|l| &l.0),
+    );
     let links = LoopLinks {
-        observer: recording
+        observer: both
             .as_ref()
-            .map(|(port, _)| port as &std::cell::RefCell<dyn rotorhil_rt::realtime::StepObserver>),
+            .map(|b| b as &std::cell::RefCell<dyn rotorhil_rt::realtime::StepObserver>),
         status: Some(&tx),
         control: Some(&port),
         status_every: STATUS_EVERY_STEPS,
@@ -265,6 +271,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     };
     let mut warnings = source.warnings();
     let mut pacing = None;
+    crate::live::wait_for_viewer(live.as_ref(), args, &signals);
     let started = Instant::now();
     let (done_steps, missed) = match args.mode {
         Mode::Lockstep => {
@@ -311,6 +318,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     let wall_time_s = started.elapsed().as_secs_f64();
     histograms.finish(started.elapsed().as_nanos() as u64);
     let log = hlog_writer.join();
+    let live = live.map(crate::live::finish);
     drop(tx);
     let control_rejected = control.rejected_lines.load(Ordering::Relaxed);
     let control_refused_faults = control.refused_faults.load(Ordering::Relaxed);
@@ -366,6 +374,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         histograms: crate::outputs::histogram_logs(args.histograms.as_deref(), &log),
         peak_rss_bytes: crate::summary::peak_rss_bytes(),
         plant_fault: outcome.plant_fault.clone(),
+        live,
     };
     warnings.extend(summary.derived_warnings());
     summary.warnings = warnings;

@@ -194,6 +194,8 @@ pub struct Summary {
     pub peak_rss_bytes: u64,
     /// The plant state became non-finite at this step and the run stopped (exit code 3).
     pub plant_fault: Option<rotorhil_rt::lockstep::PlantFault>,
+    /// With `--live`: the decimated steps offered to the live view, sent, and dropped.
+    pub live: Option<rotorhil_live::LiveOutcome>,
 }
 
 /// Peak resident set size of this process, from `/proc/self/status` (`VmHWM`, in kB).

@@ -659,6 +659,16 @@ impl<'p> Stepper<'p> {
         self.sink.late
     }
 
+    /// Steps that applied the safe action so far.
+    pub fn safe_action_steps(&self) -> u64 {
+        self.sink.safe_action_steps
+    }
+
+    /// The events applied so far, in order (up to the log's capacity; see `unlogged_events`).
+    pub fn applied_events(&self) -> &[ScheduledEvent] {
+        &self.applied_events
+    }
+
     /// `k − answered_step` of the command the last step applied (`None`: no answer applied).
     pub fn applied_age_steps(&self) -> Option<u64> {
         self.sink.applied_age_steps()

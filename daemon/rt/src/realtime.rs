@@ -109,6 +109,18 @@ fn wait_for(deadline_ns: u64, wait: Wait) -> u64 {
 pub trait StepObserver {
     /// `frame` was sensed at the start of the step; `state` is after it.
     fn stepped(&mut self, frame: &SensorFrame, stepper: &Stepper<'_>, state: &PlantState);
+
+    /// [`StepObserver::stepped`] with the deadlines missed so far (0 in lockstep), which only
+    /// the pacing loop knows: the live view shows them; a recorder needs only the step.
+    fn stepped_missing(
+        &mut self,
+        frame: &SensorFrame,
+        stepper: &Stepper<'_>,
+        state: &PlantState,
+        _missed_deadlines: u64,
+    ) {
+        self.stepped(frame, stepper, state);
+    }
 }
 
 /// The loop's links to the other threads, each optional and none blocking.
@@ -146,7 +158,8 @@ impl LoopLinks<'_> {
         wall_ns: u64,
     ) {
         if let Some(o) = self.observer {
-            o.borrow_mut().stepped(frame, stepper, state);
+            o.borrow_mut()
+                .stepped_missing(frame, stepper, state, missed);
         }
         let mut window = self.window_max_m2.get();
         self.planes.track_max_r2(frame, &mut window);

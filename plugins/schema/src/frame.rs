@@ -139,7 +139,7 @@ mod tests {
         assert!(frame_from_pb(&m, 0).unwrap_err().contains("missing"));
     }
 
-    /// The embedded descriptor set describes the three messages with the field numbers the
+    /// The embedded descriptor set describes every message with the field numbers the
     /// generated types encode (decoded independently with prost-types).
     #[test]
     fn the_descriptor_set_names_every_message() {
@@ -148,8 +148,22 @@ mod tests {
         let file = &fds.file[0];
         assert_eq!(file.package(), "rotorhil");
         let names: Vec<&str> = file.message_type.iter().map(|m| m.name()).collect();
-        assert_eq!(names, ["SensorFrame", "Command", "PlantState"]);
-        for full in [crate::SENSOR_FRAME, crate::COMMAND, crate::PLANT_STATE] {
+        assert_eq!(
+            names,
+            [
+                "SensorFrame",
+                "Command",
+                "PlantState",
+                "Percentiles",
+                "LiveStatus"
+            ]
+        );
+        for full in [
+            crate::SENSOR_FRAME,
+            crate::COMMAND,
+            crate::PLANT_STATE,
+            crate::LIVE_STATUS,
+        ] {
             let short = full.strip_prefix("rotorhil.").unwrap();
             assert!(names.contains(&short), "{full}");
         }

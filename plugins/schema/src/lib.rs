@@ -24,5 +24,7 @@ pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "
 pub const SENSOR_FRAME: &str = "rotorhil.SensorFrame";
 pub const COMMAND: &str = "rotorhil.Command";
 pub const PLANT_STATE: &str = "rotorhil.PlantState";
+/// The live view's counters and latency (`rotorhild --live`).
+pub const LIVE_STATUS: &str = "rotorhil.LiveStatus";
 
 pub use prost::Message;

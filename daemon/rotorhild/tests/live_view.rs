@@ -1,0 +1,468 @@
+//! `--live`: the Foxglove WebSocket view of a running daemon, checked with a client written by
+//! someone else (the Foxglove maintainers' `@foxglove/ws-protocol`, driven by `live/client.cjs`,
+//! decoding with protobufjs from the schema the server advertises): what it decodes equals the
+//! recording of the same lockstep run bit for bit. And a viewer that subscribes and never reads
+//! cannot hold the loop up or grow the daemon's memory.
+//!
+//! The node client needs `node` and `npm ci` in `tests/live` (.ci/run does both); without them
+//! the tests skip, except under `CI`, where they fail.
+
+mod support;
+
+use std::collections::BTreeMap;
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use support::{scratch, spawn_in, summary, wait_bounded};
+
+/// The node client's directory, if node and its packages are there (`npm ci` done).
+fn node_client() -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/live");
+    let node = Command::new("node").arg("--version").output();
+    let missing = if node.map(|o| !o.status.success()).unwrap_or(true) {
+        Some("node is not installed".to_owned())
+    } else if !dir.join("node_modules/@foxglove/ws-protocol").is_dir() {
+        Some(format!("run `npm ci` in {}", dir.display()))
+    } else {
+        None
+    };
+    match missing {
+        None => Some(dir),
+        Some(why) if std::env::var_os("CI").is_some() => {
+            panic!("the live view's client cannot run under CI: {why}")
+        }
+        Some(why) => {
+            eprintln!("skipping: {why}");
+            None
+        }
+    }
+}
+
+/// A port nothing listens on right now.
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port()
+}
+
+fn hex_bits(v: f64) -> String {
+    format!("{:016x}", v.to_bits())
+}
+
+fn strings(v: &serde_json::Value) -> Vec<String> {
+    v.as_array()
+        .unwrap_or_else(|| panic!("not an array: {v}"))
+        .iter()
+        .map(|x| x.as_str().expect("a hex string").to_owned())
+        .collect()
+}
+
+/// The decoded sensor messages of a lockstep run equal its recording, step by step, bit for
+/// bit; the channels carry the rotorhil schemas and the manifest is in the server's info.
+#[test]
+fn a_foxglove_client_decodes_the_recorded_sensor_values() {
+    let Some(client_dir) = node_client() else {
+        return;
+    };
+    let dir = scratch("live-view");
+    let port = free_port();
+    let addr = format!("127.0.0.1:{port}");
+    let rec = dir.join("run.mcap");
+    let sum = dir.join("summary.json");
+    let mut daemon = spawn_in(
+        &dir,
+        &[
+            "--mode",
+            "lockstep",
+            "--steps",
+            "20000",
+            "--live",
+            &addr,
+            "--live-wait-s",
+            "30",
+            "--record",
+            rec.to_str().unwrap(),
+            "--summary-json",
+            sum.to_str().unwrap(),
+        ],
+    );
+    // The server is up once it accepts a connection (the daemon holds step 0 for a viewer).
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while TcpStream::connect(&addr).is_err() {
+        assert!(Instant::now() < deadline, "the live view never listened");
+        if let Some(s) = daemon.try_wait().unwrap() {
+            let mut err = String::new();
+            daemon
+                .stderr
+                .take()
+                .unwrap()
+                .read_to_string(&mut err)
+                .unwrap();
+            panic!("rotorhild ended ({s}) before serving: {err}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let client = Command::new("node")
+        .current_dir(&client_dir)
+        .args([
+            "client.cjs",
+            &format!("ws://{addr}"),
+            "/rotorhil/sensors",
+            "60",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("node starts");
+    // Read as it writes: a full pipe would stall the client (and so the test's view of it).
+    let client = std::thread::spawn(move || client.wait_with_output().expect("node ends"));
+    let status = wait_bounded(&mut daemon, Duration::from_secs(120), "live view run");
+    let mut err = String::new();
+    daemon
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert!(status.success(), "rotorhild: {status}: {err}");
+    assert!(err.contains("a viewer subscribed"), "{err}");
+    let out = client.join().expect("the client's reader");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "node client: {}: {text}{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+
+    // What the viewer is told: the manifest, and every channel with its schema.
+    let info = lines
+        .iter()
+        .find(|l| l.get("server_info").is_some())
+        .expect("server info");
+    let manifest: serde_json::Value = serde_json::from_str(
+        info["metadata"]["rotorhil.manifest"]
+            .as_str()
+            .expect("manifest"),
+    )
+    .expect("manifest JSON");
+    assert!(
+        manifest["sensors"]
+            .as_array()
+            .is_some_and(|s| !s.is_empty()),
+        "{manifest}"
+    );
+    let channels: BTreeMap<&str, (&str, &str)> = lines
+        .iter()
+        .filter_map(|l| {
+            Some((
+                l.get("channel")?.as_str()?,
+                (l["schema_name"].as_str()?, l["encoding"].as_str()?),
+            ))
+        })
+        .collect();
+    assert_eq!(
+        channels["/rotorhil/sensors"],
+        ("rotorhil.SensorFrame", "protobuf")
+    );
+    assert_eq!(
+        channels["/rotorhil/command"],
+        ("rotorhil.Command", "protobuf")
+    );
+    assert_eq!(
+        channels["/rotorhil/status"],
+        ("rotorhil.LiveStatus", "protobuf")
+    );
+    assert_eq!(channels["/rotorhil/events"], ("foxglove.Log", "protobuf"));
+
+    let recording = rotorhil_record::read(&rec, false).expect("the recording reads");
+    let by_step: BTreeMap<u64, _> = recording.sensors.iter().map(|f| (f.step, f)).collect();
+    let frames: Vec<&serde_json::Value> =
+        lines.iter().filter(|l| l.get("step").is_some()).collect();
+    let s = summary(&sum);
+    let live = &s["live"];
+    assert_eq!(live["every_steps"], 20, "{live}");
+    assert_eq!(live["steps_offered"], 1000, "{live}");
+    let sent = live["steps_sent"].as_u64().unwrap();
+    let dropped = live["steps_dropped"].as_u64().unwrap();
+    assert_eq!(sent + dropped, 1000, "{live}");
+    // The client subscribed before step 0, so it sees the run from its first step, in order.
+    // The run (50 ms of lockstep) may end before a slow client has read everything, and what
+    // is still in its outbox goes with the connection: a prefix arrives, most of it.
+    eprintln!(
+        "the client decoded {} of {sent} sensor messages",
+        frames.len()
+    );
+    assert!(frames.len() as u64 <= sent, "{live}");
+    assert!(
+        frames.len() >= 500,
+        "only {} of {sent} arrived",
+        frames.len()
+    );
+    for (i, m) in frames.into_iter().enumerate() {
+        let k: u64 = m["step"].as_str().unwrap().parse().unwrap();
+        assert_eq!(k, 20 * i as u64, "message {i} is step {k}");
+        let f = by_step[&k];
+        let n = usize::from(f.sensor_count);
+        let a = usize::from(f.axis_count);
+        let want_m: Vec<String> = f.sensor_m[..n].iter().map(|v| hex_bits(*v)).collect();
+        let want_i: Vec<String> = f.coil_current_a[..a].iter().map(|v| hex_bits(*v)).collect();
+        assert_eq!(strings(&m["sensor_m"]), want_m, "sensor_m at step {k}");
+        assert_eq!(
+            strings(&m["coil_current_a"]),
+            want_i,
+            "coil_current_a at step {k}"
+        );
+        let codes: Vec<i64> = m["sensor_code"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c.as_i64().unwrap())
+            .collect();
+        let want_codes: Vec<i64> = f.sensor_code[..n].iter().map(|c| i64::from(*c)).collect();
+        assert_eq!(codes, want_codes, "sensor_code at step {k}");
+        assert_eq!(
+            m["speed_rad_per_s"],
+            hex_bits(f.speed_rad_per_s),
+            "step {k}"
+        );
+        assert_eq!(
+            m["rotor_angle_rad"],
+            hex_bits(f.rotor_angle_rad),
+            "step {k}"
+        );
+        assert_eq!(m["status"], u64::from(f.status), "step {k}");
+        assert_eq!(m["manifest_id"], u64::from(f.manifest_id), "step {k}");
+        assert_eq!(m["timestamp_ns"], f.sim_time_ns.to_string(), "step {k}");
+    }
+}
+
+/// A viewer that subscribes to every channel at the full step rate and then never reads:
+/// the run finishes in about the time it takes without it, memory stays bounded, and the
+/// summary accounts for every decimated step.
+#[test]
+fn a_stalled_viewer_cannot_slow_the_loop_or_grow_memory() {
+    let dir = scratch("live-stall");
+    let run = |live: Option<&str>| -> (serde_json::Value, Duration) {
+        let sum = dir.join("s.json");
+        let mut args = vec![
+            "--mode",
+            "lockstep",
+            "--steps",
+            "200000",
+            "--summary-json",
+            sum.to_str().unwrap(),
+        ];
+        if let Some(addr) = live {
+            args.extend([
+                "--live",
+                addr,
+                "--live-rate-hz",
+                "20000",
+                "--live-wait-s",
+                "30",
+            ]);
+        }
+        let start = Instant::now();
+        let mut d = spawn_in(&dir, &args);
+        // Held open, never read, until the run is over.
+        let _viewer = live.map(|addr| stall(addr, &mut d));
+        let status = wait_bounded(&mut d, Duration::from_secs(300), "stalled viewer run");
+        let elapsed = start.elapsed();
+        let mut err = String::new();
+        d.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+        assert!(status.success(), "{status}: {err}");
+        (summary(&sum), elapsed)
+    };
+    let (plain, plain_wall) = run(None);
+    let addr = format!("127.0.0.1:{}", free_port());
+    let (stalled, stalled_wall) = run(Some(&addr));
+    let live = &stalled["live"];
+    eprintln!("without viewer {plain_wall:?}, with a stalled one {stalled_wall:?}: {live}");
+    assert_eq!(stalled["steps"], 200_000);
+    assert_eq!(live["max_clients"], 1, "{live}");
+    assert_eq!(live["steps_offered"], 200_000, "{live}");
+    assert_eq!(
+        live["steps_sent"].as_u64().unwrap() + live["steps_dropped"].as_u64().unwrap(),
+        200_000,
+        "{live}"
+    );
+    // 200 000 steps × 2 messages: unbounded buffering would hold ~100 MB; the client's outbox
+    // holds 1024 messages and the queue 2048 steps.
+    let grew = stalled["peak_rss_bytes"].as_u64().unwrap() as f64
+        - plain["peak_rss_bytes"].as_u64().unwrap() as f64;
+    assert!(grew < 40e6, "peak memory grew by {:.1} MB", grew / 1e6);
+    // Not held up: the loop's own time, not the viewer's. (Lockstep runs as fast as it can, so
+    // this compares two runs of the same work; the live thread takes a second core.)
+    let ratio = stalled["wall_time_s"].as_f64().unwrap() / plain["wall_time_s"].as_f64().unwrap();
+    assert!(
+        ratio < 3.0,
+        "the stalled viewer slowed the loop {ratio:.2}×"
+    );
+}
+
+/// Connects a raw WebSocket client, subscribes to every advertised channel, and never reads
+/// again (the daemon is waiting for a subscriber before step 0).
+fn stall(addr: &str, daemon: &mut std::process::Child) -> TcpStream {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut s = loop {
+        if let Ok(s) = TcpStream::connect(addr) {
+            break s;
+        }
+        assert!(
+            daemon.try_wait().unwrap().is_none(),
+            "rotorhild ended before serving"
+        );
+        assert!(Instant::now() < deadline, "the live view never listened");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    write!(
+        s,
+        "GET / HTTP/1.1\r\nHost: {addr}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+         Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\
+         Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n"
+    )
+    .unwrap();
+    // Read the handshake answer, then frames up to the advertisement of the channels.
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let mut got = Vec::new();
+    let fill = |got: &mut Vec<u8>, s: &mut TcpStream| {
+        let mut buf = [0u8; 65536];
+        let n = s.read(&mut buf).expect("the server answers");
+        assert!(n > 0, "the server closed");
+        got.extend_from_slice(&buf[..n]);
+    };
+    let body = loop {
+        if let Some(i) = got.windows(4).position(|w| w == b"\r\n\r\n") {
+            let head = String::from_utf8_lossy(&got[..i]).into_owned();
+            assert!(head.starts_with("HTTP/1.1 101"), "{head}");
+            break i + 4;
+        }
+        fill(&mut got, &mut s);
+    };
+    let mut at = body;
+    let ids: Vec<u64> = loop {
+        match ws_frame(&got[at..]) {
+            Some((len, payload)) => {
+                at += len;
+                let v: serde_json::Value = serde_json::from_slice(payload).unwrap_or_default();
+                if v["op"] == "advertise" {
+                    break v["channels"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|c| c["id"].as_u64().unwrap())
+                        .collect();
+                }
+            }
+            None => fill(&mut got, &mut s),
+        }
+    };
+    assert_eq!(ids.len(), 4, "{ids:?}");
+    let subs: Vec<String> = ids
+        .iter()
+        .enumerate()
+        .map(|(i, id)| format!("{{\"id\":{i},\"channelId\":{id}}}"))
+        .collect();
+    let msg = format!(
+        "{{\"op\":\"subscribe\",\"subscriptions\":[{}]}}",
+        subs.join(",")
+    );
+    s.write_all(&ws_text_frame(msg.as_bytes())).unwrap();
+    s
+}
+
+/// The next whole server frame of `b` (unmasked, RFC 6455): its length and payload.
+fn ws_frame(b: &[u8]) -> Option<(usize, &[u8])> {
+    let (len, head) = match *b.get(1)? & 0x7f {
+        126 => (
+            u64::from(u16::from_be_bytes(b.get(2..4)?.try_into().ok()?)),
+            4,
+        ),
+        127 => (u64::from_be_bytes(b.get(2..10)?.try_into().ok()?), 10),
+        n => (u64::from(n), 2),
+    };
+    let end = head + len as usize;
+    Some((end, b.get(head..end)?))
+}
+
+/// A masked client text frame (RFC 6455).
+fn ws_text_frame(payload: &[u8]) -> Vec<u8> {
+    let mask = [0x12u8, 0x34, 0x56, 0x78];
+    let mut f = vec![0x81];
+    match payload.len() {
+        n if n < 126 => f.push(0x80 | n as u8),
+        n => {
+            f.push(0x80 | 126);
+            f.extend_from_slice(&(n as u16).to_be_bytes());
+        }
+    }
+    f.extend_from_slice(&mask);
+    f.extend(payload.iter().enumerate().map(|(i, b)| b ^ mask[i % 4]));
+    f
+}
+
+/// A bad address is a usage error naming it; a port already taken fails the run before it
+/// starts, naming the address; neither panics.
+#[test]
+fn bad_or_taken_addresses_are_refused_by_name() {
+    let dir = scratch("live-addr");
+    let out = support::run_in(
+        &dir,
+        &[
+            "--mode",
+            "lockstep",
+            "--steps",
+            "10",
+            "--live",
+            "localhost:99999",
+        ],
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("localhost:99999") && err.contains("IP:PORT"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+
+    let taken = TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap().to_string();
+    let out = support::run_in(
+        &dir,
+        &["--mode", "lockstep", "--steps", "10", "--live", &addr],
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!("--live {addr}: cannot serve there")),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+
+    let out = support::run_in(
+        &dir,
+        &[
+            "--mode",
+            "lockstep",
+            "--steps",
+            "10",
+            "--live",
+            "--live-rate-hz",
+            "40000",
+        ],
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("--live-rate-hz 40000"),
+        "{err}"
+    );
+}
