@@ -111,7 +111,7 @@ fn a_foxglove_client_decodes_the_recorded_sensor_values() {
         .args([
             "client.cjs",
             &format!("ws://{addr}"),
-            "/rotorhil/sensors",
+            "/rotorhil/sensors,/rotorhil/status",
             "60",
         ])
         .stdout(Stdio::piped())
@@ -187,6 +187,26 @@ fn a_foxglove_client_decodes_the_recorded_sensor_values() {
     let by_step: BTreeMap<u64, _> = recording.sensors.iter().map(|f| (f.step, f)).collect();
     let frames: Vec<&serde_json::Value> =
         lines.iter().filter(|l| l.get("step").is_some()).collect();
+    // The status channel: every 100th decimated step (10 Hz of simulated time) and one at the
+    // last step the view got, counters of a clean lockstep run.
+    let status: Vec<&serde_json::Value> = lines
+        .iter()
+        .filter(|l| l["topic"] == "/rotorhil/status")
+        .map(|l| &l["message"])
+        .collect();
+    assert!(!status.is_empty(), "no status message");
+    let steps: Vec<u64> = status
+        .iter()
+        .map(|st| st["step"].as_str().unwrap().parse().unwrap())
+        .collect();
+    let want: Vec<u64> = (0..steps.len() as u64)
+        .map(|i| (2000 * i).min(19_980))
+        .collect();
+    assert_eq!(steps, want);
+    for st in &status {
+        assert_eq!(st["late_commands"], "0", "{st}");
+        assert_eq!(st["missed_deadlines"], "0", "{st}");
+    }
     let s = summary(&sum);
     let live = &s["live"];
     assert_eq!(live["every_steps"], 20, "{live}");
@@ -306,6 +326,50 @@ fn a_stalled_viewer_cannot_slow_the_loop_or_grow_memory() {
     assert!(
         ratio < 3.0,
         "the stalled viewer slowed the loop {ratio:.2}×"
+    );
+}
+
+/// SIGTERM ends a real-time run with a viewer connected (one that never reads, the hardest to
+/// close) like any other: promptly, exit 0, the summary written with the live view's counts.
+#[test]
+fn sigterm_ends_a_live_run_cleanly() {
+    use nix::sys::signal::{kill, Signal};
+    let dir = scratch("live-sigterm");
+    let sum = dir.join("s.json");
+    let addr = format!("127.0.0.1:{}", free_port());
+    let mut d = spawn_in(
+        &dir,
+        &[
+            "--live",
+            &addr,
+            "--live-wait-s",
+            "30",
+            "--summary-json",
+            sum.to_str().unwrap(),
+        ],
+    );
+    let _viewer = stall(&addr, &mut d);
+    std::thread::sleep(Duration::from_secs(1));
+    kill(nix::unistd::Pid::from_raw(d.id() as i32), Signal::SIGTERM).expect("signal sent");
+    let signalled = Instant::now();
+    let status = wait_bounded(&mut d, Duration::from_secs(30), "after SIGTERM");
+    let took = signalled.elapsed();
+    let mut err = String::new();
+    d.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    assert_eq!(status.code(), Some(0), "{err}");
+    assert!(
+        took < Duration::from_secs(5),
+        "the run took {took:?} to stop"
+    );
+    let s = summary(&sum);
+    assert_eq!(s["stopped_by_signal"], "SIGTERM", "{s}");
+    let live = &s["live"];
+    assert_eq!(live["max_clients"], 1, "{live}");
+    assert!(live["steps_offered"].as_u64().unwrap() > 0, "{live}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        TcpStream::connect(&addr).is_err(),
+        "still listening after the run"
     );
 }
 

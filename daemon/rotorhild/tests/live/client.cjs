@@ -4,14 +4,16 @@
 // (a FileDescriptorSet), and prints one JSON line per message. Doubles are printed as the hex
 // of their 64 bits so the Rust side compares them bit for bit (-0.0 and all).
 //
-// usage: node client.cjs ws://HOST:PORT TOPIC TIMEOUT_S
+// usage: node client.cjs ws://HOST:PORT TOPIC[,TOPIC…] TIMEOUT_S (other topics than the sensors
+// are printed as {topic, timestamp_ns, message}, the message as protobufjs's object)
 "use strict";
 const { FoxgloveClient } = require("@foxglove/ws-protocol");
 const WebSocket = require("ws");
 const protobuf = require("protobufjs");
 const descriptor = require("protobufjs/ext/descriptor");
 
-const [url, topic, timeoutS] = process.argv.slice(2);
+const [url, topicList, timeoutS] = process.argv.slice(2);
+const topics = topicList.split(",");
 const out = (o) => process.stdout.write(JSON.stringify(o) + "\n");
 const hex = (d) => {
   const v = new DataView(new ArrayBuffer(8));
@@ -37,20 +39,24 @@ client.on("serverInfo", (info) => out({ server_info: info.name, metadata: info.m
 client.on("advertise", (channels) => {
   for (const ch of channels) {
     out({ channel: ch.topic, encoding: ch.encoding, schema_name: ch.schemaName, schema_encoding: ch.schemaEncoding });
-    if (ch.topic !== topic) continue;
+    if (!topics.includes(ch.topic)) continue;
     const fds = descriptor.FileDescriptorSet.decode(Buffer.from(ch.schema, "base64"));
     const type = protobuf.Root.fromDescriptor(fds).lookupType(ch.schemaName);
     const id = client.subscribe(ch.id);
-    decoders.set(id, type);
+    decoders.set(id, { topic: ch.topic, type });
     out({ subscribed: ch.topic });
   }
 });
 client.on("message", ({ subscriptionId, timestamp, data }) => {
-  const type = decoders.get(subscriptionId);
-  if (!type) return;
-  const m = type.decode(new Uint8Array(data.buffer, data.byteOffset, data.byteLength));
-  const o = type.toObject(m, { longs: String, defaults: true });
+  const sub = decoders.get(subscriptionId);
+  if (!sub) return;
+  const m = sub.type.decode(new Uint8Array(data.buffer, data.byteOffset, data.byteLength));
+  const o = sub.type.toObject(m, { longs: String, enums: String, defaults: true });
   messages += 1;
+  if (sub.topic !== "/rotorhil/sensors") {
+    out({ topic: sub.topic, timestamp_ns: timestamp.toString(), message: o });
+    return;
+  }
   out({
     step: o.step,
     timestamp_ns: timestamp.toString(),
