@@ -29,6 +29,8 @@ pub struct LiveStep {
     pub late_commands: u64,
     pub safe_action_steps: u64,
     pub rejected_commands: u64,
+    /// CLOCK_MONOTONIC when the loop offered the step (for the viewer's end-to-end delay).
+    pub loop_monotonic_ns: u64,
 }
 
 /// What the loop and the live thread share.
@@ -132,6 +134,8 @@ impl StepObserver for LivePort {
             late_commands: stepper.late_commands(),
             safe_action_steps: stepper.safe_action_steps(),
             rejected_commands: stepper.rejections().total(),
+            // A vDSO clock read, only on the decimated steps (and event steps).
+            loop_monotonic_ns: rotorhil_rt::realtime::now_ns(),
         };
         self.offer(step, stepper.applied_events());
     }
@@ -153,6 +157,7 @@ mod tests {
             late_commands: 0,
             safe_action_steps: 0,
             rejected_commands: 0,
+            loop_monotonic_ns: 0,
         }
     }
 

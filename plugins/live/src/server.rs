@@ -251,6 +251,7 @@ impl Messages {
         st.late_commands = s.late_commands;
         st.safe_action_steps = s.safe_action_steps;
         st.rejected_commands = s.rejected_commands;
+        st.loop_monotonic_ns = s.loop_monotonic_ns;
     }
 
     fn status(&mut self, c: &Channels, shared: &Shared, t: u64) {

@@ -54,7 +54,13 @@ client.on("message", ({ subscriptionId, timestamp, data }) => {
   const o = sub.type.toObject(m, { longs: String, enums: String, defaults: true });
   messages += 1;
   if (sub.topic !== "/rotorhil/sensors") {
-    out({ topic: sub.topic, timestamp_ns: timestamp.toString(), message: o });
+    // process.hrtime is CLOCK_MONOTONIC on Linux, the clock of LiveStatus.loop_monotonic_ns.
+    out({
+      topic: sub.topic,
+      timestamp_ns: timestamp.toString(),
+      received_monotonic_ns: process.hrtime.bigint().toString(),
+      message: o,
+    });
     return;
   }
   out({
