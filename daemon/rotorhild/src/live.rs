@@ -4,7 +4,6 @@
 
 use std::cell::RefCell;
 
-use anyhow::Context;
 use crossbeam_channel::Sender;
 use rotorhil_live::{Live, LiveOptions, LiveOutcome, LivePort};
 use rotorhil_plant::plant::PlantState;
@@ -38,7 +37,8 @@ pub fn start(
         addr,
         rate_hz: args.live_rate_hz,
     };
-    let (port, live) = rotorhil_live::start(&options, manifest, latency).context("--live")?;
+    // The error names the flag and the address itself.
+    let (port, live) = rotorhil_live::start(&options, manifest, latency)?;
     eprintln!(
         "rotorhild: live view on ws://{} ({} Hz, Foxglove WebSocket protocol, no authentication)",
         live.addr(),
