@@ -319,6 +319,13 @@ fn a_stalled_viewer_cannot_slow_the_loop_or_grow_memory() {
     // holds 1024 messages and the queue 2048 steps.
     let grew = stalled["peak_rss_bytes"].as_u64().unwrap() as f64
         - plain["peak_rss_bytes"].as_u64().unwrap() as f64;
+    eprintln!(
+        "peak RSS {:.1} MB without, {:.1} MB with the stalled viewer; loop wall {} s / {} s",
+        plain["peak_rss_bytes"].as_f64().unwrap() / 1e6,
+        stalled["peak_rss_bytes"].as_f64().unwrap() / 1e6,
+        plain["wall_time_s"],
+        stalled["wall_time_s"]
+    );
     assert!(grew < 40e6, "peak memory grew by {:.1} MB", grew / 1e6);
     // Not held up: the loop's own time, not the viewer's. (Lockstep runs as fast as it can, so
     // this compares two runs of the same work; the live thread takes a second core.)
