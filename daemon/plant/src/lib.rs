@@ -18,6 +18,7 @@ pub mod eigen;
 pub mod fault;
 pub mod fault_names;
 pub mod iso;
+pub mod keyframe;
 pub mod lti;
 pub mod manifest;
 pub mod mechanical;

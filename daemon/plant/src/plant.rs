@@ -138,14 +138,14 @@ impl Command {
 }
 
 /// A sampled sensor value: the converter's code and the displacement it stands for.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Sample {
     pub code: i32,
     pub value_m: f64,
 }
 
 /// A speed ramp toward a set-point at a constant acceleration.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SpeedRamp {
     pub target_rad_per_s: f64,
     pub accel_rad_per_s2: f64,
@@ -165,9 +165,9 @@ pub struct PlantState {
     /// How many times the rotor has come into touchdown contact.
     pub touchdown_contacts: u64,
     pub in_contact: bool,
-    rng: ChaCha8Rng,
+    pub(crate) rng: ChaCha8Rng,
     /// The active sensor, amplifier and mechanical faults (see [`crate::plant_faults`]).
-    faults: PlantFaults,
+    pub(crate) faults: PlantFaults,
     u: DVector<f64>,
     y: DVector<f64>,
     /// What `y = C x` was computed from: the plant (see [`Plant::id`]) and the exact bits of
@@ -191,6 +191,12 @@ impl PlantState {
     /// [`Fault::PowerLoss`] turns it off until cleared, whatever `amb_enabled` says).
     pub fn amb_effective(&self) -> bool {
         self.amb_enabled && !self.faults.power_lost()
+    }
+
+    /// Forgets which `x` the output `y = C x` was computed from: the next sense or step
+    /// recomputes it (the same bits from the same `x`).
+    pub(crate) fn invalidate_output(&mut self) {
+        self.y_of = None;
     }
 }
 
@@ -475,6 +481,54 @@ impl Plant {
             next: DVector::zeros(n),
             tmp: DVector::zeros(n),
         }
+    }
+
+    /// The state a keyframe holds ([`crate::keyframe`]), checked against this plant: the
+    /// number of linear states, sensor channels and AMB axes, the noise generators' seeds (the
+    /// rig's `plant.noise_seed`), the fault slots (each fault's channel or axis resolved
+    /// against the rig's names) and the delay ring's shape. Resumed from it, the plant gives
+    /// the bits it gave from that step on.
+    pub fn restore_state(
+        &self,
+        kf: &crate::keyframe::PlantKeyframe,
+    ) -> Result<PlantState, crate::keyframe::KeyframeError> {
+        use crate::keyframe::{check_seed, KeyframeError};
+        let n = self.state_count();
+        if kf.x.len() != n {
+            return Err(KeyframeError::new(
+                kf.step,
+                format!("{} linear states, the plant has {n}", kf.x.len()),
+            ));
+        }
+        check_seed(kf.step, "sensor noise", &kf.noise_rng, self.noise_seed)?;
+        let mut state = self.initial_state(0.0);
+        state.step = kf.step;
+        state.x.as_mut_slice().copy_from_slice(&kf.x);
+        state.rotor = RotorAngle {
+            angle_rad: kf.angle_rad,
+            speed_rad_per_s: kf.speed_rad_per_s,
+        };
+        state.ramp = kf.ramp;
+        state.amb_enabled = kf.amb_enabled;
+        state.unbalance = kf.unbalance;
+        state.touchdown_contacts = kf.touchdown_contacts;
+        state.in_contact = kf.in_contact;
+        state.rng = kf.noise_rng.to_rng();
+        state.faults = PlantFaults::from_keyframe(
+            &kf.faults,
+            &self.fault_names,
+            self.layout.sensors,
+            self.layout.axes,
+            self.noise_seed,
+        )
+        .map_err(|what| KeyframeError::new(kf.step, what))?;
+        state.invalidate_output();
+        Ok(state)
+    }
+
+    /// The names the rig's faults are resolved against (its manifest's channels and axes).
+    pub fn fault_names(&self) -> &FaultNames {
+        &self.fault_names
     }
 
     /// Highest speed the grid covers (rad/s); set-points are clamped to it.

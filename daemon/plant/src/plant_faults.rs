@@ -30,7 +30,10 @@ use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::fault::{Coil, DropoutReads, Fault, FaultKind, FaultTarget, MAX_SENSOR_DELAY_STEPS};
+use crate::fault::{
+    Coil, DropoutReads, Fault, FaultKind, FaultNames, FaultTarget, MAX_SENSOR_DELAY_STEPS,
+};
+use crate::keyframe::{FaultsKeyframe, RngPosition};
 use crate::plant::Sample;
 use crate::plant::MAX_AXES;
 use crate::rig::Sensor;
@@ -72,7 +75,7 @@ mod slot {
 }
 
 /// An active fault and the step it was applied at (the drift's and the force step's origin).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ActiveFault {
     pub fault: Fault,
     pub since_step: u64,
@@ -406,6 +409,106 @@ impl PlantFaults {
             }
             _ => s,
         }
+    }
+}
+
+impl PlantFaults {
+    /// The faults and the pipeline's memory for a keyframe: `sensors` channels, `axes` axes.
+    pub(crate) fn to_keyframe(&self, sensors: usize, axes: usize) -> FaultsKeyframe {
+        let sensors = sensors.min(MAX_SENSORS);
+        FaultsKeyframe {
+            active: self.active().copied().collect(),
+            last_output: self.last_output[..sensors].to_vec(),
+            stuck_at: self.stuck_at[..sensors].to_vec(),
+            history: self.history[..sensors].iter().map(|r| r.to_vec()).collect(),
+            head: self.head as u32,
+            filled: self.filled as u32,
+            noise_rng: RngPosition::of(&self.noise_rng),
+            desired_current_a: self.desired_current_a[..axes.min(MAX_AXES)].to_vec(),
+        }
+    }
+
+    /// The faults of a keyframe, checked against the rig (`names`, `sensors` channels, `axes`
+    /// axes, the noise seed); the error says what does not fit.
+    pub(crate) fn from_keyframe(
+        kf: &FaultsKeyframe,
+        names: &FaultNames,
+        sensors: usize,
+        axes: usize,
+        noise_seed: u64,
+    ) -> Result<Self, String> {
+        let sensors = sensors.min(MAX_SENSORS);
+        let axes = axes.min(MAX_AXES);
+        let mut f = PlantFaults::new(noise_seed);
+        if RngPosition::of(&f.noise_rng).seed != kf.noise_rng.seed {
+            return Err(
+                "its fault noise generator is not seeded from this rig's plant.noise_seed"
+                    .to_owned(),
+            );
+        }
+        f.noise_rng = kf.noise_rng.to_rng();
+        for (what, len) in [
+            ("last_output", kf.last_output.len()),
+            ("stuck_at", kf.stuck_at.len()),
+            ("history", kf.history.len()),
+        ] {
+            if len != sensors {
+                return Err(format!(
+                    "{what} has {len} sensor channels, the rig has {sensors}"
+                ));
+            }
+        }
+        if let Some((ch, ring)) = kf.history.iter().enumerate().find(|(_, r)| r.len() != RING) {
+            return Err(format!(
+                "the delay ring of channel {ch} has {} samples, not {RING}",
+                ring.len()
+            ));
+        }
+        if kf.head as usize >= RING || kf.filled as usize >= RING {
+            return Err(format!(
+                "delay ring head {} and fill {}: each must be below {RING}",
+                kf.head, kf.filled
+            ));
+        }
+        if kf.desired_current_a.len() != axes {
+            return Err(format!(
+                "desired_current_a has {} axes, the rig has {axes}",
+                kf.desired_current_a.len()
+            ));
+        }
+        f.last_output[..sensors].copy_from_slice(&kf.last_output);
+        f.stuck_at[..sensors].copy_from_slice(&kf.stuck_at);
+        for (ring, saved) in f.history.iter_mut().zip(&kf.history) {
+            ring.copy_from_slice(saved);
+        }
+        f.head = kf.head as usize;
+        f.filled = kf.filled as usize;
+        f.desired_current_a[..axes].copy_from_slice(&kf.desired_current_a);
+        for a in &kf.active {
+            let mut fault = a.fault;
+            let slot = fault
+                .resolve_quietly(names)
+                .then(|| Self::slot_of(&fault))
+                .flatten()
+                .ok_or_else(|| {
+                    format!(
+                        "the active fault {:?} is not one this rig's plant can hold",
+                        a.fault
+                    )
+                })?;
+            if f.slots[slot].is_some() {
+                return Err(format!(
+                    "two active faults of one kind on one target ({:?})",
+                    a.fault
+                ));
+            }
+            f.slots[slot] = Some(ActiveFault {
+                fault,
+                since_step: a.since_step,
+            });
+        }
+        f.refresh_channels();
+        Ok(f)
     }
 }
 

@@ -33,7 +33,7 @@ impl RotorAngle {
 }
 
 /// A mass unbalance: `m e` (kg·m) at a phase (rad) relative to the rotor's angle zero.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Unbalance {
     pub magnitude_kg_m: f64,
     pub phase_rad: f64,

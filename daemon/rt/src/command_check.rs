@@ -25,12 +25,13 @@
 //! extra command delay `N` makes step `k` apply the answer to `k − (d + N)`.
 
 use rotorhil_plant::plant::Command;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use crate::keyframe::{AnswerKeyframe, AnswerKind, AppliedKeyframe, SinkKeyframe};
 use crate::link_faults::LinkFaults;
 
 /// Counts of rejected commands by reason.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Rejections {
     pub not_finite: u64,
     pub out_of_range: u64,
@@ -312,6 +313,98 @@ impl CommandSink {
         self.hold(k)
     }
 }
+
+impl CommandSink {
+    /// The sink's state for a keyframe (off the loop: it allocates).
+    pub(crate) fn to_keyframe(&self) -> SinkKeyframe {
+        let mut answers: Vec<AnswerKeyframe> = self
+            .slots
+            .iter()
+            .filter(|s| s.step != EMPTY.step)
+            .map(|s| {
+                let (kind, current_a) = match s.answer {
+                    Answer::Invalid => (AnswerKind::Invalid, Vec::new()),
+                    Answer::Valid(c) => (AnswerKind::Valid, c.current_a.to_vec()),
+                    Answer::FrameDropped => (AnswerKind::FrameDropped, Vec::new()),
+                    Answer::CommandDropped => (AnswerKind::CommandDropped, Vec::new()),
+                };
+                AnswerKeyframe {
+                    step: s.step,
+                    kind,
+                    current_a,
+                }
+            })
+            .collect();
+        answers.sort_by_key(|a| a.step);
+        SinkKeyframe {
+            delay: self.delay,
+            stride: self.stride,
+            published: self.published,
+            answers,
+            last_good_a: self.last_good.current_a.to_vec(),
+            last_good_step: self.last_good_step,
+            rejections: self.rejections,
+            late: self.late,
+            missing_in_a_row: self.missing_in_a_row,
+            safe_action_steps: self.safe_action_steps,
+            accepted: self.accepted,
+            newest_answered: self.newest_answered,
+            applied: self
+                .applied
+                .map(|(at_step, answered_step)| AppliedKeyframe {
+                    at_step,
+                    answered_step,
+                }),
+            link: self.link.to_keyframe(),
+        }
+    }
+
+    /// Puts back a keyframe's state; the delay and stride must be this sink's (they are the
+    /// run's options), the current limit and the safe action stay this sink's.
+    pub(crate) fn restore(&mut self, kf: &SinkKeyframe, step: u64) -> Result<(), KeyframeError> {
+        let bad = |what: String| KeyframeError::new(step, what);
+        if (kf.delay, kf.stride) != (self.delay, self.stride) {
+            return Err(bad(format!(
+                "input delay {} and answer stride {}; this run has {} and {}",
+                kf.delay, kf.stride, self.delay, self.stride
+            )));
+        }
+        let mut slots = [EMPTY; SLOTS];
+        for a in &kf.answers {
+            let answer = match a.kind {
+                AnswerKind::Invalid => Answer::Invalid,
+                AnswerKind::Valid => Answer::Valid(command_of(step, "an answer", &a.current_a)?),
+                AnswerKind::FrameDropped => Answer::FrameDropped,
+                AnswerKind::CommandDropped => Answer::CommandDropped,
+            };
+            let slot = &mut slots[(a.step % SLOTS as u64) as usize];
+            if a.step == EMPTY.step || slot.step != EMPTY.step {
+                return Err(bad(format!(
+                    "the answer to step {} does not fit the {SLOTS} command slots",
+                    a.step
+                )));
+            }
+            *slot = Slot {
+                step: a.step,
+                answer,
+            };
+        }
+        self.slots = slots;
+        self.published = kf.published;
+        self.last_good = command_of(step, "the last good command", &kf.last_good_a)?;
+        self.last_good_step = kf.last_good_step;
+        self.rejections = kf.rejections;
+        self.late = kf.late;
+        self.missing_in_a_row = kf.missing_in_a_row;
+        self.safe_action_steps = kf.safe_action_steps;
+        self.accepted = kf.accepted;
+        self.newest_answered = kf.newest_answered;
+        self.applied = kf.applied.map(|a| (a.at_step, a.answered_step));
+        self.link.restore(&kf.link).map_err(bad)
+    }
+}
+
+use crate::keyframe::{command_of, KeyframeError};
 
 #[cfg(test)]
 mod tests {

@@ -3,7 +3,9 @@
 //! kind on its target, and with it that one's pending end; so at most one end is pending per
 //! target, and the table (larger than the number of distinct targets) does not fill.
 
-use rotorhil_plant::fault::FaultTarget;
+use rotorhil_plant::fault::{FaultNames, FaultTarget};
+
+use crate::keyframe::PendingClear;
 
 /// Pending ends held at once: one per distinct target, 8 sensor kinds × 16 channels
 /// ([`rotorhil_protocol::v2::MAX_SENSORS`]), 8 coil axes and the 11 other kinds are 147.
@@ -86,6 +88,43 @@ impl PendingClears {
         self.entries.copy_within(i + 1..self.len, i);
         self.len -= 1;
         self.entries[self.len] = UNUSED;
+    }
+}
+
+impl PendingClears {
+    /// The pending ends for a keyframe, in the order they were scheduled.
+    pub(crate) fn to_keyframe(&self) -> Vec<PendingClear> {
+        self.entries[..self.len]
+            .iter()
+            .map(|&(step, target)| PendingClear { step, target })
+            .collect()
+    }
+
+    /// The pending ends of a keyframe, each target resolved against the rig's `names`; an
+    /// error names what does not fit.
+    pub(crate) fn from_keyframe(
+        clears: &[PendingClear],
+        names: &FaultNames,
+    ) -> Result<Self, String> {
+        let mut p = PendingClears::default();
+        if clears.len() > MAX_PENDING_CLEARS {
+            return Err(format!(
+                "{} pending ends of fault durations, at most {MAX_PENDING_CLEARS}",
+                clears.len()
+            ));
+        }
+        for c in clears {
+            let mut target = c.target;
+            if !target.resolve_quietly(names) {
+                return Err(format!(
+                    "the pending end at step {} names {:?}, which this rig does not have",
+                    c.step, c.target
+                ));
+            }
+            p.entries[p.len] = (c.step, target);
+            p.len += 1;
+        }
+        Ok(p)
     }
 }
 

@@ -14,6 +14,7 @@ pub mod fault_clears;
 pub mod histogram_log;
 pub mod histograms;
 pub mod hlog_read;
+pub mod keyframe;
 pub mod link_faults;
 pub mod lockstep;
 pub mod loop_log;

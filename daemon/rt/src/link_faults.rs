@@ -26,14 +26,17 @@
 use rand_chacha::ChaCha8Rng;
 use rand_core::{RngCore, SeedableRng};
 use rotorhil_plant::fault::{Fault, FaultKind, FaultTarget};
+use rotorhil_plant::keyframe::RngPosition;
 use rotorhil_protocol::v2::SensorFrame;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+
+use crate::keyframe::{CommandDropKeyframe, FrameKeyframe, FreezeKeyframe, LinkKeyframe};
 
 /// Mixed into the rig's noise seed so the link's draws are not the sensors' noise.
 pub const LINK_SEED_CONSTANT: u64 = 0x6c69_6e6b_6661_756c; // "linkfaul"
 
 /// What the faults did, and how many fault events were applied, cleared and refused.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct FaultCounters {
     /// Fault events applied (plant and link).
     pub applied: u64,
@@ -221,6 +224,52 @@ impl LinkFaults {
         let dropped = self.draw(d.fraction);
         self.counters.dropped_commands += u64::from(dropped);
         dropped
+    }
+}
+
+impl LinkFaults {
+    /// The link faults' state for a keyframe.
+    pub(crate) fn to_keyframe(&self) -> LinkKeyframe {
+        LinkKeyframe {
+            drop_frames: self.drop_frames,
+            drop_commands: self.drop_commands.map(|d| CommandDropKeyframe {
+                fraction: d.fraction,
+                from_step: d.from_step,
+                until_step: d.until_step,
+            }),
+            duplicate_frames: self.duplicate_frames,
+            extra_delay_steps: self.extra_delay_steps,
+            freeze: match &self.freeze {
+                Freeze::Off => FreezeKeyframe::Off,
+                Freeze::Armed => FreezeKeyframe::Armed,
+                Freeze::On(f) => FreezeKeyframe::On {
+                    frame: FrameKeyframe::of(f),
+                },
+            },
+            rng: RngPosition::of(&self.rng),
+            counters: self.counters,
+        }
+    }
+
+    /// Puts back a keyframe's link faults; an error says what does not fit (a frozen frame
+    /// larger than a frame).
+    pub(crate) fn restore(&mut self, kf: &LinkKeyframe) -> Result<(), String> {
+        self.freeze = match &kf.freeze {
+            FreezeKeyframe::Off => Freeze::Off,
+            FreezeKeyframe::Armed => Freeze::Armed,
+            FreezeKeyframe::On { frame } => Freeze::On(frame.to_frame()?),
+        };
+        self.drop_frames = kf.drop_frames;
+        self.drop_commands = kf.drop_commands.map(|d| CommandDrop {
+            fraction: d.fraction,
+            from_step: d.from_step,
+            until_step: d.until_step,
+        });
+        self.duplicate_frames = kf.duplicate_frames;
+        self.extra_delay_steps = kf.extra_delay_steps;
+        self.rng = kf.rng.to_rng();
+        self.counters = kf.counters;
+        Ok(())
     }
 }
 

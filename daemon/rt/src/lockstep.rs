@@ -13,6 +13,7 @@ use std::sync::Arc;
 use crate::command_check::{CommandSink, Rejections};
 use crate::digest::SensorDigest;
 use crate::fault_clears::PendingClears;
+use crate::keyframe::{AxisKeyframe, ControllerSnapshot, Keyframe, KeyframeBuf, KeyframeError};
 use crate::link_faults::{FaultCounters, FrameFate, LinkFaults};
 use crate::loop_log::{LoopEventKind, LoopLog, StepCounters, TransitionWatch};
 use crate::stats::RunStats;
@@ -36,6 +37,12 @@ pub trait CommandSource {
     /// For the histograms, once per step: what the transport measured since the last call.
     fn latency_sample(&mut self) -> LatencySample {
         LatencySample::default()
+    }
+
+    /// An in-process controller's state, for a keyframe: copied into `out` (no allocation),
+    /// true; false for a controller whose state the loop cannot see (another process).
+    fn controller_state(&self, _out: &mut ControllerSnapshot) -> bool {
+        false
     }
 }
 
@@ -123,6 +130,22 @@ impl InternalController {
         n
     }
 
+    /// Puts back the per-axis states of a keyframe ([`Keyframe::controller`]), manifest order;
+    /// an error when the axis counts differ.
+    pub fn restore(&mut self, axes: &[AxisKeyframe]) -> Result<(), String> {
+        if axes.len() != self.axes.len() {
+            return Err(format!(
+                "the keyframe's controller has {} axes, this one {}",
+                axes.len(),
+                self.axes.len()
+            ));
+        }
+        for (a, k) in self.axes.iter_mut().zip(axes) {
+            a.set_state(&k.to_state());
+        }
+        Ok(())
+    }
+
     /// One controller step on a frame, as the plant's command.
     pub fn command(&mut self, f: &SensorFrame) -> Command {
         let mut out = [0.0; MAX_AXES];
@@ -135,6 +158,15 @@ impl CommandSource for InternalController {
     fn on_frame(&mut self, f: &SensorFrame, sink: &mut CommandSink) {
         let c = self.command(f);
         sink.submit(f.step, c);
+    }
+
+    fn controller_state(&self, out: &mut ControllerSnapshot) -> bool {
+        let n = self.axes.len().min(MAX_AXES);
+        for (o, a) in out.axes.iter_mut().zip(&self.axes[..n]) {
+            *o = a.state();
+        }
+        out.count = n;
+        true
     }
 }
 
@@ -189,11 +221,11 @@ pub use rotorhil_plant::fault::CurrentAxis;
 /// advance per step, first step. An index rather than a [`CurrentAxis`] so an in-process sweep
 /// can inject on any axis of any rig ([`Stepper::inject_sine_on`]); the events name x or y.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Injection {
-    axis: usize,
-    amplitude_a: f64,
-    radians_per_step: f64,
-    start_step: u64,
+pub(crate) struct Injection {
+    pub(crate) axis: usize,
+    pub(crate) amplitude_a: f64,
+    pub(crate) radians_per_step: f64,
+    pub(crate) start_step: u64,
 }
 
 /// An event and the step at whose start it applies.
@@ -316,6 +348,15 @@ pub struct Stepper<'p> {
     watch: TransitionWatch,
     /// The ends of fault durations still to come.
     clears: PendingClears,
+    /// Keyframes: every this many steps (0: none), the next step one is due at, whether the
+    /// last tick ended on one, and the controller's state then.
+    keyframe_every: u64,
+    next_keyframe: u64,
+    keyframe_now: bool,
+    controller: ControllerSnapshot,
+    controller_captured: bool,
+    /// The step the run started at (0, or a keyframe's).
+    start_step: u64,
 }
 
 /// Control-API events a run can log (beyond its scheduled ones) without allocating.
@@ -354,7 +395,131 @@ impl<'p> Stepper<'p> {
             loop_log: None,
             watch: TransitionWatch::default(),
             clears: PendingClears::default(),
+            keyframe_every: 0,
+            next_keyframe: u64::MAX,
+            keyframe_now: false,
+            controller: ControllerSnapshot::default(),
+            controller_captured: false,
+            start_step: 0,
         }
+    }
+
+    /// Resumes a run from `kf` bit for bit: the plant state, the command slots and held
+    /// command, the link faults and their generator, the injection and the pending ends of
+    /// fault durations are the keyframe's; `options` must be the run's (its events from the
+    /// keyframe's step on apply; the earlier ones are taken as applied). An in-process
+    /// controller's state is put back separately ([`InternalController::restore`]). Returns
+    /// the stepper and the state to step; an error names what does not fit the plant or the
+    /// options. The digest and the statistics of the resumed run start at the keyframe.
+    pub fn resume(
+        plant: &'p Plant,
+        options: &LockstepOptions,
+        kf: &Keyframe,
+    ) -> Result<(Self, PlantState), KeyframeError> {
+        let (mut s, state) = Self::resume_plant(plant, options, kf)?;
+        let bad = |what: String| KeyframeError::new(kf.step, what);
+        s.sink.restore(&kf.sink, kf.step)?;
+        s.clears =
+            PendingClears::from_keyframe(&kf.pending_clears, plant.fault_names()).map_err(bad)?;
+        s.last_command =
+            crate::keyframe::command_of(kf.step, "last_command_a", &kf.last_command_a)?;
+        s.last_injection = (kf.last_injection.axis as usize, kf.last_injection.current_a);
+        s.steps = kf.steps;
+        s.unlogged_events = kf.unlogged_events;
+        Ok((s, state))
+    }
+
+    /// The part of [`Stepper::resume`] a replay takes: the plant state and the injection from
+    /// `kf`; the loop as it is at the start of a run (no link faults, no pending ends, empty
+    /// command slots: a replay re-applies the recorded clears from its event log and primes
+    /// the slots with the recorded commands, [`Stepper::prime_answer`]).
+    pub fn resume_plant(
+        plant: &'p Plant,
+        options: &LockstepOptions,
+        kf: &Keyframe,
+    ) -> Result<(Self, PlantState), KeyframeError> {
+        let bad = |what: String| KeyframeError::new(kf.step, what);
+        if kf.version != crate::keyframe::KEYFRAME_VERSION {
+            return Err(bad(format!(
+                "keyframe version {}; this rotorhil reads version {}",
+                kf.version,
+                crate::keyframe::KEYFRAME_VERSION
+            )));
+        }
+        if kf.plant.step != kf.step {
+            return Err(bad(format!("its plant state is of step {}", kf.plant.step)));
+        }
+        let state = plant.restore_state(&kf.plant)?;
+        let mut s = Stepper::new(plant, options);
+        s.start_step = kf.step;
+        s.next_event = s.events.partition_point(|e| e.step < kf.step);
+        if let Some(i) = kf.injection {
+            if i.axis as usize >= options.manifest.axes().len() {
+                return Err(bad(format!(
+                    "it injects on axis {}, the manifest has {} axes",
+                    i.axis,
+                    options.manifest.axes().len()
+                )));
+            }
+            s.injection = Some(Injection {
+                axis: i.axis as usize,
+                amplitude_a: i.amplitude_a,
+                radians_per_step: i.radians_per_step,
+                start_step: i.start_step,
+            });
+        }
+        Ok((s, state))
+    }
+
+    /// Before a resumed run's first tick: the answer to `step` (a step before the keyframe's,
+    /// at most the input delay before it) is `command`, as if its frame had been published
+    /// and answered. A replay gives the recorded commands the steps from the keyframe on
+    /// applied.
+    pub fn prime_answer(&mut self, step: u64, command: Command) {
+        self.sink.published(step);
+        self.sink.submit(step, command);
+    }
+
+    /// Takes a keyframe every `n` steps (0: none): after each tick that ends on a multiple of
+    /// `n`, [`Stepper::keyframe_due`] is true and the in-process controller's state of that
+    /// boundary is kept for [`Stepper::keyframe_into`].
+    pub fn set_keyframe_every(&mut self, n: u64) {
+        self.keyframe_every = n;
+        self.next_keyframe = match n {
+            0 => u64::MAX,
+            n => (self.start_step / n + 1).saturating_mul(n),
+        };
+    }
+
+    /// Whether the last tick ended on a keyframe's step (see [`Stepper::set_keyframe_every`]).
+    pub fn keyframe_due(&self) -> bool {
+        self.keyframe_now
+    }
+
+    /// Copies the keyframe of this boundary (the state after the last tick, `state`) into
+    /// `out`, without allocating (`out` is of this run's plant: [`KeyframeBuf::for_plant`]).
+    /// The controller's state is in it when the last tick ended on a keyframe's step and the
+    /// controller is in-process.
+    pub fn keyframe_into(&self, state: &PlantState, out: &mut KeyframeBuf) {
+        out.state.copy_from(state);
+        out.sink.clone_from(&self.sink);
+        out.injection = self.injection;
+        out.clears.clone_from(&self.clears);
+        out.last_command = self.last_command;
+        out.last_injection = self.last_injection;
+        out.steps = self.steps;
+        out.unlogged_events = self.unlogged_events;
+        out.controller = (self.keyframe_now && self.controller_captured).then_some(self.controller);
+    }
+
+    /// The keyframe of this boundary, with `source`'s controller state (allocates: for tests
+    /// and tools, not the loop).
+    pub fn keyframe(&self, state: &PlantState, source: &dyn CommandSource) -> Keyframe {
+        let mut buf = KeyframeBuf::for_plant(self.plant);
+        self.keyframe_into(state, &mut buf);
+        let mut c = ControllerSnapshot::default();
+        buf.controller = source.controller_state(&mut c).then_some(c);
+        buf.to_keyframe()
     }
 
     /// Seeds the link faults' generator (the daemon passes the rig's `plant.noise_seed`;
@@ -591,6 +756,13 @@ impl<'p> Stepper<'p> {
         if let (Some(log), Some(before)) = (&self.loop_log, before) {
             let after = self.counters(state, k);
             self.watch.stepped(log, k, before, after);
+        }
+        // A keyframe of the boundary after this step (none of a faulted state: there is
+        // nothing to resume).
+        self.keyframe_now = state.step >= self.next_keyframe && self.fault_step.is_none();
+        if self.keyframe_now {
+            self.controller_captured = source.controller_state(&mut self.controller);
+            self.next_keyframe = (state.step / self.keyframe_every + 1) * self.keyframe_every;
         }
         frame
     }

@@ -32,6 +32,20 @@ pub struct AxisController {
     rejected: u64,
 }
 
+/// The state of an [`AxisController`] between two samples: each section's two state values,
+/// the integrator, the low-pass output of the last sample, the held command and the count of
+/// rejected samples.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AxisState {
+    pub lowpass: [f64; 2],
+    pub rate: [f64; 2],
+    pub notch: [f64; 2],
+    pub integral: f64,
+    pub lowpass_prev: f64,
+    pub output: f64,
+    pub rejected: u64,
+}
+
 impl AxisController {
     /// Discretises `design` at `sample_period_s` (the crate docs give the method), clamping the
     /// command to `limits`. Fails, naming the field, on anything [`DesignError`] lists.
@@ -134,6 +148,32 @@ impl AxisController {
         self.integral = 0.0;
         self.lowpass_prev = 0.0;
         self.output = 0.0;
+    }
+
+    /// Everything [`step`](Self::step) remembers between samples (a keyframe of the loop
+    /// keeps it to resume the run bit for bit); the coefficients are the design's.
+    pub fn state(&self) -> AxisState {
+        AxisState {
+            lowpass: self.lowpass.s,
+            rate: self.rate.s,
+            notch: self.notch.s,
+            integral: self.integral,
+            lowpass_prev: self.lowpass_prev,
+            output: self.output,
+            rejected: self.rejected,
+        }
+    }
+
+    /// Puts back a [`state`](Self::state): the next sample gives what this controller gave
+    /// after the one the state was taken at.
+    pub fn set_state(&mut self, s: &AxisState) {
+        self.lowpass.s = s.lowpass;
+        self.rate.s = s.rate;
+        self.notch.s = s.notch;
+        self.integral = s.integral;
+        self.lowpass_prev = s.lowpass_prev;
+        self.output = s.output;
+        self.rejected = s.rejected;
     }
 
     /// How many samples [`step`](Self::step) has rejected (non-finite input, or a state that

@@ -135,7 +135,7 @@ mod tests;
 pub use axes::{AxesController, AxesError};
 pub use builtin::{TableController, TableSection};
 pub use complex::Complex;
-pub use controller::{AxisController, Controller};
+pub use controller::{AxisController, AxisState, Controller};
 pub use design::{
     Axis, AxisDesign, DesignError, DesignField, OutputLimits, DAMPING_RATIO_RANGE,
     MAX_KD_A_S_PER_M, MAX_KI_A_PER_M_S, MAX_KP_A_PER_M, MIN_FILTER_HZ,
