@@ -90,6 +90,7 @@ fn the_step_loop_does_not_allocate_over_100_000_steps() {
         ),
         message_encoding: rotorhil_record::Encoding::Protobuf,
         state_every_steps: 1,
+        keyframe_every_steps: 0,
     };
     let (mut port, recorder) = rotorhil_record::start(&file, &info).expect("recording");
     port.set_blocking(true);

@@ -225,6 +225,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
                 manifest: rotorhil_rt::manifest_json::ManifestJson::of(&manifest),
                 message_encoding: args.record_encoding,
                 state_every_steps: args.record_state_every_steps,
+                keyframe_every_steps: 0,
             };
             Some(crate::outputs::start_recording(
                 path,

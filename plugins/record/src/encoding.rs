@@ -5,6 +5,8 @@ use rotorhil_plant::fault::CurrentAxis;
 use rotorhil_protocol::v2::SensorFrame;
 use rotorhil_schema::{pb, Message};
 
+use rotorhil_rt::keyframe::Keyframe;
+
 use crate::messages::{read_frame, write_frame, CommandMsg, Encoding, StateMsg};
 use crate::state_read::BoundedState;
 
@@ -86,6 +88,17 @@ impl Encoder {
                 m.injected_a = Some(injected_a);
                 m.encode(buf).expect("a Vec grows");
             }
+        }
+    }
+
+    /// A keyframe (the writer thread made its serde form; the message is built fresh, a
+    /// keyframe a second at most).
+    pub(crate) fn keyframe(&mut self, buf: &mut Vec<u8>, kf: &Keyframe) {
+        match self.encoding {
+            Encoding::Json => serde_json::to_writer(buf, kf).expect("a keyframe serialises"),
+            Encoding::Protobuf => crate::keyframe_pb::keyframe_to_pb(kf)
+                .encode(buf)
+                .expect("a Vec grows"),
         }
     }
 
@@ -175,5 +188,13 @@ pub(crate) fn decode_state(encoding: Encoding, data: &[u8]) -> Result<StateMsg, 
                 x: m.x,
             })
         }
+    }
+}
+
+pub(crate) fn decode_keyframe(encoding: Encoding, data: &[u8]) -> Result<Keyframe, String> {
+    match encoding {
+        Encoding::Json => json("keyframe", data),
+        Encoding::Protobuf => crate::keyframe_pb::keyframe_from_pb(&protobuf("keyframe", data)?)
+            .map_err(|e| format!("a keyframe message is not valid: {e}")),
     }
 }

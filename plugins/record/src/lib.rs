@@ -7,7 +7,9 @@
 //! When the writer falls behind and no empty batch is left, the step is dropped and counted,
 //! and the count is written into the file and reported: nothing is lost silently.
 //!
-//! Topics: `/rotorhil/sensors` (the protocol-2 frame), `/rotorhil/command`, `/rotorhil/state`;
+//! Topics: `/rotorhil/sensors` (the protocol-2 frame), `/rotorhil/command`, `/rotorhil/state`,
+//! `/rotorhil/keyframe` (every `keyframe_every_steps`: what a replay resumes from,
+//! [`rotorhil_rt::keyframe`]);
 //! metadata records `rotorhil.run` (at the start: rig, fingerprint, step, speed, delay, and the
 //! run's manifest, which names the frames' channels) and
 //! `rotorhil.summary` (at the end: steps, losses, events, the sensor digest).
@@ -15,6 +17,7 @@
 //! one chunk), with a clear error for a truncated or corrupt one; [`read`] collects it whole.
 
 mod encoding;
+mod keyframe_pb;
 mod messages;
 mod reader;
 mod record_check;
@@ -22,10 +25,13 @@ mod state_read;
 mod summary_read;
 mod writer;
 
-pub use messages::{CommandMsg, Encoding, RunInfo, StateMsg, Summary, FORMAT, FORMAT_2};
+pub use messages::{
+    CommandMsg, Encoding, RunInfo, StateMsg, Summary, FORMAT, FORMAT_2, KEYFRAME_TOPIC,
+    MIN_KEYFRAME_EVERY_STEPS,
+};
 pub use reader::{read, Recording, RecordingReader, Step};
 pub use summary_read::{MAX_STATE_COUNT, RECORD_LENGTH_LIMIT};
-pub use writer::{start, RecordPort, Recorder, RecordingOutcome};
+pub use writer::{start, start_with_keyframes, RecordPort, Recorder, RecordingOutcome};
 
 /// A fingerprint of a rig as parsed (its spec and rotor, every value exact): a replay on
 /// another rig could not give the same bits, so it is refused up front.

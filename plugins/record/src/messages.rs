@@ -152,7 +152,16 @@ pub struct RunInfo {
     /// format 2 wrote every step).
     #[serde(default = "one")]
     pub state_every_steps: u64,
+    /// A keyframe (the plant's and the loop's state, to resume a replay from) is written at
+    /// every step that is a multiple of this, from the first on (0: none; files before
+    /// keyframes have none).
+    #[serde(default)]
+    pub keyframe_every_steps: u64,
 }
+
+/// The smallest keyframe interval (steps): a batch of the recorder holds room for every
+/// keyframe its 2048 steps can carry, about 40 KB each.
+pub const MIN_KEYFRAME_EVERY_STEPS: u64 = 100;
 
 fn one() -> u64 {
     1
@@ -218,8 +227,11 @@ fn number() -> serde_json::Value {
     serde_json::json!({"type": "number"})
 }
 
-/// JSON schemas of the three topics, for viewers.
-pub fn schemas() -> [(&'static str, &'static str, serde_json::Value); 3] {
+/// The topic of the keyframes.
+pub const KEYFRAME_TOPIC: &str = "/rotorhil/keyframe";
+
+/// JSON schemas of the four topics, for viewers.
+pub fn schemas() -> [(&'static str, &'static str, serde_json::Value); 4] {
     let numbers = serde_json::json!({"type": "array", "items": number()});
     [
         (
@@ -245,6 +257,17 @@ pub fn schemas() -> [(&'static str, &'static str, serde_json::Value); 3] {
             "rotorhil.PlantState",
             serde_json::json!({"type": "object", "properties": {
                 "step": number(), "x": {"type": "array", "items": number()}
+            }}),
+        ),
+        (
+            KEYFRAME_TOPIC,
+            "rotorhil.Keyframe",
+            serde_json::json!({"type": "object", "properties": {
+                "version": number(), "step": number(), "plant": {"type": "object"},
+                "sink": {"type": "object"}, "injection": {"type": ["object", "null"]},
+                "pending_clears": {"type": "array"}, "last_command_a": {"type": "array", "items": number()},
+                "last_injection": {"type": "object"}, "steps": number(), "unlogged_events": number(),
+                "controller": {"type": ["array", "null"]}
             }}),
         ),
     ]

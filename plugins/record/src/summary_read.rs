@@ -32,6 +32,26 @@ pub(crate) struct Opened {
     pub info: RunInfo,
     pub manifest: rotorhil_protocol::v2::Manifest,
     pub summary: Summary,
+    /// The summary section's channels and chunk indexes: where a reader that seeks into the
+    /// data section finds a time, and what the channels it meets there are.
+    pub index: SummaryIndex,
+}
+
+/// A chunk as the summary's chunk index gives it: its messages' log time range and where it
+/// starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct ChunkAt {
+    pub start_time: u64,
+    pub end_time: u64,
+    pub offset: u64,
+}
+
+#[derive(Debug, Clone, Default)]
+pub(crate) struct SummaryIndex {
+    /// Channel id, topic and message encoding.
+    pub channels: Vec<(u16, String, String)>,
+    /// In file order.
+    pub chunks: Vec<ChunkAt>,
 }
 
 fn content(path: &str, message: impl Into<String>) -> RecordError {
@@ -127,7 +147,7 @@ pub(crate) fn open<R: Read + Seek>(src: &mut R, path: &str) -> Result<Opened, Re
             ));
         }
     }
-    let indexes = metadata_indexes(src, path, summary_start, footer_at)?;
+    let (indexes, index) = summary_records(src, path, summary_start, footer_at)?;
     let find = |name: &str| indexes.iter().rev().find(|m| m.name == name);
     let run = find("rotorhil.run")
         .ok_or_else(|| content(path, "not a rotorhil recording: no rotorhil.run metadata"))?;
@@ -172,6 +192,7 @@ pub(crate) fn open<R: Read + Seek>(src: &mut R, path: &str) -> Result<Opened, Re
         info,
         manifest,
         summary,
+        index,
     })
 }
 
@@ -197,15 +218,17 @@ fn crc_of<R: Read + Seek>(
     Ok(hasher.finalize())
 }
 
-/// The summary section's metadata index records, found by walking the section's records
-/// (each length checked against the section; only metadata-index bodies are read).
-fn metadata_indexes<R: Read + Seek>(
+/// The summary section's metadata index, channel and chunk index records, found by walking
+/// the section's records (each length checked against the section; only those bodies are
+/// read, each at most 64 KiB).
+fn summary_records<R: Read + Seek>(
     src: &mut R,
     path: &str,
     start: u64,
     end: u64,
-) -> Result<Vec<mcap::records::MetadataIndex>, RecordError> {
+) -> Result<(Vec<mcap::records::MetadataIndex>, SummaryIndex), RecordError> {
     let mut indexes = Vec::new();
+    let mut index = SummaryIndex::default();
     let mut at = start;
     while at < end {
         let bad = |why: String| {
@@ -226,23 +249,44 @@ fn metadata_indexes<R: Read + Seek>(
                 end - at - 9
             )));
         }
-        if head[0] == op::METADATA_INDEX {
+        let wanted = [op::METADATA_INDEX, op::CHANNEL, op::CHUNK_INDEX];
+        if wanted.contains(&head[0]) {
             if len > 1 << 16 {
-                return Err(bad(format!("is a {len}-byte metadata index")));
+                return Err(bad(format!(
+                    "is a {len}-byte record (opcode {:#04x})",
+                    head[0]
+                )));
             }
             let mut body = vec![0u8; len as usize];
             src.read_exact(&mut body)
                 .map_err(io(path, "reading the summary section"))?;
-            crate::record_check::lengths_fit(op::METADATA_INDEX, &body)
-                .map_err(|e| bad(format!("is a corrupt metadata index: {e}")))?;
-            match mcap::parse_record(op::METADATA_INDEX, &body) {
-                Ok(Record::MetadataIndex(m)) => indexes.push(m),
-                _ => return Err(bad("is a metadata index that does not parse".to_owned())),
+            if head[0] == op::CHUNK_INDEX {
+                // The four fixed fields first: times and offset are all a seek needs.
+                if body.len() < 32 {
+                    return Err(bad("is a chunk index cut off".to_owned()));
+                }
+                let u = |i: usize| u64::from_le_bytes(body[i..i + 8].try_into().expect("8"));
+                index.chunks.push(ChunkAt {
+                    start_time: u(0),
+                    end_time: u(8),
+                    offset: u(16),
+                });
+            } else {
+                crate::record_check::lengths_fit(head[0], &body)
+                    .map_err(|e| bad(format!("is corrupt: {e}")))?;
+                match mcap::parse_record(head[0], &body) {
+                    Ok(Record::MetadataIndex(m)) => indexes.push(m),
+                    Ok(Record::Channel(c)) => {
+                        index.channels.push((c.id, c.topic, c.message_encoding))
+                    }
+                    _ => return Err(bad("does not parse".to_owned())),
+                }
             }
         }
         at += 9 + len;
     }
-    Ok(indexes)
+    index.chunks.sort_by_key(|c| c.offset);
+    Ok((indexes, index))
 }
 
 /// Reads what `buf` can hold (or less at the end), retrying interrupted reads.

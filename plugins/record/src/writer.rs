@@ -12,11 +12,12 @@ use mcap::records::{MessageHeader, Metadata};
 use mcap::{WriteOptions, Writer};
 use rotorhil_plant::plant::Command;
 use rotorhil_protocol::v2::SensorFrame;
+use rotorhil_rt::keyframe::{Keyframe, KeyframeBuf};
 use rotorhil_rt::lockstep::{CurrentAxis, ScheduledEvent, Stepper};
 use rotorhil_rt::realtime::StepObserver;
 
 use crate::encoding::Encoder;
-use crate::messages::{schemas, Encoding, RunInfo, Summary};
+use crate::messages::{schemas, Encoding, RunInfo, Summary, MIN_KEYFRAME_EVERY_STEPS};
 use crate::RecordError;
 
 /// zstd level of protobuf recordings (see `start`).
@@ -33,6 +34,7 @@ fn protobuf_schema_name(topic: &str) -> &'static str {
     match topic {
         "/rotorhil/sensors" => rotorhil_schema::SENSOR_FRAME,
         "/rotorhil/command" => rotorhil_schema::COMMAND,
+        crate::KEYFRAME_TOPIC => rotorhil_schema::KEYFRAME,
         _ => rotorhil_schema::PLANT_STATE,
     }
 }
@@ -52,15 +54,38 @@ struct Batch {
     steps: Vec<StepRecord>,
     /// `state_count` values per step.
     states: Vec<f64>,
+    /// Room for every keyframe the batch's steps can carry (made once: filled without
+    /// allocating), and how many are filled, in step order. A keyframe of step `K` goes with
+    /// the batch that holds step `K − 1`, after which it was taken.
+    keyframes: Vec<KeyframeBuf>,
+    keyframe_count: usize,
 }
 
 impl Batch {
-    fn new(state_count: usize) -> Self {
+    fn new(state_count: usize, keyframes: &Keyframes) -> Self {
         Batch {
             steps: Vec::with_capacity(BATCH_STEPS),
             states: Vec::with_capacity(BATCH_STEPS * state_count),
+            keyframes: match &keyframes.template {
+                Some(t) => vec![t.clone(); keyframes.per_batch],
+                None => Vec::new(),
+            },
+            keyframe_count: 0,
         }
     }
+}
+
+/// What the batches keep room for: `per_batch` keyframes like `template`.
+struct Keyframes {
+    template: Option<KeyframeBuf>,
+    per_batch: usize,
+}
+
+impl Keyframes {
+    const NONE: Keyframes = Keyframes {
+        template: None,
+        per_batch: 0,
+    };
 }
 
 /// The real-time side: [`RecordPort::push`] neither allocates nor blocks.
@@ -74,6 +99,9 @@ pub struct RecordPort {
     pub lost: u64,
     /// Wait for the writer instead of dropping (lockstep: no deadline to keep).
     blocking: bool,
+    /// Keyframes taken but not recorded (their step was lost, or no room: never, by the
+    /// batches' sizing).
+    pub keyframes_lost: u64,
 }
 
 impl RecordPort {
@@ -85,14 +113,14 @@ impl RecordPort {
         command: Command,
         injection: (CurrentAxis, f64),
         state: &[f64],
-    ) {
+    ) -> bool {
         if state.len() != self.state_count {
             self.lost += 1;
-            return;
+            return false;
         }
         if self.current.steps.len() == BATCH_STEPS && !self.swap() {
             self.lost += 1;
-            return;
+            return false;
         }
         self.current.steps.push(StepRecord {
             frame: *frame,
@@ -101,6 +129,24 @@ impl RecordPort {
         });
         self.current.states.extend_from_slice(state);
         self.recorded += 1;
+        true
+    }
+
+    /// Records the keyframe of the boundary after the step just pushed (the stepper's and the
+    /// plant state after that step): a copy into the batch's room for it, no allocation.
+    pub fn push_keyframe(
+        &mut self,
+        stepper: &Stepper<'_>,
+        state: &rotorhil_plant::plant::PlantState,
+    ) {
+        let b = &mut self.current;
+        match b.keyframes.get_mut(b.keyframe_count) {
+            Some(slot) if !b.steps.is_empty() => {
+                stepper.keyframe_into(state, slot);
+                b.keyframe_count += 1;
+            }
+            _ => self.keyframes_lost += 1,
+        }
     }
 
     /// In lockstep nothing needs dropping: a full pool waits for the writer.
@@ -125,6 +171,7 @@ impl RecordPort {
         };
         next.steps.clear();
         next.states.clear();
+        next.keyframe_count = 0;
         let full = std::mem::replace(&mut self.current, next);
         // The channel holds the whole pool, so it is never full; it fails only when the writer
         // has stopped (an I/O error), and then the batch's steps are lost, and counted so.
@@ -147,7 +194,14 @@ impl StepObserver for RecordPort {
         state: &rotorhil_plant::plant::PlantState,
     ) {
         let (command, injection) = stepper.last_command();
-        self.push(frame, command, injection, state.x.as_slice());
+        let pushed = self.push(frame, command, injection, state.x.as_slice());
+        if stepper.keyframe_due() {
+            if pushed {
+                self.push_keyframe(stepper, state);
+            } else {
+                self.keyframes_lost += 1;
+            }
+        }
     }
 }
 
@@ -169,6 +223,21 @@ struct Thread {
 }
 
 impl Thread {
+    fn new(writer: Option<Writer<BufWriter<File>>>, chunk_bytes: usize) -> Self {
+        Thread {
+            writer,
+            messages: 0,
+            steps_written: 0,
+            steps_lost: 0,
+            batches_lost: 0,
+            open_steps: 0,
+            open_batches: 0,
+            open_bytes: 0,
+            chunk_bytes,
+            error: None,
+        }
+    }
+
     /// A write failed: the file is abandoned, and the open chunk's steps are lost with it.
     fn fail(&mut self, error: String) {
         self.error.get_or_insert(error);
@@ -202,9 +271,10 @@ impl Thread {
             return;
         };
         let mut in_open_chunk = false;
+        let mut keyframe = 0;
         for i in 0..batch.steps.len() {
             let rest = steps - i as u64;
-            match out.write_step(&mut writer, batch, i) {
+            match out.write_step(&mut writer, batch, i, &mut keyframe) {
                 Ok((messages, bytes)) => {
                     self.messages += messages;
                     self.open_bytes += bytes;
@@ -234,23 +304,31 @@ impl Thread {
 }
 
 /// What turns a batch's steps into messages: the channels, the encoder and its buffer, the
-/// state interval and the message counter.
+/// state interval, the message counter, and the keyframe waiting for its step.
 struct MessageOut {
     channels: [u16; 3],
+    /// The keyframe topic's channel, when the run writes keyframes.
+    keyframe_channel: Option<u16>,
     encoder: Encoder,
     state_every: u64,
     sequence: u32,
     buf: Vec<u8>,
+    /// The keyframe of the step after the last one written, written just before that step's
+    /// messages (at its log time), so a reader that seeks to it reads that step next.
+    pending_keyframe: Option<Keyframe>,
 }
 
 impl MessageOut {
-    /// Writes step `i` of `batch` (its frame, its command and, every `state_every` steps, the
-    /// state); returns the messages and their bytes.
+    /// Writes step `i` of `batch` (the keyframe of its step if one was taken, its frame, its
+    /// command and, every `state_every` steps, the state) and takes the batch's keyframe of
+    /// the next step (at `*keyframe`, the batch's keyframes in step order); returns the
+    /// messages and their bytes.
     fn write_step(
         &mut self,
         writer: &mut Writer<BufWriter<File>>,
         batch: &Batch,
         i: usize,
+        keyframe: &mut usize,
     ) -> Result<(u64, usize), mcap::McapError> {
         let [sensors, command, state] = self.channels;
         let n = batch.states.len() / batch.steps.len().max(1);
@@ -258,6 +336,33 @@ impl MessageOut {
         let step = s.frame.step;
         let with_state = step.is_multiple_of(self.state_every);
         let (mut messages, mut bytes) = (0, 0);
+        if let (Some(channel), Some(kf)) = (self.keyframe_channel, self.pending_keyframe.take()) {
+            // A keyframe whose step was lost is not written: nothing could resume from it.
+            if kf.step == step {
+                self.buf.clear();
+                self.encoder.keyframe(&mut self.buf, &kf);
+                writer.write_to_known_channel(
+                    &MessageHeader {
+                        channel_id: channel,
+                        sequence: 0,
+                        log_time: s.frame.sim_time_ns,
+                        publish_time: s.frame.sim_time_ns,
+                    },
+                    &self.buf,
+                )?;
+                messages += 1;
+                bytes += self.buf.len();
+            }
+        }
+        while let Some(kf) = batch.keyframes[..batch.keyframe_count].get(*keyframe) {
+            if kf.step() > step + 1 {
+                break;
+            }
+            if kf.step() == step + 1 {
+                self.pending_keyframe = Some(kf.to_keyframe());
+            }
+            *keyframe += 1;
+        }
         for channel in [sensors, command, state] {
             let buf = &mut self.buf;
             buf.clear();
@@ -327,9 +432,42 @@ fn mcap_err<'a>(path: &'a str, what: &'static str) -> impl Fn(mcap::McapError) -
     }
 }
 
-/// Creates `path`, writes the run's metadata and starts the writer thread.
+/// Creates `path`, writes the run's metadata and starts the writer thread (a run without
+/// keyframes: `info.keyframe_every_steps` must be 0, see [`start_with_keyframes`]).
 pub fn start(path: &Path, info: &RunInfo) -> Result<(RecordPort, Recorder), RecordError> {
+    start_with_keyframes(path, info, None)
+}
+
+/// [`start`], with room for keyframes like `keyframe` (made for the run's plant,
+/// [`KeyframeBuf::for_plant`]) when `info.keyframe_every_steps` is not 0: at least
+/// [`MIN_KEYFRAME_EVERY_STEPS`]. The run's stepper must take them at that interval
+/// ([`Stepper::set_keyframe_every`]); the port records each one it sees.
+pub fn start_with_keyframes(
+    path: &Path,
+    info: &RunInfo,
+    keyframe: Option<&KeyframeBuf>,
+) -> Result<(RecordPort, Recorder), RecordError> {
     let name = path.display().to_string();
+    let every = info.keyframe_every_steps;
+    let keyframes = match (every, keyframe) {
+        (0, _) => Keyframes::NONE,
+        (n, _) if n < MIN_KEYFRAME_EVERY_STEPS => {
+            return Err(RecordError::content(
+                &name,
+                format!("a keyframe every {n} steps: at least every {MIN_KEYFRAME_EVERY_STEPS} (or 0, none)"),
+            ))
+        }
+        (n, Some(t)) => Keyframes {
+            template: Some(t.clone()),
+            per_batch: BATCH_STEPS / n as usize + 1,
+        },
+        (_, None) => {
+            return Err(RecordError::content(
+                &name,
+                "keyframes asked for without storage for them (start_with_keyframes)",
+            ))
+        }
+    };
     let file = rotorhil_rt::output_file::create(path).map_err(|source| RecordError::Io {
         path: name.clone(),
         what: "creating the recording",
@@ -354,9 +492,12 @@ pub fn start(path: &Path, info: &RunInfo) -> Result<(RecordPort, Recorder), Reco
         .library(concat!("rotorhil ", env!("CARGO_PKG_VERSION")))
         .create(BufWriter::new(file))
         .map_err(mcap_err(&name, "starting the MCAP file"))?;
-    let mut channels = [0u16; 3];
+    let mut channels = [0u16; 4];
     let encoding = info.message_encoding.mcap_name();
-    for (slot, (topic, json_schema_name, json_schema)) in channels.iter_mut().zip(schemas()) {
+    let topics = if keyframes.template.is_some() { 4 } else { 3 };
+    for (slot, (topic, json_schema_name, json_schema)) in
+        channels.iter_mut().zip(schemas()).take(topics)
+    {
         let schema_id = match info.message_encoding {
             Encoding::Json => writer.add_schema(
                 json_schema_name,
@@ -384,7 +525,7 @@ pub fn start(path: &Path, info: &RunInfo) -> Result<(RecordPort, Recorder), Reco
     let (full_tx, full_rx) = bounded::<Batch>(POOL_BATCHES);
     let (empty_tx, empty_rx) = bounded::<Batch>(POOL_BATCHES);
     for _ in 1..POOL_BATCHES {
-        let _ = empty_tx.try_send(Batch::new(info.state_count));
+        let _ = empty_tx.try_send(Batch::new(info.state_count, &keyframes));
     }
     let thread_name = name.clone();
     let (info_encoding, state_every) = (info.message_encoding, info.state_every_steps.max(1));
@@ -396,11 +537,13 @@ pub fn start(path: &Path, info: &RunInfo) -> Result<(RecordPort, Recorder), Reco
         .name("rotorhil-record".to_owned())
         .spawn(move || {
             let out = MessageOut {
-                channels,
+                channels: [channels[0], channels[1], channels[2]],
+                keyframe_channel: (topics == 4).then_some(channels[3]),
                 encoder: Encoder::new(info_encoding),
                 state_every,
                 sequence: 0,
                 buf: Vec::with_capacity(4096),
+                pending_keyframe: None,
             };
             write_batches(writer, out, chunk_bytes, full_rx, empty_tx, &thread_name)
         })
@@ -411,13 +554,14 @@ pub fn start(path: &Path, info: &RunInfo) -> Result<(RecordPort, Recorder), Reco
         })?;
     Ok((
         RecordPort {
-            current: Batch::new(info.state_count),
+            current: Batch::new(info.state_count, &keyframes),
             state_count: info.state_count,
             full: full_tx,
             empty: empty_rx,
             recorded: 0,
             lost: 0,
             blocking: false,
+            keyframes_lost: 0,
         },
         Recorder { path: name, handle },
     ))
@@ -431,18 +575,7 @@ fn write_batches(
     empty: Sender<Batch>,
     path: &str,
 ) -> Thread {
-    let mut t = Thread {
-        writer: Some(writer),
-        messages: 0,
-        steps_written: 0,
-        steps_lost: 0,
-        batches_lost: 0,
-        open_steps: 0,
-        open_batches: 0,
-        open_bytes: 0,
-        chunk_bytes,
-        error: None,
-    };
+    let mut t = Thread::new(Some(writer), chunk_bytes);
     // Polled, never `recv`: a blocked receiver would make the real-time side's `try_send` lock
     // the channel's waker and wake this thread (a futex call) at every batch.
     loop {
@@ -503,22 +636,15 @@ impl Recorder {
         unlogged_events: u64,
         sensor_digest: &str,
     ) -> RecordingOutcome {
-        let last = std::mem::replace(&mut port.current, Batch::new(0));
+        let last = std::mem::replace(&mut port.current, Batch::new(0, &Keyframes::NONE));
         // Blocking is fine now: the run is over.
         let _ = port.full.send(last);
         let (handed_over, dropped) = (port.recorded, port.lost);
         drop(port);
         let mut t = self.handle.join().unwrap_or_else(|_| Thread {
-            writer: None,
-            messages: 0,
-            steps_written: 0,
             steps_lost: handed_over,
-            batches_lost: 0,
-            open_steps: 0,
-            open_batches: 0,
-            open_bytes: 0,
-            chunk_bytes: 0,
             error: Some(format!("{}: the recording thread panicked", self.path)),
+            ..Thread::new(None, 0)
         });
         if let Some(mut writer) = t.writer.take() {
             // The open chunk goes to the file with the summary: the file then holds it.

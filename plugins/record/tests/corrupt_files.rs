@@ -80,6 +80,7 @@ fn info(state_count: usize, message_encoding: rotorhil_record::Encoding) -> RunI
         manifest: rotorhil_rt::manifest_json::ManifestJson::of(&manifest()),
         message_encoding,
         state_every_steps: 1,
+        keyframe_every_steps: 0,
     }
 }
 

@@ -25,6 +25,7 @@ fn info_of(message_encoding: Encoding, state_every_steps: u64) -> RunInfo {
         manifest: rotorhil_rt::manifest_json::ManifestJson::of(&manifest()),
         message_encoding,
         state_every_steps,
+        keyframe_every_steps: 0,
     }
 }
 

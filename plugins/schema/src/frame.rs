@@ -155,7 +155,8 @@ mod tests {
                 "Command",
                 "PlantState",
                 "Percentiles",
-                "LiveStatus"
+                "LiveStatus",
+                "Keyframe"
             ]
         );
         for full in [
@@ -163,6 +164,7 @@ mod tests {
             crate::COMMAND,
             crate::PLANT_STATE,
             crate::LIVE_STATUS,
+            crate::KEYFRAME,
         ] {
             let short = full.strip_prefix("rotorhil.").unwrap();
             assert!(names.contains(&short), "{full}");

@@ -24,6 +24,8 @@ pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "
 pub const SENSOR_FRAME: &str = "rotorhil.SensorFrame";
 pub const COMMAND: &str = "rotorhil.Command";
 pub const PLANT_STATE: &str = "rotorhil.PlantState";
+/// A recording's keyframes (`rotorhild --record-keyframe-every-steps`).
+pub const KEYFRAME: &str = "rotorhil.Keyframe";
 /// The live view's counters and latency (`rotorhild --live`).
 pub const LIVE_STATUS: &str = "rotorhil.LiveStatus";
 

@@ -270,6 +270,7 @@ fn export_writes_a_csv_row_per_recorded_step_with_exact_values() {
         manifest: rotorhil_rt::manifest_json::ManifestJson::of(&manifest),
         message_encoding: rotorhil_record::Encoding::Json,
         state_every_steps: 1,
+        keyframe_every_steps: 0,
     };
     let (mut port, recorder) = rotorhil_record::start(&file, &info).expect("starts");
     for k in 0..5u64 {
