@@ -234,6 +234,11 @@ pub struct Args {
     #[arg(long, default_value_t = 2000, value_name = "N",
           value_parser = clap::value_parser!(u64).range(1..=1_000_000_000))]
     pub record_state_every_steps: u64,
+    /// Record a keyframe (the plant's and the loop's whole state) at every N-th step, from
+    /// which `--replay FILE --from-step K` resumes instead of re-running from step 0 (0: none;
+    /// at least 100). The default, 20000, is one a simulated second.
+    #[arg(long, default_value_t = 20_000, value_name = "N", value_parser = keyframe_every_steps)]
+    pub record_keyframe_every_steps: u64,
     /// Serve a live view over the Foxglove WebSocket protocol on IP:PORT (default
     /// 127.0.0.1:8765; port 0 lets the OS choose). No authentication, no TLS: anyone who can
     /// reach the address sees the run, so bind beyond 127.0.0.1 only on a trusted network
@@ -273,6 +278,23 @@ pub struct Args {
     /// the recorded sensor stream bit for bit; exits non-zero at the first difference.
     #[arg(long, value_name = "FILE")]
     pub replay: Option<PathBuf>,
+    /// With --replay: resume from the recording's latest keyframe at or before step K (from
+    /// step 0 before the first keyframe) and check every frame from there on.
+    #[arg(long, value_name = "K", requires = "replay")]
+    pub from_step: Option<u64>,
+}
+
+/// `--record-keyframe-every-steps`: 0 (none) or at least
+/// [`rotorhil_record::MIN_KEYFRAME_EVERY_STEPS`].
+fn keyframe_every_steps(s: &str) -> Result<u64, String> {
+    let n: u64 = s.parse().map_err(|e| format!("{e}"))?;
+    let min = rotorhil_record::MIN_KEYFRAME_EVERY_STEPS;
+    if n != 0 && !(min..=1_000_000_000).contains(&n) {
+        return Err(format!(
+            "{n}: expected 0 (no keyframes) or {min} to 1000000000 steps"
+        ));
+    }
+    Ok(n)
 }
 
 impl Args {

@@ -18,8 +18,13 @@ use crate::summary::HistogramLogs;
 pub type Recording = (RefCell<RecordPort>, Recorder);
 
 /// Starts `--record FILE` (a refused or unwritable path fails the run before it starts).
-pub fn start_recording(path: &Path, info: &RunInfo, lockstep: bool) -> anyhow::Result<Recording> {
-    let (mut port, recorder) = rotorhil_record::start(path, info)
+pub fn start_recording(
+    path: &Path,
+    info: &RunInfo,
+    keyframe: &rotorhil_rt::keyframe::KeyframeBuf,
+    lockstep: bool,
+) -> anyhow::Result<Recording> {
+    let (mut port, recorder) = rotorhil_record::start_with_keyframes(path, info, Some(keyframe))
         .with_context(|| format!("starting the recording {}", path.display()))?;
     // In lockstep nothing has a deadline: wait for the writer instead of dropping steps.
     port.set_blocking(lockstep);

@@ -4,6 +4,13 @@
 //! The recording is streamed ([`RecordingReader`]): the run's metadata and summary (events,
 //! digest, losses) come from the summary section first, then the steps are read as the replay
 //! reaches them, `d + 1` steps ahead at most, so memory does not grow with the recording.
+//!
+//! `--from-step K` resumes from the latest keyframe at or before `K` (step 0, the run's start,
+//! before the first one): the reader seeks to the chunk holding it through the file's chunk
+//! indexes, the plant state and the injection come from it, and the command slots are primed
+//! with the recorded commands the steps from the keyframe on applied — the loop a replay from
+//! step 0 would have there (a replay applies no link faults: the recorded commands carry them).
+//! Every frame from the keyframe on is checked; the digest then covers those steps only.
 
 use std::collections::VecDeque;
 use std::path::Path;
@@ -89,7 +96,13 @@ impl CommandSource for Recorded {
 #[derive(Debug, Clone, Serialize)]
 struct ReplaySummary {
     recording: String,
+    /// Steps replayed (from `started_at_step` to the end).
     steps: u64,
+    /// `--from-step`, and the step the replay started at: the keyframe's at or before it (0:
+    /// the run's start).
+    from_step: Option<u64>,
+    started_at_step: u64,
+    /// The digest of the steps replayed; compared with the recorded one only from step 0.
     sensor_digest: String,
     recorded_sensor_digest: String,
     identical: bool,
@@ -169,6 +182,10 @@ pub fn run(args: &Args, path: &Path) -> anyhow::Result<()> {
         manifest.id
     );
     let steps = summary.steps_recorded;
+    let start = match args.from_step {
+        None | Some(0) => 0,
+        Some(k) => keyframe_step(path, k, steps, info.keyframe_every_steps)?,
+    };
     let options = LockstepOptions {
         steps,
         input_delay_steps: info.input_delay_steps as usize,
@@ -178,7 +195,16 @@ pub fn run(args: &Args, path: &Path) -> anyhow::Result<()> {
         answer_stride_steps: 1,
         manifest,
     };
-    let mut state = plant.initial_state(info.speed_rpm * RAD_PER_S_PER_RPM);
+    let mut reader = reader;
+    let keyframe = match start {
+        0 => None,
+        k => Some(reader.seek_keyframe(k).with_context(|| {
+            format!(
+                "--from-step {}: reading the keyframe of step {k}",
+                args.from_step.unwrap_or(k)
+            )
+        })?),
+    };
     let mut source = Recorded {
         reader,
         ahead: VecDeque::with_capacity(MAX_INPUT_DELAY_STEPS + 2),
@@ -188,9 +214,30 @@ pub fn run(args: &Args, path: &Path) -> anyhow::Result<()> {
         mismatched: 0,
         first_mismatch: None,
     };
+    let (mut stepper, mut state) = match &keyframe {
+        None => (
+            Stepper::new(&plant, &options),
+            plant.initial_state(info.speed_rpm * RAD_PER_S_PER_RPM),
+        ),
+        Some(kf) => {
+            let (mut stepper, state) = Stepper::resume_plant(&plant, &options, kf)
+                .with_context(|| format!("{}: resuming from the keyframe", path.display()))?;
+            // The answers to the `d` steps before the keyframe: the commands the recording
+            // applied from its step on.
+            let d = info.input_delay_steps;
+            source.read_to(start + d.saturating_sub(1));
+            for answered in start.saturating_sub(d)..start {
+                let applied = answered + d;
+                let Some(s) = source.ahead.iter().find(|s| s.command.step == applied) else {
+                    break;
+                };
+                stepper.prime_answer(answered, s.command.command());
+            }
+            (stepper, state)
+        }
+    };
     // The loop of `run_lockstep`, stopping at the first read error.
-    let mut stepper = Stepper::new(&plant, &options);
-    for _ in 0..steps {
+    for _ in start..steps {
         stepper.tick(&mut state, &mut source, &mut |_, _| {});
         if source.error.is_some() {
             break;
@@ -202,7 +249,9 @@ pub fn run(args: &Args, path: &Path) -> anyhow::Result<()> {
     let s = ReplaySummary {
         recording: path.display().to_string(),
         steps: outcome.steps,
-        identical: mismatched == 0 && outcome.sensor_digest == summary.sensor_digest,
+        from_step: args.from_step,
+        started_at_step: start,
+        identical: mismatched == 0 && (start > 0 || outcome.sensor_digest == summary.sensor_digest),
         sensor_digest: outcome.sensor_digest,
         recorded_sensor_digest: summary.sensor_digest.clone(),
         mismatched_steps: mismatched,
@@ -215,15 +264,47 @@ pub fn run(args: &Args, path: &Path) -> anyhow::Result<()> {
         "rotorhild replay: {} steps of {} ({}, controller {}), sensor_digest {}",
         s.steps, s.recording, info.mode, info.controller, s.sensor_digest
     );
+    if let Some(k) = args.from_step {
+        match start {
+            0 => println!("  from step 0: no keyframe before --from-step {k}"),
+            k0 => println!(
+                "  from the keyframe of step {k0} (the latest at or before --from-step {k}); steps {k0} to {} checked",
+                steps.saturating_sub(1)
+            ),
+        }
+    }
     if !s.identical {
-        bail!(
-            "the replay differs from the recording: {} of {} steps differ, the first at step {:?}; recorded digest {}",
-            s.mismatched_steps,
-            s.steps,
-            s.first_mismatch_step,
-            s.recorded_sensor_digest
-        );
+        match s.first_mismatch_step {
+            Some(first) => bail!(
+                "the replay differs from the recording: {} of {} steps differ, the first at step {first}",
+                s.mismatched_steps,
+                s.steps,
+            ),
+            None => bail!(
+                "the replay's sensor digest {} differs from the recorded {}",
+                s.sensor_digest,
+                s.recorded_sensor_digest
+            ),
+        }
     }
     println!("  the sensor stream is identical to the recording, bit for bit");
     Ok(())
+}
+
+/// The keyframe a replay `--from-step k` starts at: the latest at or before `k` (0 before the
+/// first); an error when `k` is beyond the recording's `steps` or the file has no keyframes
+/// (`every` 0).
+fn keyframe_step(path: &Path, k: u64, steps: u64, every: u64) -> anyhow::Result<u64> {
+    ensure!(
+        k < steps,
+        "--from-step {k}: beyond the recording {}, which holds steps 0 to {} ({steps} steps)",
+        path.display(),
+        steps as i128 - 1
+    );
+    ensure!(
+        every > 0,
+        "--from-step {k}: the recording {} has no keyframes (recorded with --record-keyframe-every-steps 0, or by a rotorhil without them): replay it from step 0, without --from-step",
+        path.display()
+    );
+    Ok(k - k % every)
 }

@@ -225,11 +225,14 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
                 manifest: rotorhil_rt::manifest_json::ManifestJson::of(&manifest),
                 message_encoding: args.record_encoding,
                 state_every_steps: args.record_state_every_steps,
-                keyframe_every_steps: 0,
+                keyframe_every_steps: args.record_keyframe_every_steps,
             };
+            stepper.set_keyframe_every(args.record_keyframe_every_steps);
+            let keyframe = rotorhil_rt::keyframe::KeyframeBuf::for_plant(&plant);
             Some(crate::outputs::start_recording(
                 path,
                 &info,
+                &keyframe,
                 args.mode == Mode::Lockstep,
             )?)
         }

@@ -114,4 +114,13 @@ impl CommandSource for Source {
             Source::Can(t) => t.latency_sample(),
         }
     }
+
+    /// The in-process controller's state for a keyframe (none behind the CAN codec or in
+    /// another process).
+    fn controller_state(&self, out: &mut rotorhil_rt::keyframe::ControllerSnapshot) -> bool {
+        match self {
+            Source::Internal(c) => c.controller_state(out),
+            Source::CanLoopback(_) | Source::Iceoryx2(_) | Source::Can(_) => false,
+        }
+    }
 }

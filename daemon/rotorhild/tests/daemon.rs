@@ -283,6 +283,8 @@ fn a_recorded_realtime_run_with_live_changes_replays_bit_for_bit() {
             "--quiet",
             "--fifo-priority",
             "0",
+            "--record-keyframe-every-steps",
+            "5000",
         ])
         .arg("--control-socket")
         .arg(&socket)
@@ -320,6 +322,18 @@ fn a_recorded_realtime_run_with_live_changes_replays_bit_for_bit() {
     assert_eq!(replay["identical"], true, "{replay}");
     assert_eq!(replay["sensor_digest"], s["sensor_digest"]);
     assert_eq!(replay["steps"], s["steps"]);
+    // From the keyframe of step 25000 (taken on the real-time loop, after the changes).
+    let replay = run(
+        &[
+            "--replay",
+            file.to_str().expect("utf8"),
+            "--from-step",
+            "27000",
+        ],
+        &replay_summary,
+    );
+    assert_eq!(replay["identical"], true, "{replay}");
+    assert_eq!(replay["started_at_step"], 25000, "{replay}");
 
     // The same file cut short, with bytes overwritten, or not MCAP at all: a clear error each.
     let bytes = std::fs::read(&file).expect("recording");

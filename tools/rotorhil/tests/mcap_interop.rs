@@ -19,8 +19,8 @@ fn python_has_mcap() -> Result<(), String> {
     }
 }
 
-/// Records 300 steps in `encoding` (the plant state every 100th) and returns the recording and
-/// what the Python reader decoded of it.
+/// Records 300 steps in `encoding` (the plant state and a keyframe every 100th) and returns
+/// the recording and what the Python reader decoded of it.
 fn record_and_decode(encoding: &str) -> (rotorhil_record::Recording, serde_json::Value) {
     let daemon = common::daemon();
     let dir = common::scratch(&format!("mcap-{encoding}"));
@@ -31,6 +31,8 @@ fn record_and_decode(encoding: &str) -> (rotorhil_record::Recording, serde_json:
             "--record-encoding",
             encoding,
             "--record-state-every-steps",
+            "100",
+            "--record-keyframe-every-steps",
             "100",
         ])
         .arg("--record")
@@ -88,6 +90,7 @@ fn the_reference_mcap_reader_decodes_every_message_of_a_daemon_recording() {
                 "rotorhil.SensorFrame",
                 "rotorhil.Command",
                 "rotorhil.PlantState",
+                "rotorhil.Keyframe",
             ],
         ),
         (
@@ -97,11 +100,17 @@ fn the_reference_mcap_reader_decodes_every_message_of_a_daemon_recording() {
                 "rotorhil.SensorFrame.v2",
                 "rotorhil.Command",
                 "rotorhil.PlantState",
+                "rotorhil.Keyframe",
             ],
         ),
     ] {
         let (rec, v) = record_and_decode(encoding);
-        for topic in ["/rotorhil/sensors", "/rotorhil/command", "/rotorhil/state"] {
+        for topic in [
+            "/rotorhil/sensors",
+            "/rotorhil/command",
+            "/rotorhil/state",
+            "/rotorhil/keyframe",
+        ] {
             assert_eq!(v["topics"][topic], encoding, "{encoding}: {v}");
         }
         for schema in names {
@@ -164,5 +173,54 @@ fn the_reference_mcap_reader_decodes_every_message_of_a_daemon_recording() {
                 .any(|s| s.sensors_m().iter().any(|&x| x != 0.0)),
             "the rotor moved: the comparison compared something"
         );
+        // The keyframes of steps 100 and 200 (the one after the last step is not written),
+        // each as rotorhil reads it: the plant state, the noise generator's position, the
+        // delay rings, the command slots and the controller's filters.
+        let keyframes = v["messages"]["/rotorhil/keyframe"]
+            .as_array()
+            .expect("keyframes");
+        let steps: Vec<u64> = rec.keyframes.iter().map(|k| k.step).collect();
+        assert_eq!(steps, [100, 200], "{encoding}");
+        assert_eq!(keyframes.len(), 2, "{encoding}");
+        for (py, ours) in keyframes.iter().zip(&rec.keyframes) {
+            let plant = &py["plant"];
+            assert_eq!(py["step"].as_u64(), Some(ours.step), "{encoding}");
+            assert_eq!(py["version"].as_u64(), Some(1), "{encoding}");
+            assert_eq!(py["log_time"].as_u64(), Some(ours.step * 50_000));
+            assert_eq!(f64s(&plant["x"]), ours.plant.x, "{encoding}");
+            let rng = &plant["noise_rng"];
+            let word_pos = match encoding {
+                "json" => rng["word_pos"].as_u64().map(u128::from),
+                _ => rng["word_pos_low"].as_u64().map(u128::from),
+            };
+            assert_eq!(word_pos, Some(ours.plant.noise_rng.word_pos), "{encoding}");
+            assert!(ours.plant.noise_rng.word_pos > 0, "the noise was drawn");
+            let ring = &plant["faults"]["history"][0];
+            let values = match encoding {
+                "json" => ring
+                    .as_array()
+                    .expect("samples")
+                    .iter()
+                    .map(|s| s["value_m"].as_f64().expect("value"))
+                    .collect(),
+                _ => f64s(&ring["value_m"]),
+            };
+            let want: Vec<f64> = ours.plant.faults.history[0]
+                .iter()
+                .map(|s| s.value_m)
+                .collect();
+            assert_eq!(values, want, "{encoding}");
+            let answers = py["sink"]["answers"].as_array().expect("answers");
+            let steps: Vec<u64> = answers.iter().filter_map(|a| a["step"].as_u64()).collect();
+            let want: Vec<u64> = ours.sink.answers.iter().map(|a| a.step).collect();
+            assert_eq!(steps, want, "{encoding}");
+            let axes = match encoding {
+                "json" => &py["controller"],
+                _ => &py["controller"]["axes"],
+            };
+            let ctl = ours.controller.as_ref().expect("in-process controller");
+            assert_eq!(f64s(&axes[0]["lowpass"]), ctl[0].lowpass, "{encoding}");
+            assert_eq!(axes[1]["integral"].as_f64(), Some(ctl[1].integral));
+        }
     }
 }

@@ -11,11 +11,21 @@ from mcap_protobuf.decoder import DecoderFactory
 
 def plain(message):
     """A decoded protobuf message as a dict of every field (proto3 leaves defaults out of the
-    bytes: they read as 0), repeated ones as lists."""
+    bytes: they read as 0), repeated ones as lists, nested messages as dicts (None when
+    absent), bytes as lists of their values."""
     out = {}
     for field in message.DESCRIPTOR.fields:
         value = getattr(message, field.name)
-        out[field.name] = list(value) if hasattr(value, "__len__") else value
+        nested = field.message_type is not None
+        if isinstance(value, bytes):
+            value = list(value)
+        elif isinstance(value, str):
+            pass
+        elif hasattr(value, "__len__"):
+            value = [plain(v) for v in value] if nested else list(value)
+        elif nested:
+            value = plain(value) if message.HasField(field.name) else None
+        out[field.name] = value
     return out
 
 
