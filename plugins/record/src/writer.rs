@@ -507,7 +507,11 @@ pub fn start_with_keyframes(
             Encoding::Protobuf => writer.add_schema(
                 protobuf_schema_name(topic),
                 "protobuf",
-                rotorhil_schema::FILE_DESCRIPTOR_SET,
+                if topic == crate::KEYFRAME_TOPIC {
+                    rotorhil_schema::KEYFRAME_DESCRIPTOR_SET
+                } else {
+                    rotorhil_schema::FILE_DESCRIPTOR_SET
+                },
             ),
         }
         .map_err(mcap_err(&name, "writing a schema"))?;

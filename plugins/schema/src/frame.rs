@@ -155,8 +155,7 @@ mod tests {
                 "Command",
                 "PlantState",
                 "Percentiles",
-                "LiveStatus",
-                "Keyframe"
+                "LiveStatus"
             ]
         );
         for full in [
@@ -164,10 +163,22 @@ mod tests {
             crate::COMMAND,
             crate::PLANT_STATE,
             crate::LIVE_STATUS,
-            crate::KEYFRAME,
         ] {
             let short = full.strip_prefix("rotorhil.").unwrap();
             assert!(names.contains(&short), "{full}");
         }
+    }
+
+    /// The keyframe's descriptor set: its file and the one it imports (for the frozen frame).
+    #[test]
+    fn the_keyframe_descriptor_set_holds_the_keyframe_and_what_it_imports() {
+        let fds = prost_types::FileDescriptorSet::decode(crate::KEYFRAME_DESCRIPTOR_SET).unwrap();
+        let files: Vec<&str> = fds.file.iter().map(|f| f.name()).collect();
+        assert_eq!(files, ["rotorhil.proto", "keyframe.proto"]);
+        let k = &fds.file[1];
+        assert_eq!(k.package(), "rotorhil");
+        assert_eq!(k.dependency, ["rotorhil.proto"]);
+        let names: Vec<&str> = k.message_type.iter().map(|m| m.name()).collect();
+        assert_eq!(names, [crate::KEYFRAME.strip_prefix("rotorhil.").unwrap()]);
     }
 }

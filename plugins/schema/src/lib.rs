@@ -20,6 +20,12 @@ pub mod pb {
 /// message of the file (schema encoding `protobuf`).
 pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/rotorhil.fds"));
 
+/// The encoded `FileDescriptorSet` of `proto/keyframe.proto` and what it imports: the schema
+/// data of a recording's keyframe channel ([`KEYFRAME`]). Apart from [`FILE_DESCRIPTOR_SET`],
+/// which every other channel of a recording and the live view carry, so that theirs stays small.
+pub const KEYFRAME_DESCRIPTOR_SET: &[u8] =
+    include_bytes!(concat!(env!("OUT_DIR"), "/keyframe.fds"));
+
 /// The fully qualified names of the messages (an MCAP schema's name).
 pub const SENSOR_FRAME: &str = "rotorhil.SensorFrame";
 pub const COMMAND: &str = "rotorhil.Command";
