@@ -14,7 +14,7 @@ use rotorhil_plant::mechanical::{Axis, MechanicalModel, Supports};
 use rotorhil_plant::modes::{modes, Mode};
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
-use rotorhil_rt::lockstep::{CurrentAxis, Event, LockstepOptions, Stepper};
+use rotorhil_rt::lockstep::{ChannelName, Event, LockstepOptions, Stepper};
 use rotorhil_rt::sine_sweep::DiscreteLoopModel;
 use rotorhil_tests::{ideal_sensor_rig, internal_controller};
 
@@ -109,7 +109,7 @@ const TAP_A: f64 = 0.5;
 /// unbalance, input delay 1) at `rpm` with controller `name`: one period of a 30 Hz
 /// current of [`TAP_A`] injected on `axis`, then the free response. Returns the injected current
 /// and the sensor on the tapped axis, every step.
-fn tap(rpm: f64, name: &str, axis: CurrentAxis, steps: usize) -> (Vec<f64>, Vec<f64>) {
+fn tap(rpm: f64, name: &str, axis: usize, steps: usize) -> (Vec<f64>, Vec<f64>) {
     let rig = ideal_sensor_rig(false);
     let plant = Plant::new(&rig, false).expect("plant");
     let mut source = internal_controller(&rig, &plant, name);
@@ -138,7 +138,8 @@ fn tap(rpm: f64, name: &str, axis: CurrentAxis, steps: usize) -> (Vec<f64>, Vec<
             stepper.apply_now(
                 &mut state,
                 Event::InjectSine {
-                    axis,
+                    // By the manifest's name, resolved by the loop itself.
+                    axis: ChannelName::of(["amb_x", "amb_y"][axis]),
                     amplitude_a: if k == 0 { TAP_A } else { 0.0 },
                     frequency_hz: 30.0,
                 },
@@ -150,10 +151,7 @@ fn tap(rpm: f64, name: &str, axis: CurrentAxis, steps: usize) -> (Vec<f64>, Vec<
             "the tap must not touch down"
         );
         w.push(stepper.last_command().1 .1);
-        y.push(match axis {
-            CurrentAxis::X => r.sensor_m[0],
-            CurrentAxis::Y => r.sensor_m[1],
-        });
+        y.push(r.sensor_m[axis]);
     }
     assert!(y.iter().all(|v| v.abs() < 1e-4), "the tap must stay small");
     (w, y)
@@ -161,7 +159,7 @@ fn tap(rpm: f64, name: &str, axis: CurrentAxis, steps: usize) -> (Vec<f64>, Vec<
 
 /// The free response of a tap on `axis`, 10 ms after the tap (the fast modes gone), 0.3 s
 /// at every 10th step (2 kHz), with its sample interval.
-fn free_response(rpm: f64, name: &str, axis: CurrentAxis) -> (Vec<f64>, f64) {
+fn free_response(rpm: f64, name: &str, axis: usize) -> (Vec<f64>, f64) {
     let step_s: f64 = 50e-6;
     let tap_steps = (1.0 / (30.0 * step_s)).round() as usize;
     let (_, y) = tap(rpm, name, axis, tap_steps + 6200);
@@ -224,10 +222,7 @@ fn the_first_discrete_modes_are_the_ones_a_lockstep_run_rings_at() {
         // Taps on both axes: at rest each axis rings at its own first mode (the axes are
         // uncoupled), at speed each tap rings at both whirls of the pair.
         let count = if rpm == 0.0 { 1 } else { 2 };
-        let frees = [
-            free_response(rpm, name, CurrentAxis::X),
-            free_response(rpm, name, CurrentAxis::Y),
-        ];
+        let frees = [free_response(rpm, name, 0), free_response(rpm, name, 1)];
         // The first pair of modes (x and y at rest, backward and forward at speed).
         for first in &disc[..2] {
             let c = nearest(first, &cont);
@@ -265,9 +260,9 @@ fn the_first_discrete_modes_are_the_ones_a_lockstep_run_rings_at() {
 fn a_lockstep_tap_is_the_discrete_loop_stepped_by_its_matrices() {
     let rig = ideal_sensor_rig(false);
     for (name, rpm, axis, a) in [
-        ("B", 0.0, CurrentAxis::X, Axis::X),
-        ("B", 2000.0, CurrentAxis::Y, Axis::Y),
-        ("A", 2000.0, CurrentAxis::X, Axis::X),
+        ("B", 0.0, 0, Axis::X),
+        ("B", 2000.0, 1, Axis::Y),
+        ("A", 2000.0, 0, Axis::X),
     ] {
         let (w, y) = tap(rpm, name, axis, 4000);
         let dl = discrete_loop(&rig, name, rpm, 1);
@@ -329,9 +324,9 @@ fn the_discrete_loop_matches_the_transfer_function_model_of_the_sweep() {
         let tf = DiscreteLoopModel::new(&rig, &controller(&rig, "B"), rpm).expect("model");
         let mut worst = 0.0f64;
         for f in [3.0, 29.0, 100.0, 514.0, 1200.0, 3000.0, 9000.0] {
-            for (axis, cur) in [(Axis::X, CurrentAxis::X), (Axis::Y, CurrentAxis::Y)] {
-                let (closed, _) = tf.response(cur.index(), cur.index(), f).expect("tf");
-                let s_tf = tf.sensitivity(cur.index(), f).expect("tf");
+            for (axis, cur) in [(Axis::X, 0), (Axis::Y, 1)] {
+                let (closed, _) = tf.response(cur, cur, f).expect("tf");
+                let s_tf = tf.sensitivity(cur, f).expect("tf");
                 let y = dl
                     .frequency_response(
                         Signal::Current(axis as u8),

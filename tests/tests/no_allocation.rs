@@ -9,7 +9,7 @@ use std::cell::Cell;
 
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::plant::{Command, Plant};
-use rotorhil_rt::lockstep::{run_lockstep, CurrentAxis, Event, LockstepOptions, ScheduledEvent};
+use rotorhil_rt::lockstep::{run_lockstep, ChannelName, Event, LockstepOptions, ScheduledEvent};
 use rotorhil_tests::internal_controller;
 
 struct Counting;
@@ -67,7 +67,8 @@ fn the_step_loop_does_not_allocate_over_100_000_steps() {
         ScheduledEvent {
             step: 60_000,
             event: Event::InjectSine {
-                axis: CurrentAxis::X,
+                // Unresolved: the loop looks the name up itself, without allocating.
+                axis: ChannelName::of("amb_x"),
                 amplitude_a: 0.05,
                 frequency_hz: 120.0,
             },
@@ -104,7 +105,7 @@ fn the_step_loop_does_not_allocate_over_100_000_steps() {
     };
     let (mut first, mut last) = (None, 0);
     let out = run_lockstep(&plant, &mut state, &mut ctl, &options, &mut |r, s| {
-        port.push(r, Command::default(), (CurrentAxis::X, 0.0), s.x.as_slice());
+        port.push(r, Command::default(), (0, 0.0), s.x.as_slice());
         let n = ALLOCATIONS.with(Cell::get);
         if r.step == 0 {
             first = Some(n);

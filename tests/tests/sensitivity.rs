@@ -7,19 +7,27 @@
 use rotorhil_plant::iso::StabilityBoundaries;
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
-use rotorhil_rt::lockstep::CurrentAxis;
+use rotorhil_rt::lockstep::ChannelName;
 use rotorhil_rt::sensitivity::{measure_in_process, peak, InProcessRun, SensitivityPoint};
 use rotorhil_rt::sine_sweep::{DiscreteLoopModel, SinePlan};
 use rotorhil_tests::internal_controller;
 
-fn check(controller: &str, axis: CurrentAxis) {
+fn check(controller: &str, axis: usize) {
     let rig = Rig::builtin().expect("built-in rig");
     let plant = Plant::new(&rig, false).expect("plant");
     let ctl = internal_controller(&rig, &plant, controller);
     // 0.85 s dwells (0.6 s settling: the first mode near 30 Hz rings for a while) at 14
     // log-spaced frequencies over the loop's bandwidth; 0.2 s of levitation first, for
     // gravity's transient.
-    let mut plan = SinePlan::log_spaced(axis, 0.1, 20.0, 1500.0, 14, 17000, 12000);
+    let mut plan = SinePlan::log_spaced(
+        ChannelName::of(["x", "y"][axis]),
+        0.1,
+        20.0,
+        1500.0,
+        14,
+        17000,
+        12000,
+    );
     plan.start_step = 4000;
     let run = InProcessRun {
         plan,
@@ -36,9 +44,7 @@ fn check(controller: &str, axis: CurrentAxis) {
     let modelled: Vec<SensitivityPoint> = measured
         .iter()
         .map(|p| {
-            let s = model
-                .sensitivity(axis.index(), p.frequency_hz)
-                .expect("model");
+            let s = model.sensitivity(axis, p.frequency_hz).expect("model");
             SensitivityPoint::new(p.frequency_hz, s)
         })
         .collect();
@@ -69,10 +75,10 @@ fn check(controller: &str, axis: CurrentAxis) {
 
 #[test]
 fn controller_b_sensitivity_at_rest_matches_the_model() {
-    check("B", CurrentAxis::X);
+    check("B", 0);
 }
 
 #[test]
 fn controller_a_sensitivity_at_rest_matches_the_model() {
-    check("A", CurrentAxis::Y);
+    check("A", 1);
 }

@@ -3,11 +3,10 @@
 //! closed loop and open loop, at rest and rotating.
 
 use rotorhil_plant::plant::Plant;
-use rotorhil_rt::lockstep::CurrentAxis;
 use rotorhil_rt::sine_sweep::{run_sweep, DiscreteLoopModel, SweepSettings};
 use rotorhil_tests::{ideal_sensor_rig, internal_controller};
 
-fn check(speed_rpm: f64, axis: CurrentAxis) {
+fn check(speed_rpm: f64, axis: usize) {
     let rig = ideal_sensor_rig(false);
     let plant = Plant::new(&rig, false).expect("plant");
     let ctl = internal_controller(&rig, &plant, "B");
@@ -22,7 +21,7 @@ fn check(speed_rpm: f64, axis: CurrentAxis) {
         &plant,
         ctl,
         &SweepSettings {
-            axis: axis.index(),
+            axis,
             amplitude_a: 0.05,
             frequencies_hz: frequencies,
             speed_rpm,
@@ -36,7 +35,7 @@ fn check(speed_rpm: f64, axis: CurrentAxis) {
     let model = DiscreteLoopModel::new(&rig, &pair, speed_rpm).expect("model");
     let mut worst = (0.0f64, 0.0f64);
     for p in &points {
-        let k = axis.index();
+        let k = axis;
         let (closed, open) = model.response(k, k, p.frequency_hz).expect("model");
         for (name, got, want) in [
             ("closed", p.closed_loop(k), closed),
@@ -53,7 +52,7 @@ fn check(speed_rpm: f64, axis: CurrentAxis) {
         }
     }
     eprintln!(
-        "{speed_rpm} rpm {axis:?}: worst {:.4} dB, {:.4}°",
+        "{speed_rpm} rpm axis {axis}: worst {:.4} dB, {:.4}°",
         worst.0, worst.1
     );
     assert!((points[0].frequency_hz - 10.0).abs() < 0.1);
@@ -62,10 +61,10 @@ fn check(speed_rpm: f64, axis: CurrentAxis) {
 
 #[test]
 fn a_sweep_at_rest_recovers_the_model_response() {
-    check(0.0, CurrentAxis::X);
+    check(0.0, 0);
 }
 
 #[test]
 fn a_sweep_while_rotating_recovers_the_model_response() {
-    check(2000.0, CurrentAxis::Y);
+    check(2000.0, 1);
 }

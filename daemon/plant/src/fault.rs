@@ -16,22 +16,6 @@ use serde::{Deserialize, Serialize};
 pub use crate::fault_names::{ChannelName, FaultNames};
 use crate::rig::Rig;
 
-/// An axis of the thesis rig's AMB, as a sine injection names it (faults name axes by their
-/// manifest name: [`ChannelName`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum CurrentAxis {
-    X,
-    Y,
-}
-
-impl CurrentAxis {
-    /// The AMB axis it names: 0 for x, 1 for y (the RK-4 rig's axis order).
-    pub fn index(self) -> usize {
-        self as usize
-    }
-}
-
 /// What a dropped-out sensor reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -242,6 +242,12 @@ impl FaultNames {
         }
     }
 
+    /// AMB axis `i` by its manifest name, resolved (none beyond the rig's axes).
+    pub fn axis_name(&self, i: usize) -> Option<ChannelName> {
+        let n = self.axes[..self.axis_count].get(i)?;
+        ChannelName::new(name_str(n)).ok().map(|c| c.with_index(i))
+    }
+
     /// `amb_x, amb_y, …` for messages.
     pub fn sensor_list(&self) -> String {
         list(&self.sensors[..self.sensor_count])

@@ -482,6 +482,11 @@ impl Plant {
         self.max_speed_rad_per_s
     }
 
+    /// The manifest's channel and axis names (what an event's names resolve against).
+    pub fn fault_names(&self) -> &FaultNames {
+        &self.fault_names
+    }
+
     /// `y = C x` into the state's output vector (nalgebra's `gemv` bits, see [`mat_vec`]);
     /// kept when it is already `C x` of this plant and these exact bits of `x` (comparing 30
     /// words costs a tenth of the product).

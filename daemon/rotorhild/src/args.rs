@@ -252,8 +252,9 @@ pub struct Args {
           value_parser = live_wait_s)]
     pub live_wait_s: f64,
     /// Stepped-sine injection like the rig's analyser, AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS
-    /// (e.g. x:0.1:10:800:30): log-spaced frequencies from step 0, `--sweep-dwell-s` each, on
-    /// top of the controller's command. Record it and read it with `rotorhil sweep --recording`.
+    /// (e.g. amb_x:0.1:10:800:30; AXIS as the rig's manifest names it, or x/y on a rig with
+    /// one AMB): log-spaced frequencies from step 0, `--sweep-dwell-s` each, on top of the
+    /// controller's command. Record it and read it with `rotorhil sweep --recording`.
     #[arg(long, value_name = "SPEC")]
     pub sine_sweep: Option<String>,
     /// Time at each sweep frequency (s): the first half settles, the second is measured.

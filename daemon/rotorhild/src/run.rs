@@ -69,11 +69,11 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         },
         max_steps: None,
     };
+    let event_limits = EventLimits::from_rig(&rig, args.input_delay_steps as u64);
     let sweep_events = match &args.sine_sweep {
-        Some(spec) => sine_sweep_events(spec, args.sweep_dwell_s, step_ns)?,
+        Some(spec) => sine_sweep_events(spec, args.sweep_dwell_s, step_ns, &event_limits)?,
         None => Vec::new(),
     };
-    let event_limits = EventLimits::from_rig(&rig, args.input_delay_steps as u64);
     // A sweep alone sets the run's length (its last point); a timeline does not.
     let sweep_end = sweep_events.last().map(|e| e.step + 1);
     let mut events = sweep_events;
@@ -471,22 +471,20 @@ fn can_loopback(
     ))
 }
 
-/// `--sine-sweep AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS` as scheduled injection events.
+/// `--sine-sweep AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS` as scheduled injection events, the
+/// axis named as the rig's manifest names it and resolved against `limits`' rig.
 fn sine_sweep_events(
     spec: &str,
     dwell_s: f64,
     step_ns: u64,
+    limits: &EventLimits,
 ) -> anyhow::Result<Vec<rotorhil_rt::lockstep::ScheduledEvent>> {
-    use rotorhil_rt::lockstep::CurrentAxis;
+    use rotorhil_rt::lockstep::ChannelName;
     let parts: Vec<&str> = spec.split(':').collect();
     let [axis, amplitude, from, to, points] = parts.as_slice() else {
-        bail!("--sine-sweep {spec}: expected AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS, e.g. x:0.1:10:800:30");
+        bail!("--sine-sweep {spec}: expected AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS, e.g. amb_x:0.1:10:800:30");
     };
-    let axis = match *axis {
-        "x" => CurrentAxis::X,
-        "y" => CurrentAxis::Y,
-        other => bail!("--sine-sweep {spec}: axis `{other}` is not x or y"),
-    };
+    let axis = ChannelName::new(axis).map_err(|e| anyhow::anyhow!("--sine-sweep {spec}: {e}"))?;
     let num = |name: &str, t: &str| -> anyhow::Result<f64> {
         t.parse::<f64>()
             .ok()
@@ -502,11 +500,6 @@ fn sine_sweep_events(
     );
     let nyquist = 0.5e9 / step_ns as f64;
     ensure!(
-        amplitude <= rotorhil_rt::control::MAX_INJECTION_A,
-        "--sine-sweep {spec}: amplitude {amplitude} A is above {} A",
-        rotorhil_rt::control::MAX_INJECTION_A
-    );
-    ensure!(
         from <= to && to < nyquist,
         "--sine-sweep {spec}: expected FROM_HZ <= TO_HZ < {nyquist} Hz (the loop's Nyquist frequency)"
     );
@@ -518,14 +511,16 @@ fn sine_sweep_events(
             anyhow::anyhow!("--sine-sweep {spec}: POINTS `{points}` is not 1 to 10000")
         })?;
     let dwell_steps = ((dwell_s * 1e9) / step_ns as f64).round().max(20.0) as u64;
-    Ok(rotorhil_rt::sine_sweep::schedule(
-        axis,
-        amplitude,
-        from,
-        to,
-        points,
-        dwell_steps,
-    ))
+    let mut events =
+        rotorhil_rt::sine_sweep::schedule(axis, amplitude, from, to, points, dwell_steps);
+    // Every injection through the events' one check: the amplitude's range, and the axis
+    // resolved against the rig (an unknown one is named with the rig's axes).
+    for e in &mut events {
+        e.event
+            .resolve(limits)
+            .map_err(|e| anyhow::anyhow!("--sine-sweep {spec}: {e}"))?;
+    }
+    Ok(events)
 }
 
 fn latency(h: &Histograms) -> Latency {

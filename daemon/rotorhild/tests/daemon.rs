@@ -157,8 +157,11 @@ fn bad_arguments_are_refused_with_the_value() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("ten"));
     for (sweep, named) in [
-        ("z:0.1:10:800:30", "axis `z`"),
-        ("x:9:10:800:30", "amplitude 9"),
+        (
+            "z:0.1:10:800:30",
+            "axis = \"z\": no such AMB axis on rig rk4 (its axes: amb_x, amb_y; or x, y)",
+        ),
+        ("x:9:10:800:30", "amplitude_a = 9: expected 0 to 2.5 A"),
         ("x:0.1:10:12000:30", "Nyquist"),
         ("x:0.1:10:800", "AXIS:AMPLITUDE_A"),
         ("x:0.1:10:800:0", "POINTS `0`"),

@@ -40,7 +40,8 @@ pub struct FaultCounters {
     /// Clear events applied (explicit ones and the ends of durations).
     pub cleared: u64,
     /// Fault events the loop refused (an extra command delay the sink cannot hold, or no
-    /// room left for a duration's clear); the control API adds the requests it refused.
+    /// room left for a duration's clear, or an injection on an axis the rig does not have);
+    /// the control API adds the requests it refused.
     pub refused: u64,
     /// Frames not given to the controller.
     pub dropped_frames: u64,

@@ -158,9 +158,12 @@ pub enum Event {
     },
     /// Add `amplitude_a · sin(2π f (k − k₀) T)` to one axis's current command from this step
     /// `k₀` on, like the rig analyser's sine sweep (amplitude 0 stops it). The phase is of the
-    /// integer step count, so the run stays bit-reproducible.
+    /// integer step count, so the run stays bit-reproducible. The axis is named as the rig's
+    /// manifest names it (`amb_x`, `amb2_y`; `x`/`y` on a rig with one AMB at 0° and 90°) and
+    /// resolved like a fault's ([`Event::resolve_names_quietly`], the control API's
+    /// `Event::resolve`).
     InjectSine {
-        axis: CurrentAxis,
+        axis: ChannelName,
         amplitude_a: f64,
         frequency_hz: f64,
     },
@@ -180,14 +183,34 @@ pub enum Event {
     },
 }
 
-pub use rotorhil_plant::fault::{Fault, FaultTarget};
+pub use rotorhil_plant::fault::{ChannelName, Fault, FaultNames, FaultTarget};
 
-/// An axis of the AMB's current command (one type with the faults' axis).
-pub use rotorhil_plant::fault::CurrentAxis;
+impl Event {
+    /// Resolves the channel or axis the event names against `names` (a fault's, a clear's,
+    /// an injection's) without an error message, so without allocating: how the loop takes an
+    /// event that reached it unresolved (a recording's event log, which keeps names only).
+    /// False for a name the rig does not have.
+    pub fn resolve_names_quietly(&mut self, names: &FaultNames) -> bool {
+        match self {
+            Event::Fault { fault, .. } => fault.resolve_quietly(names),
+            Event::ClearFault { target } => target.resolve_quietly(names),
+            Event::InjectSine { axis, .. } => match axis.index() {
+                Some(_) => true,
+                None => match axis.find_axis(names) {
+                    Some(a) => {
+                        *axis = a;
+                        true
+                    }
+                    None => false,
+                },
+            },
+            _ => true,
+        }
+    }
+}
 
 /// The sine being injected: axis (index into the manifest's current axes), amplitude, phase
-/// advance per step, first step. An index rather than a [`CurrentAxis`] so an in-process sweep
-/// can inject on any axis of any rig ([`Stepper::inject_sine_on`]); the events name x or y.
+/// advance per step, first step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Injection {
     axis: usize,
@@ -426,7 +449,16 @@ impl<'p> Stepper<'p> {
                 amplitude_a,
                 frequency_hz,
             } => {
-                self.start_injection(state, axis.index(), amplitude_a, frequency_hz);
+                let Some(a) = axis
+                    .index()
+                    .or_else(|| axis.find_axis(self.plant.fault_names())?.index())
+                else {
+                    // Only an event that skipped `Event::resolve` gets here (a tampered
+                    // recording): refused and counted like a fault the loop cannot hold.
+                    self.sink.link.counters.refused += 1;
+                    return false;
+                };
+                self.start_injection(state, a, amplitude_a, frequency_hz);
             }
             _ => apply_event(self.plant, state, event),
         }
@@ -488,10 +520,9 @@ impl<'p> Stepper<'p> {
     }
 
     /// Injects `amplitude_a · sin(2π f (k − k₀) T)` on current axis `axis` (an index into the
-    /// manifest's axes, any rig) from the next step `k₀` on, as [`Event::InjectSine`] does on
-    /// x or y; amplitude 0 stops it. For in-process sweeps on rigs with more than two axes:
-    /// the injection is not an event, so it is not logged (the event log, the control API and
-    /// recordings name x and y only). An axis beyond the manifest's is refused.
+    /// manifest's axes) from the next step `k₀` on, as [`Event::InjectSine`] does; amplitude 0
+    /// stops it. For in-process sweeps, which address axes by index: the injection is not an
+    /// event, so it is not logged. An axis beyond the manifest's is refused.
     pub fn inject_sine_on(
         &mut self,
         state: &PlantState,
@@ -614,22 +645,14 @@ impl<'p> Stepper<'p> {
     }
 
     /// The last step's command as the sink gave it (the controller's answer, held or safe),
-    /// and the current injected on top of it on which axis (A); the plant got
-    /// [`with_injection`] of the two. Events inject on x or y only; an injection on a later
-    /// axis (only [`Stepper::inject_sine_on`] makes one) shows here as none, and
-    /// [`Stepper::last_injection`] has it.
-    pub fn last_command(&self) -> (Command, (CurrentAxis, f64)) {
-        let injection = match self.last_injection {
-            (0, w) => (CurrentAxis::X, w),
-            (1, w) => (CurrentAxis::Y, w),
-            _ => (CurrentAxis::X, 0.0),
-        };
-        (self.last_command, injection)
+    /// and the current injected on top of it (A) with the index of its axis in the manifest;
+    /// the plant got [`with_injection`] of the two.
+    pub fn last_command(&self) -> (Command, (usize, f64)) {
+        (self.last_command, self.last_injection)
     }
 
-    /// The current injected on top of the last step's command (A) and the index of its axis
-    /// in the manifest (any axis, unlike [`Stepper::last_command`]); the plant got
-    /// [`with_injection_on`] of the command and it.
+    /// The current injected on top of the last step's command: the index of its axis in the
+    /// manifest, and the current (A).
     pub fn last_injection(&self) -> (usize, f64) {
         self.last_injection
     }
@@ -721,9 +744,10 @@ pub fn run_lockstep(
     stepper.finish(state)
 }
 
-/// The command a step applies: `command` with the injected current added on its axis.
-pub fn with_injection(command: Command, (axis, w): (CurrentAxis, f64)) -> Command {
-    with_injection_on(command, axis.index(), w)
+/// The command a step applies: `command` with the injected current added on its axis (an
+/// index into the manifest's axes).
+pub fn with_injection(command: Command, (axis, w): (usize, f64)) -> Command {
+    with_injection_on(command, axis, w)
 }
 
 /// [`with_injection`] on the current axis of index `axis` (none beyond the command's axes).

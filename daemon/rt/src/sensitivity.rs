@@ -100,6 +100,12 @@ pub enum SensitivityError {
     NoInjection { frequency_hz: f64 },
     #[error("frequency {frequency_hz} Hz of the plan is not between 0 and the Nyquist frequency {nyquist_hz} Hz")]
     BadFrequency { frequency_hz: f64, nyquist_hz: f64 },
+    #[error("the plan injects on axis {axis}, which rig {rig} does not have (its axes: {axes})")]
+    UnknownAxis {
+        axis: String,
+        rig: String,
+        axes: String,
+    },
 }
 
 /// `(window steps)` for a frequency: the most whole periods that fit in `available` steps,
@@ -183,12 +189,25 @@ pub struct InProcessRun {
 
 /// Runs `run.plan` on `plant` with `controller` in the loop, lockstep in this process with
 /// the daemon's one step of input delay, and returns the plan axis's per-step commands from
-/// step 0 to the plan's end (for [`measure`]).
+/// step 0 to the plan's end (for [`measure`]). The plan's axis is resolved against the
+/// plant's manifest (an error names one it does not have).
 pub fn run_plan(
     plant: &Plant,
     controller: InternalController,
     run: &InProcessRun,
-) -> Vec<AxisStep> {
+) -> Result<Vec<AxisStep>, SensitivityError> {
+    let names = plant.fault_names();
+    let plan_axis = run
+        .plan
+        .axis
+        .index()
+        .or_else(|| run.plan.axis.find_axis(names)?.index())
+        .filter(|&a| a < names.axis_count())
+        .ok_or_else(|| SensitivityError::UnknownAxis {
+            axis: run.plan.axis.to_string(),
+            rig: names.rig_name().to_owned(),
+            axes: names.axis_list(),
+        })?;
     let options = LockstepOptions {
         steps: u64::MAX,
         input_delay_steps: 1,
@@ -215,17 +234,16 @@ pub fn run_plan(
     for k in 0..end {
         stepper.tick(&mut state, &mut source, &mut |_, _| {});
         let (command, (axis, w)) = stepper.last_command();
-        let c = command.current_a[run.plan.axis.index()];
         out.push(AxisStep {
             step: k,
-            command_a: c,
-            injected_a: if axis == run.plan.axis { w } else { 0.0 },
+            command_a: command.current_a[plan_axis],
+            injected_a: if axis == plan_axis { w } else { 0.0 },
         });
         if stepper.plant_fault_step().is_some() {
             break;
         }
     }
-    out
+    Ok(out)
 }
 
 /// [`run_plan`] then [`measure`]: the measured sensitivity of `controller` on `plant`.
@@ -234,17 +252,17 @@ pub fn measure_in_process(
     controller: InternalController,
     run: &InProcessRun,
 ) -> Result<Vec<SensitivityPoint>, SensitivityError> {
-    measure(&run_plan(plant, controller, run), &run.plan, plant.step_s)
+    measure(&run_plan(plant, controller, run)?, &run.plan, plant.step_s)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lockstep::CurrentAxis;
+    use crate::lockstep::ChannelName;
 
     fn plan(frequencies_hz: Vec<f64>, dwell_steps: u64, settle_steps: u64) -> SinePlan {
         SinePlan {
-            axis: CurrentAxis::X,
+            axis: ChannelName::of("x"),
             amplitude_a: 0.1,
             frequencies_hz,
             start_step: 100,
@@ -319,14 +337,14 @@ mod tests {
             settle_steps: 2000,
             ..plan(vec![10.0, 20.0, 40.0], 4000, 0)
         };
-        let back = SinePlan::from_events(&p.events(), CurrentAxis::X).unwrap();
+        let back = SinePlan::from_events(&p.events(), ChannelName::of("x")).unwrap();
         assert_eq!(back.frequencies_hz, p.frequencies_hz);
         assert_eq!((back.start_step, back.dwell_steps), (100, 4000));
         assert_eq!(back.settle_steps, 2000);
-        assert!(SinePlan::from_events(&p.events(), CurrentAxis::Y).is_err());
+        assert!(SinePlan::from_events(&p.events(), ChannelName::of("y")).is_err());
         let mut uneven = p.events();
         uneven[1].step += 7;
-        let e = SinePlan::from_events(&uneven, CurrentAxis::X).unwrap_err();
+        let e = SinePlan::from_events(&uneven, ChannelName::of("x")).unwrap_err();
         assert!(e.contains("injection 2"), "{e}");
     }
 

@@ -24,7 +24,7 @@ use rotorhil_plant::mechanical::{MechanicalModel, Supports};
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
 
-use crate::lockstep::{CurrentAxis, Event, InternalController, LockstepOptions, Stepper};
+use crate::lockstep::{ChannelName, Event, InternalController, LockstepOptions, Stepper};
 
 /// What to inject and how long to wait and measure at each frequency.
 #[derive(Debug, Clone, PartialEq)]
@@ -291,7 +291,7 @@ fn index_u8(k: usize) -> Result<u8, LtiError> {
 /// `to_hz`, `dwell_steps` each, from step 0, then the injection off. For the daemon's
 /// `--sine-sweep`; [`analyse`] reads the response back off its recording.
 pub fn schedule(
-    axis: CurrentAxis,
+    axis: ChannelName,
     amplitude_a: f64,
     from_hz: f64,
     to_hz: f64,
@@ -307,7 +307,7 @@ pub fn schedule(
 /// [`crate::sensitivity::measure`] reads the response back off the per-step commands.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SinePlan {
-    pub axis: CurrentAxis,
+    pub axis: ChannelName,
     pub amplitude_a: f64,
     pub frequencies_hz: Vec<f64>,
     pub start_step: u64,
@@ -319,7 +319,7 @@ impl SinePlan {
     /// `points` log-spaced frequencies from `from_hz` to `to_hz` (one point: `from_hz`),
     /// from step 0.
     pub fn log_spaced(
-        axis: CurrentAxis,
+        axis: ChannelName,
         amplitude_a: f64,
         from_hz: f64,
         to_hz: f64,
@@ -382,10 +382,12 @@ impl SinePlan {
 
     /// The plan behind a run's logged events (a recording's summary): its injections on
     /// `axis`, which must be back to back with one dwell length (as [`schedule`] makes them);
-    /// the first half of each dwell is taken as its settling part, as [`analyse`] does.
+    /// the first half of each dwell is taken as its settling part, as [`analyse`] does. The
+    /// events and `axis` are compared by index where both are resolved (a recording's events
+    /// are, against its own manifest), else by spelling.
     pub fn from_events(
         events: &[crate::lockstep::ScheduledEvent],
-        axis: CurrentAxis,
+        axis: ChannelName,
     ) -> Result<SinePlan, String> {
         let mut on: Vec<(u64, f64, f64)> = Vec::new();
         let mut end = None;
@@ -396,7 +398,7 @@ impl SinePlan {
                 frequency_hz,
             } = e.event
             {
-                if a == axis && amplitude_a != 0.0 && frequency_hz > 0.0 {
+                if a.same_target(&axis) && amplitude_a != 0.0 && frequency_hz > 0.0 {
                     on.push((e.step, amplitude_a, frequency_hz));
                 } else if !on.is_empty() && end.is_none() {
                     end = Some(e.step);
@@ -404,7 +406,7 @@ impl SinePlan {
             }
         }
         let Some(&(first, amplitude_a, _)) = on.first() else {
-            return Err(format!("no sine injection on axis {axis:?} in the events"));
+            return Err(format!("no sine injection on axis {axis} in the events"));
         };
         let dwell = match (on.get(1), end) {
             (Some(second), _) => second.0 - first,
@@ -441,7 +443,7 @@ pub fn analyse(
     applied_a: &[f64],
     injected_a: &[f64],
     events: &[crate::lockstep::ScheduledEvent],
-    axis: CurrentAxis,
+    axis: ChannelName,
     step_s: f64,
 ) -> Vec<SweepPoint> {
     use crate::unbalance_run::fit_phasor;
@@ -462,7 +464,7 @@ pub fn analyse(
         else {
             continue;
         };
-        if a != axis || amplitude_a == 0.0 || frequency_hz <= 0.0 {
+        if !a.same_target(&axis) || amplitude_a == 0.0 || frequency_hz <= 0.0 {
             continue;
         }
         let end = starts

@@ -7,7 +7,6 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 
 use crossbeam_queue::ArrayQueue;
-use rotorhil_plant::fault::CurrentAxis;
 use rotorhil_plant::plant::{Command, PlantState};
 use rotorhil_protocol::v2::SensorFrame;
 use rotorhil_rt::lockstep::{ScheduledEvent, Stepper};
@@ -24,7 +23,7 @@ pub const EVENT_QUEUE: usize = 256;
 pub struct LiveStep {
     pub frame: SensorFrame,
     pub command: Command,
-    pub injection: (CurrentAxis, f64),
+    pub injection: (usize, f64),
     pub missed_deadlines: u64,
     pub late_commands: u64,
     pub safe_action_steps: u64,
@@ -152,7 +151,7 @@ mod tests {
                 ..SensorFrame::default()
             },
             command: Command::default(),
-            injection: (CurrentAxis::X, 0.0),
+            injection: (0, 0.0),
             missed_deadlines: 0,
             late_commands: 0,
             safe_action_steps: 0,

@@ -242,7 +242,7 @@ impl Messages {
         let m = &mut self.command.0;
         m.current_a.clear();
         m.current_a.extend_from_slice(&s.command.current_a[..axes]);
-        m.injected_axis = s.injection.0.index() as u32;
+        m.injected_axis = s.injection.0 as u32;
         m.injected_a = Some(s.injection.1);
         c.command.log_with_time(&self.command, t);
         let st = &mut self.status.0;

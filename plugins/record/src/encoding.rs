@@ -1,7 +1,6 @@
 //! A recording's messages in either encoding ([`Encoding`]): the writer thread's encoder, which
 //! reuses its buffers, and the reader's decoders, which check what they read.
 
-use rotorhil_plant::fault::CurrentAxis;
 use rotorhil_protocol::v2::SensorFrame;
 use rotorhil_schema::{pb, Message};
 
@@ -13,7 +12,7 @@ use crate::state_read::BoundedState;
 struct CommandRef<'a> {
     step: u64,
     current_a: &'a [f64],
-    injected_axis: CurrentAxis,
+    injected_axis: u32,
     injected_a: f64,
 }
 
@@ -65,7 +64,7 @@ impl Encoder {
         buf: &mut Vec<u8>,
         step: u64,
         current_a: &[f64],
-        (axis, injected_a): (CurrentAxis, f64),
+        (axis, injected_a): (usize, f64),
     ) {
         match self.encoding {
             Encoding::Json => serde_json::to_writer(
@@ -73,7 +72,7 @@ impl Encoder {
                 &CommandRef {
                     step,
                     current_a,
-                    injected_axis: axis,
+                    injected_axis: axis as u32,
                     injected_a,
                 },
             )
@@ -82,7 +81,7 @@ impl Encoder {
                 let m = &mut self.command;
                 m.current_a.clear();
                 m.current_a.extend_from_slice(current_a);
-                m.injected_axis = axis.index() as u32;
+                m.injected_axis = axis as u32;
                 m.injected_a = Some(injected_a);
                 m.encode(buf).expect("a Vec grows");
             }
@@ -138,19 +137,10 @@ pub(crate) fn decode_command(
         Encoding::Protobuf => {
             let m: pb::Command = protobuf("command", data)?;
             let step = step.ok_or("a command message with no sensor message of its log time")?;
-            let injected_axis = match m.injected_axis {
-                0 => CurrentAxis::X,
-                1 => CurrentAxis::Y,
-                n => {
-                    return Err(format!(
-                        "the command of step {step} injects on axis {n}; the injection acts on axis 0 or 1"
-                    ))
-                }
-            };
             Ok(CommandMsg {
                 step,
                 current_a: m.current_a,
-                injected_axis,
+                injected_axis: m.injected_axis,
                 injected_a: m
                     .injected_a
                     .ok_or_else(|| format!("the command of step {step} has no injected_a"))?,

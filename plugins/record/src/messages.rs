@@ -3,7 +3,7 @@
 
 use rotorhil_plant::plant::Command;
 use rotorhil_protocol::v2::{SensorFrame, MAX_AXES, MAX_SENSORS, PROTOCOL_VERSION};
-use rotorhil_rt::lockstep::{CurrentAxis, ScheduledEvent};
+use rotorhil_rt::lockstep::ScheduledEvent;
 use rotorhil_rt::manifest_json::ManifestJson;
 use serde::{Deserialize, Serialize};
 
@@ -91,18 +91,41 @@ pub struct CommandMsg {
     pub step: u64,
     /// One current per axis of the rig (A), manifest axis order.
     pub current_a: Vec<f64>,
-    pub injected_axis: CurrentAxis,
+    /// The axis the injection acts on: its index among the manifest's axes (format 3
+    /// recordings made before injections named any axis wrote `"x"` or `"y"`: read as 0, 1).
+    #[serde(deserialize_with = "axis_index")]
+    pub injected_axis: u32,
     pub injected_a: f64,
+}
+
+/// An axis index, or the `"x"`/`"y"` older recordings wrote for the first two.
+fn axis_index<'de, D: serde::Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Axis {
+        Index(u32),
+        Name(String),
+    }
+    match Axis::deserialize(d)? {
+        Axis::Index(i) => Ok(i),
+        Axis::Name(n) => match n.as_str() {
+            "x" => Ok(0),
+            "y" => Ok(1),
+            _ => Err(serde::de::Error::custom(format!(
+                "injected_axis {n:?}: expected an axis index (or x, y)"
+            ))),
+        },
+    }
 }
 
 impl CommandMsg {
     /// The message of `c`'s first `axis_count` axes (the writer serialises the same fields
     /// without the copy, `writer::CommandRef`).
-    pub fn new(step: u64, c: Command, (axis, w): (CurrentAxis, f64), axis_count: usize) -> Self {
+    pub fn new(step: u64, c: Command, (axis, w): (usize, f64), axis_count: usize) -> Self {
         CommandMsg {
             step,
             current_a: c.current_a[..axis_count.min(c.current_a.len())].to_vec(),
-            injected_axis: axis,
+            injected_axis: axis as u32,
             injected_a: w,
         }
     }
@@ -110,6 +133,11 @@ impl CommandMsg {
     /// The sink's command (without the injection).
     pub fn command(&self) -> Command {
         Command::from_currents(&self.current_a)
+    }
+
+    /// The injection: its axis's index in the manifest and its current (A).
+    pub fn injection(&self) -> (usize, f64) {
+        (self.injected_axis as usize, self.injected_a)
     }
 }
 
@@ -237,7 +265,7 @@ pub fn schemas() -> [(&'static str, &'static str, serde_json::Value); 3] {
             "rotorhil.Command",
             serde_json::json!({"type": "object", "properties": {
                 "step": number(), "current_a": {"type": "array", "items": number()},
-                "injected_axis": {"type": "string", "enum": ["x", "y"]}, "injected_a": number()
+                "injected_axis": {"type": "integer", "minimum": 0}, "injected_a": number()
             }}),
         ),
         (

@@ -123,6 +123,8 @@ struct Assembler {
     state_count: usize,
     /// The run manifest's id, which every frame must carry.
     manifest_id: u32,
+    /// The run manifest's AMB axes: a command's injection acts on one of them.
+    axis_count: usize,
 }
 
 impl Assembler {
@@ -209,6 +211,12 @@ impl Assembler {
 
     fn on_command(&mut self, m: CommandMsg) -> Result<Option<Step>, String> {
         self.commands.next("command", m.step, self.steps_lost)?;
+        if m.injected_axis as usize >= self.axis_count {
+            return Err(format!(
+                "the command of step {} injects on axis {}; the run's manifest has {} axes",
+                m.step, m.injected_axis, self.axis_count
+            ));
+        }
         match self.sensor {
             Some(s) if s.step == m.step && self.command.is_none() => {}
             _ => {
@@ -345,6 +353,7 @@ impl<R: Read + Seek> RecordingReader<R> {
                 command: None,
                 state_count: opened.info.state_count,
                 manifest_id: opened.manifest.id,
+                axis_count: opened.manifest.axes().len(),
             },
             manifest: opened.manifest,
             info: opened.info,

@@ -165,8 +165,22 @@ pub(crate) fn open<R: Read + Seek>(src: &mut R, path: &str) -> Result<Opened, Re
     let done = find("rotorhil.summary")
         .ok_or_else(|| content(path, "no rotorhil.summary: the recording did not finish"))?;
     let summary_json = metadata_json(src, path, done, summary_start)?;
-    let summary: Summary = serde_json::from_str(&summary_json)
+    let mut summary: Summary = serde_json::from_str(&summary_json)
         .map_err(|e| content(path, format!("the summary metadata is not valid: {e}")))?;
+    // The log keeps the names events gave (`x`, `amb2_y`); resolved against the run's own
+    // manifest here, every reader compares channels and axes by index, as the loop did.
+    let names = rotorhil_plant::fault::FaultNames::of(&manifest);
+    for e in &mut summary.events {
+        if !e.event.resolve_names_quietly(&names) {
+            return Err(content(
+                path,
+                format!(
+                    "the event of step {} names a channel or axis the run's manifest does not have ({names:?}): {:?}",
+                    e.step, e.event
+                ),
+            ));
+        }
+    }
     Ok(Opened {
         file_len,
         info,

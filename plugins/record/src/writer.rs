@@ -12,7 +12,7 @@ use mcap::records::{MessageHeader, Metadata};
 use mcap::{WriteOptions, Writer};
 use rotorhil_plant::plant::Command;
 use rotorhil_protocol::v2::SensorFrame;
-use rotorhil_rt::lockstep::{CurrentAxis, ScheduledEvent, Stepper};
+use rotorhil_rt::lockstep::{ScheduledEvent, Stepper};
 use rotorhil_rt::realtime::StepObserver;
 
 use crate::encoding::Encoder;
@@ -45,7 +45,7 @@ const POOL_BATCHES: usize = 8;
 struct StepRecord {
     frame: SensorFrame,
     command: Command,
-    injection: (CurrentAxis, f64),
+    injection: (usize, f64),
 }
 
 struct Batch {
@@ -83,7 +83,7 @@ impl RecordPort {
         &mut self,
         frame: &SensorFrame,
         command: Command,
-        injection: (CurrentAxis, f64),
+        injection: (usize, f64),
         state: &[f64],
     ) {
         if state.len() != self.state_count {

@@ -13,7 +13,7 @@ use std::sync::{Mutex, OnceLock};
 use proptest::prelude::*;
 use rotorhil_plant::plant::Command;
 use rotorhil_record::{read, start, RecordingReader, RunInfo, FORMAT};
-use rotorhil_rt::lockstep::{CurrentAxis, Event, ScheduledEvent};
+use rotorhil_rt::lockstep::{Event, ScheduledEvent};
 
 struct Counting;
 
@@ -118,7 +118,7 @@ fn recording_as(
         r.sensor_code[0] = k as i32;
         r.sensor_m[0] = (k as f64).sin() * 1e-5;
         let c = Command::xy(1.0 / (k as f64 + 3.0), -0.1);
-        port.push(&r, c, (CurrentAxis::X, 0.0), &x);
+        port.push(&r, c, (0, 0.0), &x);
     }
     let events = [ScheduledEvent {
         step: 10,

@@ -4,7 +4,6 @@
 use rotorhil_plant::plant::Command;
 use rotorhil_protocol::v2::{Manifest, SensorFrame};
 use rotorhil_record::{read, start, Encoding, RecordError, RunInfo, FORMAT};
-use rotorhil_rt::lockstep::CurrentAxis;
 
 fn info() -> RunInfo {
     info_of(Encoding::Protobuf, 1)
@@ -67,12 +66,7 @@ fn write_as(
     let (mut port, recorder) = start(&file, info).expect("starts");
     for k in steps {
         let c = Command::xy(1.0 / (k as f64 + 3.0), 0.1);
-        port.push(
-            &readings(k),
-            c,
-            (CurrentAxis::X, 0.0),
-            &[k as f64 * 0.1, f64::INFINITY],
-        );
+        port.push(&readings(k), c, (0, 0.0), &[k as f64 * 0.1, f64::INFINITY]);
     }
     port.lost += counted_lost;
     recorder.finish(port, &[], 0, "d").expect("finishes");
@@ -197,7 +191,7 @@ fn a_frame_of_another_manifest_is_refused() {
         if k == 2 {
             f.manifest_id ^= 1;
         }
-        port.push(&f, Command::default(), (CurrentAxis::X, 0.0), &[0.0, 0.0]);
+        port.push(&f, Command::default(), (0, 0.0), &[0.0, 0.0]);
     }
     recorder.finish(port, &[], 0, "d").expect("finishes");
     match read(&file, false) {

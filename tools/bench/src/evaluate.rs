@@ -63,8 +63,10 @@ pub fn evaluate(
         for (a, i) in frame.command_a.iter_mut().zip(&c.current_a) {
             *a = *i;
         }
-        // The injection names the thesis rig's axis x or y: axis 0 or 1 of the frame.
-        frame.injected_a[c.injected_axis.index()] = c.injected_a;
+        // The injection's axis is a manifest index the reader checked against the manifest.
+        if let Some(w) = frame.injected_a.get_mut(c.injected_axis as usize) {
+            *w = c.injected_a;
+        }
         if let (Some(p), Some(st)) = (&plant, &step.state) {
             if st.x.len() == x.len() {
                 x.as_mut_slice().copy_from_slice(&st.x);

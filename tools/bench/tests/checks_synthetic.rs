@@ -319,7 +319,7 @@ fn stability_margin_reads_the_sensitivity_off_the_commands() {
     // 12.04 dB (zone C), which a zone-B check must refuse.
     let (f_hz, dwell_steps) = (25.0, 8_000u64);
     let plan = rotorhil_rt::sine_sweep::SinePlan::log_spaced(
-        rotorhil_rt::lockstep::CurrentAxis::X,
+        rotorhil_rt::lockstep::ChannelName::of("x"),
         0.1,
         f_hz,
         f_hz,

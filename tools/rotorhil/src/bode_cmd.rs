@@ -12,7 +12,6 @@ use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::controller_spec::{ControllerSpec, SisoStateSpace};
 use rotorhil_plant::iso::StabilityBoundaries;
 use rotorhil_plant::lti::{Lti, LtiError, Signal};
-use rotorhil_rt::lockstep::CurrentAxis;
 use rotorhil_rt::sensitivity::{peak, AxisStep, SensitivityPoint};
 
 use crate::model_args::ModelArgs;
@@ -273,7 +272,7 @@ fn sensitivity(
     let crate::model_args::LoopKind::ClosedLoop(spec) = &built.loop_kind else {
         anyhow::bail!("--sensitivity needs --closed-loop A|B|FILE");
     };
-    // Any current axis of the rig; a recording names its injections x or y (axes 0 and 1).
+    // Any current axis of the rig, in-process or measured off a recording.
     let Signal::Current(k) = input else {
         anyhow::bail!(
             "--sensitivity: --input {} is not a current axis (e.g. {}; the axis of the loop)",
@@ -282,11 +281,6 @@ fn sensitivity(
         );
     };
     let plane = usize::from(k);
-    let axis = match k {
-        0 => Some(CurrentAxis::X),
-        1 => Some(CurrentAxis::Y),
-        _ => None,
-    };
     let omega = args.speed_rpm * RAD_PER_S_PER_RPM;
     let cont: Vec<SensitivityPoint> =
         continuous_sensitivity(lti, spec, &built.rig, plane, omega, freqs)?
@@ -303,15 +297,7 @@ fn sensitivity(
         disc.push(SensitivityPoint::new(f, discrete.sensitivity(plane, f)?));
     }
     let measured: Vec<SensitivityPoint> = match &args.recording {
-        Some(path) => {
-            let axis = axis.ok_or_else(|| {
-                anyhow::anyhow!(
-                    "--sensitivity --recording: --input {} is not the first or second current axis, and a recording names its injections x or y only",
-                    args.input()
-                )
-            })?;
-            recorded_sensitivity(path, axis)?
-        }
+        Some(path) => recorded_sensitivity(path, plane)?,
         None => Vec::new(),
     };
     let shown = if built.is_discrete() { &disc } else { &cont };
@@ -426,24 +412,26 @@ fn sensitivity(
     Ok(())
 }
 
-/// `S` measured in a recording of `rotorhild --sine-sweep`: its commands on `axis` and the
-/// plan its injection events give ([`SinePlan::from_events`], the first half of each dwell
-/// left to settle), through [`rotorhil_rt::sensitivity::measure`].
+/// `S` measured in a recording of `rotorhild --sine-sweep`: its commands on current axis
+/// `axis` (an index among the recording's manifest axes) and the plan its injection events
+/// give ([`SinePlan::from_events`], the first half of each dwell left to settle), through
+/// [`rotorhil_rt::sensitivity::measure`].
 pub(crate) fn recorded_sensitivity(
     path: &std::path::Path,
-    axis: CurrentAxis,
+    axis: usize,
 ) -> anyhow::Result<Vec<SensitivityPoint>> {
     let rec = rotorhil_record::read(path, false)
         .with_context(|| format!("reading {}", path.display()))?;
-    let plan = rotorhil_rt::sine_sweep::SinePlan::from_events(&rec.summary.events, axis)
+    let name = crate::sweep_cmd::recording_axis(&rec, axis, path)?;
+    let plan = rotorhil_rt::sine_sweep::SinePlan::from_events(&rec.summary.events, name)
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let data: Vec<AxisStep> = rec
         .commands
         .iter()
         .map(|c| AxisStep {
             step: c.step,
-            command_a: c.current_a.get(axis.index()).copied().unwrap_or(0.0),
-            injected_a: if c.injected_axis == axis {
+            command_a: c.current_a.get(axis).copied().unwrap_or(0.0),
+            injected_a: if c.injected_axis as usize == axis {
                 c.injected_a
             } else {
                 0.0

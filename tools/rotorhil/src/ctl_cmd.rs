@@ -61,8 +61,9 @@ pub enum CtlRequest {
     },
     /// Inject a sine current on top of one axis's command (amplitude 0 stops it), as the rig
     /// analyser does for a sine sweep; `rotorhil sweep` reads the response off a recording.
+    /// The axis as the rig's manifest names it (`amb2_x`; `x`/`y` on a rig with one AMB): the
+    /// daemon resolves it and names its axes if it has no such one.
     Inject {
-        #[arg(value_parser = ["x", "y"])]
         axis: String,
         amplitude_a: f64,
         frequency_hz: f64,

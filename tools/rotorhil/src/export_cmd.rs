@@ -65,8 +65,9 @@ fn header(m: &Manifest) -> String {
 }
 
 /// One CSV row; `state_columns` is the number of state columns asked for (0: none), left empty
-/// on a step that carries no state.
-fn row(w: &mut dyn Write, step: &Step, state_columns: usize) -> std::io::Result<()> {
+/// on a step that carries no state; `axes` the manifest's axis names (the injected axis is
+/// written by name).
+fn row(w: &mut dyn Write, step: &Step, state_columns: usize, axes: &[&str]) -> std::io::Result<()> {
     let (s, c) = (&step.sensor, &step.command);
     write!(w, "{},{}", s.step, s.sim_time_ns as f64 * 1e-9)?;
     for v in s.sensors_m() {
@@ -92,10 +93,8 @@ fn row(w: &mut dyn Write, step: &Step, state_columns: usize) -> std::io::Result<
     write!(
         w,
         ",{},{}",
-        match c.injected_axis {
-            rotorhil_rt::lockstep::CurrentAxis::X => "x",
-            rotorhil_rt::lockstep::CurrentAxis::Y => "y",
-        },
+        // The reader checked the index against the manifest.
+        axes.get(c.injected_axis as usize).copied().unwrap_or("?"),
         c.injected_a
     )?;
     match &step.state {
@@ -142,8 +141,15 @@ pub fn run(_out: &mut String, args: &ExportArgs) -> anyhow::Result<()> {
         } else {
             0
         };
+        let axis_names: Vec<String> = rec
+            .manifest()
+            .axes()
+            .iter()
+            .map(|a| name_str(&a.name).to_owned())
+            .collect();
+        let axes: Vec<&str> = axis_names.iter().map(String::as_str).collect();
         while let Some(step) = rec.next_step()? {
-            row(&mut w, &step, state_columns).map_err(io)?;
+            row(&mut w, &step, state_columns, &axes).map_err(io)?;
         }
         w.flush().map_err(io)
     })();

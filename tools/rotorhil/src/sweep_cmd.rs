@@ -17,7 +17,7 @@ use rotorhil_plant::mechanical::{MechanicalModel, Supports};
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
 use rotorhil_rt::controller_bridge::internal_controller;
-use rotorhil_rt::lockstep::CurrentAxis;
+use rotorhil_rt::lockstep::ChannelName;
 use rotorhil_rt::sensitivity::{peak, SensitivityPeak, SensitivityPoint};
 use rotorhil_rt::sine_sweep::{run_sweep, DiscreteLoopModel, SweepPoint, SweepSettings};
 use rotorhil_rt::unbalance_run::RunChannels;
@@ -178,10 +178,10 @@ pub fn run(out: &mut String, args: &SweepArgs) -> anyhow::Result<()> {
         .map(|k| args.from_hz * ratio.powi(k as i32))
         .collect();
     let (points, speed_rpm): (Vec<SweepPoint>, f64) = match &args.recording {
-        Some(path) => {
-            let on = recorded_axis(axis, &axis_name)?;
-            (from_recording(path, on, &manifest)?, recorded_speed(path)?)
-        }
+        Some(path) => (
+            from_recording(path, axis, &manifest)?,
+            recorded_speed(path)?,
+        ),
         None => (
             run_sweep(
                 &plant,
@@ -381,15 +381,22 @@ fn pick_axis(channels: &RunChannels, name: Option<&str>) -> anyhow::Result<usize
     }
 }
 
-/// A recording's injections name x or y: the first or second current axis.
-fn recorded_axis(axis: usize, name: &str) -> anyhow::Result<CurrentAxis> {
-    match axis {
-        0 => Ok(CurrentAxis::X),
-        1 => Ok(CurrentAxis::Y),
-        _ => anyhow::bail!(
-            "--recording: a recording names its injections x or y (the first two current axes), not {name}; sweep the later axes in-process (without --recording)"
-        ),
-    }
+/// Current axis `axis` of `rec`'s manifest by name, resolved as the recording's events are
+/// (so an injection logged as `x` and one logged as `amb_x` are one axis of the thesis rig).
+pub(crate) fn recording_axis(
+    rec: &rotorhil_record::Recording,
+    axis: usize,
+    path: &std::path::Path,
+) -> anyhow::Result<ChannelName> {
+    let names = rotorhil_rt::lockstep::FaultNames::of(&rec.manifest);
+    names.axis_name(axis).ok_or_else(|| {
+        anyhow::anyhow!(
+            "{}: the recording's rig {} has no current axis {axis} (its axes: {})",
+            path.display(),
+            names.rig_name(),
+            names.axis_list()
+        )
+    })
 }
 
 /// The ISO 14839-3 peak sensitivity of one axis, measured and from the two models: the
@@ -469,7 +476,7 @@ fn recorded_speed(path: &std::path::Path) -> anyhow::Result<f64> {
 /// `manifest` (the rig the model is of: its channel count must be the recording's).
 pub(crate) fn from_recording(
     path: &std::path::Path,
-    axis: CurrentAxis,
+    axis: usize,
     manifest: &rotorhil_protocol::v2::Manifest,
 ) -> anyhow::Result<Vec<SweepPoint>> {
     let rec = rotorhil_record::read(path, false)?;
@@ -505,7 +512,7 @@ pub(crate) fn from_recording(
         .commands
         .iter()
         .map(|c| {
-            if c.injected_axis == axis {
+            if c.injected_axis as usize == axis {
                 c.injected_a
             } else {
                 0.0
@@ -516,14 +523,15 @@ pub(crate) fn from_recording(
         .commands
         .iter()
         .zip(&injected)
-        .map(|(c, w)| c.current_a.get(axis.index()).copied().unwrap_or(0.0) + w)
+        .map(|(c, w)| c.current_a.get(axis).copied().unwrap_or(0.0) + w)
         .collect();
+    let name = recording_axis(&rec, axis, path)?;
     Ok(rotorhil_rt::sine_sweep::analyse(
         &sensors,
         &applied,
         &injected,
         &rec.summary.events,
-        axis,
+        name,
         rec.info.step_ns as f64 * 1e-9,
     ))
 }

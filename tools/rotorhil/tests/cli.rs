@@ -251,7 +251,6 @@ fn sweep_json_follows_the_model_and_bad_ranges_are_refused() {
 #[test]
 fn export_writes_a_csv_row_per_recorded_step_with_exact_values() {
     use rotorhil_plant::plant::Command;
-    use rotorhil_rt::lockstep::CurrentAxis;
     let manifest =
         rotorhil_plant::manifest::manifest(&rotorhil_plant::rig::Rig::builtin().expect("rig"));
     let dir = scratch("export");
@@ -284,7 +283,7 @@ fn export_writes_a_csv_row_per_recorded_step_with_exact_values() {
         r.sensor_code[0] = k as i32;
         r.sensor_m[0] = 0.1 + k as f64 * 1e-7;
         let c = Command::xy(1.0 / 3.0, -0.0);
-        port.push(&r, c, (CurrentAxis::Y, 0.25), &[k as f64, -1.5]);
+        port.push(&r, c, (1, 0.25), &[k as f64, -1.5]);
     }
     let outcome = recorder.finish(port, &[], 0, "digest").expect("finishes");
     assert_eq!((outcome.steps_recorded, outcome.steps_lost), (5, 0));
@@ -312,7 +311,8 @@ fn export_writes_a_csv_row_per_recorded_step_with_exact_values() {
         row[16].parse::<f64>().expect("command").to_bits(),
         (1.0f64 / 3.0).to_bits()
     );
-    assert_eq!(&row[18..], &["y", "0.25", "3", "-1.5"]);
+    // The injected axis by the manifest's name (it was `y` when injections knew x and y only).
+    assert_eq!(&row[18..], &["amb_y", "0.25", "3", "-1.5"]);
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -510,22 +510,6 @@ fn the_two_amb_rig_is_analysed_by_its_own_names() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success() && err.contains(want), "{err}");
     }
-    let out = rotorhil(&[
-        "sweep",
-        "--config",
-        rig,
-        "--controller",
-        "B2",
-        "--axis",
-        "amb2_x",
-        "--recording",
-        "/nonexistent.mcap",
-    ]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success() && err.contains("names its injections x or y"),
-        "{err}"
-    );
     // The sensitivity of a later axis, in the continuous model and the discrete loop.
     let out = rotorhil(&[
         "bode",

@@ -8,7 +8,7 @@ use std::process::{Command, Output};
 
 use rotorhil_plant::plant::Plant;
 use rotorhil_plant::rig::Rig;
-use rotorhil_rt::lockstep::CurrentAxis;
+use rotorhil_rt::lockstep::FaultNames;
 use rotorhil_rt::sensitivity::{measure, AxisStep};
 use rotorhil_rt::sine_sweep::{DiscreteLoopModel, SinePlan};
 
@@ -107,7 +107,11 @@ fn a_recorded_daemon_sweep_gives_the_model_sensitivity() {
         String::from_utf8_lossy(&out.stderr)
     );
     let rec = rotorhil_record::read(&file, false).expect("recording");
-    let plan = SinePlan::from_events(&rec.summary.events, CurrentAxis::X).expect("plan");
+    // The sweep named its axis `x`; the log, resolved against the run's manifest, has it as
+    // axis 0, the manifest's `amb_x`.
+    let amb_x = FaultNames::of(&rec.manifest).axis_name(0).expect("amb_x");
+    assert_eq!(amb_x.as_str(), "amb_x");
+    let plan = SinePlan::from_events(&rec.summary.events, amb_x).expect("plan");
     assert_eq!(plan.frequencies_hz.len(), 6);
     let data: Vec<AxisStep> = rec
         .commands
@@ -115,7 +119,7 @@ fn a_recorded_daemon_sweep_gives_the_model_sensitivity() {
         .map(|c| AxisStep {
             step: c.step,
             command_a: c.current_a[0],
-            injected_a: if c.injected_axis == CurrentAxis::X {
+            injected_a: if c.injected_axis == 0 {
                 c.injected_a
             } else {
                 0.0
@@ -132,9 +136,7 @@ fn a_recorded_daemon_sweep_gives_the_model_sensitivity() {
         rotorhil_rt::controller_bridge::reference_controller(&spec, plant.step_s, max).expect("B");
     let model = DiscreteLoopModel::new(&rig, &ctl, 0.0).expect("model");
     for p in &measured {
-        let s = model
-            .sensitivity(CurrentAxis::X.index(), p.frequency_hz)
-            .expect("model");
+        let s = model.sensitivity(0, p.frequency_hz).expect("model");
         let db = p.magnitude_db - 20.0 * s.norm().log10();
         let deg = (p.phase_deg - s.arg().to_degrees() + 540.0).rem_euclid(360.0) - 180.0;
         assert!(db.abs() < 0.5 && deg.abs() < 3.0, "{p:?}: {db} dB, {deg}°");

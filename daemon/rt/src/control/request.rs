@@ -8,7 +8,7 @@ use rotorhil_plant::fault::{ChannelName, Fault, FaultKind, FaultLimits, FaultTar
 use rotorhil_plant::rig::Rig;
 use serde::Deserialize;
 
-use crate::lockstep::{CurrentAxis, Event, MAX_INPUT_DELAY_STEPS};
+use crate::lockstep::{Event, MAX_INPUT_DELAY_STEPS};
 
 /// One request line.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -27,9 +27,10 @@ pub enum Request {
     Amb {
         enabled: bool,
     },
-    /// A sine current on top of one axis's command (amplitude 0 stops it).
+    /// A sine current on top of one axis's command (amplitude 0 stops it); the axis as the
+    /// rig's manifest names it (see [`Event::InjectSine`]).
     Inject {
-        axis: CurrentAxis,
+        axis: ChannelName,
         amplitude_a: f64,
         frequency_hz: f64,
     },
@@ -259,6 +260,7 @@ impl Request {
                 *channel = target.channel;
                 *axis = target.axis;
             }
+            (Request::Inject { axis, .. }, Event::InjectSine { axis: a, .. }) => *axis = a,
             _ => {}
         }
         Ok(())
@@ -293,13 +295,18 @@ fn fault_request(line: &str) -> Option<Result<Request, String>> {
 }
 
 impl Event {
-    /// [`Event::validate`], and a fault's or clear's channel or axis resolved to the rig's
-    /// index ([`Fault::resolve`]): what the control API, timeline files and `--fault-at` call
-    /// before an event reaches the loop.
+    /// [`Event::validate`], and a fault's, clear's or injection's channel or axis resolved to
+    /// the rig's index ([`Fault::resolve`]): what the control API, timeline files,
+    /// `--fault-at` and `--sine-sweep` call before an event reaches the loop.
     pub fn resolve(&mut self, limits: &EventLimits) -> Result<(), String> {
         self.validate(limits)?;
         if let (Some(faults), Event::Fault { fault, .. }) = (&limits.faults, &mut *self) {
             fault.resolve_names(&faults.names)?;
+        }
+        if let (Some(faults), Event::InjectSine { axis, .. }) = (&limits.faults, &mut *self) {
+            *axis = axis
+                .resolve_axis(&faults.names)
+                .map_err(|e| format!("inject: {e}"))?;
         }
         if let Event::ClearFault { target } = self {
             match &limits.faults {
@@ -340,10 +347,23 @@ impl Event {
                 phase_deg,
             } => check_unbalance(magnitude_kg_m, phase_deg, l),
             Event::InjectSine {
+                axis,
                 amplitude_a,
                 frequency_hz,
-                ..
             } => {
+                match &limits.faults {
+                    Some(f) => {
+                        axis.resolve_axis(&f.names)
+                            .map_err(|e| format!("inject: {e}"))?;
+                    }
+                    // Without a rig only the thesis rig's two axes can be told apart.
+                    None if matches!(axis.as_str(), "x" | "y") => {}
+                    None => {
+                        return Err(format!(
+                            "inject: axis = \"{axis}\": refused, this loop has no rig to resolve axes against (x or y only)"
+                        ))
+                    }
+                }
                 check("amplitude_a", amplitude_a, 0.0, MAX_INJECTION_A, " A")?;
                 if !(frequency_hz.is_finite()
                     && frequency_hz >= 0.0
@@ -472,7 +492,7 @@ mod tests {
                 &LIMITS
             ),
             Ok(Request::Inject {
-                axis: CurrentAxis::Y,
+                axis: ChannelName::of("y"),
                 amplitude_a: 0.1,
                 frequency_hz: 120.0
             })
@@ -488,7 +508,7 @@ mod tests {
             ),
             (
                 r#"{"cmd":"inject","axis":"z","amplitude_a":0.1,"frequency_hz":5}"#,
-                "bad request",
+                "axis = \"z\": refused, this loop has no rig",
             ),
             (
                 r#"{"cmd":"inject","axis":"x","amplitude_a":0.1,"frequency_hz":10000}"#,
@@ -633,6 +653,45 @@ mod tests {
         )
         .unwrap_err();
         assert!(e.contains("duration_s"), "{e}");
+    }
+
+    #[test]
+    fn an_injection_names_its_axis_as_the_manifest_does_and_is_resolved_on_the_way_in() {
+        // Issue 12: injections took x or y only, so a second AMB's axes could not be swept
+        // from the control API, a timeline or `--sine-sweep`.
+        let two = Rig::builtin_two_amb().expect("two-AMB rig");
+        let l2 = EventLimits::from_rig(&two, 1);
+        let Ok(Request::Inject { axis, .. }) = parse_request(
+            r#"{"cmd":"inject","axis":"amb2_y","amplitude_a":0.1,"frequency_hz":120}"#,
+            &l2,
+        ) else {
+            panic!("an injection on the second AMB");
+        };
+        assert_eq!((axis.as_str(), axis.index()), ("amb2_y", Some(3)));
+        for (line, named) in [
+            (
+                r#"{"cmd":"inject","axis":"x","amplitude_a":0.1,"frequency_hz":120}"#,
+                "inject: axis = \"x\": x and y name the axes of a rig with one AMB at 0° and 90° only on rig rk4-two-amb (its axes: amb1_x, amb1_y, amb2_x, amb2_y)",
+            ),
+            (
+                r#"{"cmd":"inject","axis":"disk_x","amplitude_a":0.1,"frequency_hz":120}"#,
+                "inject: axis = \"disk_x\": no such AMB axis",
+            ),
+        ] {
+            let e = parse_request(line, &l2).unwrap_err();
+            assert!(e.contains(named), "{line}: {e}");
+        }
+        let rig = Rig::builtin().expect("built-in rig");
+        let l = EventLimits::from_rig(&rig, 1);
+        for (name, index) in [("x", 0), ("y", 1), ("amb_x", 0), ("amb_y", 1)] {
+            let line = format!(
+                r#"{{"cmd":"inject","axis":"{name}","amplitude_a":0.1,"frequency_hz":120}}"#
+            );
+            let Ok(Request::Inject { axis, .. }) = parse_request(&line, &l) else {
+                panic!("{line}");
+            };
+            assert_eq!((axis.as_str(), axis.index()), (name, Some(index)));
+        }
     }
 
     #[test]

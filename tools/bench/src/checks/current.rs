@@ -89,6 +89,11 @@ impl AxisSet {
         v.unwrap_or(f64::NAN)
     }
 
+    /// The set's first axis (manifest order); a resolved set is never empty.
+    pub fn first(self) -> usize {
+        self.0.trailing_zeros() as usize
+    }
+
     /// Every axis of `m`.
     fn all(m: &Manifest) -> Self {
         AxisSet((1u16 << m.axes().len()) - 1)

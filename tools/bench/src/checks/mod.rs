@@ -261,13 +261,6 @@ impl CheckSpec {
                 _ => Ok(()),
             },
             CheckSpec::Latency { .. } => Ok(()),
-            CheckSpec::StabilityMargin {
-                axis: current::Axis::Named(_),
-                ..
-            } => Err(key(
-                "axis",
-                "x or y: the sweep injects on the thesis rig's axis x or y",
-            )),
             CheckSpec::StabilityMargin { zone, limit_db, .. } => match (zone, limit_db) {
                 (Some(z), None) => zone_letter("zone", *z),
                 (None, Some(l)) => positive("limit_db", *l),
@@ -408,7 +401,7 @@ impl CheckSpec {
                 axis,
                 zone,
                 limit_db,
-            } => Box::new(stability::Eval::new(*axis, *zone, *limit_db)),
+            } => Box::new(stability::Eval::new(*axis, *zone, *limit_db, ctx)?),
             CheckSpec::SensorDigest { expected } => Box::new(digest::Eval {
                 expected: expected.clone(),
             }),

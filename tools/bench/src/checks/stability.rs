@@ -7,7 +7,7 @@
 //! function `rotorhil sweep` and `rotorhil bode --recording` use.
 
 use rotorhil_plant::iso::StabilityBoundaries;
-use rotorhil_rt::lockstep::{CurrentAxis, ScheduledEvent};
+use rotorhil_rt::lockstep::{ChannelName, FaultNames, ScheduledEvent};
 use rotorhil_rt::sensitivity::{measure, peak, AxisStep};
 use rotorhil_rt::sine_sweep::SinePlan;
 
@@ -18,33 +18,48 @@ use crate::result::CheckResult;
 
 pub struct Eval {
     axis: Axis,
+    /// The manifest axis measured, resolved (a sweep injects on one axis).
+    on: ChannelName,
+    index: usize,
+    /// The run's names, to resolve its logged events against.
+    names: FaultNames,
     zone: Option<char>,
     limit_db: Option<f64>,
     steps: Vec<AxisStep>,
 }
 
 impl Eval {
-    pub fn new(axis: Axis, zone: Option<char>, limit_db: Option<f64>) -> Self {
-        Eval {
+    /// The check of `axis` on the rig of `ctx`: one axis by name, or `x`/`y` (the first axis
+    /// at 0° or 90°); `xy` means the first axis. An error names an axis the rig does not have.
+    pub fn new(
+        axis: Axis,
+        zone: Option<char>,
+        limit_db: Option<f64>,
+        ctx: &Context,
+    ) -> Result<Self, String> {
+        let names = FaultNames::of(&ctx.manifest);
+        let index = axis
+            .resolve(&ctx.manifest)
+            .map_err(|e| format!("stability_margin: {e}"))?
+            .first();
+        let on = names
+            .axis_name(index)
+            .ok_or_else(|| format!("stability_margin: no axis {index} on the rig"))?;
+        Ok(Eval {
             axis,
+            on,
+            index,
+            names,
             zone,
             limit_db,
             steps: Vec::new(),
-        }
-    }
-
-    /// The axis measured: `xy` means x (a sweep injects on one axis).
-    fn index(&self) -> usize {
-        match self.axis {
-            Axis::Y => 1,
-            _ => 0,
-        }
+        })
     }
 }
 
 impl Evaluator for Eval {
     fn feed(&mut self, f: &Frame) {
-        let i = self.index();
+        let i = self.index;
         self.steps.push(AxisStep {
             step: f.step,
             command_a: f.command_a[i],
@@ -53,20 +68,22 @@ impl Evaluator for Eval {
     }
 
     fn finish(self: Box<Self>, ctx: &Context) -> Result<CheckResult, String> {
-        let axis = if self.index() == 0 {
-            CurrentAxis::X
-        } else {
-            CurrentAxis::Y
-        };
         // No `events` (no event was applied) reads as none, so the plan error below says what
         // is missing.
-        let events: Vec<ScheduledEvent> = match ctx.summary.get("events") {
+        let mut events: Vec<ScheduledEvent> = match ctx.summary.get("events") {
             Some(v) => serde_json::from_value(v.clone())
                 .map_err(|e| format!("stability_margin: the summary's events: {e}"))?,
             None => Vec::new(),
         };
-        let plan = SinePlan::from_events(&events, axis).map_err(|e| {
-            format!("stability_margin: {e} (give the scenario a sine_sweep on axis {axis:?})")
+        // The log keeps the names the events gave (`x` or `amb_x`): one axis once resolved.
+        for e in &mut events {
+            e.event.resolve_names_quietly(&self.names);
+        }
+        let plan = SinePlan::from_events(&events, self.on).map_err(|e| {
+            format!(
+                "stability_margin: {e} (give the scenario a sine_sweep on axis {})",
+                self.on
+            )
         })?;
         let points = measure(&self.steps, &plan, ctx.step_s)
             .map_err(|e| format!("stability_margin: {e}"))?;
