@@ -3,16 +3,18 @@
 //! the schema that channel advertises (the descriptor set the server sends), every array index
 //! is within the run's channel count (the channel's metadata names the entries), every label
 //! that names a channel names the one at its index, each orbit pairs the two directions of one
-//! sensor plane, and the user script the layout carries reads fields that exist and writes
-//! the fields the panels read.
+//! sensor plane and every sensor plane of the rig has one, and the user script the layout
+//! carries (the scope: the last 0.5 s in simulated time) reads inputs and fields that exist,
+//! assumes the run's step, and writes the fields the panels read.
 //!
 //! What the server advertises is read from a real `rotorhild --live` on the built-in rig (a raw
 //! WebSocket client, subprotocol `foxglove.sdk.v1`), not restated here. The checker is also fed
-//! broken copies of the layout, each of which it must refuse, naming the fault.
+//! broken copies of the layout, each of which it must refuse, naming the fault. The viewer
+//! itself is not run here (tools/live-screenshot does that, by hand).
 
 mod support;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::path::Path;
@@ -255,10 +257,16 @@ struct Script {
     name: String,
     inputs: Vec<String>,
     output: String,
-    /// Each output field, and the input field it maps entry by entry (`Array.from(event.message.F, ...)`).
-    fields: BTreeMap<String, Option<String>>,
+    /// Its `type NAME = { field: type; ... }` declarations (`Output` is what it publishes):
+    /// each field's type as written (`number`, `number[]`, `Sample[]`).
+    types: BTreeMap<String, BTreeMap<String, String>>,
+    /// The input field each array field copies entry by entry
+    /// (`F: Array.from(event.message.G` or `F = Array.from(event.message.G`).
+    copies: BTreeMap<String, String>,
     /// The input fields the source reads (`event.message.F`).
     reads: Vec<String>,
+    /// `const STEP_S = ...;`, the rig step the script assumes (s).
+    step_s: Option<f64>,
 }
 
 /// The text between the first `open` after `key` and its `close`.
@@ -273,111 +281,174 @@ fn quoted(s: &str) -> Vec<String> {
     s.split('"').skip(1).step_by(2).map(str::to_owned).collect()
 }
 
+fn ident_after(src: &str, at: usize) -> String {
+    src[at..]
+        .chars()
+        .take_while(|c| c.is_alphanumeric() || *c == '_')
+        .collect()
+}
+
 fn parse_script(name: &str, src: &str, problems: &mut Vec<String>) -> Option<Script> {
     let inputs = between(src, "export const inputs", '[', ']').map(quoted);
     let output = between(src, "export const output", '"', '"').map(str::to_owned);
-    let body = between(src, "type Output", '{', '}');
-    let (Some(inputs), Some(output), Some(body)) = (inputs, output, body) else {
+    let (Some(inputs), Some(output)) = (inputs, output) else {
         problems.push(format!(
-            "user script {name}: no `export const inputs = [...]`, `export const output = \"...\"` \
-             and `type Output = {{ ... }}` to check"
+            "user script {name}: no `export const inputs = [...]` and `export const output = \"...\"` \
+             to check"
         ));
         return None;
     };
-    let mut fields = BTreeMap::new();
-    for decl in body.split(';').map(str::trim).filter(|d| !d.is_empty()) {
-        let field = decl.split(':').next().unwrap_or_default().trim().to_owned();
-        let from = format!("{field}: Array.from(event.message.");
-        let source = src.find(&from).map(|at| {
-            src[at + from.len()..]
-                .chars()
-                .take_while(|c| c.is_alphanumeric() || *c == '_')
-                .collect()
-        });
-        fields.insert(field, source);
+    let mut types = BTreeMap::new();
+    for (at, _) in src.match_indices("type ") {
+        let head = ident_after(src, at + 5);
+        let Some(body) = between(&src[at..], "=", '{', '}') else {
+            continue;
+        };
+        if head.is_empty() || !src[at + 5 + head.len()..].trim_start().starts_with('=') {
+            continue;
+        }
+        let fields: BTreeMap<String, String> = body
+            .split(';')
+            .filter_map(|decl| decl.split_once(':'))
+            .map(|(f, t)| (f.trim().to_owned(), t.trim().to_owned()))
+            .collect();
+        types.insert(head, fields);
+    }
+    if !types.contains_key("Output") {
+        problems.push(format!(
+            "user script {name}: no `type Output = {{ ... }}` to check"
+        ));
+        return None;
+    }
+    let mut copies = BTreeMap::new();
+    for fields in types.values() {
+        for field in fields.keys() {
+            for sep in [": ", " = "] {
+                let pat = format!("{field}{sep}Array.from(event.message.");
+                if let Some(at) = src.find(&pat) {
+                    copies.insert(field.clone(), ident_after(src, at + pat.len()));
+                }
+            }
+        }
     }
     let reads = src
         .match_indices("event.message.")
-        .map(|(at, k)| {
-            src[at + k.len()..]
-                .chars()
-                .take_while(|c| c.is_alphanumeric() || *c == '_')
-                .collect()
-        })
+        .map(|(at, k)| ident_after(src, at + k.len()))
         .collect();
+    let step_s = between(src, "const STEP_S", '=', ';').and_then(|v| v.trim().parse().ok());
     Some(Script {
         name: name.to_owned(),
         inputs,
         output,
-        fields,
+        types,
+        copies,
         reads,
+        step_s,
     })
+}
+
+/// Adds a user script's output to the channels and messages a path may name.
+fn add_script(
+    script: &Script,
+    adv: &Advertised,
+    channels: &mut BTreeMap<String, Channel>,
+    messages: &mut BTreeMap<String, BTreeMap<String, Field>>,
+    problems: &mut Vec<String>,
+) {
+    let who = format!("user script {}", script.name);
+    if !script.output.starts_with("/studio_script/") {
+        problems.push(format!(
+            "{who}: output {} is not under /studio_script/",
+            script.output
+        ));
+    }
+    let mut ins = Vec::new();
+    for input in &script.inputs {
+        match adv.channels.get(input) {
+            Some(c) => ins.push(c),
+            None => problems.push(format!(
+                "{who}: input {input} is not a topic the live server advertises ({:?})",
+                adv.channels.keys().collect::<Vec<_>>()
+            )),
+        }
+    }
+    let has = |field: &str| {
+        ins.iter()
+            .any(|c| adv.messages[&c.schema].contains_key(field))
+    };
+    for read in &script.reads {
+        if !has(read) {
+            problems.push(format!(
+                "{who}: reads event.message.{read}, which no input ({:?}) has",
+                script.inputs
+            ));
+        }
+    }
+    if let Some(step_s) = script.step_s {
+        let step_ns = adv.manifest["step_ns"]
+            .as_f64()
+            .expect("the manifest's step_ns");
+        if (step_s * 1e9 - step_ns).abs() > 1e-6 {
+            problems.push(format!(
+                "{who}: STEP_S = {step_s} s, but the run's step is {step_ns} ns"
+            ));
+        }
+    }
+    let mut out = Channel {
+        schema: format!("script:{}:Output", script.output),
+        names: BTreeMap::new(),
+    };
+    for (ty, fields) in &script.types {
+        let mut decoded = BTreeMap::new();
+        for (field, written) in fields {
+            let (base, repeated) = match written.strip_suffix("[]") {
+                Some(b) => (b, true),
+                None => (written.as_str(), false),
+            };
+            let message = script
+                .types
+                .contains_key(base)
+                .then(|| format!("script:{}:{base}", script.output));
+            let numeric = base == "number";
+            if message.is_none() && !numeric {
+                problems.push(format!("{who}: {ty}.{field} is a {written}, not a number"));
+            }
+            if let Some(source) = script.copies.get(field) {
+                match ins.iter().find_map(|c| c.names.get(source)) {
+                    Some(names) => {
+                        out.names.insert(field.clone(), names.clone());
+                    }
+                    None => problems.push(format!(
+                        "{who}: {field} copies {source}, whose entries no input channel names"
+                    )),
+                }
+            }
+            let f = Field {
+                repeated,
+                message,
+                numeric,
+            };
+            decoded.insert(field.clone(), f);
+        }
+        messages.insert(format!("script:{}:{ty}", script.output), decoded);
+    }
+    channels.insert(script.output.clone(), out);
 }
 
 /// Every problem of `layout` against what the server advertises; empty when it is sound.
 fn check(layout: &Value, adv: &Advertised) -> Vec<String> {
     let mut problems = Vec::new();
     let mut channels = adv.channels.clone();
-    // Script fields: message "script:<output>" with the field's entry names from its source.
+    // A script's types become messages "script:<output>:<type>".
     let mut messages = adv.messages.clone();
 
     // The user scripts: their inputs are advertised topics, what they read exists there, and
     // their outputs become channels the panels may name.
     for (id, node) in layout["userNodes"].as_object().into_iter().flatten() {
         let src = node["sourceCode"].as_str().unwrap_or_default();
-        let Some(script) = parse_script(id, src, &mut problems) else {
-            continue;
-        };
-        if !script.output.starts_with("/studio_script/") {
-            problems.push(format!(
-                "user script {}: output {} is not under /studio_script/",
-                script.name, script.output
-            ));
+        if let Some(script) = parse_script(id, src, &mut problems) {
+            add_script(&script, adv, &mut channels, &mut messages, &mut problems);
         }
-        let [input] = script.inputs.as_slice() else {
-            problems.push(format!(
-                "user script {}: expected one input topic, got {:?}",
-                script.name, script.inputs
-            ));
-            continue;
-        };
-        let Some(in_channel) = adv.channels.get(input) else {
-            problems.push(format!(
-                "user script {}: input {input} is not a topic the live server advertises ({:?})",
-                script.name,
-                adv.channels.keys().collect::<Vec<_>>()
-            ));
-            continue;
-        };
-        let in_fields = &adv.messages[&in_channel.schema];
-        for read in &script.reads {
-            if !in_fields.contains_key(read) {
-                problems.push(format!(
-                    "user script {}: reads event.message.{read}, which {} ({input}) has not",
-                    script.name, in_channel.schema
-                ));
-            }
-        }
-        let schema = format!("script:{}", script.output);
-        let mut out = Channel {
-            schema: schema.clone(),
-            names: BTreeMap::new(),
-        };
-        let mut fields = BTreeMap::new();
-        for (field, source) in &script.fields {
-            let repeated = source.is_some();
-            if let Some(names) = source.as_ref().and_then(|s| in_channel.names.get(s)) {
-                out.names.insert(field.clone(), names.clone());
-            }
-            let f = Field {
-                repeated,
-                message: None,
-                numeric: true,
-            };
-            fields.insert(field.clone(), f);
-        }
-        messages.insert(schema, fields);
-        channels.insert(script.output.clone(), out);
     }
 
     // The mosaic and the panel configurations name the same panels.
@@ -416,6 +487,7 @@ fn check(layout: &Value, adv: &Advertised) -> Vec<String> {
     let path_check = |panel: &str, path: &str, label: Option<&str>, problems: &mut Vec<String>| {
         resolve(panel, path, label, &channels, &messages, problems)
     };
+    let mut orbits = BTreeSet::new();
     for (id, config) in &configs {
         let kind = id.split('!').next().unwrap_or_default();
         if !CHECKED_PANELS.contains(&kind) {
@@ -426,24 +498,55 @@ fn check(layout: &Value, adv: &Advertised) -> Vec<String> {
         }
         match kind {
             "Plot" => {
-                let mut y = Vec::new();
-                for p in config["paths"].as_array().into_iter().flatten() {
-                    let value = p["value"].as_str().unwrap_or_default();
-                    y.push(path_check(id, value, p["label"].as_str(), &mut problems));
+                let mode = config["xAxisVal"].as_str().unwrap_or_default();
+                let mut paths: Vec<(&str, Option<&str>)> = config["paths"]
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .map(|p| (p["value"].as_str().unwrap_or_default(), p["label"].as_str()))
+                    .collect();
+                let xy = match mode {
+                    "timestamp" | "index" => false,
+                    "custom" | "currentCustom" => true,
+                    _ => {
+                        problems.push(format!(
+                            "panel {id}: xAxisVal {mode:?} is not one of the Plot's"
+                        ));
+                        false
+                    }
+                };
+                if xy {
+                    paths.insert(
+                        0,
+                        (
+                            config["xAxisPath"]["value"].as_str().unwrap_or_default(),
+                            None,
+                        ),
+                    );
                 }
-                if config["xAxisVal"] == "custom" || config["xAxisVal"] == "currentCustom" {
-                    let x = config["xAxisPath"]["value"].as_str().unwrap_or_default();
-                    let x = path_check(id, x, None, &mut problems);
-                    // An orbit: x and y are the two directions of one sensor plane.
-                    for y in y.iter().flatten() {
-                        if let (Some((xt, xi)), (yt, yi)) = (&x, y) {
-                            orbit_plane(
-                                id,
-                                adv,
-                                (xt.as_str(), *xi),
-                                (yt.as_str(), *yi),
-                                &mut problems,
-                            );
+                let resolved: Vec<_> = paths
+                    .iter()
+                    .map(|(path, label)| (path, path_check(id, path, *label, &mut problems)))
+                    .collect();
+                // "currentCustom" plots the arrays of the latest message: every path slices one;
+                // the other modes plot one number per message.
+                for (path, r) in &resolved {
+                    if let Some(r) = r {
+                        if r.sliced != (mode == "currentCustom" || mode == "index") {
+                            problems.push(format!(
+                                "panel {id}: {path}: an xAxisVal {mode:?} plot needs {} slice ([:])",
+                                if r.sliced { "no" } else { "a" }
+                            ));
+                        }
+                    }
+                }
+                // An orbit (x is a sensor channel): x and y are the two directions of one plane.
+                if let [(_, Some(x)), ys @ ..] = resolved.as_slice() {
+                    if xy && x.sensor.is_some() {
+                        for (_, y) in ys {
+                            if let Some(y) = y {
+                                orbits.extend(orbit_plane(id, adv, x, y, &mut problems));
+                            }
                         }
                     }
                 }
@@ -472,11 +575,37 @@ fn check(layout: &Value, adv: &Advertised) -> Vec<String> {
             _ => unreachable!(),
         }
     }
+    // Every sensor plane of the rig (two channels at one station) has its orbit.
+    let mut planes: BTreeMap<u64, Vec<&str>> = BTreeMap::new();
+    for sensor in adv.manifest["sensors"]
+        .as_array()
+        .expect("manifest sensors")
+    {
+        let station = sensor["station"].as_u64().expect("a station");
+        planes
+            .entry(station)
+            .or_default()
+            .push(sensor["name"].as_str().expect("a name"));
+    }
+    for (station, names) in planes {
+        if names.len() >= 2 && !orbits.contains(&station) {
+            problems.push(format!(
+                "no orbit plot of the sensor plane at station {station} ({names:?})"
+            ));
+        }
+    }
     problems
 }
 
-/// Resolves one message path (`/topic.field[i].field`); on success the (topic, index) of its
-/// last indexed array of sensor channels, if any, for the orbit check.
+/// A message path that resolved: its topic, the last sensor channel it indexes, whether it
+/// slices an array (`[:]`).
+struct Resolved {
+    topic: String,
+    sensor: Option<usize>,
+    sliced: bool,
+}
+
+/// Resolves one message path (`/topic.field[i].field`, `/topic.items[:].field`).
 fn resolve(
     panel: &str,
     path: &str,
@@ -484,7 +613,7 @@ fn resolve(
     channels: &BTreeMap<String, Channel>,
     messages: &BTreeMap<String, BTreeMap<String, Field>>,
     problems: &mut Vec<String>,
-) -> Option<(String, Option<usize>)> {
+) -> Option<Resolved> {
     let mut fail = |why: String| {
         problems.push(format!("panel {panel}: {path}: {why}"));
         None
@@ -501,38 +630,61 @@ fn resolve(
         ));
     };
     let channel = &channels[topic];
-    let mut message = channel.schema.clone();
-    let rest = &path[topic.len()..];
-    let mut last_index = None;
-    let mut leaf_numeric = false;
-    let mut leaf_repeated_unindexed = false;
-    let mut is_message = true;
-    for seg in rest.split('.').skip(1) {
-        let (name, index) = match seg.split_once('[') {
-            None => (seg, None),
+    let mut message = Some(channel.schema.clone());
+    let mut sensor = None;
+    let mut sliced = false;
+    let mut leaf: Option<(&str, Field, bool)> = None;
+    for seg in path[topic.len()..].split('.').skip(1) {
+        enum Sub {
+            None,
+            Index(usize),
+            Slice,
+        }
+        let (name, sub) = match seg.split_once('[') {
+            None => (seg, Sub::None),
+            Some((name, "]")) => return fail(format!("`{name}[]`: not a message path index")),
+            Some((name, ":]")) => (name, Sub::Slice),
             Some((name, idx)) => {
-                let Some(idx) = idx.strip_suffix(']').and_then(|i| i.parse::<usize>().ok()) else {
-                    return fail(format!("`{seg}`: only a plain [N] index is checked"));
+                let Some(i) = idx.strip_suffix(']').and_then(|i| i.parse::<usize>().ok()) else {
+                    return fail(format!("`{seg}`: only [N] and [:] are checked"));
                 };
-                (name, Some(idx))
+                (name, Sub::Index(i))
             }
         };
-        if !is_message {
-            return fail(format!("`{name}`: the field before it is not a message"));
+        if let Some((prev, f, open)) = &leaf {
+            if *open {
+                return fail(format!(
+                    "`{prev}` is an array: index ([N]) or slice ([:]) it before `.{name}`"
+                ));
+            }
+            if f.message.is_none() {
+                return fail(format!("`{prev}` is not a message, so it has no `{name}`"));
+            }
         }
-        let Some(fields) = messages.get(&message) else {
-            return fail(format!("no schema {message}"));
+        let Some(schema) = message.clone() else {
+            return fail(format!("no schema before `{name}`"));
+        };
+        let Some(fields) = messages.get(&schema) else {
+            return fail(format!("no schema {schema}"));
         };
         let Some(field) = fields.get(name) else {
             return fail(format!(
-                "{message} has no field `{name}` (its fields: {:?})",
+                "{schema} has no field `{name}` (its fields: {:?})",
                 fields.keys().collect::<Vec<_>>()
             ));
         };
-        match (field.repeated, index) {
-            (false, Some(_)) => return fail(format!("`{name}` is not an array")),
-            (true, None) => leaf_repeated_unindexed = true,
-            (true, Some(i)) => {
+        let open = match (field.repeated, sub) {
+            (false, Sub::None) => false,
+            (false, _) => return fail(format!("`{name}` is not an array")),
+            (true, Sub::None) => true,
+            (true, Sub::Slice) => {
+                if sliced {
+                    return fail("more than one slice ([:])".to_owned());
+                }
+                sliced = true;
+                false
+            }
+            (true, Sub::Index(i)) => {
                 // Only a field whose entries the channel names has a known length.
                 let Some(names) = channel.names.get(name) else {
                     return fail(format!(
@@ -559,59 +711,67 @@ fn resolve(
                     }
                 }
                 if name.starts_with("sensor") {
-                    last_index = Some(i);
+                    sensor = Some(i);
                 }
-                leaf_repeated_unindexed = false;
+                false
             }
-            (false, None) => {}
-        }
-        leaf_numeric = field.numeric;
-        is_message = field.message.is_some();
-        if let Some(m) = &field.message {
-            message = m.clone();
+        };
+        message = field.message.clone();
+        leaf = Some((name, field.clone(), open));
+    }
+    // A plotted path ends in one number (a raw view or a table may show a whole message).
+    if panel.starts_with("Plot!") {
+        match &leaf {
+            Some((_, f, false)) if f.numeric => {}
+            _ => return fail("a plotted path must end in one number".to_owned()),
         }
     }
-    // A Plot path must end in a number (a Table or a raw view may show a whole message).
-    if panel.starts_with("Plot!") && (!leaf_numeric || leaf_repeated_unindexed) {
-        return fail("a plotted path must end in one number".to_owned());
-    }
-    Some((topic.clone(), last_index))
+    Some(Resolved {
+        topic: topic.clone(),
+        sensor,
+        sliced,
+    })
 }
 
-/// An XY plot's two sensor channels are the two directions of one sensor plane (same station,
-/// 90° apart), so the plot is an orbit.
+/// An orbit's two sensor channels are the two directions of one sensor plane (same station,
+/// 90° apart), from the same message.
 fn orbit_plane(
     panel: &str,
     adv: &Advertised,
-    (xt, xi): (&str, Option<usize>),
-    (yt, yi): (&str, Option<usize>),
+    x: &Resolved,
+    y: &Resolved,
     problems: &mut Vec<String>,
-) {
-    let (Some(xi), Some(yi)) = (xi, yi) else {
+) -> Option<u64> {
+    let (Some(xi), Some(yi)) = (x.sensor, y.sensor) else {
         problems.push(format!(
-            "panel {panel}: an XY plot of something other than two sensor channels"
+            "panel {panel}: an orbit of something other than two sensor channels"
         ));
-        return;
+        return None;
     };
-    if xt != yt {
-        problems.push(format!("panel {panel}: x from {xt} and y from {yt}"));
-        return;
+    if x.topic != y.topic {
+        problems.push(format!(
+            "panel {panel}: x from {} and y from {}",
+            x.topic, y.topic
+        ));
+        return None;
     }
     let sensors = adv.manifest["sensors"]
         .as_array()
         .expect("manifest sensors");
-    let (x, y) = (&sensors[xi], &sensors[yi]);
-    let quarter = (y["angle_rad"].as_f64().unwrap()
-        - x["angle_rad"].as_f64().unwrap()
+    let (xs, ys) = (&sensors[xi], &sensors[yi]);
+    let quarter = (ys["angle_rad"].as_f64().unwrap()
+        - xs["angle_rad"].as_f64().unwrap()
         - std::f64::consts::FRAC_PI_2)
         .abs()
         < 1e-9;
-    if x["station"] != y["station"] || !quarter {
+    if xs["station"] != ys["station"] || !quarter {
         problems.push(format!(
             "panel {panel}: x is {} and y is {}: not the two directions of one sensor plane",
-            x["name"], y["name"]
+            xs["name"], ys["name"]
         ));
+        return None;
     }
+    xs["station"].as_u64()
 }
 
 #[test]
@@ -628,7 +788,8 @@ fn the_shipped_layout_names_only_what_the_live_server_publishes() {
             rotorhil_live::TOPIC_STATUS
         ]
     );
-    let problems = check(&shipped_layout(), adv);
+    let layout = shipped_layout();
+    let problems = check(&layout, adv);
     assert!(
         problems.is_empty(),
         "config/foxglove-layout.json:\n  {}",
@@ -642,62 +803,89 @@ fn a_rotten_layout_is_refused_naming_the_fault() {
     let adv = advertised();
     let good = shipped_layout();
     let text = serde_json::to_string(&good).unwrap();
-    let cases: &[(&str, &str, &str)] = &[
+    let scope = "/studio_script/rotorhil_scope.samples[:]";
+    let cases: &[(String, String, &str)] = &[
         // (what to replace, by what, what the problem must say)
         (
-            "/rotorhil/command.current_a[1]",
-            "/rotorhil/command.current_amps[1]",
-            "rotorhil.Command has no field `current_amps`",
+            format!("{scope}.command_a[1]"),
+            format!("{scope}.command_a[2]"),
+            "`command_a[2]`: the run has 2 entries",
         ),
         (
-            "/rotorhil/command.current_a[1]",
-            "/rotorhil/command.current_a[2]",
-            "`current_a[2]`: the run has 2 entries",
-        ),
-        (
-            "/studio_script/rotorhil_um.sensor_um[3]",
-            "/studio_script/rotorhil_um.sensor_um[4]",
+            format!("{scope}.sensor_um[3]"),
+            format!("{scope}.sensor_um[4]"),
             "`sensor_um[4]`: the run has 4 entries",
         ),
         (
-            "/rotorhil/status.step_compute_ns.p99",
-            "/rotorhil/status.step_compute_ns.p95",
-            "rotorhil.Percentiles has no field `p95`",
+            format!("{scope}.coil_current_a[0]"),
+            format!("{scope}.coil_currents[0]"),
+            "has no field `coil_currents`",
         ),
         (
-            "/rotorhil/status.wake_lateness_ns.p99",
-            "/rotorhil/state.wake_lateness_ns.p99",
-            "no topic the live server advertises",
-        ),
-        (
-            "/rotorhil/sensors.coil_current_a[0]",
-            "/rotorhil/sensors.coil_current_a",
+            format!("{scope}.sensor_um[0]\""),
+            format!("{scope}.sensor_um\""),
             "a plotted path must end in one number",
         ),
         (
-            "event.message.sensor_m",
-            "event.message.sensor_mm",
-            "reads event.message.sensor_mm, which rotorhil.SensorFrame",
+            format!("{scope}.t_ms"),
+            "/studio_script/rotorhil_scope.samples.t_ms".to_owned(),
+            "`samples` is an array: index ([N]) or slice ([:]) it before `.t_ms`",
         ),
         (
-            "\"topicToRender\":\"/rotorhil/events\"",
-            "\"topicToRender\":\"/rotorhil/status\"",
+            format!("{scope}.t_ms"),
+            "/rotorhil/status.step".to_owned(),
+            "an xAxisVal \"currentCustom\" plot needs a slice ([:])",
+        ),
+        (
+            "/rotorhil/status.step_compute_ns.p99".to_owned(),
+            "/rotorhil/status.step_compute_ns.p95".to_owned(),
+            "rotorhil.Percentiles has no field `p95`",
+        ),
+        (
+            "/rotorhil/status.wake_lateness_ns.p99".to_owned(),
+            "/rotorhil/state.wake_lateness_ns.p99".to_owned(),
+            "no topic the live server advertises",
+        ),
+        (
+            "/rotorhil/status.wake_lateness_ns.p99".to_owned(),
+            "/rotorhil/status.wake_lateness_ns".to_owned(),
+            "a plotted path must end in one number",
+        ),
+        (
+            "event.message.sensor_m".to_owned(),
+            "event.message.sensor_mm".to_owned(),
+            "reads event.message.sensor_mm, which no input",
+        ),
+        (
+            "const STEP_S = 50e-6;".to_owned(),
+            "const STEP_S = 100e-6;".to_owned(),
+            "STEP_S = 0.0001 s, but the run's step is 50000 ns",
+        ),
+        (
+            // (in the script's source, inside the JSON string)
+            "/rotorhil/command\\\"]".to_owned(),
+            "/rotorhil/commands\\\"]".to_owned(),
+            "input /rotorhil/commands is not a topic the live server advertises",
+        ),
+        (
+            "\"topicToRender\":\"/rotorhil/events\"".to_owned(),
+            "\"topicToRender\":\"/rotorhil/status\"".to_owned(),
             "carries rotorhil.LiveStatus, not foxglove.Log",
         ),
         (
-            "\"label\":\"amb_y coil\"",
-            "\"label\":\"amb_x coil\"",
+            "\"label\":\"amb_y coil\"".to_owned(),
+            "\"label\":\"amb_x coil\"".to_owned(),
             "entry 1 of coil_current_a is amb_y",
         ),
         (
-            "\"first\":\"Plot!latency\"",
-            "\"first\":\"Plot!lantecy\"",
-            "panel Plot!lantecy is in the layout but has no configuration",
+            "\"first\":\"Plot!step-compute\"".to_owned(),
+            "\"first\":\"Plot!step-compute2\"".to_owned(),
+            "panel Plot!step-compute2 is in the layout but has no configuration",
         ),
     ];
     for (from, to, expect) in cases {
         assert!(text.contains(from), "the shipped layout has no {from}");
-        let broken: Value = serde_json::from_str(&text.replacen(from, to, 1)).unwrap();
+        let broken: Value = serde_json::from_str(&text.replacen(from.as_str(), to, 1)).unwrap();
         let problems = check(&broken, adv);
         assert!(
             problems.iter().any(|p| p.contains(expect)),
@@ -708,23 +896,26 @@ fn a_rotten_layout_is_refused_naming_the_fault() {
     // An orbit of two channels of different planes (amb_x against disk_y).
     let mut broken = good.clone();
     broken["configById"]["Plot!orbit-amb"]["paths"][0]["value"] =
-        "/studio_script/rotorhil_um.sensor_um[3]".into();
+        format!("{scope}.sensor_um[3]").into();
     broken["configById"]["Plot!orbit-amb"]["paths"][0]["label"] = "".into();
     let problems = check(&broken, adv);
     assert!(
         problems
             .iter()
-            .any(|p| p.contains("not the two directions of one sensor plane")),
+            .any(|p| p.contains("not the two directions of one sensor plane"))
+            && problems
+                .iter()
+                .any(|p| p.contains("no orbit plot of the sensor plane at station 26")),
         "{problems:#?}"
     );
 
     // A panel type the checker cannot look into is a problem, not a pass.
     let mut broken = good.clone();
-    let config = broken["configById"]["Plot!latency"].clone();
+    let config = broken["configById"]["Plot!step-compute"].clone();
     broken["configById"]
         .as_object_mut()
         .unwrap()
-        .insert("Gauge!latency".into(), config);
+        .insert("Gauge!step-compute".into(), config);
     let problems = check(&broken, adv);
     assert!(
         problems
