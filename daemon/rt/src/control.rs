@@ -15,7 +15,10 @@
 //! ```
 //!
 //! - [`request`]: the request shapes and the range of every number;
-//! - [`server`]: concurrent, bounded, time-limited clients that never hold up the daemon;
+//! - [`server`]: concurrent, bounded, time-limited clients that never hold up the daemon, and
+//!   [`ControlHandle`], the same path for requests that do not come over the socket (the live
+//!   view's `--live-control`); every answered change request is logged with its source
+//!   (`tracing`, and [`RequestRecord`]s for the live view's events channel);
 //! - [`socket_path`]: the per-instance default path and a claim that never removes a file that
 //!   is not a dead socket of ours.
 
@@ -26,7 +29,7 @@ pub mod socket_path;
 
 pub use line_reader::MAX_LINE_BYTES;
 pub use request::{parse_request, EventLimits, Limits, Request, MAX_INJECTION_A};
-pub use server::{ControlServer, MAX_CLIENTS};
+pub use server::{ControlHandle, ControlServer, RequestRecord, MAX_CLIENTS};
 
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 use rotorhil_plant::plant::PlantState;

@@ -14,11 +14,12 @@ use std::net::Shutdown;
 use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::sync::{Arc, Mutex, MutexGuard, OnceLock, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, SendTimeoutError, Sender};
+use serde::Serialize;
 
 use super::line_reader::{LineReader, Next, MAX_LINE_BYTES};
 use super::request::{parse_request, EventLimits};
@@ -52,6 +53,27 @@ const ACCEPT_POLL: Duration = Duration::from_millis(10);
 /// Waits on the loop are cut into slices this long, to see the stop flag.
 const SLICE: Duration = Duration::from_millis(50);
 
+/// Records of answered requests waiting for whoever took [`ControlServer::request_log`]
+/// (the live view); past this many the newest are dropped, never waited for.
+pub const REQUEST_LOG: usize = 256;
+
+/// A logged request quotes at most this many characters of its line (a line may be 64 KiB).
+const LOGGED_CHARS: usize = 300;
+
+/// One answered request that asked for a change (not `stats`), from any source: what the
+/// daemon's log and the live view's `/rotorhil/events` show.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RequestRecord {
+    /// Who asked: `control socket (uid 1000)`, `viewer client 3`.
+    pub source: String,
+    /// The request line as received (at most [`LOGGED_CHARS`] characters of it).
+    pub request: String,
+    /// The step it was applied at; none when refused.
+    pub applied_at_step: Option<u64>,
+    /// Why it was refused; none when applied.
+    pub error: Option<String>,
+}
+
 /// The server's side, running on its own threads.
 pub struct ControlServer {
     pub path: PathBuf,
@@ -75,6 +97,8 @@ struct Shared {
     /// One change at a time goes to the loop and waits for its acknowledgement.
     submit: Mutex<Submitter>,
     snapshot: Mutex<Newest>,
+    /// Where answered requests are recorded, once someone asked for them.
+    records: OnceLock<Sender<RequestRecord>>,
 }
 
 struct Submitter {
@@ -135,6 +159,7 @@ impl ControlServer {
                 offers: snap_rx.clone(),
                 latest: Snapshot::default(),
             }),
+            records: OnceLock::new(),
         });
         let acceptor = {
             let shared = Arc::clone(&shared);
@@ -157,6 +182,86 @@ impl ControlServer {
                 stale: snap_rx,
             },
         ))
+    }
+}
+
+impl ControlServer {
+    /// A handle other threads answer requests through (the live view's viewer control): the
+    /// same parsing, limits, queue to the loop and logging as a socket line.
+    pub fn handle(&self) -> ControlHandle {
+        ControlHandle(Arc::clone(&self.shared))
+    }
+
+    /// The record of every answered change request from now on, from every source (at most
+    /// [`REQUEST_LOG`] unread; the newest beyond are dropped). None if already taken.
+    pub fn request_log(&self) -> Option<Receiver<RequestRecord>> {
+        let (tx, rx) = bounded(REQUEST_LOG);
+        self.shared.records.set(tx).ok().map(|()| rx)
+    }
+
+    /// Ends every wait on the loop at once ("the run is ending") and stops serving: for when
+    /// the loop is over, so no request waits the full [`LOOP_WAIT`] for an answer that cannot
+    /// come. Dropping the server does this too, and joins its threads.
+    pub fn stop_serving(&self) {
+        self.shared.stop.store(true, Ordering::Relaxed);
+    }
+}
+
+/// A way into the control API that is not the socket: requests answered exactly as socket
+/// lines are (the same parsing and limits, one change at a time to the loop, the same reply),
+/// logged with their source. Answering may wait up to [`LOOP_WAIT`] for the loop: call it from
+/// a thread that may block.
+#[derive(Clone)]
+pub struct ControlHandle(Arc<Shared>);
+
+impl std::fmt::Debug for ControlHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ControlHandle").finish_non_exhaustive()
+    }
+}
+
+impl ControlHandle {
+    /// The reply to one request (the bytes of one socket line, without its newline), asked by
+    /// `source`. An empty request is answered with an error, a longer one than
+    /// [`MAX_LINE_BYTES`] is refused unread, like on the socket.
+    pub fn answer(&self, request: &[u8], source: &str) -> String {
+        if request.len() > MAX_LINE_BYTES {
+            self.0.rejected.fetch_add(1, Ordering::Relaxed);
+            let why = format!(
+                "request longer than {MAX_LINE_BYTES} bytes ({} bytes)",
+                request.len()
+            );
+            self.0.record(
+                source,
+                &String::from_utf8_lossy(&request[..LOGGED_CHARS]),
+                Err(&why),
+            );
+            return error(&why);
+        }
+        self.0.answer_bytes(request, source).unwrap_or_else(|| {
+            self.0.rejected.fetch_add(1, Ordering::Relaxed);
+            let why = "empty request: expected a request, e.g. {\"cmd\":\"stats\"}";
+            self.0.record(source, "", Err(why));
+            error(why)
+        })
+    }
+
+    /// Refuses a request without looking at it (e.g. the caller's queue is full), logged like
+    /// any refusal; it is not counted as a rejected line (nothing was wrong with it).
+    pub fn refuse(&self, request: &[u8], source: &str, why: &str) -> String {
+        let shown = String::from_utf8_lossy(&request[..request.len().min(LOGGED_CHARS * 4)]);
+        self.0.record(source, &shown, Err(why));
+        error(why)
+    }
+
+    /// The newest snapshot the loop published (what `stats` answers).
+    pub fn snapshot(&self) -> Snapshot {
+        self.0.newest()
+    }
+
+    /// The limits every request is checked against.
+    pub fn limits(&self) -> &EventLimits {
+        &self.0.limits
     }
 }
 
@@ -217,8 +322,8 @@ fn admit(shared: &Arc<Shared>, stream: UnixStream, clients: &mut Vec<Client>) {
     }
     // The socket is 0600, so only we and root can connect; check anyway, in case its mode was
     // changed behind our back.
-    match peer_uid(&stream) {
-        Ok(uid) if uid == shared.uid || uid == 0 => {}
+    let uid = match peer_uid(&stream) {
+        Ok(uid) if uid == shared.uid || uid == 0 => uid,
         Ok(uid) => {
             return refuse(
                 &stream,
@@ -229,7 +334,7 @@ fn admit(shared: &Arc<Shared>, stream: UnixStream, clients: &mut Vec<Client>) {
             )
         }
         Err(_) => return,
-    }
+    };
     if clients.len() >= MAX_CLIENTS {
         return refuse(
             &stream,
@@ -243,7 +348,7 @@ fn admit(shared: &Arc<Shared>, stream: UnixStream, clients: &mut Vec<Client>) {
     let spawned = std::thread::Builder::new()
         .name("rotorhil-control-client".into())
         .stack_size(CLIENT_STACK_BYTES)
-        .spawn(move || client_shared.serve(&stream));
+        .spawn(move || client_shared.serve(&stream, &format!("control socket (uid {uid})")));
     if let Ok(thread) = spawned {
         clients.push(Client {
             stream: handle,
@@ -254,7 +359,7 @@ fn admit(shared: &Arc<Shared>, stream: UnixStream, clients: &mut Vec<Client>) {
 
 impl Shared {
     /// Serves one client line by line until it leaves, misbehaves, idles or the server stops.
-    fn serve(&self, stream: &UnixStream) {
+    fn serve(&self, stream: &UnixStream, source: &str) {
         let mut writer = stream;
         let mut reader = LineReader::new(stream, MAX_LINE_BYTES);
         let mut last_line = Instant::now();
@@ -262,13 +367,18 @@ impl Shared {
             let (reply, close) = match reader.next_line() {
                 Ok(Next::Line(bytes)) => {
                     last_line = Instant::now();
-                    match self.answer_bytes(&bytes) {
+                    match self.answer_bytes(&bytes, source) {
                         Some(reply) => (reply, false),
                         None => continue,
                     }
                 }
                 Ok(Next::TooLong) => {
                     self.rejected.fetch_add(1, Ordering::Relaxed);
+                    self.record(
+                        source,
+                        "",
+                        Err(&format!("request line longer than {MAX_LINE_BYTES} bytes")),
+                    );
                     (
                         error(&format!(
                             "request line longer than {MAX_LINE_BYTES} bytes: closing the connection"
@@ -294,21 +404,23 @@ impl Shared {
     }
 
     /// The reply to one line (none to a blank one).
-    fn answer_bytes(&self, bytes: &[u8]) -> Option<String> {
+    fn answer_bytes(&self, bytes: &[u8], source: &str) -> Option<String> {
         match std::str::from_utf8(bytes) {
             Ok(line) if line.trim().is_empty() => None,
-            Ok(line) => Some(self.answer(line.trim())),
+            Ok(line) => Some(self.answer(line.trim(), source)),
             Err(e) => {
                 self.rejected.fetch_add(1, Ordering::Relaxed);
-                Some(error(&format!(
+                let why = format!(
                     "request line is not valid UTF-8 (at byte {})",
                     e.valid_up_to()
-                )))
+                );
+                self.record(source, &String::from_utf8_lossy(bytes), Err(&why));
+                Some(error(&why))
             }
         }
     }
 
-    fn answer(&self, line: &str) -> String {
+    fn answer(&self, line: &str, source: &str) -> String {
         let request = match parse_request(line, &self.limits) {
             Ok(r) => r,
             Err(e) => {
@@ -316,20 +428,49 @@ impl Shared {
                 if is_fault_request(line) {
                     self.refused_faults.fetch_add(1, Ordering::Relaxed);
                 }
+                self.record(source, line, Err(&e));
                 return error(&e);
             }
         };
         let Some(event) = request.event() else {
-            let mut newest = lock(&self.snapshot);
-            while let Ok(s) = newest.offers.try_recv() {
-                newest.latest = s;
-            }
-            let stats = newest.latest.to_json(&self.manifest);
+            tracing::debug!(source, "control: stats");
+            let stats = self.newest().to_json(&self.manifest);
             return serde_json::json!({"ok": true, "stats": stats}).to_string();
         };
-        match self.submit(event) {
+        let result = self.submit(event);
+        self.record(source, line, result);
+        match result {
             Ok(step) => serde_json::json!({"ok": true, "applied_at_step": step}).to_string(),
             Err(e) => error(e),
+        }
+    }
+
+    /// The newest snapshot the loop offered.
+    fn newest(&self) -> Snapshot {
+        let mut newest = lock(&self.snapshot);
+        while let Ok(s) = newest.offers.try_recv() {
+            newest.latest = s;
+        }
+        newest.latest
+    }
+
+    /// Logs an answered change request (the daemon's log, and the request log if taken).
+    fn record(&self, source: &str, line: &str, outcome: Result<u64, &str>) {
+        let request = match line.char_indices().nth(LOGGED_CHARS) {
+            Some((cut, _)) => format!("{}…", &line[..cut]),
+            None => line.to_owned(),
+        };
+        match outcome {
+            Ok(step) => tracing::info!(source, request, step, "control: applied"),
+            Err(error) => tracing::warn!(source, request, error, "control: refused"),
+        }
+        if let Some(tx) = self.records.get() {
+            let _ = tx.try_send(RequestRecord {
+                source: source.to_owned(),
+                request,
+                applied_at_step: outcome.ok(),
+                error: outcome.err().map(str::to_owned),
+            });
         }
     }
 
