@@ -251,6 +251,17 @@ pub struct Args {
     #[arg(long, default_value_t = 0.0, value_name = "S", requires = "live",
           value_parser = live_wait_s)]
     pub live_wait_s: f64,
+    /// Let viewers change the run: the live view then offers the service `/rotorhil/control`
+    /// (a request of `rotorhil ctl` in JSON, answered with its reply) and the parameters
+    /// `speed_rpm` and `amb_enabled`, all through the control API's checks and queue, each
+    /// request logged with its viewer. Refused with a --live address beyond this machine
+    /// unless --live-control-allow-remote (no authentication: docs/live-view.md).
+    #[arg(long, requires = "live")]
+    pub live_control: bool,
+    /// With --live-control, allow a --live address other than loopback: anyone who can reach
+    /// it can then change the run (speed, AMB, injections, faults).
+    #[arg(long, requires = "live_control")]
+    pub live_control_allow_remote: bool,
     /// Stepped-sine injection like the rig's analyser, AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS
     /// (e.g. x:0.1:10:800:30): log-spaced frequencies from step 0, `--sweep-dwell-s` each, on
     /// top of the controller's command. Record it and read it with `rotorhil sweep --recording`.

@@ -9,6 +9,7 @@ use rotorhil_live::{Live, LiveOptions, LiveOutcome, LivePort};
 use rotorhil_plant::plant::PlantState;
 use rotorhil_protocol::v2::SensorFrame;
 use rotorhil_record::RecordPort;
+use rotorhil_rt::control::ControlServer;
 use rotorhil_rt::histogram_log::IntervalLatency;
 use rotorhil_rt::lockstep::Stepper;
 use rotorhil_rt::manifest_json::ManifestJson;
@@ -20,13 +21,41 @@ use crate::signals::StopSignals;
 /// A live view in progress: the loop's port and the live thread.
 pub type LiveView = (RefCell<LivePort>, Live);
 
+/// `--live-control` on an address beyond this machine needs `--live-control-allow-remote`
+/// (a usage error, exit 2, before anything starts); with it, a warning.
+pub fn check_args(args: &Args) {
+    let Some(addr) = args
+        .live
+        .filter(|a| args.live_control && !a.ip().is_loopback())
+    else {
+        return;
+    };
+    if !args.live_control_allow_remote {
+        <Args as clap::CommandFactory>::command()
+            .error(
+                clap::error::ErrorKind::ArgumentConflict,
+                format!(
+                    "--live-control with --live {addr}: anyone who can reach {addr} could change the run (the live view has no authentication); serve on 127.0.0.1 and tunnel (ssh -L), or add --live-control-allow-remote"
+                ),
+            )
+            .exit();
+    }
+    let warning = format!(
+        "--live-control on {addr}: anyone who can reach it can change the run (speed, AMB, injections, faults); there is no authentication and no TLS"
+    );
+    eprintln!("rotorhild: warning: {warning}");
+    tracing::warn!("{warning}");
+}
+
 /// Starts the server if `--live` asked for one. Returns the sender the histogram writer
 /// should give its interval latencies to: with a live view, the live thread's, which passes
-/// each on to `printer` (the status line's).
+/// each on to `printer` (the status line's). The view logs `control`'s answered requests on
+/// its events channel and, with `--live-control`, lets viewers make them.
 pub fn start(
     args: &Args,
     manifest: &ManifestJson,
     printer: Sender<IntervalLatency>,
+    control: &ControlServer,
 ) -> anyhow::Result<(Option<LiveView>, Sender<IntervalLatency>)> {
     let Some(addr) = args.live else {
         return Ok((None, printer));
@@ -36,13 +65,20 @@ pub fn start(
     let options = LiveOptions {
         addr,
         rate_hz: args.live_rate_hz,
+        control: args.live_control.then(|| control.handle()),
+        requests: control.request_log(),
     };
     // The error names the flag and the address itself.
     let (port, live) = rotorhil_live::start(&options, manifest, latency)?;
     eprintln!(
-        "rotorhild: live view on ws://{} ({} Hz, Foxglove WebSocket protocol, no authentication)",
+        "rotorhild: live view on ws://{} ({} Hz, Foxglove WebSocket protocol, no authentication{})",
         live.addr(),
-        1e9 / (port.every_steps() * manifest.step_ns) as f64
+        1e9 / (port.every_steps() * manifest.step_ns) as f64,
+        if args.live_control {
+            "; viewers may control the run: service /rotorhil/control, parameters speed_rpm, amb_enabled"
+        } else {
+            "; read-only"
+        }
     );
     Ok((Some((RefCell::new(port), live)), tx))
 }

@@ -113,6 +113,13 @@ pub fn write_summary(out: &mut impl Write, s: &Summary) -> std::io::Result<()> {
             "  live view ws://{}: {} of {} steps sent at {} Hz ({} dropped), {} events, up to {} viewer(s)",
             l.addr, l.steps_sent, l.steps_offered, l.rate_hz, l.steps_dropped, l.events_sent, l.max_clients
         )?;
+        if l.control {
+            writeln!(
+                out,
+                "  live control: {} viewer request(s), {} refused as busy",
+                l.viewer_requests, l.viewer_busy
+            )?;
+        }
     }
     if let Some(h) = &s.histograms {
         writeln!(

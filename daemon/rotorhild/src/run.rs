@@ -46,6 +46,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         args.input_delay_steps
     );
     crate::outputs::check_summary_path(args.summary_json.as_deref())?;
+    crate::live::check_args(args);
     let rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
     ensure!(
         args.speed_rpm <= rig.spec.plant.max_speed_rpm,
@@ -237,7 +238,17 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     let (tx, rx) = crossbeam_channel::bounded::<Status>(4);
     let (latency_tx, latency_rx) = crossbeam_channel::bounded(1);
     let manifest_json = rotorhil_rt::manifest_json::ManifestJson::of(&manifest);
-    let (live, latency_tx) = crate::live::start(args, &manifest_json, latency_tx)?;
+    let socket = rotorhil_rt::control::socket_path::daemon_socket_path(
+        args.control_socket.as_deref(),
+        rig.spec.daemon.control_socket_path.as_deref(),
+        &rig.spec.rig.name,
+        &args.iceoryx2_prefix,
+    )
+    .context("choosing the control socket")?;
+    // Before the live view, which logs its requests and lets viewers make them.
+    let (control, port) = ControlServer::start(&socket, event_limits, &manifest)
+        .with_context(|| format!("starting the control API on {}", socket.display()))?;
+    let (live, latency_tx) = crate::live::start(args, &manifest_json, latency_tx, &control)?;
     let interval_ns = (rig.spec.daemon.histogram_interval_s * 1e9) as u64;
     let (mut histograms, hlog_writer) =
         histogram_log::start(args.histograms.as_deref(), interval_ns, Some(latency_tx))
@@ -246,15 +257,6 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         std::thread::spawn(move || crate::status::print_status(rx, latency_rx, step_ns, &manifest))
     });
 
-    let socket = rotorhil_rt::control::socket_path::daemon_socket_path(
-        args.control_socket.as_deref(),
-        rig.spec.daemon.control_socket_path.as_deref(),
-        &rig.spec.rig.name,
-        &args.iceoryx2_prefix,
-    )
-    .context("choosing the control socket")?;
-    let (control, port) = ControlServer::start(&socket, event_limits, &manifest)
-        .with_context(|| format!("starting the control API on {}", socket.display()))?;
     let both = crate::live::Both::of(
         recording.as_ref().map(|r| &r.0),
         live.as_ref().map(|l| &l.0),
@@ -319,6 +321,8 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     let wall_time_s = started.elapsed().as_secs_f64();
     histograms.finish(started.elapsed().as_nanos() as u64);
     let log = hlog_writer.join();
+    // No request can be applied any more: one waiting for the loop is answered at once.
+    control.stop_serving();
     let live = live.map(crate::live::finish);
     drop(tx);
     let control_rejected = control.rejected_lines.load(Ordering::Relaxed);

@@ -537,3 +537,466 @@ fn bad_or_taken_addresses_are_refused_by_name() {
         "{err}"
     );
 }
+
+/// Waits until `addr` accepts a connection (the daemon is serving), or fails naming why.
+fn wait_listening(addr: &str, daemon: &mut std::process::Child) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while TcpStream::connect(addr).is_err() {
+        assert!(Instant::now() < deadline, "the live view never listened");
+        if let Some(s) = daemon.try_wait().unwrap() {
+            let mut err = String::new();
+            daemon
+                .stderr
+                .take()
+                .unwrap()
+                .read_to_string(&mut err)
+                .unwrap();
+            panic!("rotorhild ended ({s}) before serving: {err}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// What a live-control run left: the daemon's stderr, the client's lines, the summary.
+struct Controlled {
+    err: String,
+    lines: Vec<serde_json::Value>,
+    summary: serde_json::Value,
+}
+
+impl Controlled {
+    /// The answers to the service calls, in order: (request, reply or failure).
+    fn answers(&self) -> Vec<(&str, &serde_json::Value)> {
+        self.lines
+            .iter()
+            .filter_map(|l| {
+                let answer = l.get("reply").or_else(|| l.get("failure"))?;
+                Some((l["request"].as_str()?, answer))
+            })
+            .collect()
+    }
+
+    /// The `/rotorhil/events` log lines of the control API (name `rotorhild.control`), their
+    /// level and message parsed.
+    fn control_logs(&self) -> Vec<(&str, serde_json::Value)> {
+        self.lines
+            .iter()
+            .filter(|l| {
+                l["topic"] == "/rotorhil/events" && l["message"]["name"] == "rotorhild.control"
+            })
+            .map(|l| {
+                (
+                    l["message"]["level"].as_str().unwrap(),
+                    serde_json::from_str(l["message"]["message"].as_str().unwrap()).unwrap(),
+                )
+            })
+            .collect()
+    }
+}
+
+/// Runs the daemon with `args` and `--live ADDR`, and `live/control.cjs` with `script`
+/// against it; both must end well.
+fn run_controlled(
+    client_dir: &Path,
+    name: &str,
+    args: &[&str],
+    script: serde_json::Value,
+) -> Controlled {
+    let dir = scratch(name);
+    let addr = format!("127.0.0.1:{}", free_port());
+    let sum = dir.join("summary.json");
+    let mut all: Vec<&str> = args.to_vec();
+    all.extend(["--live", &addr, "--live-wait-s", "30", "--summary-json"]);
+    all.push(sum.to_str().unwrap());
+    let mut daemon = spawn_in(&dir, &all);
+    wait_listening(&addr, &mut daemon);
+    let client = Command::new("node")
+        .current_dir(client_dir)
+        .args([
+            "control.cjs",
+            &format!("ws://{addr}"),
+            "90",
+            &script.to_string(),
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("node starts");
+    let client = std::thread::spawn(move || client.wait_with_output().expect("node ends"));
+    let status = wait_bounded(&mut daemon, Duration::from_secs(120), name);
+    let mut err = String::new();
+    daemon
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert!(status.success(), "rotorhild: {status}: {err}");
+    let out = client.join().expect("the client's reader");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "node client: {}: {text}{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    assert!(
+        lines.iter().any(|l| l["steps_done"] == true),
+        "the client did not finish its script: {text}"
+    );
+    Controlled {
+        err,
+        lines,
+        summary: summary(&sum),
+    }
+}
+
+/// `--live-control`: a viewer's set_speed through the service is applied at the step its
+/// reply names (the recording's speed changes there, the summary lists the event, the events
+/// channel and the daemon's log name the viewer); bad values, an unknown command and a bad
+/// parameter are refused with the value named, and nothing of them reaches the run. The
+/// parameters read the plant's state and set it through the same checks.
+#[test]
+fn a_viewer_sets_the_speed_through_the_control_service_and_bad_values_are_refused_by_name() {
+    let Some(client_dir) = node_client() else {
+        return;
+    };
+    let rec = scratch("live-control-rec").join("run.mcap");
+    let script = serde_json::json!({
+        "steps": [
+            {"wait_services": 20000},
+            {"subscribe": ["/rotorhil/sensors"]},
+            {"wait_ms": 300},
+            {"get": []},
+            {"call": {"cmd": "set_speed", "speed_rpm": 3000}},
+            {"call": {"cmd": "set_speed", "speed_rpm": 1e308}},
+            {"call": {"cmd": "warp"}},
+            {"call": {"cmd": "inject", "axis": "x", "amplitude_a": 9, "frequency_hz": 100}},
+            {"call": "{\"cmd\":\"inject\",\"axis\":\"x\",\"amplitude_a\":Infinity,\"frequency_hz\":100}"},
+            {"call": {"cmd": "stats"}},
+            {"wait_ms": 500},
+            {"get": ["speed_rpm"]},
+            {"set": [{"name": "speed_rpm", "value": 1e308}]},
+            {"set": [{"name": "amb_enabled", "value": "yes"}]},
+            {"set": [{"name": "warp", "value": 1}]},
+            {"set": [{"name": "speed_rpm", "value": 2500.0}]},
+        ],
+        "until_close": true,
+    });
+    let run = run_controlled(
+        &client_dir,
+        "live-control",
+        &[
+            "--duration",
+            "4s",
+            "--live-control",
+            "--record",
+            rec.to_str().unwrap(),
+        ],
+        script,
+    );
+    let lines = &run.lines;
+    let info = lines
+        .iter()
+        .find(|l| l.get("server_info").is_some())
+        .unwrap();
+    let caps: Vec<&str> = info["capabilities"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_str().unwrap())
+        .collect();
+    assert!(
+        caps.contains(&"services") && caps.contains(&"parameters"),
+        "{caps:?}"
+    );
+    let services = lines.iter().find(|l| l.get("services").is_some()).unwrap();
+    let svc = &services["services"][0];
+    assert_eq!(svc["name"], "/rotorhil/control", "{services}");
+    assert_eq!(svc["request"]["encoding"], "json", "{services}");
+    assert_eq!(svc["request"]["schemaEncoding"], "jsonschema", "{services}");
+
+    let answers = run.answers();
+    assert_eq!(answers.len(), 6, "{answers:?}");
+    let (_, applied) = answers[0];
+    assert_eq!(applied["ok"], true, "{applied}");
+    let at = applied["applied_at_step"].as_u64().expect("the step");
+    for ((request, reply), named) in answers[1..5].iter().zip([
+        "speed_rpm = 1e308: expected 0 to 15000 rpm",
+        "bad request: unknown variant `warp`",
+        "amplitude_a = 9: expected 0 to 2.5 A",
+        "bad request: expected value",
+    ]) {
+        assert_eq!(reply["ok"], false, "{request}: {reply}");
+        assert!(
+            reply["error"].as_str().unwrap().contains(named),
+            "{request}: {reply}"
+        );
+    }
+    let (_, stats) = answers[5];
+    assert_eq!(stats["ok"], true, "{stats}");
+    assert!(stats["stats"]["step"].as_u64().unwrap() > 0, "{stats}");
+
+    // Parameters: the plant's state before and after, refusals as status errors naming the
+    // value, and the accepted set echoed.
+    let params: Vec<&serde_json::Value> =
+        lines.iter().filter_map(|l| l.get("parameters")).collect();
+    let value = |p: &serde_json::Value, name: &str| -> Option<serde_json::Value> {
+        p.as_array()?
+            .iter()
+            .find(|x| x["name"] == name)
+            .map(|x| x["value"].clone())
+    };
+    let first = params[0];
+    assert!(
+        (value(first, "speed_rpm").unwrap().as_f64().unwrap() - 2000.0).abs() < 1e-6,
+        "{first}"
+    );
+    assert_eq!(value(first, "amb_enabled"), Some(true.into()), "{first}");
+    let after = lines
+        .iter()
+        .find(|l| l["id"] == "p2")
+        .map(|l| &l["parameters"])
+        .unwrap();
+    assert!(
+        (value(after, "speed_rpm").unwrap().as_f64().unwrap() - 3000.0).abs() < 1e-6,
+        "{after}"
+    );
+    assert_eq!(
+        value(after, "amb_enabled"),
+        None,
+        "only the one asked for: {after}"
+    );
+    let statuses: Vec<&str> = lines
+        .iter()
+        .filter_map(|l| l["status"]["message"].as_str())
+        .collect();
+    for named in [
+        "speed_rpm: speed_rpm = 1e308: expected 0 to 15000 rpm",
+        "amb_enabled: bad request: invalid type: string \"yes\", expected a boolean",
+        "no parameter `warp`",
+    ] {
+        assert!(
+            statuses.iter().any(|s| s.contains(named)),
+            "{named}: {statuses:?}"
+        );
+    }
+    let set = lines
+        .iter()
+        .find(|l| l["id"] == "p6")
+        .map(|l| &l["parameters"])
+        .unwrap();
+    assert_eq!(
+        value(set, "speed_rpm").and_then(|v| v.as_f64()),
+        Some(2500.0),
+        "{set}"
+    );
+
+    // The run: exactly the two accepted changes, at the steps the replies named.
+    let events: Vec<&serde_json::Value> =
+        run.summary["events"].as_array().unwrap().iter().collect();
+    assert_eq!(events.len(), 2, "{events:?}");
+    assert_eq!(events[0]["event"], "set_speed");
+    assert_eq!(events[0]["speed_rpm"], 3000.0);
+    assert_eq!(events[0]["step"], at);
+    assert_eq!(events[1]["speed_rpm"], 2500.0);
+    let at2 = events[1]["step"].as_u64().unwrap();
+    assert_eq!(run.summary["rejected_control_lines"], 6, "{}", run.summary);
+    let live = &run.summary["live"];
+    assert_eq!(live["control"], true, "{live}");
+    assert_eq!(live["viewer_requests"], 10, "{live}");
+    assert_eq!(live["viewer_busy"], 0, "{live}");
+    let recording = rotorhil_record::read(&rec, false).expect("the recording reads");
+    let rpm =
+        |f: &rotorhil_protocol::v2::SensorFrame| f.speed_rad_per_s * 60.0 / std::f64::consts::TAU;
+    for f in &recording.sensors {
+        let want = if f.step < at {
+            2000.0
+        } else if f.step < at2 {
+            3000.0
+        } else {
+            2500.0
+        };
+        // The step an event applies at samples before it.
+        if f.step == at || f.step == at2 {
+            continue;
+        }
+        assert!(
+            (rpm(f) - want).abs() < 1e-6,
+            "step {}: {} rpm",
+            f.step,
+            rpm(f)
+        );
+    }
+
+    // Each request on the events channel, with its viewer; the daemon's log too.
+    // Five calls (not stats) and four parameter sets.
+    let logs = run.control_logs();
+    assert_eq!(logs.len(), 9, "{logs:?}");
+    let (level, first) = &logs[0];
+    assert_eq!(*level, "INFO", "{first}");
+    assert!(
+        first["source"]
+            .as_str()
+            .unwrap()
+            .starts_with("viewer client "),
+        "{first}"
+    );
+    assert_eq!(first["request"], r#"{"cmd":"set_speed","speed_rpm":3000}"#);
+    assert_eq!(first["applied_at_step"], at);
+    let (level, refused) = &logs[1];
+    assert_eq!(*level, "WARNING", "{refused}");
+    assert!(
+        refused["error"]
+            .as_str()
+            .unwrap()
+            .contains("speed_rpm = 1e308"),
+        "{refused}"
+    );
+    assert!(refused["applied_at_step"].is_null(), "{refused}");
+    assert!(
+        logs.iter()
+            .any(|(_, l)| l["request"] == "set parameter warp = 1"),
+        "{logs:?}"
+    );
+    assert!(run.err.contains("control: applied"), "{}", run.err);
+    assert!(run.err.contains("control: refused"), "{}", run.err);
+    assert!(run.err.contains("viewer client"), "{}", run.err);
+}
+
+/// Without `--live-control` the view is read-only: no service or parameter is advertised, a
+/// service call is refused by the server, and nothing reaches the run.
+#[test]
+fn without_live_control_the_view_offers_no_service_and_refuses_a_call() {
+    let Some(client_dir) = node_client() else {
+        return;
+    };
+    let script = serde_json::json!({
+        "steps": [
+            {"wait_services": 1500},
+            {"call_id": 1, "call": {"cmd": "set_speed", "speed_rpm": 3000}},
+            {"subscribe": ["/rotorhil/sensors"]},
+        ],
+        "until_close": true,
+    });
+    let run = run_controlled(
+        &client_dir,
+        "live-readonly",
+        &["--mode", "lockstep", "--steps", "20000"],
+        script,
+    );
+    let info = run
+        .lines
+        .iter()
+        .find(|l| l.get("server_info").is_some())
+        .unwrap();
+    let caps = info["capabilities"].as_array().unwrap();
+    assert!(
+        !caps.contains(&"services".into()) && !caps.contains(&"parameters".into()),
+        "{info}"
+    );
+    assert!(run.lines.iter().any(|l| l["no_services"] == true));
+    let answers = run.answers();
+    assert_eq!(answers.len(), 1, "{answers:?}");
+    assert_eq!(answers[0].1, "Server does not support services");
+    assert_eq!(run.summary["events"], serde_json::json!([]));
+    assert_eq!(run.summary["live"]["control"], false);
+    assert!(run.err.contains("read-only"), "{}", run.err);
+}
+
+/// A flood of viewer requests while the loop cannot take them (held at step 0 for a
+/// subscriber): one waits for the loop, [`VIEWER_QUEUE`] (16) queue, every other is answered
+/// "busy" at once, and once the loop runs the queued ones are applied. Nothing grows.
+#[test]
+fn a_flood_of_viewer_requests_is_bounded_and_refused_as_busy() {
+    let Some(client_dir) = node_client() else {
+        return;
+    };
+    let script = serde_json::json!({
+        "steps": [
+            {"wait_services": 20000},
+            {"flood": 40, "call": {"cmd": "set_speed", "speed_rpm": 1000}, "then_subscribe": ["/rotorhil/sensors"]},
+        ],
+        "until_close": true,
+    });
+    let run = run_controlled(
+        &client_dir,
+        "live-flood",
+        &["--duration", "2s", "--live-control"],
+        script,
+    );
+    let answers = run.answers();
+    assert_eq!(answers.len(), 40, "every call is answered");
+    let busy = answers
+        .iter()
+        .filter(|(_, a)| {
+            a["error"]
+                .as_str()
+                .is_some_and(|e| e.starts_with("busy: 16 viewer requests are waiting"))
+        })
+        .count();
+    let applied = answers.iter().filter(|(_, a)| a["ok"] == true).count();
+    eprintln!("of 40 calls at once: {applied} applied, {busy} refused as busy");
+    assert!((23..=24).contains(&busy), "{busy} busy");
+    assert_eq!(applied + busy, 40, "{answers:?}");
+    let events = run.summary["events"].as_array().unwrap();
+    assert_eq!(events.len(), applied, "{events:?}");
+    let live = &run.summary["live"];
+    assert_eq!(live["viewer_busy"], busy as u64, "{live}");
+    assert_eq!(live["viewer_requests"], 40, "{live}");
+    let logs = run.control_logs();
+    assert_eq!(
+        logs.iter()
+            .filter(|(_, l)| l["error"].as_str().is_some_and(|e| e.starts_with("busy")))
+            .count(),
+        busy,
+        "{logs:?}"
+    );
+}
+
+/// `--live-control` with an address beyond loopback is a usage error unless
+/// `--live-control-allow-remote`, which warns; `--live-control` needs `--live`.
+#[test]
+fn live_control_beyond_loopback_needs_an_explicit_flag() {
+    let dir = scratch("live-control-remote");
+    let addr = format!("0.0.0.0:{}", free_port());
+    let base = [
+        "--mode",
+        "lockstep",
+        "--steps",
+        "10",
+        "--live",
+        &addr,
+        "--live-control",
+    ];
+    let out = support::run_in(&dir, &base);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&format!("--live-control with --live {addr}"))
+            && err.contains("--live-control-allow-remote"),
+        "{err}"
+    );
+    let mut allowed = base.to_vec();
+    allowed.push("--live-control-allow-remote");
+    let out = support::run_in(&dir, &allowed);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains(&format!(
+            "warning: --live-control on {addr}: anyone who can reach it can change the run"
+        )),
+        "{err}"
+    );
+    let out = support::run_in(
+        &dir,
+        &["--mode", "lockstep", "--steps", "10", "--live-control"],
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--live"), "{err}");
+}

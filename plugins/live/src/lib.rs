@@ -16,15 +16,21 @@
 //! | `/rotorhil/status` | `rotorhil.LiveStatus` | counters, last interval's latency (10 Hz) |
 //! | `/rotorhil/events` | `foxglove.Log` | applied events (JSON text) |
 //!
-//! A message's timestamp is its simulated time. The server's info carries the run's manifest
+//! With `--live-control` the server also offers the control service `/rotorhil/control` and
+//! the parameters `speed_rpm` and `amb_enabled`, answered through the daemon's control API
+//! (`control` module). A message's timestamp is its simulated time. The server's info carries the run's manifest
 //! (`rotorhil.manifest`, JSON) and the channels' metadata the names of their array entries.
 
+mod control;
 mod encode;
 mod port;
 mod server;
 
 use std::net::SocketAddr;
 
+pub use control::{
+    reply_schema, request_schema, PARAM_AMB, PARAM_SPEED, SERVICE as CONTROL_SERVICE, VIEWER_QUEUE,
+};
 pub use encode::{Named, Proto};
 pub use port::{LivePort, LiveStep, EVENT_QUEUE, STEP_QUEUE};
 pub use server::{start, Live};
@@ -45,6 +51,11 @@ pub struct LiveOptions {
     pub addr: SocketAddr,
     /// Decimated steps a second (at most the loop's rate).
     pub rate_hz: f64,
+    /// `--live-control`: the control API the viewer's service and parameters go through
+    /// (none: the view is read-only, no service or parameter is advertised).
+    pub control: Option<rotorhil_rt::control::ControlHandle>,
+    /// The control API's record of answered requests, shown on `/rotorhil/events`.
+    pub requests: Option<crossbeam_channel::Receiver<rotorhil_rt::control::RequestRecord>>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -76,6 +87,12 @@ pub struct LiveOutcome {
     pub events_dropped: u64,
     /// Most viewers connected at once.
     pub max_clients: usize,
+    /// `--live-control` was on (the control service and parameters were advertised).
+    pub control: bool,
+    /// Viewer requests received (service calls and parameter sets).
+    pub viewer_requests: u64,
+    /// Of those, refused at once because the viewer queue was full.
+    pub viewer_busy: u64,
 }
 
 /// `--live [ADDR]`: an `IP:PORT` (a host name is refused, so what is exposed is explicit).

@@ -4,8 +4,8 @@
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
-use std::sync::atomic::Ordering;
-use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -13,12 +13,14 @@ use crossbeam_channel::{Receiver, Sender};
 use foxglove::schemas::{log::Level, Log, Timestamp};
 use foxglove::websocket::{ChannelView, Client, ServerListener};
 use foxglove::{Channel, Context, WebSocketServer};
+use rotorhil_rt::control::RequestRecord;
 use rotorhil_rt::histogram_log::IntervalLatency;
 use rotorhil_rt::histograms::Percentiles;
 use rotorhil_rt::lockstep::ScheduledEvent;
 use rotorhil_rt::manifest_json::ManifestJson;
 use rotorhil_schema::pb;
 
+use crate::control::{Knobs, ViewerControl};
 use crate::encode::Proto;
 use crate::port::{LivePort, LiveStep, Shared};
 use crate::{
@@ -80,9 +82,23 @@ impl Channels {
 pub struct Live {
     shared: Arc<Shared>,
     thread: JoinHandle<Counts>,
+    control: Option<Control>,
     addr: SocketAddr,
     every: u64,
     rate_hz: f64,
+}
+
+/// `--live-control`'s worker.
+struct Control {
+    shared: Arc<ViewerControl>,
+    stop: Arc<AtomicBool>,
+    worker: JoinHandle<()>,
+}
+
+/// What the drain loop logs and tells besides the steps.
+struct Extras {
+    requests: Option<Receiver<RequestRecord>>,
+    control: Option<Arc<ViewerControl>>,
 }
 
 #[derive(Default)]
@@ -126,7 +142,7 @@ pub fn start(
             format!("{}", step_hz / every as f64),
         ),
     ]);
-    let server = WebSocketServer::new()
+    let mut server = WebSocketServer::new()
         .name("rotorhild")
         .bind(options.addr.ip().to_string(), options.addr.port())
         .context(&ctx)
@@ -134,21 +150,60 @@ pub fn start(
         .message_backlog_size(CLIENT_BACKLOG)
         .listener(Arc::new(Listener(Arc::clone(&shared))))
         .tokio_runtime(runtime.handle());
-    let handle = runtime
-        .block_on(server.start())
-        .map_err(|e| LiveError::Bind {
+    let control = match &options.control {
+        Some(handle) => {
+            let stop = Arc::new(AtomicBool::new(false));
+            let started = crate::control::start(handle.clone(), Arc::clone(&stop))
+                .map_err(LiveError::Runtime)?;
+            // The service declares its JSON request; the server's list says so too, for a
+            // client that picks the encoding from there.
+            server = server
+                .services([started.service])
+                .supported_encodings(["json"])
+                .parameter_handler(started.parameters);
+            Some(Control {
+                shared: started.shared,
+                stop,
+                worker: started.worker,
+            })
+        }
+        None => None,
+    };
+    let extras = Extras {
+        requests: options.requests.clone(),
+        control: control.as_ref().map(|c| Arc::clone(&c.shared)),
+    };
+    let handle = runtime.block_on(server.start()).map_err(|e| {
+        if let Some(c) = &control {
+            c.stop.store(true, Ordering::Release);
+        }
+        LiveError::Bind {
             addr: options.addr,
             detail: e.to_string(),
-        })?;
+        }
+    })?;
     let addr = SocketAddr::new(options.addr.ip(), handle.port());
-    tracing::info!(%addr, every, "live view: serving the Foxglove WebSocket protocol");
+    tracing::info!(
+        %addr,
+        every,
+        control = control.is_some(),
+        "live view: serving the Foxglove WebSocket protocol"
+    );
     let thread_shared = Arc::clone(&shared);
     let thread = std::thread::Builder::new()
         .name("rotorhil-live".to_owned())
         .spawn(move || {
             // The channels log through the context only while it lives.
             let _ctx = ctx;
-            let counts = drain(&thread_shared, &channels, latency, every, step_ns, &handle);
+            let counts = drain(
+                &thread_shared,
+                &channels,
+                latency,
+                &extras,
+                every,
+                step_ns,
+                &handle,
+            );
             // The clients are told the server is going. A stalled one never takes the close
             // frame: past the grace its task is aborted (dropping the shutdown handle).
             runtime.block_on(async {
@@ -164,6 +219,7 @@ pub fn start(
         Live {
             shared,
             thread,
+            control,
             addr,
             every,
             rate_hz: step_hz / every as f64,
@@ -200,6 +256,20 @@ impl Live {
             tracing::error!("the live thread panicked");
             Counts::default()
         });
+        let control_on = self.control.is_some();
+        let (viewer_requests, viewer_busy) = match self.control {
+            Some(c) => {
+                c.stop.store(true, Ordering::Release);
+                if c.worker.join().is_err() {
+                    tracing::error!("the live control worker panicked");
+                }
+                (
+                    c.shared.requests.load(Ordering::Relaxed),
+                    c.shared.busy.load(Ordering::Relaxed),
+                )
+            }
+            None => (0, 0),
+        };
         LiveOutcome {
             addr: self.addr.to_string(),
             rate_hz: self.rate_hz,
@@ -210,6 +280,9 @@ impl Live {
             events_sent: counts.events,
             events_dropped: port.dropped_events,
             max_clients: counts.max_clients,
+            control: control_on,
+            viewer_requests,
+            viewer_busy,
         }
     }
 }
@@ -275,10 +348,38 @@ fn event_log(e: &ScheduledEvent, step_ns: u64) -> Log {
     }
 }
 
+/// A request the control API answered, as a log line: JSON of its source, the request and
+/// the step it was applied at or the error.
+fn request_log(r: &RequestRecord, t: u64) -> Log {
+    Log {
+        timestamp: Some(Timestamp::new(
+            (t / 1_000_000_000) as u32,
+            (t % 1_000_000_000) as u32,
+        )),
+        level: if r.error.is_none() {
+            Level::Info
+        } else {
+            Level::Warning
+        } as i32,
+        message: serde_json::to_string(r).unwrap_or_else(|_| format!("{r:?}")),
+        name: "rotorhild.control".to_owned(),
+        file: String::new(),
+        line: 0,
+    }
+}
+
+fn knobs(f: &rotorhil_protocol::v2::SensorFrame) -> Knobs {
+    Knobs {
+        speed_rpm: f.speed_rad_per_s * 60.0 / std::f64::consts::TAU,
+        amb_enabled: f.status & rotorhil_protocol::STATUS_AMB_ENABLED != 0,
+    }
+}
+
 fn drain(
     shared: &Shared,
     c: &Channels,
     latency: Option<(Receiver<IntervalLatency>, Sender<IntervalLatency>)>,
+    extras: &Extras,
     every: u64,
     step_ns: u64,
     server: &foxglove::WebSocketServerHandle,
@@ -286,6 +387,7 @@ fn drain(
     let mut counts = Counts::default();
     let mut m = Messages::default();
     let mut last_t = 0;
+    let (mut known, mut published) = (None, None);
     loop {
         counts.max_clients = counts.max_clients.max(server.client_count());
         // Read before draining: a stop seen here means everything queued is already there.
@@ -306,8 +408,30 @@ fn drain(
             m.step(c, &s);
             last_t = s.frame.sim_time_ns;
             counts.sent_steps += 1;
-            if (s.frame.step / every).is_multiple_of(STATUS_EVERY) {
+            let status = (s.frame.step / every).is_multiple_of(STATUS_EVERY);
+            if status {
                 m.status(c, shared, last_t);
+            }
+            if let Some(ctl) = &extras.control {
+                let k = knobs(&s.frame);
+                if known != Some(k) {
+                    known = Some(k);
+                    *ctl.knobs.lock().unwrap_or_else(PoisonError::into_inner) = known;
+                }
+                // Parameter subscribers hear of a change at the status messages' 10 Hz.
+                if (status || published.is_none()) && published != known {
+                    server.publish_parameter_values(k.parameters());
+                    published = known;
+                }
+            }
+        }
+        if let Some(rx) = &extras.requests {
+            while let Ok(r) = rx.try_recv() {
+                let t = r
+                    .applied_at_step
+                    .map_or(last_t, |k| k.saturating_mul(step_ns));
+                c.events.log_with_time(&request_log(&r, t), t);
+                counts.events += 1;
             }
         }
         if stopping {
