@@ -37,7 +37,11 @@ let messages = 0;
 
 client.on("serverInfo", (info) => out({ server_info: info.name, metadata: info.metadata ?? {} }));
 client.on("advertise", (channels) => {
-  for (const ch of channels) {
+  // The sensor channel last: subscribing to it starts a --live-wait-s run, and the server
+  // takes a client's messages in order, so every other channel is subscribed by then (else the
+  // status message of step 0 may go out before the status subscription arrives).
+  const sensorsLast = (a, b) => (a.topic === "/rotorhil/sensors") - (b.topic === "/rotorhil/sensors");
+  for (const ch of [...channels].sort(sensorsLast)) {
     out({ channel: ch.topic, encoding: ch.encoding, schema_name: ch.schemaName, schema_encoding: ch.schemaEncoding });
     if (!topics.includes(ch.topic)) continue;
     const fds = descriptor.FileDescriptorSet.decode(Buffer.from(ch.schema, "base64"));
