@@ -526,14 +526,14 @@ impl Plant {
         Ok(state)
     }
 
-    /// The names the rig's faults are resolved against (its manifest's channels and axes).
-    pub fn fault_names(&self) -> &FaultNames {
-        &self.fault_names
-    }
-
     /// Highest speed the grid covers (rad/s); set-points are clamped to it.
     pub fn max_speed_rad_per_s(&self) -> f64 {
         self.max_speed_rad_per_s
+    }
+
+    /// The manifest's channel and axis names (what an event's names resolve against).
+    pub fn fault_names(&self) -> &FaultNames {
+        &self.fault_names
     }
 
     /// `y = C x` into the state's output vector (nalgebra's `gemv` bits, see [`mat_vec`]);

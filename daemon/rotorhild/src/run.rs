@@ -46,6 +46,7 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         args.input_delay_steps
     );
     crate::outputs::check_summary_path(args.summary_json.as_deref())?;
+    crate::live::check_args(args);
     let rig = Rig::builtin_or_load(args.config.as_deref()).context("loading the rig")?;
     ensure!(
         args.speed_rpm <= rig.spec.plant.max_speed_rpm,
@@ -69,11 +70,11 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         },
         max_steps: None,
     };
+    let event_limits = EventLimits::from_rig(&rig, args.input_delay_steps as u64);
     let sweep_events = match &args.sine_sweep {
-        Some(spec) => sine_sweep_events(spec, args.sweep_dwell_s, step_ns)?,
+        Some(spec) => sine_sweep_events(spec, args.sweep_dwell_s, step_ns, &event_limits)?,
         None => Vec::new(),
     };
-    let event_limits = EventLimits::from_rig(&rig, args.input_delay_steps as u64);
     // A sweep alone sets the run's length (its last point); a timeline does not.
     let sweep_end = sweep_events.last().map(|e| e.step + 1);
     let mut events = sweep_events;
@@ -241,7 +242,17 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     let (tx, rx) = crossbeam_channel::bounded::<Status>(4);
     let (latency_tx, latency_rx) = crossbeam_channel::bounded(1);
     let manifest_json = rotorhil_rt::manifest_json::ManifestJson::of(&manifest);
-    let (live, latency_tx) = crate::live::start(args, &manifest_json, latency_tx)?;
+    let socket = rotorhil_rt::control::socket_path::daemon_socket_path(
+        args.control_socket.as_deref(),
+        rig.spec.daemon.control_socket_path.as_deref(),
+        &rig.spec.rig.name,
+        &args.iceoryx2_prefix,
+    )
+    .context("choosing the control socket")?;
+    // Before the live view, which logs its requests and lets viewers make them.
+    let (control, port) = ControlServer::start(&socket, event_limits, &manifest)
+        .with_context(|| format!("starting the control API on {}", socket.display()))?;
+    let (live, latency_tx) = crate::live::start(args, &manifest_json, latency_tx, &control)?;
     let interval_ns = (rig.spec.daemon.histogram_interval_s * 1e9) as u64;
     let (mut histograms, hlog_writer) =
         histogram_log::start(args.histograms.as_deref(), interval_ns, Some(latency_tx))
@@ -250,15 +261,6 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
         std::thread::spawn(move || crate::status::print_status(rx, latency_rx, step_ns, &manifest))
     });
 
-    let socket = rotorhil_rt::control::socket_path::daemon_socket_path(
-        args.control_socket.as_deref(),
-        rig.spec.daemon.control_socket_path.as_deref(),
-        &rig.spec.rig.name,
-        &args.iceoryx2_prefix,
-    )
-    .context("choosing the control socket")?;
-    let (control, port) = ControlServer::start(&socket, event_limits, &manifest)
-        .with_context(|| format!("starting the control API on {}", socket.display()))?;
     let both = crate::live::Both::of(
         recording.as_ref().map(|r| &r.0),
         live.as_ref().map(|l| &l.0),
@@ -323,6 +325,8 @@ pub fn run(args: &Args) -> anyhow::Result<Ended> {
     let wall_time_s = started.elapsed().as_secs_f64();
     histograms.finish(started.elapsed().as_nanos() as u64);
     let log = hlog_writer.join();
+    // No request can be applied any more: one waiting for the loop is answered at once.
+    control.stop_serving();
     let live = live.map(crate::live::finish);
     drop(tx);
     let control_rejected = control.rejected_lines.load(Ordering::Relaxed);
@@ -475,22 +479,20 @@ fn can_loopback(
     ))
 }
 
-/// `--sine-sweep AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS` as scheduled injection events.
+/// `--sine-sweep AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS` as scheduled injection events, the
+/// axis named as the rig's manifest names it and resolved against `limits`' rig.
 fn sine_sweep_events(
     spec: &str,
     dwell_s: f64,
     step_ns: u64,
+    limits: &EventLimits,
 ) -> anyhow::Result<Vec<rotorhil_rt::lockstep::ScheduledEvent>> {
-    use rotorhil_rt::lockstep::CurrentAxis;
+    use rotorhil_rt::lockstep::ChannelName;
     let parts: Vec<&str> = spec.split(':').collect();
     let [axis, amplitude, from, to, points] = parts.as_slice() else {
-        bail!("--sine-sweep {spec}: expected AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS, e.g. x:0.1:10:800:30");
+        bail!("--sine-sweep {spec}: expected AXIS:AMPLITUDE_A:FROM_HZ:TO_HZ:POINTS, e.g. amb_x:0.1:10:800:30");
     };
-    let axis = match *axis {
-        "x" => CurrentAxis::X,
-        "y" => CurrentAxis::Y,
-        other => bail!("--sine-sweep {spec}: axis `{other}` is not x or y"),
-    };
+    let axis = ChannelName::new(axis).map_err(|e| anyhow::anyhow!("--sine-sweep {spec}: {e}"))?;
     let num = |name: &str, t: &str| -> anyhow::Result<f64> {
         t.parse::<f64>()
             .ok()
@@ -506,11 +508,6 @@ fn sine_sweep_events(
     );
     let nyquist = 0.5e9 / step_ns as f64;
     ensure!(
-        amplitude <= rotorhil_rt::control::MAX_INJECTION_A,
-        "--sine-sweep {spec}: amplitude {amplitude} A is above {} A",
-        rotorhil_rt::control::MAX_INJECTION_A
-    );
-    ensure!(
         from <= to && to < nyquist,
         "--sine-sweep {spec}: expected FROM_HZ <= TO_HZ < {nyquist} Hz (the loop's Nyquist frequency)"
     );
@@ -522,14 +519,16 @@ fn sine_sweep_events(
             anyhow::anyhow!("--sine-sweep {spec}: POINTS `{points}` is not 1 to 10000")
         })?;
     let dwell_steps = ((dwell_s * 1e9) / step_ns as f64).round().max(20.0) as u64;
-    Ok(rotorhil_rt::sine_sweep::schedule(
-        axis,
-        amplitude,
-        from,
-        to,
-        points,
-        dwell_steps,
-    ))
+    let mut events =
+        rotorhil_rt::sine_sweep::schedule(axis, amplitude, from, to, points, dwell_steps);
+    // Every injection through the events' one check: the amplitude's range, and the axis
+    // resolved against the rig (an unknown one is named with the rig's axes).
+    for e in &mut events {
+        e.event
+            .resolve(limits)
+            .map_err(|e| anyhow::anyhow!("--sine-sweep {spec}: {e}"))?;
+    }
+    Ok(events)
 }
 
 fn latency(h: &Histograms) -> Latency {

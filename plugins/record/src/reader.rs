@@ -149,6 +149,8 @@ struct Assembler {
     state_count: usize,
     /// The run manifest's id, which every frame must carry.
     manifest_id: u32,
+    /// The run manifest's AMB axes: a command's injection acts on one of them.
+    axis_count: usize,
     /// The keyframe read for the step whose messages come next (decoded with the states).
     keyframe: Option<Box<Keyframe>>,
     /// Looking for a keyframe (see [`RecordingReader::seek_keyframe`]); once found, the step
@@ -331,6 +333,12 @@ impl Assembler {
 
     fn on_command(&mut self, m: CommandMsg) -> Result<Option<Out>, String> {
         self.commands.next("command", m.step, self.steps_lost)?;
+        if m.injected_axis as usize >= self.axis_count {
+            return Err(format!(
+                "the command of step {} injects on axis {}; the run's manifest has {} axes",
+                m.step, m.injected_axis, self.axis_count
+            ));
+        }
         match self.sensor {
             Some(s) if s.step == m.step && self.command.is_none() => {}
             _ => {
@@ -470,6 +478,7 @@ impl<R: Read + Seek> RecordingReader<R> {
                 command: None,
                 state_count: opened.info.state_count,
                 manifest_id: opened.manifest.id,
+                axis_count: opened.manifest.axes().len(),
                 keyframe: None,
                 seek: None,
                 first_step: 0,

@@ -13,7 +13,7 @@ use mcap::{WriteOptions, Writer};
 use rotorhil_plant::plant::Command;
 use rotorhil_protocol::v2::SensorFrame;
 use rotorhil_rt::keyframe::{Keyframe, KeyframeBuf};
-use rotorhil_rt::lockstep::{CurrentAxis, ScheduledEvent, Stepper};
+use rotorhil_rt::lockstep::{ScheduledEvent, Stepper};
 use rotorhil_rt::realtime::StepObserver;
 
 use crate::encoding::Encoder;
@@ -47,7 +47,7 @@ const POOL_BATCHES: usize = 8;
 struct StepRecord {
     frame: SensorFrame,
     command: Command,
-    injection: (CurrentAxis, f64),
+    injection: (usize, f64),
 }
 
 struct Batch {
@@ -111,7 +111,7 @@ impl RecordPort {
         &mut self,
         frame: &SensorFrame,
         command: Command,
-        injection: (CurrentAxis, f64),
+        injection: (usize, f64),
         state: &[f64],
     ) -> bool {
         if state.len() != self.state_count {
