@@ -1,6 +1,8 @@
 //! Shared helpers for the rotorhil integration tests: the rig with test-friendly sensors, and
 //! the reference controller for it.
 
+pub mod counting_alloc;
+
 use nalgebra::{Complex, DMatrix, DVector};
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::controller_spec::ControllerSpec;

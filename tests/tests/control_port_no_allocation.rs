@@ -2,37 +2,10 @@
 //! has not taken the last one (the eviction that keeps `stats` newest, issue 9 item 15) is a
 //! `try_send`, a `try_recv` and a `try_send` on a one-slot channel. A counting global
 //! allocator, counting the calling thread only (the server's threads may allocate).
-#![allow(unsafe_code)] // A global allocator is unsafe by nature; it only counts and forwards.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use rotorhil_tests::counting_alloc::{allocations, Counting};
 
 use rotorhil_rt::control::{ControlServer, Limits, Snapshot};
-
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -53,7 +26,7 @@ fn publishing_snapshots_that_nobody_takes_does_not_allocate() {
         &rotorhil_protocol::v2::Manifest::default(),
     )
     .expect("starts");
-    let before = ALLOCATIONS.with(Cell::get);
+    let before = allocations();
     for step in 0..100_000 {
         port.publish(Snapshot {
             frame: rotorhil_protocol::v2::SensorFrame {
@@ -63,7 +36,7 @@ fn publishing_snapshots_that_nobody_takes_does_not_allocate() {
             ..Snapshot::default()
         });
     }
-    let after = ALLOCATIONS.with(Cell::get);
+    let after = allocations();
     assert_eq!(after - before, 0, "allocations while publishing");
     drop(server);
     std::fs::remove_dir_all(dir).ok();

@@ -2,40 +2,13 @@
 //! the last frame of a 100 000-step lockstep run with the internal controller and a recorder
 //! (the run's own set-up before the first frame is not part of the loop). The count is of the
 //! loop's thread only: the recorder's writer thread serialises to JSON and may allocate.
-#![allow(unsafe_code)] // A global allocator is unsafe by nature; it only counts and forwards.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use rotorhil_tests::counting_alloc::{allocations, Counting};
 
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::plant::{Command, Plant};
 use rotorhil_rt::lockstep::{run_lockstep, ChannelName, Event, LockstepOptions, ScheduledEvent};
 use rotorhil_tests::internal_controller;
-
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -107,7 +80,7 @@ fn the_step_loop_does_not_allocate_over_100_000_steps() {
     let (mut first, mut last) = (None, 0);
     let out = run_lockstep(&plant, &mut state, &mut ctl, &options, &mut |r, s| {
         port.push(r, Command::default(), (0, 0.0), s.x.as_slice());
-        let n = ALLOCATIONS.with(Cell::get);
+        let n = allocations();
         if r.step == 0 {
             first = Some(n);
         }

@@ -4,10 +4,8 @@
 //! active (a frozen frame, a delay ring, the fault noise), an injection and a speed ramp. A
 //! counting global allocator reads the loop thread's allocations between the first and the
 //! last step; the writer thread encodes the keyframes (and allocates) on its own.
-#![allow(unsafe_code)] // A global allocator is unsafe by nature; it only counts and forwards.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use rotorhil_tests::counting_alloc::{allocations, Counting};
 
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::fault::{ChannelName, Fault};
@@ -16,31 +14,6 @@ use rotorhil_rt::keyframe::KeyframeBuf;
 use rotorhil_rt::lockstep::{Event, LockstepOptions, ScheduledEvent, Stepper};
 use rotorhil_rt::realtime::StepObserver;
 use rotorhil_tests::internal_controller;
-
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -135,10 +108,10 @@ fn taking_and_recording_keyframes_does_not_allocate_on_the_loop() {
         port.stepped(&frame, &stepper, &state);
         due += u64::from(stepper.keyframe_due());
         if frame.step == 0 {
-            first = Some(ALLOCATIONS.with(Cell::get));
+            first = Some(allocations());
         }
     }
-    let last = ALLOCATIONS.with(Cell::get);
+    let last = allocations();
     let first = first.expect("a first step");
     let lost = port.keyframes_lost;
     let out = stepper.finish(&state);

@@ -1,10 +1,8 @@
 //! The step loop stays allocation-free with the loop log active: a counting global allocator,
 //! read around 4000 steps of a Stepper whose controller pauses (so peer-lost/back, safe-action
 //! and touchdown events are pushed into the ring) and whose plant finally faults.
-#![allow(unsafe_code)] // A global allocator is unsafe by nature; it only counts and forwards.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use rotorhil_tests::counting_alloc::{allocations, Counting};
 
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::plant::{Command, Plant};
@@ -13,31 +11,6 @@ use rotorhil_rt::command_check::CommandSink;
 use rotorhil_rt::lockstep::{CommandSource, Event, InternalController, LockstepOptions, Stepper};
 use rotorhil_rt::loop_log::LoopLog;
 use rotorhil_tests::internal_controller;
-
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -79,7 +52,7 @@ fn the_loop_log_pushes_without_allocating() {
     let log = LoopLog::new(256);
     stepper.set_loop_log(log.clone());
     stepper.tick(&mut state, &mut source, &mut |_, _| {});
-    let before = ALLOCATIONS.with(Cell::get);
+    let before = allocations();
     for k in 1..options.steps {
         if k == 3000 {
             stepper.apply_now(
@@ -97,7 +70,7 @@ fn the_loop_log_pushes_without_allocating() {
         }
     }
     stepper.end_of_run(options.steps);
-    let allocations = ALLOCATIONS.with(Cell::get) - before;
+    let allocations = allocations() - before;
     assert!(stepper.plant_fault_step().is_some());
     let mut events = 0;
     log.drain(|_| events += 1);

@@ -2,41 +2,14 @@
 //! allocator read between the first and the last frame of a closed-loop run in which each
 //! sensor, amplifier and mechanical fault is applied and later cleared (so each one's sensing
 //! and stepping path runs, the touchdown sub-steps too after the power loss).
-#![allow(unsafe_code)] // A global allocator is unsafe by nature; it only counts and forwards.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use rotorhil_tests::counting_alloc::{allocations, Counting};
 
 use rotorhil_plant::campbell::RAD_PER_S_PER_RPM;
 use rotorhil_plant::fault::{ChannelName, Coil, DropoutReads, Fault};
 use rotorhil_plant::plant::Plant;
 use rotorhil_rt::lockstep::{LockstepOptions, Stepper};
 use rotorhil_tests::internal_controller;
-
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -125,7 +98,7 @@ fn plant_faults_apply_clear_sense_and_step_without_allocating() {
             }
         }
         stepper.tick(&mut state, &mut ctl, &mut |_, _| {});
-        let n = ALLOCATIONS.with(Cell::get);
+        let n = allocations();
         if k == 0 {
             first = n;
         }
